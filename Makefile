@@ -1,0 +1,40 @@
+# Kapvik arm stack. `make demo` and `make test` set everything up on first use.
+SHELL := /bin/bash
+VENV ?= .venv
+PYTHON := $(VENV)/bin/python
+OUT ?= output
+# Keep DDS discovery on this host unless the caller says otherwise (see README, "Several hosts").
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
+export AMENT_PREFIX_PATH := $(abspath $(VENV))
+
+.PHONY: setup demo test bench bags colcon urdf clean distclean
+
+setup:
+	@bash tools/setup.sh
+
+demo: setup
+	$(VENV)/bin/kapvik describe
+	$(VENV)/bin/kapvik sim all --out $(OUT)
+	$(VENV)/bin/kapvik plot $(OUT)/bags --out $(OUT)/plots
+
+test: setup
+	$(PYTHON) -m pytest tests
+
+bench: setup
+	$(PYTHON) tools/bench.py
+
+bags: setup
+	$(VENV)/bin/kapvik sim all --seed 1 --out bags --reference
+
+urdf: setup
+	$(PYTHON) -m kapvik_description.urdf --write
+
+colcon: setup
+	bash tools/colcon_build.sh
+
+clean:
+	rm -rf build install log $(OUT) .pytest_cache
+
+distclean: clean
+	rm -rf $(VENV)

@@ -1,0 +1,31 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>kapvik_bringup</name>
+  <version>0.1.0</version>
+  <description>Bring-up of the Kapvik arm stack: the kapvik CLI, the MCAP recorder and replay, and the simulation runner.</description>
+  <maintainer email="maintainers@kapvik-arm.org">Kapvik arm maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>kapvik_description</exec_depend>
+  <exec_depend>kapvik_dynamics</exec_depend>
+  <exec_depend>kapvik_encoder_sim</exec_depend>
+  <exec_depend>kapvik_planner</exec_depend>
+  <exec_depend>kapvik_controller</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>kapvik_interfaces</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>pinocchio</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,28 @@
+from setuptools import find_packages, setup
+
+package_name = 'kapvik_bringup'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    package_data={package_name: ['py.typed']},
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=False,
+    maintainer='Kapvik arm maintainers',
+    maintainer_email='maintainers@kapvik-arm.org',
+    description='Bring-up of the Kapvik arm stack: the kapvik CLI, the MCAP recorder and replay, and the simulation runner.',
+    license='Apache-2.0',
+    extras_require={'test': ['pytest']},
+    entry_points={
+        'console_scripts': [
+            'kapvik = kapvik_bringup.cli:main',
+            'recorder_node = kapvik_bringup.recorder_node:main',
+            'replay_node = kapvik_bringup.replay_node:main',
+        ],
+    },
+)

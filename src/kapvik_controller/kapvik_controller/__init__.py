@@ -1,0 +1,1 @@
+"""100 Hz computed-torque controller of the Kapvik arm."""

@@ -1,0 +1,172 @@
+# Kapvik arm: the single source of truth for the robot model.
+#
+# Every package (kinematics, dynamics, planner, controller, encoder, URDF) reads this file
+# through kapvik_description.model.load_description(); nothing else hard-codes a number of
+# the robot. Angles are in degrees here (the human edge, as the report gives them); the
+# loader converts them to radians. Everything else is SI.
+#
+# Each record carries a `source` naming where its numbers come from:
+#   report   Corsetti & Lucchesi, "Kapvik Manipulator", January 2024 (shared/seed/...)
+#   course   the course data set shared by two independent student implementations
+#   brief    shared/design/KAPVIK.md, which resolves the report's slips
+#   assumed  a value the sources leave out, with the reason
+schema_version: 1
+
+robot:
+  name: kapvik_arm
+  base_frame: arm_base        # frame 0 of the MDH chain, on the rover deck: z up, x forward
+  tool_frame: tool0
+
+gravity:
+  acceleration: 3.71          # m/s^2, along -z of arm_base
+  source: "Mars surface gravity; the course code's 3.37 is a digit swap (brief sec. 3). Use 9.81 for lab runs."
+
+motor:                        # the same motor/gear assembly drives all four joints
+  rated_torque: 8.67e-3       # N m
+  rated_current: 0.84         # A
+  rotor_inertia: 1.44e-6      # kg m^2
+  max_speed_rpm: 10300.0      # rpm
+  efficiency: 1.0             # gearbox efficiency, scales the joint torque limit
+  source: "tau_m: report sec. 7.3; current, rotor inertia, speed: course data; efficiency 1 assumed (brief sec. 3)"
+
+# One record per joint, base to tip. The MDH row follows report eq. 2:
+#   T(i-1, i) = Rx(alpha) Dx(a) Rz(theta) Dz(d),  theta = q + offset.
+# `child_link` is the body the joint moves. `tube` is that link's structural tube; it runs
+# along the link's x axis from this joint to the next one, so its length is the next
+# joint's `a` (no second copy of the length). The actuator of joint i+1 sits at the distal
+# end of link i (on the next joint's axis); the azimuth actuator sits on the deck.
+joints:
+  - name: azimuth_joint
+    child_link: azimuth_link
+    mdh: {alpha_deg: 0.0, a: 0.0, d: 0.0, offset_deg: 0.0}
+    limits_deg: {lower: -160.0, upper: 100.0}
+    actuator_mass: 1.15       # kg
+    gear_ratio: 8400.0
+    coulomb_friction: {positive: 1.5e-4, negative: -5.0e-4}   # N m at the motor, qd > 0 / qd < 0
+    source: "MDH: report Table 1; limits: report Table 2; mass, gear ratio, friction: course data"
+
+  - name: shoulder_joint
+    child_link: upper_arm_link
+    mdh: {alpha_deg: 90.0, a: 0.0, d: 0.0, offset_deg: 90.0}
+    limits_deg: {lower: -90.0, upper: 90.0}
+    actuator_mass: 1.28
+    gear_ratio: 8400.0
+    coulomb_friction: {positive: 1.5e-4, negative: -5.0e-4}
+    tube: {outer_radius: 0.020, inner_radius: 0.018, density: 3500.0}   # m, m, kg/m^3
+    source: "MDH: report Table 1 and its q_off = 90 deg; limits: report Table 2; tube: report sec. 2 (40 mm x 2 mm), density: course data; mass, gear ratio, friction: course data"
+
+  - name: elbow_joint
+    child_link: forearm_link
+    mdh: {alpha_deg: 0.0, a: 0.44, d: 0.0, offset_deg: 180.0}
+    limits_deg: {lower: -150.0, upper: 110.0}
+    actuator_mass: 1.39
+    gear_ratio: 5300.0
+    coulomb_friction: {positive: 1.5e-4, negative: -5.0e-4}
+    tube: {outer_radius: 0.020, inner_radius: 0.018, density: 3500.0}
+    source: "a = upper arm 0.44 m and offset 180 deg as in the report's code; its sec. 2 text swaps the lengths and omits the 180 deg, which misses its own targets by 3.6 cm (brief sec. 2); limits: report Table 2; mass, gear ratio, friction: course data"
+
+  - name: wrist_joint
+    child_link: scoop_link
+    mdh: {alpha_deg: 0.0, a: 0.46, d: 0.0, offset_deg: 0.0}
+    limits_deg: {lower: -90.0, upper: 5.0}
+    actuator_mass: 0.67
+    gear_ratio: 6700.0
+    coulomb_friction: {positive: 1.5e-4, negative: -5.0e-4}
+    source: "a = forearm 0.46 m as in the report's code (brief sec. 2); limits: report Table 2; mass, gear ratio, friction: course data"
+
+# Alternative arm lengths, selectable by name (RobotDescription.with_arm_lengths).
+arm_length_variants:
+  report_code: {upper_arm: 0.44, forearm: 0.46}
+  report_text: {upper_arm: 0.46, forearm: 0.44}
+  source: "report sec. 2 text (0.46 / 0.44) vs the report's MATLAB code (0.44 / 0.46); only report_code reproduces the report's configurations"
+
+tool:
+  mass: 0.5                   # kg, scoop and camera as a point mass
+  offset: [0.0, 0.0, 0.0]     # m, tool point in the wrist frame (frame 4)
+  source: "mass assumed 0.5 kg (brief sec. 3: the report gives none); offset 0: the report's tool point is the origin of frame 4"
+
+# Named configurations: defined by their joint values (deg, report q convention). The
+# Cartesian target is the report's, kept as a check of the kinematics (m, tool point).
+configurations:
+  - name: stowage
+    description: "arm folded flat on the deck for transport"
+    positions_deg: [0.0, 90.0, 0.0, 0.0]
+    source: "report sec. 6.1.1"
+  - name: navigation
+    description: "mast locked against the deck as a closed triangle, steady support for the navigation camera"
+    positions_deg: [0.0, 40.37, -83.58, 0.0]
+    cartesian_target: [-0.6, 0.0, 0.0]
+    source: "report Figure 4 and sec. 6.1.1 (Figure 4's caption rounds q2 to 40)"
+  - name: sample_retrieval
+    description: "scoop on the ground in front of the rover, 0.31 m below the arm base"
+    positions_deg: [0.0, -74.81, 97.22, 0.0]
+    cartesian_target: [0.6, 0.0, -0.31]
+    source: "report Figure 5"
+  - name: sample_transfer
+    description: "scoop above the sample container on the deck"
+    positions_deg: [75.96, -24.76, 54.47, 0.0]
+    cartesian_target: [0.1, 0.4, 0.0]
+    source: "report Figure 6 (captioned 'Navigation' and x_sto by mistake)"
+
+# Routes between named configurations through joint via points (deg). The first via point
+# is the start configuration and the last the goal; each segment takes its time in
+# `segment_times` (s). Accelerations are the motor-limited maxima tau_m / (Jm G) times
+# `acceleration_scale`. The planner uses the route of an ordered pair when there is one;
+# the reverse of a route is its via points and times reversed.
+# Scenarios are the report's motions, each one route; report 5a is the first, 5b the
+# other two in a row.
+scenarios:
+  - name: stowage_to_navigation
+    start: stowage
+    goal: navigation
+    via_points_deg:
+      - [0.0, 90.0, 0.0, 0.0]
+      - [0.0, 0.0, 0.0, 0.0]
+      - [0.0, 0.0, -83.58, 0.0]
+      - [0.0, 40.37, -83.58, 0.0]
+    segment_times: [45.0, 35.0, 30.0]
+    acceleration_scale: 5.0e-3
+    source: "report sec. 6.1.1 and 7.3 (task 5a, simulated in task 6)"
+  - name: stowage_to_sample_retrieval
+    start: stowage
+    goal: sample_retrieval
+    via_points_deg:
+      - [0.0, 90.0, 0.0, 0.0]
+      - [0.0, 0.0, 0.0, 0.0]
+      - [0.0, 0.0, 0.0, 0.0]
+      - [0.0, -74.81, 97.22, 0.0]
+    segment_times: [45.0, 1.0, 45.0]
+    acceleration_scale: 5.0e-3
+    source: "report sec. 6.1.2 and 7.4 (task 5b, first leg)"
+  - name: sample_retrieval_to_sample_transfer
+    start: sample_retrieval
+    goal: sample_transfer
+    via_points_deg:
+      - [0.0, -74.81, 97.22, 0.0]
+      - [0.0, -24.76, 54.47, 0.0]
+      - [0.0, -24.76, 54.47, 0.0]
+      - [75.96, -24.76, 54.47, 0.0]
+    segment_times: [30.0, 1.0, 40.0]
+    acceleration_scale: 6.0e-3
+    source: "report sec. 6.1.3 and 7.5 (task 5b, second leg); its first q2 via point -70.2 is a slip for the start pose -74.81 (brief sec. 2)"
+
+# Defaults of the planner, used where no route is given for a pair.
+planning:
+  default_acceleration_scale: 5.0e-3
+  transit_configuration_deg: [null, 0.0, 0.0, null]   # null: keep the joint where it is
+  segment_time_margin: 1.25   # default routes: times = margin x the eq. 18 minimum, rounded up to 1 s
+  source: "transit pose q2 = q3 = 0: the via point of the report's routes 5a and 5b (arm upright and folded, clear of the deck); margin assumed"
+
+control:
+  rate: 100.0                 # Hz
+  kp: 100.0                   # 1/s^2
+  kv: 20.0                    # 1/s, 2 sqrt(kp): critically damped
+  source: "report sec. 7.3"
+
+encoder:
+  position_noise_stddev_deg: 0.025
+  source: "report sec. 7.2: magnetic encoder, sigma = 0.025 deg per reading"
+
+plant:
+  rate: 1000.0                # Hz, integration step of the simulated arm
+  source: "assumed: 10 steps per control period"

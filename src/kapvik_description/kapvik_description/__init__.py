@@ -1,0 +1,18 @@
+"""Kapvik arm description: the robot model, its sources, and the URDF derived from it."""
+
+from kapvik_description.model import (
+    DescriptionError,
+    Joint,
+    MdhRow,
+    NamedConfiguration,
+    RobotDescription,
+    Route,
+    default_description_path,
+    load_description,
+    parse_description,
+)
+
+__all__ = [
+    'DescriptionError', 'Joint', 'MdhRow', 'NamedConfiguration', 'RobotDescription', 'Route',
+    'default_description_path', 'load_description', 'parse_description',
+]

@@ -1,0 +1,1 @@
+"""Kinematics, dynamics and the simulated plant of the Kapvik arm."""

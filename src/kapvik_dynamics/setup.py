@@ -1,0 +1,26 @@
+from setuptools import find_packages, setup
+
+package_name = 'kapvik_dynamics'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    package_data={package_name: ['py.typed']},
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=False,
+    maintainer='Kapvik arm maintainers',
+    maintainer_email='maintainers@kapvik-arm.org',
+    description='Kinematics, dynamics and the simulated plant of the Kapvik arm.',
+    license='Apache-2.0',
+    extras_require={'test': ['pytest']},
+    entry_points={
+        'console_scripts': [
+            'plant_node = kapvik_dynamics.plant_node:main',
+        ],
+    },
+)

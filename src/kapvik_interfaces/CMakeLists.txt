@@ -1,0 +1,22 @@
+cmake_minimum_required(VERSION 3.8)
+project(kapvik_interfaces)
+
+find_package(ament_cmake REQUIRED)
+find_package(rosidl_default_generators REQUIRED)
+find_package(builtin_interfaces REQUIRED)
+find_package(std_msgs REQUIRED)
+find_package(trajectory_msgs REQUIRED)
+
+rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/NamedConfiguration.msg"
+  "msg/PlannerStatus.msg"
+  "msg/ControllerState.msg"
+  "msg/PlantStatus.msg"
+  "srv/MoveToConfiguration.srv"
+  "srv/ListConfigurations.srv"
+  "action/MoveToConfiguration.action"
+  DEPENDENCIES builtin_interfaces std_msgs trajectory_msgs
+)
+
+ament_export_dependencies(rosidl_default_runtime)
+ament_package()

@@ -1,0 +1,13 @@
+# Planner state, published on every change and at a low rate.
+uint8 IDLE=0            # arm at rest, no motion commanded
+uint8 MOVING=1          # a trajectory is being executed
+uint8 SETTLING=2        # trajectory time is over, waiting for the arm to settle at the goal
+
+std_msgs/Header header
+uint8 state
+string current_configuration   # name of the configuration the arm rests at, or "" if none
+string goal_configuration      # name of the goal of the running motion, or ""
+float64 progress               # 0..1 of the running motion (1 when idle)
+float64 remaining              # s of planned motion left
+uint32 accepted_requests
+uint32 rejected_requests

@@ -1,0 +1,93 @@
+#!/usr/bin/env bash
+# One-command set-up of the Kapvik arm stack on a machine without ROS:
+#   1. a virtual environment (.venv) with the pinned ROS 2 Jazzy wheels and tools;
+#   2. kapvik_interfaces built with rosidl (CMake) and installed into that venv prefix;
+#   3. every ament_python package under src/ installed into the venv (editable).
+# Each step runs only when its inputs changed (hash stamps in .venv/.kapvik/), so a second
+# run takes a second or two.
+set -euo pipefail
+
+root=$(cd "$(dirname "$0")/.." && pwd)
+venv=${KAPVIK_VENV:-$root/.venv}
+stamps=$venv/.kapvik
+python_bin=${PYTHON:-$(command -v python3.11 || command -v python3)}
+
+log() { printf '[setup] %s\n' "$*"; }
+
+hash_of() {  # hash of the contents of the given files and folders (sorted, stable)
+  (cd "$root" && find "$@" -type f ! -name '*.pyc' ! -path '*/__pycache__/*' -print0 \
+    | sort -z | xargs -0 sha256sum) | sha256sum | cut -d' ' -f1
+}
+
+up_to_date() {  # up_to_date NAME HASH: true when the stamp NAME holds HASH
+  [ -f "$stamps/$1" ] && [ "$(cat "$stamps/$1")" = "$2" ]
+}
+
+if [ ! -x "$venv/bin/python" ]; then
+  version=$("$python_bin" -c 'import sys; print("%d.%d" % sys.version_info[:2])')
+  if [ "$version" != "3.11" ]; then
+    echo "[setup] error: the ROS 2 Jazzy wheels need Python 3.11, $python_bin is $version" >&2
+    exit 1
+  fi
+  log "creating $venv with $python_bin"
+  "$python_bin" -m venv "$venv"
+fi
+mkdir -p "$stamps"
+pip=("$venv/bin/python" -m pip --disable-pip-version-check -q)
+
+# AMENT_PREFIX_PATH: the wheels' bootstrapper sets LD_LIBRARY_PATH but not this; a .pth
+# that runs before it (alphabetical order) makes every venv python and console script
+# find the ament index (rosidl type support, our packages) without an activate step.
+site=$("$venv/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
+cat > "$site/00_kapvik_ament_prefix.pth" <<'EOF'
+import os, sys; os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
+EOF
+
+requirements_hash=$(hash_of requirements)
+if ! up_to_date requirements "$requirements_hash"; then
+  log 'installing pinned requirements (ROS 2 Jazzy wheels, pin, mcap, numpy, pytest)'
+  "${pip[@]}" install -r "$root/requirements/runtime.txt" -r "$root/requirements/build.txt" \
+    -r "$root/requirements/test.txt"
+  if ! command -v cmake >/dev/null || ! command -v ninja >/dev/null; then
+    "${pip[@]}" install cmake ninja
+  fi
+  # The wheels' CMake exports name their build host's Python and numpy include folders.
+  "$venv/bin/python" "$root/tools/fix_ros_cmake_exports.py"
+  echo "$requirements_hash" > "$stamps/requirements"
+  rm -f "$stamps/interfaces"   # new wheels: rebuild the interfaces against them
+fi
+
+interfaces_hash=$(hash_of src/kapvik_interfaces tools/fix_ros_cmake_exports.py)
+if ! up_to_date interfaces "$interfaces_hash"; then
+  log 'building kapvik_interfaces (rosidl) into the venv prefix'
+  build=$root/build/kapvik_interfaces
+  rm -rf "$build"
+  mkdir -p "$build"
+  export PATH="$venv/bin:$PATH" AMENT_PREFIX_PATH="$venv"
+  if ! (cmake -S "$root/src/kapvik_interfaces" -B "$build" -G Ninja \
+          -DCMAKE_PREFIX_PATH="$venv" -DCMAKE_INSTALL_PREFIX="$venv" \
+          -DPython3_EXECUTABLE="$venv/bin/python" -DBUILD_TESTING=OFF \
+        && cmake --build "$build" && cmake --install "$build") > "$build.log" 2>&1; then
+    tail -n 40 "$build.log" >&2
+    echo "[setup] error: kapvik_interfaces failed to build; full log: $build.log" >&2
+    exit 1
+  fi
+  echo "$interfaces_hash" > "$stamps/interfaces"
+fi
+
+# Editable installs: code changes need no reinstall; only packaging files do.
+packages=(kapvik_description kapvik_dynamics kapvik_encoder_sim kapvik_planner
+          kapvik_controller kapvik_bringup)
+packaging_files=()
+for package in "${packages[@]}"; do
+  packaging_files+=("src/$package/setup.py" "src/$package/setup.cfg" "src/$package/package.xml")
+done
+packages_hash=$(hash_of "${packaging_files[@]}")
+if ! up_to_date packages "$packages_hash"; then
+  log "installing ${packages[*]}"
+  args=()
+  for package in "${packages[@]}"; do args+=(-e "$root/src/$package"); done
+  "${pip[@]}" install --no-deps --no-build-isolation "${args[@]}"
+  echo "$packages_hash" > "$stamps/packages"
+fi
+log "ready: $venv"
