@@ -88,6 +88,13 @@ if ! up_to_date packages "$packages_hash"; then
   args=()
   for package in "${packages[@]}"; do args+=(-e "$root/src/$package"); done
   "${pip[@]}" install --no-deps --no-build-isolation "${args[@]}"
+  # setup.cfg puts console scripts where `ros2 run` looks (<prefix>/lib/<pkg>/<exe>);
+  # link them into bin/ too so they are on the venv's PATH.
+  for package in "${packages[@]}"; do
+    for script in "$venv/lib/$package"/*; do
+      [ -f "$script" ] && ln -sf "../lib/$package/$(basename "$script")" "$venv/bin/"
+    done
+  done
   echo "$packages_hash" > "$stamps/packages"
 fi
 log "ready: $venv"
