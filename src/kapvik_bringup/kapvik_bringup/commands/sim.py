@@ -1,0 +1,106 @@
+"""`kapvik sim SCENARIO|all`: run the closed-loop graph on the report's scenarios."""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import sys
+
+from kapvik_bringup.cli_support import CliError, add_common_flags, print_json, robot_from_args
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        'sim', help='run a scenario on the simulated graph',
+        description='Start the node graph, drive the scenario through the planner action, '
+                    'and print per-joint tracking metrics.')
+    parser.add_argument('scenario', help="a scenario name, or 'all'")
+    parser.add_argument('--seed', type=int, default=1, help='encoder noise seed (default 1)')
+    parser.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep',
+                        help='lockstep: simulated /clock, as fast as the graph allows '
+                             '(default); realtime: wall clock')
+    parser.add_argument('--processes', action='store_true',
+                        help='run each node in its own process')
+    output = parser.add_mutually_exclusive_group()
+    output.add_argument('--bag', type=pathlib.Path, default=None,
+                        help='record to this bag folder (one scenario only)')
+    output.add_argument('--out', type=pathlib.Path, default=None,
+                        help='record each scenario to OUT/bags/<scenario> (replacing it)')
+    parser.add_argument('--mass-scale', type=float, default=1.0,
+                        help="plant masses vs the controller's model (default 1)")
+    parser.add_argument('--friction-scale', type=float, default=1.0,
+                        help="plant friction vs the controller's model (default 1)")
+    add_common_flags(parser, deg=False)
+    parser.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from kapvik_bringup.sim import SimError, SimOptions, isolate_ros_environment, run_scenarios
+
+    robot = robot_from_args(args)
+    names = list(robot.scenario_names) if args.scenario == 'all' else [args.scenario]
+    for name in names:
+        if name not in robot.scenario_names:
+            raise CliError(f'unknown scenario {name!r}; known: all, '
+                           f'{", ".join(robot.scenario_names)}')
+    if args.bag is not None and len(names) > 1:
+        raise CliError('--bag records one scenario; use --out DIR for several')
+    for flag in ('mass_scale', 'friction_scale'):
+        value = getattr(args, flag)
+        if not 0.0 < value < 10.0:
+            raise CliError(f'--{flag.replace("_", "-")} must be in (0, 10), got {value}')
+    if args.out is not None:  # generated output: a new run replaces the old bags
+        for name in names:
+            if (args.out / 'bags' / name).exists():
+                _remove_bag(args.out / 'bags' / name)
+    if args.bag is not None and args.bag.exists():
+        raise CliError(f'{args.bag} exists; choose another --bag path')
+
+    isolate_ros_environment()
+    options = SimOptions(seed=args.seed, mode=args.mode, processes=args.processes,
+                         bag=args.bag, mass_scale=args.mass_scale,
+                         friction_scale=args.friction_scale,
+                         progress=None if args.json else _progress)
+    try:
+        results = run_scenarios(robot, names, options, out_dir=args.out)
+    except SimError as error:
+        raise CliError(str(error)) from None
+    if args.json:
+        print_json([result.as_dict() for result in results] if len(results) > 1
+                   else results[0].as_dict())
+    else:
+        for result in results:
+            _print_result(result)
+    return 0 if all(result.success for result in results) else 1
+
+
+def _progress(text: str) -> None:
+    print(f'  {text}', file=sys.stderr, flush=True)
+
+
+def _remove_bag(path: pathlib.Path) -> None:
+    if path.is_dir():
+        for child in path.iterdir():
+            child.unlink()
+        path.rmdir()
+    else:
+        path.unlink()
+
+
+def _print_result(result: object) -> None:
+    from kapvik_bringup.sim import ScenarioResult
+
+    assert isinstance(result, ScenarioResult)
+    metrics = result.metrics
+    verdict = 'done' if result.success else 'FAILED'
+    print(f'{result.scenario}: {verdict} ({result.message}); {metrics.sim_duration:.2f} s '
+          f'simulated in {metrics.wall_duration:.2f} s, real-time factor '
+          f'{metrics.real_time_factor:.1f}, {metrics.ticks} ticks')
+    print(f'  {"joint":<16}{"max err":>10}{"rms err":>10}{"final err":>11}{"max torque":>12}'
+          f'{"saturated":>11}')
+    print(f'  {"":<16}{"(deg)":>10}{"(deg)":>10}{"(deg)":>11}{"(N m)":>12}{"(ticks)":>11}')
+    for joint in metrics.joints:
+        print(f'  {joint.name:<16}{joint.max_error_deg:>10.4f}{joint.rms_error_deg:>10.4f}'
+              f'{joint.final_error_deg:>11.4f}{joint.max_torque:>12.3f}{joint.saturations:>11d}')
+    if result.bag is not None:
+        print(f'  bag: {result.bag}')

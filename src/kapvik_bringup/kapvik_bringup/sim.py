@@ -1,0 +1,288 @@
+"""The simulation runner behind `kapvik sim`: start the graph, drive a scenario, measure.
+
+The graph is the real one: description, plant, encoder, controller, planner and
+(optionally) recorder nodes, either all in this process on one EventsExecutor or each as
+its own process started from its installed executable (what `ros2 run` would start).
+The runner's own node drives the planner's `move_to_configuration` action, exactly as a
+user would, and collects the true state and the controller's reference per tick.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from kapvik_bringup.tracking_metrics import RunMetrics, tracking_metrics
+from kapvik_description import RobotDescription, Route
+
+# (package, executable, module with the node class, class name)
+NODES = {
+    'description': ('kapvik_description', 'description_node',
+                    'kapvik_description.description_node', 'DescriptionNode'),
+    'plant': ('kapvik_dynamics', 'plant_node', 'kapvik_dynamics.plant_node', 'PlantNode'),
+    'encoder': ('kapvik_encoder_sim', 'encoder_node', 'kapvik_encoder_sim.encoder_node',
+                'EncoderNode'),
+    'controller': ('kapvik_controller', 'controller_node', 'kapvik_controller.controller_node',
+                   'ControllerNode'),
+    'planner': ('kapvik_planner', 'planner_node', 'kapvik_planner.planner_node', 'PlannerNode'),
+    'recorder': ('kapvik_bringup', 'recorder_node', 'kapvik_bringup.recorder_node',
+                 'RecorderNode'),
+}
+MODES = ('lockstep', 'realtime')
+
+
+class SimError(RuntimeError):
+    """The run could not complete: a node is missing, the goal was rejected or timed out."""
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    seed: int = 1
+    mode: str = 'lockstep'
+    processes: bool = False              # one process per node instead of one in total
+    bag: pathlib.Path | None = None      # record the run to this MCAP bag
+    mass_scale: float = 1.0              # plant vs the controller's model (robustness runs)
+    friction_scale: float = 1.0
+    timeout: float = 900.0               # wall s for one scenario
+    progress: Callable[[str], None] | None = None
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f'mode must be one of {MODES}, got {self.mode!r}')
+
+
+@dataclass(frozen=True)
+class ScenarioResult:
+    scenario: str
+    success: bool
+    message: str
+    metrics: RunMetrics
+    bag: pathlib.Path | None
+
+    def as_dict(self) -> dict[str, object]:
+        return {'scenario': self.scenario, 'success': self.success, 'message': self.message,
+                **self.metrics.as_dict(), 'bag': None if self.bag is None else str(self.bag)}
+
+
+def node_parameters(role: str, scenario: Route, options: SimOptions) -> dict[str, Any]:
+    """The parameters each node gets for a run; the plant owns the clock in lockstep."""
+    lockstep = options.mode == 'lockstep'
+    parameters: dict[str, Any] = {'use_sim_time': lockstep and role != 'plant'}
+    if role == 'plant':
+        parameters.update(mode=options.mode, initial_configuration=scenario.start,
+                          mass_scale=options.mass_scale, friction_scale=options.friction_scale)
+    elif role == 'encoder':
+        parameters.update(mode=options.mode, seed=options.seed)
+    elif role == 'controller':
+        parameters.update(mode=options.mode)
+    elif role == 'recorder':
+        parameters.update(output=str(options.bag))
+    return parameters
+
+
+def roles(options: SimOptions) -> list[str]:
+    selected = ['description', 'plant', 'encoder', 'controller', 'planner']
+    if options.bag is not None:
+        selected.append('recorder')
+    return selected
+
+
+class _Supervisor:
+    """The runner's node: drives the action, keeps one row per control tick."""
+
+    def __init__(self, node: Any, robot: RobotDescription) -> None:
+        from kapvik_interfaces.action import MoveToConfiguration
+        from kapvik_interfaces.msg import ControllerState, PlantStatus
+        from rclpy.action import ActionClient
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import JointState
+
+        self.node = node
+        self.robot = robot
+        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        self.true_by_stamp: dict[int, tuple[list[float], list[float]]] = {}
+        self.reference_by_stamp: dict[int, list[float]] = {}
+        self.saturated_by_stamp: dict[int, list[bool]] = {}
+        node.create_subscription(JointState, 'plant/joint_states', self.on_true_state, qos)
+        node.create_subscription(ControllerState, 'controller/state', self.on_controller, qos)
+        node.create_subscription(PlantStatus, 'plant/status', self.on_status, qos)
+        self.action_client = ActionClient(node, MoveToConfiguration, 'move_to_configuration')
+        self.goal_type = MoveToConfiguration.Goal
+        self.last_feedback: Any = None
+
+    @staticmethod
+    def _stamp(msg: Any) -> int:
+        return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+    def on_true_state(self, msg: Any) -> None:
+        self.true_by_stamp[self._stamp(msg)] = (list(msg.position), list(msg.effort))
+
+    def on_controller(self, msg: Any) -> None:
+        self.reference_by_stamp[self._stamp(msg)] = list(msg.reference_position)
+
+    def on_status(self, msg: Any) -> None:
+        self.saturated_by_stamp[self._stamp(msg)] = list(msg.saturated)
+
+    def on_feedback(self, feedback_msg: Any) -> None:
+        self.last_feedback = feedback_msg.feedback
+
+    def metrics(self, goal: Sequence[float], wall_duration: float) -> RunMetrics:
+        stamps = sorted(set(self.true_by_stamp) & set(self.reference_by_stamp))
+        if not stamps:
+            raise SimError('no control tick was recorded: is the controller running?')
+        dof = self.robot.dof
+        saturated = [self.saturated_by_stamp.get(stamp, [False] * dof) for stamp in stamps]
+        return tracking_metrics(
+            self.robot.joint_names, np.array(stamps) * 1e-9,
+            np.array([self.reference_by_stamp[stamp] for stamp in stamps]),
+            np.array([self.true_by_stamp[stamp][0] for stamp in stamps]),
+            np.array([self.true_by_stamp[stamp][1] for stamp in stamps]),
+            np.array(saturated), goal, wall_duration=wall_duration)
+
+
+def _spin_until(executor: Any, condition: Callable[[], bool], timeout: float,
+                what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            raise SimError(f'timed out after {timeout:.0f} s waiting for {what}')
+        executor.spin_once(timeout_sec=0.05)
+
+
+def _node_command(role: str, parameters: dict[str, Any]) -> list[str]:
+    """The command line `ros2 run <pkg> <exe> --ros-args -p ...` would execute."""
+    package, executable, module, _ = NODES[role]
+    installed = pathlib.Path(sys.prefix) / 'lib' / package / executable
+    command = [str(installed)] if installed.is_file() else [sys.executable, '-m', module]
+    command.append('--ros-args')
+    for name, value in parameters.items():
+        text = str(value).lower() if isinstance(value, bool) else str(value)
+        command += ['-p', f'{name}:={text}']
+    return command
+
+
+def run_scenario(robot: RobotDescription, scenario: Route, options: SimOptions
+                 ) -> ScenarioResult:
+    """Run one scenario from its start configuration to its goal; metrics of the run."""
+    import importlib
+
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.experimental import EventsExecutor
+    from rclpy.parameter import Parameter
+
+    say = options.progress or (lambda text: None)
+    context = Context()
+    rclpy.init(context=context)
+    processes: list[subprocess.Popen[bytes]] = []
+    nodes: list[Any] = []
+    executor = EventsExecutor(context=context)
+    try:
+        for role in roles(options):
+            parameters = node_parameters(role, scenario, options)
+            if options.processes:
+                processes.append(subprocess.Popen(_node_command(role, parameters),
+                                                  stdin=subprocess.DEVNULL))
+                continue
+            _, _, module, class_name = NODES[role]
+            node_class = getattr(importlib.import_module(module), class_name)
+            overrides = [Parameter(name, value=value) for name, value in parameters.items()]
+            nodes.append(node_class(context=context, parameter_overrides=overrides))
+        runner = rclpy.create_node('kapvik_sim_runner', context=context, parameter_overrides=[
+            Parameter('use_sim_time', value=options.mode == 'lockstep')])
+        nodes.append(runner)
+        for node in nodes:
+            executor.add_node(node)
+        supervisor = _Supervisor(runner, robot)
+
+        say(f'{scenario.name}: waiting for the graph')
+        _spin_until(executor, supervisor.action_client.server_is_ready, 60.0,
+                    'the planner action server')
+        goal_sent_wall = time.monotonic()
+        result = _drive(executor, supervisor, scenario, options, say)
+        wall = time.monotonic() - goal_sent_wall
+        metrics = supervisor.metrics(robot.configuration(scenario.goal).positions, wall)
+        return ScenarioResult(scenario=scenario.name, success=bool(result.success),
+                              message=result.message, metrics=metrics, bag=options.bag)
+    finally:
+        for process in processes:
+            if process.poll() is None:
+                process.send_signal(signal.SIGINT)
+        for process in processes:
+            try:
+                process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                process.kill()
+        for node in nodes:
+            executor.remove_node(node)
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def _drive(executor: Any, supervisor: _Supervisor, scenario: Route, options: SimOptions,
+           say: Callable[[str], None]) -> Any:
+    """Send the goal for the scenario and spin until its result arrives."""
+    goal = supervisor.goal_type(configuration=scenario.goal)
+    # The planner needs a measurement at a known pose; in lockstep the first tick runs as
+    # soon as every node is connected. Retry while it says the arm is not ready yet.
+    deadline = time.monotonic() + 60.0
+    while True:
+        future = supervisor.action_client.send_goal_async(goal,
+                                                          feedback_callback=supervisor.on_feedback)
+        _spin_until(executor, future.done, 30.0, 'the planner to answer the goal')
+        goal_handle = future.result()
+        if goal_handle.accepted:
+            break
+        if time.monotonic() > deadline:
+            raise SimError(f'the planner rejected {scenario.goal!r}')
+        for _ in range(10):
+            executor.spin_once(timeout_sec=0.05)
+    say(f'{scenario.name}: goal {scenario.goal!r} accepted')
+    result_future = goal_handle.get_result_async()
+    last_report = -1.0
+    deadline = time.monotonic() + options.timeout
+    while not result_future.done():
+        if time.monotonic() > deadline:
+            raise SimError(f'{scenario.name} did not finish within {options.timeout:.0f} s')
+        executor.spin_once(timeout_sec=0.05)
+        feedback = supervisor.last_feedback
+        if feedback is not None and feedback.progress - last_report >= 0.1:
+            last_report = math.floor(feedback.progress * 10) / 10
+            say(f'{scenario.name}: {feedback.progress * 100:3.0f} % '
+                f'({feedback.elapsed.sec} s of sim time)')
+    return result_future.result().result
+
+
+def default_bag_path(out_dir: pathlib.Path, scenario: str) -> pathlib.Path:
+    return out_dir / 'bags' / scenario
+
+
+def run_scenarios(robot: RobotDescription, names: Sequence[str], options: SimOptions,
+                  out_dir: pathlib.Path | None = None) -> list[ScenarioResult]:
+    results = []
+    for name in names:
+        scenario = robot.scenario(name)
+        scenario_options = options
+        if out_dir is not None and options.bag is None:
+            bag = default_bag_path(out_dir, name)
+            bag.parent.mkdir(parents=True, exist_ok=True)
+            scenario_options = dataclasses.replace(options, bag=bag)
+        results.append(run_scenario(robot, scenario, scenario_options))
+    return results
+
+
+def isolate_ros_environment() -> None:
+    """Discovery on this host only unless the caller configured otherwise."""
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)

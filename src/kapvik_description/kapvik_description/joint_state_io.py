@@ -1,0 +1,59 @@
+"""Conversions between sensor_msgs/JointState and joint vectors in description order.
+
+Every node that reads joint vectors from a message goes through read_joint_vector, so
+that wrong lengths, unknown or missing joint names and non-finite values are rejected
+the same way everywhere (a ValueError naming the problem; the node logs and counts it).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+
+
+def read_joint_vector(msg: Any, field: str, joint_names: Sequence[str]) -> FloatArray:
+    """The msg.<field> values reordered to joint_names; ValueError if malformed."""
+    names = list(msg.name)
+    values = getattr(msg, field)
+    if len(values) != len(names):
+        raise ValueError(f'{field} has {len(values)} values for {len(names)} joint names')
+    if len(names) != len(joint_names) or set(names) != set(joint_names):
+        unknown = sorted(set(names) - set(joint_names))
+        missing = sorted(set(joint_names) - set(names))
+        detail = '; '.join(part for part in (
+            f'unknown joints {unknown}' if unknown else '',
+            f'missing joints {missing}' if missing else '',
+            'duplicate joint names' if len(set(names)) != len(names) else '') if part)
+        raise ValueError(f'joint names do not match the arm: {detail or names}')
+    vector = np.fromiter(values, dtype=float, count=len(values))
+    if list(joint_names) != names:
+        vector = vector[[names.index(name) for name in joint_names]]
+    if not np.all(np.isfinite(vector)):
+        raise ValueError(f'{field} has non-finite values: {vector.tolist()}')
+    return vector
+
+
+def joint_state_msg(joint_names: Sequence[str], stamp: Any, *,
+                    position: Sequence[float] | FloatArray | None = None,
+                    velocity: Sequence[float] | FloatArray | None = None,
+                    effort: Sequence[float] | FloatArray | None = None,
+                    frame_id: str = '') -> Any:
+    """A sensor_msgs/JointState; fields left None stay empty (nothing we cannot know)."""
+    from sensor_msgs.msg import JointState
+
+    msg = JointState()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.name = list(joint_names)
+    if position is not None:
+        msg.position = [float(value) for value in position]
+    if velocity is not None:
+        msg.velocity = [float(value) for value in velocity]
+    if effort is not None:
+        msg.effort = [float(value) for value in effort]
+    return msg

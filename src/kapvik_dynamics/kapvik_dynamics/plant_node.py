@@ -1,0 +1,250 @@
+"""plant_node: the simulated Kapvik arm, integrating the forward dynamics.
+
+The physics is kapvik_dynamics.plant.ArmPlant; this node only wires it to ROS.
+
+Published topics:
+  /plant/joint_states (sensor_msgs/JointState): true position (rad), velocity (rad/s) and
+    effort = the applied (saturated) torque (N m), once per control period.
+  /plant/status (kapvik_interfaces/PlantStatus): saturation, hard stops, watchdog,
+    rejected commands, once per control period.
+  /clock (rosgraph_msgs/Clock): simulated time, lockstep mode only.
+Subscribed topics:
+  /effort_command (sensor_msgs/JointState): joint torques (N m) in `effort`, with names.
+  /joint_states (sensor_msgs/JointState): the encoder's readings, only to tell in lockstep
+    which node is late.
+Modes (parameter `mode`):
+  lockstep: the plant owns /clock and advances one control period only once the
+    controller's command for the current tick (same stamp as the reading) has arrived.
+  realtime: a wall-clock timer advances the plant; a command watchdog brakes the arm
+    (holds its position) when no valid command arrived for `command_timeout`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from builtin_interfaces.msg import Time as TimeMsg
+from kapvik_interfaces.msg import PlantStatus
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from kapvik_description import load_description
+from kapvik_description.joint_state_io import joint_state_msg, read_joint_vector
+from kapvik_description.node_main import run_node
+from kapvik_dynamics.dynamics import ArmDynamics
+from kapvik_dynamics.plant import ArmPlant
+
+# Lockstep needs every message of the ring: reliable, and deep enough for bursts.
+LOOP_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+NANOSECONDS = 1_000_000_000
+
+
+def stamp_from_nanoseconds(nanoseconds: int) -> TimeMsg:
+    return TimeMsg(sec=nanoseconds // NANOSECONDS, nanosec=nanoseconds % NANOSECONDS)
+
+
+def nanoseconds_from_stamp(stamp: TimeMsg) -> int:
+    return stamp.sec * NANOSECONDS + stamp.nanosec
+
+
+def _descriptor(description: str, kind: int, *, read_only: bool = False,
+                low: float | None = None, high: float | None = None) -> ParameterDescriptor:
+    descriptor = ParameterDescriptor(type=kind, description=description, read_only=read_only)
+    if low is not None and high is not None:
+        descriptor.floating_point_range = [FloatingPointRange(from_value=low, to_value=high)]
+    return descriptor
+
+
+class PlantNode(Node):
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('plant_node', **kwargs)
+        self.robot = load_description()
+        robot = self.robot
+        double, string = ParameterType.PARAMETER_DOUBLE, ParameterType.PARAMETER_STRING
+        self.mode = self.declare_parameter(
+            'mode', 'lockstep', _descriptor("'lockstep' (owns /clock) or 'realtime'", string,
+                                            read_only=True)).value
+        if self.mode not in ('lockstep', 'realtime'):
+            raise ValueError(f"mode must be 'lockstep' or 'realtime', got {self.mode!r}")
+        initial_name = self.declare_parameter(
+            'initial_configuration', 'stowage',
+            _descriptor('named configuration the arm starts at', string, read_only=True)).value
+        initial_positions = self.declare_parameter(
+            'initial_positions', [0.0] * 0,
+            _descriptor('start joint positions (rad); empty: use initial_configuration',
+                        ParameterType.PARAMETER_DOUBLE_ARRAY, read_only=True)).value
+        step = self.declare_parameter(
+            'step', 1.0 / robot.plant_rate,
+            _descriptor('integration step (s)', double, read_only=True, low=1e-5, high=0.01)).value
+        self.control_period = self.declare_parameter(
+            'control_period', 1.0 / robot.control.rate,
+            _descriptor('time advanced per command in lockstep, state publication period (s)',
+                        double, read_only=True, low=1e-3, high=1.0)).value
+        self.command_timeout = self.declare_parameter(
+            'command_timeout', 0.05,
+            _descriptor('realtime: brake when no valid command for this long (s)', double,
+                        low=0.0, high=10.0)).value
+        self.lockstep_warn_after = self.declare_parameter(
+            'lockstep_warn_after', 2.0,
+            _descriptor('lockstep: warn who is late after this many wall seconds', double,
+                        low=0.1, high=60.0)).value
+        mass_scale = self.declare_parameter(
+            'mass_scale', 1.0, _descriptor('scale of link masses vs the description', double,
+                                           read_only=True, low=0.5, high=2.0)).value
+        friction_scale = self.declare_parameter(
+            'friction_scale', 1.0, _descriptor('scale of Coulomb friction vs the description',
+                                               double, read_only=True, low=0.0, high=2.0)).value
+        gravity = self.declare_parameter(
+            'gravity', robot.gravity, _descriptor('gravity (m/s^2)', double, read_only=True,
+                                                  low=0.0, high=20.0)).value
+
+        if len(initial_positions) == 0:
+            initial_positions = robot.configuration(initial_name).positions
+        elif len(initial_positions) != robot.dof:
+            raise ValueError(f'initial_positions needs {robot.dof} values')
+        dynamics = ArmDynamics(robot, gravity=gravity, mass_scale=mass_scale,
+                               friction_scale=friction_scale)
+        self.plant = ArmPlant(robot, dynamics, step=step,
+                              initial_positions=np.asarray(initial_positions, dtype=float))
+        self.period_ns = round(self.control_period * NANOSECONDS)
+        self.tick_ns = 0                 # simulated time of the current tick
+        self.rejected_commands = 0
+        self.braking = False
+        self.saturated = np.zeros(robot.dof, dtype=bool)
+        self.at_limit = np.zeros(robot.dof, dtype=bool)
+        self.commanded_effort = np.zeros(robot.dof)
+
+        self.state_publisher = self.create_publisher(JointState, 'plant/joint_states', LOOP_QOS)
+        self.status_publisher = self.create_publisher(PlantStatus, 'plant/status', LOOP_QOS)
+        self.create_subscription(JointState, 'effort_command', self.on_command, LOOP_QOS)
+
+        if self.mode == 'lockstep':
+            self.clock_publisher = self.create_publisher(Clock, 'clock', LOOP_QOS)
+            self.create_subscription(JointState, 'joint_states', self.on_reading, LOOP_QOS)
+            self.last_reading_ns = -1
+            self.started = False
+            self.waiting_since = time.monotonic()
+            self.create_timer(0.05, self.lockstep_supervisor)
+        else:
+            self.last_command_wall = time.monotonic()
+            self.last_advance_wall = time.monotonic()
+            self.create_timer(self.control_period, self.realtime_tick)
+        self.get_logger().info(
+            f'{self.mode} plant at {initial_name if len(initial_positions) else "custom"}, '
+            f'step {step * 1e3:g} ms, masses x{mass_scale:g}, friction x{friction_scale:g}')
+
+    # -- commands --------------------------------------------------------------------------
+    def on_command(self, msg: JointState) -> None:
+        try:
+            torque = read_joint_vector(msg, 'effort', self.robot.joint_names)
+        except ValueError as error:
+            self.rejected_commands += 1
+            self.get_logger().warning(f'rejected /effort_command: {error}',
+                                      throttle_duration_sec=1.0)
+            return
+        if self.mode == 'lockstep' and nanoseconds_from_stamp(msg.header.stamp) != self.tick_ns:
+            # An answer to an earlier reading (or a confused publisher): not this tick's.
+            self.rejected_commands += 1
+            self.get_logger().warning(
+                f'ignored /effort_command stamped {nanoseconds_from_stamp(msg.header.stamp)} ns '
+                f'while waiting for tick {self.tick_ns} ns', throttle_duration_sec=1.0)
+            return
+        self.commanded_effort = torque
+        self.saturated = self.plant.set_command(torque)
+        if self.mode == 'lockstep':
+            self.advance_and_publish()
+        else:
+            self.last_command_wall = time.monotonic()
+            if self.braking:
+                self.braking = False
+                self.get_logger().info('valid commands again: brakes released')
+
+    def on_reading(self, msg: JointState) -> None:
+        self.last_reading_ns = max(self.last_reading_ns, nanoseconds_from_stamp(msg.header.stamp))
+
+    # -- lockstep --------------------------------------------------------------------------
+    def graph_ready(self) -> bool:
+        """Encoder and controller both connected: the first tick will not be lost."""
+        return (self.count_subscribers('plant/joint_states') > 0
+                and self.count_publishers('joint_states') > 0
+                and self.count_subscribers('joint_states') > 0
+                and self.count_publishers('effort_command') > 0)
+
+    def lockstep_supervisor(self) -> None:
+        waited = time.monotonic() - self.waiting_since
+        if not self.started:
+            if self.graph_ready():
+                self.started = True
+                self.publish_tick()
+            elif waited > self.lockstep_warn_after:
+                self.get_logger().warning(
+                    'lockstep: waiting for the encoder (/plant/joint_states -> /joint_states) '
+                    'and the controller (/joint_states -> /effort_command) to connect',
+                    throttle_duration_sec=5.0)
+            return
+        if waited > self.lockstep_warn_after:
+            late = ('encoder_node: no /joint_states reading' if self.last_reading_ns < self.tick_ns
+                    else 'controller_node: no /effort_command')
+            self.get_logger().warning(
+                f'lockstep: time stopped at {self.tick_ns / NANOSECONDS:.3f} s for '
+                f'{waited:.1f} s; {late} for this tick', throttle_duration_sec=5.0)
+
+    def advance_and_publish(self) -> None:
+        report = self.plant.advance(self.control_period)
+        self.at_limit = report.at_limit
+        self.tick_ns += self.period_ns
+        self.publish_tick()
+
+    def publish_tick(self) -> None:
+        stamp = stamp_from_nanoseconds(self.tick_ns)
+        self.clock_publisher.publish(Clock(clock=stamp))
+        self.publish_state(stamp)
+        self.waiting_since = time.monotonic()
+
+    # -- realtime --------------------------------------------------------------------------
+    def realtime_tick(self) -> None:
+        now = time.monotonic()
+        if self.command_timeout > 0.0 and now - self.last_command_wall > self.command_timeout:
+            if not self.braking:
+                self.braking = True
+                self.get_logger().warning(
+                    f'no valid /effort_command for {now - self.last_command_wall:.3f} s '
+                    f'(> {self.command_timeout} s): braking, holding position')
+            self.plant.brake()
+        elapsed = min(now - self.last_advance_wall, 10 * self.control_period)  # no catch-up storm
+        self.last_advance_wall = now
+        report = self.plant.advance(elapsed)
+        self.at_limit = report.at_limit
+        self.publish_state(self.get_clock().now().to_msg())
+
+    # -- output ----------------------------------------------------------------------------
+    def publish_state(self, stamp: TimeMsg) -> None:
+        names = self.robot.joint_names
+        self.state_publisher.publish(joint_state_msg(
+            names, stamp, position=self.plant.positions, velocity=self.plant.velocities,
+            effort=self.plant.applied_torque))
+        status = PlantStatus()
+        status.header.stamp = stamp
+        status.joint_names = list(names)
+        status.saturated = [bool(value) for value in self.saturated]
+        status.at_limit = [bool(value) for value in self.at_limit]
+        status.commanded_effort = [float(value) for value in self.commanded_effort]
+        status.saturation_count = int(self.plant.saturation_count)
+        status.rejected_commands = self.rejected_commands
+        status.braking = self.braking
+        self.status_publisher.publish(status)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    return run_node(PlantNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
