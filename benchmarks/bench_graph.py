@@ -1,0 +1,178 @@
+"""Lockstep real-time factor of the whole graph, next to a bare rclpy ring in the same run.
+
+The baseline is three nodes passing a JointState around a ring (plant -> encoder ->
+controller -> plant) with no work in the callbacks: the most any lockstep graph built on
+rclpy can do on this machine today. Ours does the same ring plus the physics, the
+estimator, the control law, the planner and (optionally) the recorder.
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import subprocess
+import sys
+import tempfile
+import time
+
+from benchmarks.common import Row
+
+RING_TICKS = 3000
+CONTROL_RATE = 100.0  # Hz: ticks per simulated second
+TOPICS = ('ring_a', 'ring_b', 'ring_c')
+
+
+def _ring_node(context, name: str, listen: str, speak: str, on_tick=None):
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+
+    node = Node(name, context=context)
+    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    publisher = node.create_publisher(JointState, speak, qos)
+
+    def forward(msg):
+        if on_tick is not None:
+            on_tick()
+        publisher.publish(msg)
+
+    node.create_subscription(JointState, listen, forward, qos)
+    return node, publisher
+
+
+def bare_ring_ticks_per_second(ticks: int = RING_TICKS) -> float:
+    """One process, three nodes, EventsExecutor."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.experimental import EventsExecutor
+    from sensor_msgs.msg import JointState
+
+    context = Context()
+    rclpy.init(context=context)
+    count = [0]
+
+    def tick():
+        count[0] += 1
+
+    try:
+        executor = EventsExecutor(context=context)
+        nodes = [_ring_node(context, 'ring_plant', 'ring_c', 'ring_a', tick),
+                 _ring_node(context, 'ring_encoder', 'ring_a', 'ring_b'),
+                 _ring_node(context, 'ring_controller', 'ring_b', 'ring_c')]
+        for node, _ in nodes:
+            executor.add_node(node)
+        plant, publisher = nodes[0]
+        deadline = time.monotonic() + 10.0
+        while plant.count_subscribers('ring_a') == 0 or plant.count_publishers('ring_c') == 0:
+            executor.spin_once(timeout_sec=0.05)
+            if time.monotonic() > deadline:
+                raise RuntimeError('ring did not connect')
+        for _ in range(20):
+            executor.spin_once(timeout_sec=0.01)
+        message = JointState(name=['a', 'b', 'c', 'd'], position=[0.0] * 4)
+        start = time.perf_counter()
+        publisher.publish(message)
+        while count[0] < ticks:
+            executor.spin_once(timeout_sec=1.0)
+        elapsed = time.perf_counter() - start
+        for node, _ in nodes:
+            node.destroy_node()
+        return ticks / elapsed
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+RING_PROCESS = '''
+import sys, time, rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+sys.path.insert(0, {root!r})
+from benchmarks.bench_graph import _ring_node
+rclpy.init()
+node, publisher = _ring_node(None, {name!r}, {listen!r}, {speak!r})
+executor = EventsExecutor()
+executor.add_node(node)
+try:
+    while rclpy.ok():
+        executor.spin_once(timeout_sec=0.1)
+except (KeyboardInterrupt, ExternalShutdownException):
+    pass
+'''
+
+
+def bare_ring_processes_ticks_per_second(ticks: int = RING_TICKS) -> float:
+    """Encoder and controller ring members in processes of their own; plant here."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.experimental import EventsExecutor
+    from sensor_msgs.msg import JointState
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    children = [subprocess.Popen([sys.executable, '-c', RING_PROCESS.format(
+        root=root, name=name, listen=listen, speak=speak)])
+        for name, listen, speak in (('ring_encoder', 'ring_a', 'ring_b'),
+                                    ('ring_controller', 'ring_b', 'ring_c'))]
+    context = Context()
+    rclpy.init(context=context)
+    count = [0]
+
+    def tick():
+        count[0] += 1
+
+    try:
+        executor = EventsExecutor(context=context)
+        plant, publisher = _ring_node(context, 'ring_plant', 'ring_c', 'ring_a', tick)
+        executor.add_node(plant)
+        deadline = time.monotonic() + 30.0
+        while plant.count_subscribers('ring_a') == 0 or plant.count_publishers('ring_c') == 0:
+            executor.spin_once(timeout_sec=0.05)
+            if time.monotonic() > deadline:
+                raise RuntimeError('ring did not connect')
+        time.sleep(1.0)  # let the other processes' readers and writers match
+        message = JointState(name=['a', 'b', 'c', 'd'], position=[0.0] * 4)
+        start = time.perf_counter()
+        publisher.publish(message)
+        while count[0] < ticks:
+            executor.spin_once(timeout_sec=1.0)
+            if time.perf_counter() - start > 60.0:
+                raise RuntimeError('ring stalled')
+        elapsed = time.perf_counter() - start
+        plant.destroy_node()
+        return ticks / elapsed
+    finally:
+        rclpy.try_shutdown(context=context)
+        for child in children:
+            child.terminate()
+            child.wait(timeout=10)
+
+
+def graph_real_time_factor(*, processes: bool, record: bool) -> float:
+    from kapvik_bringup.sim import SimOptions, run_scenario
+    from kapvik_description import load_description
+
+    robot = load_description()
+    with tempfile.TemporaryDirectory() as folder:
+        options = SimOptions(seed=1, processes=processes,
+                             bag=pathlib.Path(folder) / 'bench_bag' if record else None)
+        result = run_scenario(robot, robot.scenario('stowage_to_navigation'), options)
+    if not result.success:
+        raise RuntimeError(f'benchmark run failed: {result.message}')
+    return result.metrics.real_time_factor
+
+
+def run() -> list[Row]:
+    rows = []
+    ring_one = bare_ring_ticks_per_second() / CONTROL_RATE
+    ring_many = bare_ring_processes_ticks_per_second() / CONTROL_RATE
+    for processes, ring, target in ((False, ring_one, 100.0), (True, ring_many, 20.0)):
+        where = 'one process per node' if processes else 'one process'
+        for record in (False, True):
+            factor = graph_real_time_factor(processes=processes, record=record)
+            rows.append(Row(
+                name=f'lockstep stowage_to_navigation, {where}, '
+                     f'{"recording" if record else "no recording"}',
+                value=factor, unit='x real time',
+                baseline_name=f'bare 3-node rclpy ring, {where}', baseline_value=ring,
+                target=f'>= {target:g}' if record else None,
+                met=factor >= target if record else None))
+    return rows
