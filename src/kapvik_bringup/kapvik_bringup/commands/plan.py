@@ -1,0 +1,169 @@
+"""`kapvik plan`: an LSPB plan between named configurations, validated, without moving.
+
+`kapvik plan FROM TO` plans the described route of the pair (or the default fold-turn-unfold
+route), `kapvik plan --scenario NAME` one of the report's scenarios. It prints the via
+points, the segment times, tc per joint and segment, the peak velocity, acceleration and
+torque per joint and the feasibility verdict; `--csv PATH` writes the trajectory sampled at
+the control rate. An unknown name or an infeasible plan exits with 2 and one line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+from typing import Any
+
+import numpy as np
+
+from kapvik_bringup.cli_support import (
+    CliError, add_common_flags, angle_out, format_vector, print_json, robot_from_args)
+from kapvik_description import RobotDescription
+from kapvik_planner.planning import InfeasibleTrajectory, Plan, plan_between, plan_route
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        'plan', help='plan an LSPB motion between named configurations and validate it',
+        description='Plan FROM -> TO (named configurations) or a report scenario, validate it '
+                    '(eq. 18, joint limits along the path, speed and torque limits) and '
+                    'print it. Exit code 2 for an unknown name or an infeasible plan.')
+    parser.add_argument('start', nargs='?', metavar='FROM', help='start configuration')
+    parser.add_argument('goal', nargs='?', metavar='TO', help='goal configuration')
+    parser.add_argument('--scenario', metavar='NAME', default=None,
+                        help='plan a scenario of the description instead of FROM TO')
+    parser.add_argument('--accel-scale', type=float, default=None, metavar='S',
+                        help='fraction of the motor-limited acceleration tau_m / (Jm G) '
+                             '(default: the route acceleration_scale, or '
+                             'planning.default_acceleration_scale)')
+    parser.add_argument('--duration-scale', type=float, default=1.0, metavar='D',
+                        help='multiply every segment time by D (> 0, default 1)')
+    parser.add_argument('--csv', metavar='PATH', default=None,
+                        help='write t, q, qd, qdd per joint sampled at the control rate '
+                             '(s, rad; deg with --deg)')
+    add_common_flags(parser)
+    parser.set_defaults(handler=run)
+
+
+def make_plan(robot: RobotDescription, args: argparse.Namespace) -> Plan:
+    """The validated plan the arguments ask for; CliError with one line otherwise."""
+    if args.scenario is not None and (args.start or args.goal):
+        raise CliError('give either FROM TO or --scenario NAME, not both')
+    if args.scenario is None and not (args.start and args.goal):
+        raise CliError('give FROM and TO (named configurations) or --scenario NAME')
+    try:
+        if args.scenario is not None:
+            return plan_route(robot, robot.scenario(args.scenario),
+                              acceleration_scale=args.accel_scale,
+                              duration_scale=args.duration_scale)
+        return plan_between(robot, args.start, args.goal, acceleration_scale=args.accel_scale,
+                            duration_scale=args.duration_scale)
+    except KeyError as error:
+        raise CliError(error.args[0]) from None
+    except (InfeasibleTrajectory, ValueError) as error:
+        raise CliError(str(error)) from None
+
+
+def summary(robot: RobotDescription, plan: Plan, degrees: bool) -> dict[str, Any]:
+    """Everything the command prints, as plain data (angles in the output unit)."""
+    boundaries = plan.trajectory.segment_boundaries
+    via_points = plan.trajectory.via_points
+    return {
+        'start': plan.route.start,
+        'goal': plan.route.goal,
+        'route': plan.route.name,
+        'source': plan.route.source,
+        'angle_unit': 'deg' if degrees else 'rad',
+        'joint_names': list(robot.joint_names),
+        'acceleration_scale': plan.acceleration_scale,
+        'duration_scale': plan.duration_scale,
+        'accelerations': angle_out(plan.accelerations, degrees),
+        'duration': plan.duration,
+        'feasible': plan.feasible,
+        'via_points': [{'time': boundaries[index], 'positions': angle_out(point, degrees)}
+                       for index, point in enumerate(via_points)],
+        'segments': [{
+            'index': index,
+            'start_time': boundaries[index],
+            'duration': plan.segment_times[index],
+            'blend_times': plan.blend_times[index],
+            'peak_velocities': angle_out(plan.trajectory.segment_peak_velocities[index],
+                                         degrees),
+        } for index in range(plan.trajectory.segment_count)],
+        'peaks': {
+            'velocity': angle_out(plan.peak_velocities, degrees),
+            'acceleration': angle_out(plan.peak_accelerations, degrees),
+            'torque': plan.peak_torques,
+        },
+        'limits': {
+            'velocity': angle_out(robot.velocity_limits, degrees),
+            'torque': robot.torque_limits,
+        },
+    }
+
+
+def write_csv(path: str, robot: RobotDescription, plan: Plan, degrees: bool) -> int:
+    """The trajectory at the control rate as CSV; the number of rows written."""
+    times, q, qd, qdd = plan.sample_at_rate(robot.control.rate)
+    columns = ['t'] + [f'{prefix}_{name}' for prefix in ('q', 'qd', 'qdd')
+                       for name in robot.joint_names]
+    # + 0.0 turns the -0.0 of a blend towards negative angles into 0
+    table = np.column_stack([times, angle_out(q, degrees), angle_out(qd, degrees),
+                             angle_out(qdd, degrees)]) + 0.0
+    try:
+        np.savetxt(pathlib.Path(path), table, delimiter=',', header=','.join(columns),
+                   comments='', fmt='%.12g')
+    except OSError as error:
+        raise CliError(f'cannot write {path}: {error.strerror}') from None
+    return len(times)
+
+
+def run(args: argparse.Namespace) -> int:
+    robot = robot_from_args(args)
+    plan = make_plan(robot, args)
+    result = summary(robot, plan, args.deg)
+    rows = write_csv(args.csv, robot, plan, args.deg) if args.csv else None
+    if args.json:
+        if rows is not None:
+            result['csv'] = {'path': args.csv, 'rows': rows}
+        print_json(result)
+        return 0
+    unit = result['angle_unit']
+    names = robot.joint_names
+    width = max(len(name) for name in names) + 2
+    header = ''.join(f'{name:>{width}}' for name in names)
+
+    def row(values: Any, precision: int = 5) -> str:
+        return ''.join(f'{float(value) + 0.0:>{width}.{precision}g}' for value in values)
+
+    print(f'{result["start"]} -> {result["goal"]}: route {result["route"]} ({result["source"]})')
+    print(f'acceleration scale {plan.acceleration_scale:g}, a = '
+          f'{format_vector(result["accelerations"], 4)} {unit}/s^2; duration scale '
+          f'{plan.duration_scale:g}; duration {plan.duration:g} s')
+    print(f'via points ({unit}):')
+    print(f'{"#":>4}{"t (s)":>9}{header}')
+    for index, point in enumerate(result['via_points']):
+        print(f'{index:>4}{point["time"]:>9g}{row(point["positions"])}')
+    print('segments: time tf and blend time tc per joint (s)')
+    print(f'{"#":>4}{"tf (s)":>9}{header}')
+    for segment in result['segments']:
+        print(f'{segment["index"]:>4}{segment["duration"]:>9g}{row(segment["blend_times"])}')
+    print('peaks per joint:')
+    print(f'{"":<24}{header}')
+    peaks, limits = result['peaks'], result['limits']
+    for label, values in ((f'velocity ({unit}/s)', peaks['velocity']),
+                          (f'  limit ({unit}/s)', limits['velocity']),
+                          (f'acceleration ({unit}/s^2)', peaks['acceleration']),
+                          ('torque (N m)', peaks['torque']),
+                          ('  limit (N m)', limits['torque'])):
+        print(f'{label:<24}{row(values, 4)}')
+    usage = {(quantity, joint): float(peak / limit)
+             for quantity, peaks_of, limits_of in (
+                 ('speed', plan.peak_velocities, robot.velocity_limits),
+                 ('torque', plan.peak_torques, robot.torque_limits))
+             for joint, peak, limit in zip(names, peaks_of, limits_of)}
+    (quantity, joint), highest = max(usage.items(), key=lambda item: item[1])
+    print(f'feasible: eq. 18, joint limits along the path, speed and torque limits hold '
+          f'(highest use: {100.0 * highest:.3g} % of the {joint} {quantity} limit)')
+    if rows is not None:
+        print(f'wrote {rows} samples at {robot.control.rate:g} Hz to {args.csv}')
+    return 0

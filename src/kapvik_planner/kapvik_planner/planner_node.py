@@ -1,0 +1,452 @@
+"""planner_node: plans LSPB motions between named configurations and publishes them.
+
+Interface (docs/architecture.md, docs/planner.md):
+
+- service `move_to_configuration` (kapvik_interfaces/srv/MoveToConfiguration): validate,
+  plan from the measured configuration, publish `/planned_trajectory`, answer accepted +
+  planned duration + the trajectory, or accepted=false + the reason;
+- action `move_to_configuration` (kapvik_interfaces/action/MoveToConfiguration): the same
+  motion with feedback (progress, elapsed, remaining, tracking error from /joint_states) and
+  a result once the arm has settled at the goal (abort on timeout, on a rejected request
+  and when a later request preempts it). Cancel requests are refused: the arm stops only at
+  via points, so send a preempting goal instead;
+- service `list_configurations` (kapvik_interfaces/srv/ListConfigurations);
+- topics `/planned_trajectory` (trajectory_msgs/JointTrajectory) and `/planner/status`
+  (kapvik_interfaces/msg/PlannerStatus), both reliable + transient local, depth 1.
+
+A new motion starts only from rest at a named configuration (within at_rest_tolerance
+over the last rest_window seconds of readings); it starts at the mean of those readings.
+Preemption (preempt=true while a motion runs): the running reference goes on to its next
+via point, where it is at rest by construction, and the new motion starts there; the
+published trajectory holds both parts, so the reference stays continuous.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from builtin_interfaces.msg import Duration as DurationMsg
+from kapvik_interfaces.action import MoveToConfiguration as MoveToConfigurationAction
+from kapvik_interfaces.msg import NamedConfiguration as NamedConfigurationMsg
+from kapvik_interfaces.msg import PlannerStatus
+from kapvik_interfaces.srv import ListConfigurations, MoveToConfiguration
+from rcl_interfaces.msg import (
+    FloatingPointRange, ParameterDescriptor, ParameterType, SetParametersResult)
+from rclpy.action import ActionServer, CancelResponse
+from rclpy.action.server import ServerGoalHandle
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
+from rclpy.time import Time
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from kapvik_description import RobotDescription, load_description
+from kapvik_description.node_main import run_node
+from kapvik_planner.planning import (
+    InfeasibleTrajectory, TorqueModel, dynamics_torque_model, plan_between,
+    plan_to_configuration)
+from kapvik_planner.trajectory import SplicedTrajectory, Trajectory, sample_at_rate
+
+FloatArray = npt.NDArray[np.float64]
+
+LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+JOINT_STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.VOLATILE)
+MONITOR_PERIOD = 0.1    # s: feedback, settling checks
+STATUS_PERIOD = 1.0     # s: status heartbeat
+VIA_POINT_TOLERANCE = 1e-9  # s: a time this close to a via point is at it
+MAX_READINGS = 1000     # readings kept for the rest and settle checks
+STALE_AFTER = 1.0       # s beyond rest_window after which the last reading is too old
+
+
+@dataclass(eq=False)
+class Motion:
+    """The running motion: mutable node state, owned by the node's single executor thread."""
+
+    goal: str
+    goal_positions: FloatArray
+    reference: Trajectory
+    start: Time                          # node clock time of reference time 0
+    state: int = PlannerStatus.MOVING
+    finished: Future = field(default_factory=Future)   # -> (success, message, final error)
+    goal_handle: ServerGoalHandle | None = None
+
+    def elapsed(self, now: Time) -> float:
+        return (now - self.start).nanoseconds * 1e-9
+
+
+class PlannerNode(Node):
+    """Service- and action-driven planner between the named configurations of the arm."""
+
+    def __init__(self, *, robot: RobotDescription | None = None,
+                 torque_model: TorqueModel | None = None, **kwargs: Any) -> None:
+        super().__init__('planner_node', **kwargs)
+        self._robot = robot if robot is not None else load_description()
+        self._declare_parameters()
+        self.add_on_set_parameters_callback(self._check_parameters)
+        self._torque_model = torque_model if torque_model is not None \
+            else dynamics_torque_model(self._robot)
+        # bounded: under a stalled sim clock the time window alone would never prune
+        self._readings: collections.deque[tuple[Time, FloatArray]] = collections.deque(
+            maxlen=MAX_READINGS)
+        self._motion: Motion | None = None
+        self._accepted = 0
+        self._rejected = 0
+
+        topic = self.get_parameter('joint_state_topic').value
+        self._trajectory_publisher = self.create_publisher(
+            JointTrajectory, '/planned_trajectory', LATCHED_QOS)
+        self._status_publisher = self.create_publisher(PlannerStatus, '/planner/status',
+                                                       LATCHED_QOS)
+        self._joint_state_subscription = self.create_subscription(
+            JointState, topic, self._on_joint_state, JOINT_STATE_QOS)
+        self._move_service = self.create_service(
+            MoveToConfiguration, 'move_to_configuration', self._on_move_request)
+        self._list_service = self.create_service(
+            ListConfigurations, 'list_configurations', self._on_list_request)
+        self._action_server = ActionServer(
+            self, MoveToConfigurationAction, 'move_to_configuration', self._execute_goal,
+            cancel_callback=self._on_cancel)
+        self._monitor_timer = self.create_timer(MONITOR_PERIOD, self._monitor)
+        self._status_timer = self.create_timer(STATUS_PERIOD, self._publish_status)
+        self._publish_status()
+        self.get_logger().info(
+            f'planning between {", ".join(self._robot.configuration_names)}; '
+            f'joint states from {topic}')
+
+    # -- parameters ------------------------------------------------------------------------
+    def _declare_parameters(self) -> None:
+        def number(name: str, default: float, description: str, low: float, high: float,
+                   read_only: bool = False) -> None:
+            self.declare_parameter(name, default, ParameterDescriptor(
+                type=ParameterType.PARAMETER_DOUBLE, description=description,
+                read_only=read_only,
+                floating_point_range=[FloatingPointRange(from_value=low, to_value=high)]))
+
+        self.declare_parameter('configurations', list(self._robot.configuration_names),
+                               ParameterDescriptor(
+                                   type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
+                                   description='names of the configurations the planner '
+                                               'moves between (from the description)'))
+        self.declare_parameter('joint_state_topic', '/joint_states', ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING, read_only=True,
+            description='measured joint positions (sensor_msgs/JointState, encoder)'))
+        number('at_rest_tolerance', 0.01, 'rad: a new motion starts only when every reading of '
+               'the last rest_window s is this close to a named configuration', 1e-6, 0.5)
+        number('rest_window', 0.25, 's of readings that must all be at rest', 0.0, 10.0)
+        number('goal_tolerance', 0.005, 'rad: the arm has settled when the mean reading of '
+               'the last rest_window s is this close to the goal on every joint', 1e-6, 0.5)
+        number('settle_timeout', 10.0, 's after the planned end before an unsettled motion '
+               'is aborted', 0.0, 3600.0)
+        number('start_delay', 0.2, 's between planning and the trajectory start stamp, so '
+               'that the controller has it before it starts', 0.0, 60.0)
+        number('rate', self._robot.control.rate, 'Hz of the published trajectory points '
+               '(the controller rate)', 1.0, 10000.0, read_only=True)
+
+    def _check_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        for parameter in parameters:
+            value = parameter.value
+            if parameter.type_ == Parameter.Type.DOUBLE and not math.isfinite(value):
+                return SetParametersResult(successful=False,
+                                           reason=f'{parameter.name} must be finite')
+        return SetParametersResult(successful=True)
+
+    def _number(self, name: str) -> float:
+        return float(self.get_parameter(name).value)
+
+    # -- measurements ----------------------------------------------------------------------
+    def _on_joint_state(self, message: JointState) -> None:
+        names = self._robot.joint_names
+        try:
+            order = [list(message.name).index(name) for name in names]
+            positions = np.array([message.position[index] for index in order], dtype=float)
+        except (ValueError, IndexError):
+            self.get_logger().warning(
+                f'ignoring a joint state without positions for all of {", ".join(names)}',
+                throttle_duration_sec=5.0)
+            return
+        if not np.all(np.isfinite(positions)):
+            self.get_logger().warning('ignoring a joint state with non-finite positions',
+                                      throttle_duration_sec=5.0)
+            return
+        now = self.get_clock().now()
+        self._readings.append((now, positions))
+        window = self._number('rest_window')
+        # keep at least the newest reading; a clock that jumps back (sim reset) clears all
+        while len(self._readings) > 1 and (
+                (now - self._readings[0][0]).nanoseconds * 1e-9 > window
+                or self._readings[0][0] > now):
+            self._readings.popleft()
+
+    def _resting_configuration(self) -> tuple[str | None, str, FloatArray | None]:
+        """(name, reason, mean positions): the named configuration the arm rests at, if any."""
+        if not self._readings:
+            topic = self.get_parameter('joint_state_topic').value
+            return None, f'no joint state received on {topic} yet', None
+        age = (self.get_clock().now() - self._readings[-1][0]).nanoseconds * 1e-9
+        if age > self._number('rest_window') + STALE_AFTER:
+            return None, f'the last joint state is {age:.3g} s old: is the encoder running?', None
+        readings = np.array([positions for _, positions in self._readings])
+        mean = readings.mean(axis=0)
+        tolerance = self._number('at_rest_tolerance')
+        distances = {config.name: np.abs(readings - np.asarray(config.positions)).max(axis=0)
+                     for config in self._robot.configurations}
+        nearest = min(distances, key=lambda name: float(distances[name].max()))
+        worst_joint = int(np.argmax(distances[nearest]))
+        gap = float(distances[nearest][worst_joint])
+        if gap <= tolerance:
+            return nearest, '', mean
+        return None, (f'the arm is not at rest at a named configuration: the nearest, '
+                      f'{nearest!r}, is {gap:.4g} rad away on '
+                      f'{self._robot.joint_names[worst_joint]} (at_rest_tolerance '
+                      f'{tolerance:g} rad)'), mean
+
+    # -- requests --------------------------------------------------------------------------
+    def _on_move_request(self, request: MoveToConfiguration.Request,
+                         response: MoveToConfiguration.Response) -> MoveToConfiguration.Response:
+        motion, message, trajectory = self._request_motion(
+            request.configuration, request.duration_scale, request.preempt)
+        response.accepted = motion is not None
+        response.message = message
+        if motion is not None:
+            response.planned_duration = motion.reference.duration
+            response.trajectory = trajectory
+        return response
+
+    def _request_motion(self, goal: str, duration_scale: float, preempt: bool
+                        ) -> tuple[Motion | None, str, JointTrajectory | None]:
+        """Validate, plan and start a motion; (motion, message, trajectory) or (None, why)."""
+        try:
+            reference, summary, start = self._plan(goal, duration_scale, preempt)
+        except (InfeasibleTrajectory, ValueError, KeyError) as error:
+            reason = error.args[0] if isinstance(error, KeyError) else str(error)
+            self._rejected += 1
+            self.get_logger().warning(f'rejected move to {goal!r}: {reason}')
+            self._publish_status()
+            return None, f'rejected: {reason}', None
+        trajectory = self._trajectory_message(reference, start)
+        if self._motion is not None:
+            self._finish(False, f'preempted by a request to {goal!r}', publish_status=False)
+        motion = Motion(goal=goal, reference=reference, start=start,
+                        goal_positions=np.array(self._robot.configuration(goal).positions))
+        self._motion = motion
+        self._trajectory_publisher.publish(trajectory)
+        self._accepted += 1
+        message = f'accepted: {summary}, {reference.duration:.6g} s'
+        self.get_logger().info(message)
+        self._publish_status()
+        return motion, message, trajectory
+
+    def _plan(self, goal: str, duration_scale: float, preempt: bool
+              ) -> tuple[Trajectory, str, Time]:
+        """The reference of a request, a one-line summary and its start time on the node clock.
+
+        Raises ValueError (or InfeasibleTrajectory) with the reason of a rejection.
+        """
+        names = self._robot.configuration_names
+        if not goal:
+            raise ValueError(f'empty configuration name; known: {", ".join(names)}')
+        if goal not in names:
+            raise ValueError(f'unknown configuration {goal!r}; known: {", ".join(names)}')
+        if not (math.isfinite(duration_scale) and duration_scale > 0.0):
+            raise ValueError(f'duration_scale must be a positive finite number, got '
+                             f'{duration_scale}')
+        running = self._motion
+        if running is not None:
+            if not preempt:
+                remaining = running.reference.duration - running.elapsed(
+                    self.get_clock().now())
+                raise ValueError(f'busy: moving to {running.goal!r} ({max(remaining, 0.0):.1f} s '
+                                 f'of planned motion left); send preempt=true to replace it')
+            if goal == running.goal:
+                raise ValueError(f'a motion to {goal!r} is already running')
+            return self._plan_preemption(running, goal, duration_scale)
+        start, reason, measured = self._resting_configuration()
+        if start is None:
+            raise ValueError(reason)
+        if start == goal:
+            raise ValueError(f'the arm is already at {goal!r}')
+        plan = plan_between(self._robot, start, goal, duration_scale=duration_scale,
+                            torque_model=self._torque_model, start_positions=measured)
+        start_time = self.get_clock().now() + _seconds(self._number('start_delay'))
+        return plan.trajectory, f'{start} -> {goal} via route {plan.route.name}', start_time
+
+    def _plan_preemption(self, running: Motion, goal: str, duration_scale: float
+                         ) -> tuple[Trajectory, str, Time]:
+        """Finish the running reference's current segment, then go to the new goal.
+
+        The new trajectory starts now (or when the running one starts, if later) with the
+        running reference itself, so the controller switches between identical values: no
+        start_delay, which would make it hold a point ahead of a moving arm.
+        """
+        lead = running.reference
+        start_time = max(self.get_clock().now(), running.start)
+        lead_start = min(max(running.elapsed(start_time), 0.0), lead.duration)
+        boundaries = lead.segment_boundaries
+        lead_end = float(boundaries[np.searchsorted(boundaries, lead_start - VIA_POINT_TOLERANCE)])
+        lead_start = min(lead_start, lead_end)   # at a via point up to rounding: start there
+        via_point = lead.sample(lead_end)[0]
+        goal_positions = np.asarray(self._robot.configuration(goal).positions)
+        follow = None
+        if not np.allclose(via_point, goal_positions, rtol=0.0, atol=1e-12):
+            follow = plan_to_configuration(
+                self._robot, via_point, goal, duration_scale=duration_scale,
+                torque_model=self._torque_model, start_name=f'{running.goal}_route').trajectory
+        reference = SplicedTrajectory(lead=lead, lead_start=lead_start, lead_end=lead_end,
+                                      follow=follow)
+        return reference, (f'preempting the motion to {running.goal!r} at its via point in '
+                           f'{lead_end - lead_start:.3g} s, then to {goal!r}'), start_time
+
+    def _trajectory_message(self, reference: Trajectory, start: Time) -> JointTrajectory:
+        times, (q, qd, qdd) = sample_at_rate(reference, self._number('rate'))
+        message = JointTrajectory()
+        message.header.stamp = start.to_msg()
+        message.joint_names = list(self._robot.joint_names)
+        message.points = [
+            JointTrajectoryPoint(positions=q[index].tolist(), velocities=qd[index].tolist(),
+                                 accelerations=qdd[index].tolist(),
+                                 time_from_start=_duration_message(times[index]))
+            for index in range(times.size)]
+        return message
+
+    def _on_list_request(self, request: ListConfigurations.Request,
+                         response: ListConfigurations.Response) -> ListConfigurations.Response:
+        del request
+        response.configurations = [
+            NamedConfigurationMsg(name=config.name, description=config.description,
+                                  joint_names=list(self._robot.joint_names),
+                                  positions=list(config.positions))
+            for config in self._robot.configurations]
+        response.current_configuration = self._resting_configuration()[0] or ''
+        return response
+
+    # -- action ----------------------------------------------------------------------------
+    async def _execute_goal(self, goal_handle: ServerGoalHandle
+                            ) -> MoveToConfigurationAction.Result:
+        request = goal_handle.request
+        motion, message, _ = self._request_motion(request.configuration, request.duration_scale,
+                                                  request.preempt)
+        result = MoveToConfigurationAction.Result(joint_names=list(self._robot.joint_names))
+        if motion is None:
+            goal_handle.abort()
+            result.message = message
+            return result
+        motion.goal_handle = goal_handle
+        success, message, final_error = await motion.finished
+        if success:
+            goal_handle.succeed()
+        else:
+            goal_handle.abort()
+        result.success = success
+        result.message = message
+        result.final_error = final_error.tolist()
+        return result
+
+    def _on_cancel(self, goal_handle: ServerGoalHandle) -> CancelResponse:
+        del goal_handle
+        self.get_logger().warning('cancel refused: the arm stops only at via points; send a '
+                                  'goal with preempt=true instead')
+        return CancelResponse.REJECT
+
+    # -- monitoring ------------------------------------------------------------------------
+    def _monitor(self) -> None:
+        motion = self._motion
+        if motion is None:
+            return
+        now = self.get_clock().now()
+        elapsed = motion.elapsed(now)
+        duration = motion.reference.duration
+        measured = self._readings[-1][1] if self._readings else None
+        if motion.goal_handle is not None and motion.goal_handle.is_active:
+            reference = motion.reference.sample(min(max(elapsed, 0.0), duration))[0]
+            feedback = MoveToConfigurationAction.Feedback(
+                progress=min(max(elapsed / duration, 0.0), 1.0) if duration > 0.0 else 1.0,
+                elapsed=_duration_message(max(elapsed, 0.0)),
+                remaining=_duration_message(min(max(duration - elapsed, 0.0), duration)),
+                tracking_error=[] if measured is None else (reference - measured).tolist())
+            motion.goal_handle.publish_feedback(feedback)
+        if elapsed < duration:
+            return
+        if motion.state == PlannerStatus.MOVING:
+            motion.state = PlannerStatus.SETTLING
+            self._publish_status()
+        if measured is None:
+            error = np.full(self._robot.dof, np.inf)
+        else:
+            mean = np.mean([positions for _, positions in self._readings], axis=0)
+            error = motion.goal_positions - mean
+        worst = int(np.argmax(np.abs(error)))
+        tolerance = self._number('goal_tolerance')
+        if np.all(np.abs(error) <= tolerance):
+            self._finish(True, f'settled at {motion.goal!r}: largest error '
+                               f'{abs(error[worst]):.3g} rad on '
+                               f'{self._robot.joint_names[worst]}', error)
+        elif elapsed > duration + self._number('settle_timeout'):
+            self._finish(False, f'did not settle at {motion.goal!r} within '
+                                f'{self._number("settle_timeout"):g} s of the planned end: '
+                                f'error {abs(error[worst]):.3g} rad on '
+                                f'{self._robot.joint_names[worst]} (goal_tolerance '
+                                f'{tolerance:g} rad)', error)
+
+    def _finish(self, success: bool, message: str, error: FloatArray | None = None, *,
+                publish_status: bool = True) -> None:
+        motion = self._motion
+        if motion is None:
+            return
+        self._motion = None
+        if success:
+            self.get_logger().info(message)
+        else:
+            self.get_logger().warning(message)
+        if not motion.finished.done():
+            motion.finished.set_result(
+                (success, message, np.zeros(0) if error is None else error))
+        if publish_status:
+            self._publish_status()
+
+    def _publish_status(self) -> None:
+        motion = self._motion
+        now = self.get_clock().now()
+        status = PlannerStatus()
+        status.header.stamp = now.to_msg()
+        if motion is None:
+            status.current_configuration = self._resting_configuration()[0] or ''
+        status.accepted_requests = self._accepted
+        status.rejected_requests = self._rejected
+        if motion is None:
+            status.state = PlannerStatus.IDLE
+            status.progress = 1.0
+        else:
+            duration = motion.reference.duration
+            elapsed = min(max(motion.elapsed(now), 0.0), duration)
+            status.state = motion.state
+            status.goal_configuration = motion.goal
+            status.progress = elapsed / duration if duration > 0.0 else 1.0
+            status.remaining = duration - elapsed
+        self._status_publisher.publish(status)
+
+
+def _seconds(value: float) -> Duration:
+    return Duration(nanoseconds=int(round(value * 1e9)))
+
+
+def _duration_message(seconds: float) -> DurationMsg:
+    nanoseconds = int(round(seconds * 1e9))
+    return DurationMsg(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(PlannerNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
