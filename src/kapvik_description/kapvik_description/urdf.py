@@ -1,0 +1,178 @@
+"""URDF of the Kapvik arm, generated from the description (config/kapvik.yaml).
+
+The URDF reproduces the MDH chain exactly: each revolute joint's origin is the constant
+part of report eq. 2, Rx(alpha) Dx(a) Dz(d) Rz(offset), and it turns about its z axis, so
+the child link frame is the MDH frame i and the URDF joint value equals our q (the offset
+is folded into the origin's rpy). Inertials come from `mass_model`; the visuals are plain
+cylinders (tubes, joint housings) and a sphere (the scoop) so Foxglove shows the arm.
+
+Command line (`make urdf` runs the first)::
+
+    python -m kapvik_description.urdf --write   # regenerate the committed urdf/kapvik.urdf
+    python -m kapvik_description.urdf --check   # exit 1 if the committed copy is stale
+    python -m kapvik_description.urdf           # print it
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import pathlib
+import sys
+import xml.etree.ElementTree as ElementTree
+from collections.abc import Sequence
+
+import numpy as np
+import numpy.typing as npt
+
+from kapvik_description.mass_model import LinkInertia, link_inertias, next_joint_origin
+from kapvik_description.model import Joint, RobotDescription, load_description, share_directory
+
+FloatArray = npt.NDArray[np.float64]
+
+URDF_FILE = 'kapvik.urdf'
+HEADER = (' Generated from config/kapvik.yaml by `make urdf`. Do not edit by hand: edit the '
+          'YAML and run `make urdf` again; tests/test_mass_model_urdf.py fails when this copy '
+          'is stale. ')   # (no double hyphen: XML comments may not contain one)
+HOUSING_RADIUS = 0.03   # m, visual only: joint housing cylinder along the joint axis
+HOUSING_LENGTH = 0.06   # m
+TOOL_VISUAL_RADIUS = 0.04   # m, visual only: the scoop
+MATERIALS = {'tube': '0.75 0.75 0.78 1', 'housing': '0.15 0.15 0.15 1',
+             'scoop': '0.85 0.45 0.1 1'}
+
+
+def urdf_path() -> pathlib.Path:
+    """The committed URDF: the installed share folder, or the source tree when editable."""
+    return share_directory() / 'urdf' / URDF_FILE
+
+
+def number(value: float) -> str:
+    """Shortest text that reads back as the same double (the URDF must be exact)."""
+    value = float(value)
+    return '0' if value == 0.0 else repr(value)
+
+
+def vector_text(values: Sequence[float] | FloatArray) -> str:
+    return ' '.join(number(value) for value in values)
+
+
+def rotation_x(angle: float) -> FloatArray:
+    cosine, sine = math.cos(angle), math.sin(angle)
+    return np.array([[1.0, 0.0, 0.0], [0.0, cosine, -sine], [0.0, sine, cosine]])
+
+
+def rotation_z(angle: float) -> FloatArray:
+    cosine, sine = math.cos(angle), math.sin(angle)
+    return np.array([[cosine, -sine, 0.0], [sine, cosine, 0.0], [0.0, 0.0, 1.0]])
+
+
+def rpy_from_rotation(rotation: FloatArray) -> tuple[float, float, float]:
+    """URDF roll, pitch, yaw of R = Rz(yaw) Ry(pitch) Rx(roll); yaw = 0 at gimbal lock."""
+    pitch = math.atan2(-rotation[2, 0], math.hypot(rotation[0, 0], rotation[1, 0]))
+    if math.hypot(rotation[0, 0], rotation[1, 0]) < 1e-12:  # pitch = +-90 deg
+        return math.atan2(-rotation[1, 2], rotation[1, 1]), pitch, 0.0
+    return (math.atan2(rotation[2, 1], rotation[2, 2]), pitch,
+            math.atan2(rotation[1, 0], rotation[0, 0]))
+
+
+def joint_origin(joint: Joint) -> tuple[FloatArray, tuple[float, float, float]]:
+    """xyz and rpy of Rx(alpha) Dx(a) Dz(d) Rz(offset): eq. 2 at q = 0."""
+    rotation = rotation_x(joint.mdh.alpha) @ rotation_z(joint.mdh.offset)
+    return next_joint_origin(joint), rpy_from_rotation(rotation)
+
+
+def _sub(parent: ElementTree.Element, tag: str, **attributes: str) -> ElementTree.Element:
+    return ElementTree.SubElement(parent, tag, attributes)
+
+
+def _origin(parent: ElementTree.Element, xyz: Sequence[float] | FloatArray,
+            rpy: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
+    _sub(parent, 'origin', xyz=vector_text(xyz), rpy=vector_text(rpy))
+
+
+def _inertial(link: ElementTree.Element, inertia: LinkInertia) -> None:
+    inertial = _sub(link, 'inertial')
+    _origin(inertial, inertia.com)
+    _sub(inertial, 'mass', value=number(inertia.mass))
+    tensor = inertia.inertia
+    _sub(inertial, 'inertia', ixx=number(tensor[0, 0]), ixy=number(tensor[0, 1]),
+         ixz=number(tensor[0, 2]), iyy=number(tensor[1, 1]), iyz=number(tensor[1, 2]),
+         izz=number(tensor[2, 2]))
+
+
+def _cylinder(link: ElementTree.Element, name: str, radius: float, length: float,
+              xyz: Sequence[float], rpy: Sequence[float], material: str) -> None:
+    visual = _sub(link, 'visual', name=name)
+    _origin(visual, xyz, rpy)
+    geometry = _sub(visual, 'geometry')
+    _sub(geometry, 'cylinder', radius=number(radius), length=number(length))
+    _sub(visual, 'material', name=material)
+
+
+def generate_urdf(robot: RobotDescription) -> str:
+    """The URDF text of the arm (deterministic: same description, same bytes)."""
+    root = ElementTree.Element('robot', name=robot.name)
+    root.append(ElementTree.Comment(HEADER))
+    for name, rgba in MATERIALS.items():
+        _sub(_sub(root, 'material', name=name), 'color', rgba=rgba)
+    _sub(root, 'link', name=robot.base_frame)
+    parent = robot.base_frame
+    for index, (joint, inertia) in enumerate(zip(robot.joints, link_inertias(robot))):
+        link = _sub(root, 'link', name=joint.child_link)
+        _inertial(link, inertia)
+        _cylinder(link, f'{joint.name}_housing', HOUSING_RADIUS, HOUSING_LENGTH,
+                  (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 'housing')
+        if joint.tube is not None:
+            length = robot.joints[index + 1].mdh.a
+            _cylinder(link, f'{joint.child_link}_tube', joint.tube.outer_radius, length,
+                      (length / 2.0, 0.0, 0.0), (0.0, math.pi / 2.0, 0.0), 'tube')
+        if index == robot.dof - 1:
+            visual = _sub(link, 'visual', name='scoop')
+            _origin(visual, robot.tool.offset)
+            _sub(_sub(visual, 'geometry'), 'sphere', radius=number(TOOL_VISUAL_RADIUS))
+            _sub(visual, 'material', name='scoop')
+        element = _sub(root, 'joint', name=joint.name, type='revolute')
+        xyz, rpy = joint_origin(joint)
+        _origin(element, xyz, rpy)
+        _sub(element, 'parent', link=parent)
+        _sub(element, 'child', link=joint.child_link)
+        _sub(element, 'axis', xyz='0 0 1')
+        _sub(element, 'limit', lower=number(joint.lower), upper=number(joint.upper),
+             effort=number(robot.torque_limits[index]),
+             velocity=number(robot.velocity_limits[index]))
+        parent = joint.child_link
+    _sub(root, 'link', name=robot.tool_frame)
+    tool_joint = _sub(root, 'joint', name=f'{robot.tool_frame}_joint', type='fixed')
+    _origin(tool_joint, robot.tool.offset)
+    _sub(tool_joint, 'parent', link=parent)
+    _sub(tool_joint, 'child', link=robot.tool_frame)
+    ElementTree.indent(root, space='  ')
+    return ('<?xml version="1.0"?>\n' + ElementTree.tostring(root, encoding='unicode') + '\n')
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog='python -m kapvik_description.urdf',
+                                     description='Generate the Kapvik URDF from kapvik.yaml.')
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument('--write', action='store_true', help=f'write {urdf_path()}')
+    group.add_argument('--check', action='store_true',
+                       help='exit 1 if the committed URDF differs from the generated one')
+    args = parser.parse_args(argv)
+    text = generate_urdf(load_description())
+    path = urdf_path()
+    if args.write:
+        path.write_text(text)
+        print(f'wrote {path}')
+    elif args.check:
+        current = path.read_text() if path.is_file() else ''
+        if current != text:
+            print(f'{path} is stale: run `make urdf`', file=sys.stderr)
+            return 1
+        print(f'{path} is up to date')
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,260 @@
+"""The simulated Kapvik arm: forward dynamics integrated at a fixed step (1 kHz default).
+
+Pure Python (no rclpy), SI units, radians. The plant keeps a friction mode: each joint is
+either locked at rest (velocity exactly 0) or sliding with the kinetic friction of its
+direction (eq. 17: G Tc+ or G Tc-). The mode changes only at events, so that a step in
+between is smooth and costs four ABA calls. One step of length h:
+
+1. Breakaway (stick-slip Coulomb friction). For the locked joints, the friction each must
+   supply to stay at rest is r = tau - (M qdd + C qd + G) with the locked set held, i.e.
+   tau - G - coupling. A joint stays at rest while G Tc- <= r <= G Tc+; beyond, the joint
+   with the largest excess breaks away with the kinetic level in the sense of r, and the
+   others are checked again. A resting joint therefore keeps velocity exactly 0 and its
+   position bit for bit (no drift, no chatter) until the drive exceeds its friction level.
+2. RK4 over h with the mode held: locked joints have qdd = 0 exactly, friction is constant,
+   the dynamics are smooth within the step and RK4 keeps its 4th order (energy drift of
+   ~1e-14 of the total over 10 s at h = 1 ms, tests/test_plant.py).
+3. Sticking: a sliding joint whose velocity changed sign during the step has passed through
+   rest: its velocity is set to exactly 0, it is locked, and step 1 decides next time
+   whether it stays or reverses (a joint without friction has no sign to switch: it simply
+   reverses).
+4. Hard stops: a joint past a limit is clamped to it, its velocity zeroed, and it is
+   locked; resting against a stop, it is held there while the drive pushes into the stop.
+
+Commanded torque is saturated at robot.torque_limits (tau_m G efficiency); set_command
+returns which joints were clipped and counts it. brake() holds the arm until the next
+command (the plant node brakes when commands stop arriving).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from kapvik_description.model import RobotDescription
+from kapvik_dynamics.dynamics import ArmDynamics, as_vector
+
+FloatArray = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
+
+STOWAGE = 'stowage'   # the named configuration the plant starts in by default
+
+
+@dataclass(frozen=True)
+class PlantStepReport:
+    """What happened during one advance()."""
+
+    saturated: BoolArray   # (dof,) the held command was clipped at the torque limit
+    at_limit: BoolArray    # (dof,) the joint was against a hard stop at some step
+
+
+class ArmPlant:
+    """The arm's true state, advanced by whole fixed steps with a held torque command.
+
+    dynamics: the model the plant integrates (default ArmDynamics(robot)); pass one with
+    mass_scale / friction_scale to run the plant perturbed against the controller's
+    nominal model. step: s, default 1 / robot.plant_rate. Integrator: classic RK4.
+    """
+
+    def __init__(self, robot: RobotDescription, dynamics: ArmDynamics | None = None, *,
+                 step: float | None = None, initial_positions: Any = None,
+                 initial_velocities: Any = None) -> None:
+        self.robot = robot
+        self.dof = robot.dof
+        self.dynamics = ArmDynamics(robot) if dynamics is None else dynamics
+        if self.dynamics.dof != self.dof:
+            raise ValueError(f'dynamics has {self.dynamics.dof} joints, the robot {self.dof}')
+        self._kernel = self.dynamics.kernel
+        step = 1.0 / robot.plant_rate if step is None else step
+        if isinstance(step, bool) or not isinstance(step, (int, float)) \
+                or not math.isfinite(step) or step <= 0.0:
+            raise ValueError(f'step must be a finite number of seconds > 0, got {step!r}')
+        self.step = float(step)
+        self.lower = np.array(robot.lower_limits)
+        self.upper = np.array(robot.upper_limits)
+        self.torque_limits = np.array(robot.torque_limits)
+        positions = robot.configuration(STOWAGE).positions if initial_positions is None \
+            else initial_positions
+        self._q = as_vector(positions, 'initial_positions', self.dof).copy()
+        if not robot.within_limits(self._q):
+            raise ValueError(f'initial_positions {self._q.tolist()} rad are outside the joint '
+                             f'limits')
+        self._q = np.clip(self._q, self.lower, self.upper)
+        self._qd = np.zeros(self.dof) if initial_velocities is None else \
+            as_vector(initial_velocities, 'initial_velocities', self.dof).copy()
+        self._tau = np.zeros(self.dof)
+        self._saturated = np.zeros(self.dof, dtype=bool)
+        self._braked = False
+        self._steps = 0             # time = _steps * step exactly, no accumulated rounding
+        self._requested = 0.0       # s, the sum of the durations asked for
+        self.saturation_count = 0   # commands with at least one joint clipped
+        self._rk4_constants = tuple(np.full(self.dof, value) for value in (
+            self.step, self.step / 2.0, self.step ** 2 / 4.0, self.step / 6.0,
+            self.step ** 2 / 6.0))
+        # per-joint scalars for the stick-slip test (Python floats: 4 joints, no numpy calls)
+        self._hold_positive = self._kernel.friction_positive.tolist()
+        self._hold_negative = self._kernel.friction_negative.tolist()
+        self._lower = self.lower.tolist()
+        self._upper = self.upper.tolist()
+        # the friction mode, changed only by events (breakaway, stop, hard stop, brake)
+        self._set_mode([rate == 0.0 for rate in self._qd.tolist()],
+                       self._kernel.coulomb(self._qd))
+
+    # -- state -----------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        """Simulated time, s."""
+        return self._steps * self.step
+
+    @property
+    def positions(self) -> FloatArray:
+        return self._q.copy()
+
+    @property
+    def velocities(self) -> FloatArray:
+        return self._qd.copy()
+
+    @property
+    def applied_torque(self) -> FloatArray:
+        """The torque the motors apply now, N m (the saturated command; 0 while braked)."""
+        return self._tau.copy()
+
+    @property
+    def braked(self) -> bool:
+        return self._braked
+
+    # -- commands --------------------------------------------------------------------------
+    def set_command(self, torque: Any) -> BoolArray:
+        """Hold this joint torque (N m) from now on; returns which joints were saturated."""
+        torque = as_vector(torque, 'torque', self.dof)
+        saturated = np.abs(torque) > self.torque_limits
+        if saturated.any():
+            self.saturation_count += 1
+        self._tau = np.clip(torque, -self.torque_limits, self.torque_limits)
+        self._tau_net = self._tau - self._friction
+        self._saturated = saturated
+        self._braked = False
+        return saturated.copy()
+
+    def brake(self) -> None:
+        """Hold the current position (velocity 0, motors off) until the next set_command."""
+        self._braked = True
+        self._qd = np.zeros(self.dof)
+        self._tau = np.zeros(self.dof)
+        self._saturated = np.zeros(self.dof, dtype=bool)
+        self._set_mode([True] * self.dof, np.zeros(self.dof))
+
+    def advance(self, duration: float) -> PlantStepReport:
+        """Integrate the whole steps that fit in the time asked for so far, s.
+
+        Durations accumulate: advancing 1.5 steps twice integrates 1 step, then 2.
+        """
+        if isinstance(duration, bool) or not isinstance(duration, (int, float)) \
+                or not math.isfinite(duration) or duration < 0.0:
+            raise ValueError(f'duration must be a finite number of seconds >= 0, got '
+                             f'{duration!r}')
+        self._requested += duration
+        ratio = self._requested / self.step
+        target = round(ratio) if abs(ratio - round(ratio)) < 1e-6 else math.floor(ratio)
+        at_limit = self._at_limit()
+        for _ in range(target - self._steps):
+            if not self._braked:
+                clamped = self._integrate_step()
+                if clamped is not None:
+                    at_limit |= clamped
+            self._steps += 1
+        return PlantStepReport(saturated=self._saturated.copy(), at_limit=at_limit)
+
+    # -- one step --------------------------------------------------------------------------
+    def _at_limit(self) -> BoolArray:
+        return (self._q <= self.lower) | (self._q >= self.upper)
+
+    def _set_mode(self, locked: list[bool], friction: FloatArray) -> None:
+        """Which joints are locked at rest and the kinetic friction of the sliding ones."""
+        self._locked = locked
+        self._locked_joints = [index for index, flag in enumerate(locked) if flag]
+        self._friction = friction
+        self._tau_net = self._tau - friction
+        self._accelerate = self._kernel.accelerator(tuple(locked))
+
+    def _lock(self, joints: BoolArray) -> None:
+        friction = self._friction.copy()
+        friction[joints] = 0.0
+        self._set_mode([old or bool(new) for old, new in zip(self._locked, joints)], friction)
+
+    def _integrate_step(self) -> BoolArray | None:
+        """One step of h; returns the joints clamped at a stop (None when none was)."""
+        q, qd = self._q, self._qd
+        a1 = self._accelerate(q, qd, self._tau_net)
+        if self._locked_joints:
+            a1 = self._break_away(q, qd, a1)
+            if len(self._locked_joints) == self.dof:
+                return None   # nothing moves: positions stay, velocities stay exactly 0
+        accelerate, tau = self._accelerate, self._tau_net
+        # classic RK4 with the mode (locked set, friction levels) held over the step, its
+        # position stages and update multiplied out: q3 = q + h/2 v2 = q + h/2 qd + h^2/4 a1,
+        # q' = q + h/6 (qd + 2 v2 + 2 v3 + v4) = q + h qd + h^2/6 (a1 + a2 + a3)
+        # (the step constants are (dof,) arrays: array * array is cheaper than float * array)
+        h, half, quarter_h2, sixth_h, sixth_h2 = self._rk4_constants
+        q2 = q + half * qd
+        a2 = accelerate(q2, qd + half * a1, tau)
+        v3 = qd + half * a2
+        a3 = accelerate(q2 + quarter_h2 * a1, v3, tau)
+        a4 = accelerate(q + h * v3, qd + h * a3, tau)
+        late = a2 + a3
+        early = a1 + late
+        q_next = q + h * qd + sixth_h2 * early
+        qd_next = qd + sixth_h * (early + late + a4)
+        self._q, self._qd = q_next, qd_next
+        # a sliding joint whose velocity changed sign passed through rest: it stops there
+        # and the next step decides whether it sticks or reverses (friction * qd < 0 only
+        # where there is friction to switch sign)
+        slip = self._friction * qd_next
+        if slip.min() < 0.0:
+            stopped = slip < 0.0
+            qd_next[stopped] = 0.0
+            self._lock(stopped)
+        # hard stops
+        if all(low <= value <= high
+               for low, value, high in zip(self._lower, q_next.tolist(), self._upper)):
+            return None
+        outside = (q_next < self.lower) | (q_next > self.upper)
+        np.clip(q_next, self.lower, self.upper, out=q_next)
+        qd_next[outside] = 0.0
+        self._lock(outside)
+        return outside
+
+    def _break_away(self, q: FloatArray, qd: FloatArray, acceleration: FloatArray
+                    ) -> FloatArray:
+        """Release the locked joints that friction cannot hold; the acceleration after."""
+        positions = q.tolist()
+        while self._locked_joints:
+            # friction each locked joint must supply to stay at rest: tau - G - coupling
+            needed = (self._tau - self._kernel.inverse_dynamics(q, qd, acceleration)).tolist()
+            joint, worst, level = -1, 0.0, 0.0
+            for index in self._locked_joints:
+                drive = needed[index]
+                positive, negative = self._hold_positive[index], self._hold_negative[index]
+                # a joint resting against a stop is held there while pushed into it
+                if drive > positive and positions[index] < self._upper[index]:
+                    excess, breakaway = drive - positive, positive
+                elif drive < negative and positions[index] > self._lower[index]:
+                    excess, breakaway = negative - drive, negative
+                else:
+                    continue
+                if excess > worst:
+                    joint, worst, level = index, excess, breakaway
+            if joint < 0:
+                break
+            # the joint breaks away, with kinetic friction in the sense of its drive
+            locked = self._locked.copy()
+            locked[joint] = False
+            friction = self._friction.copy()
+            friction[joint] = level
+            self._set_mode(locked, friction)
+            acceleration = self._accelerate(q, qd, self._tau_net)
+        return acceleration
