@@ -133,6 +133,9 @@ class PlantNode(Node):
             self.waiting_since = time.monotonic()
             self.create_timer(0.05, self.lockstep_supervisor)
         else:
+            # Brakes stay engaged until the first valid command, as on the real arm.
+            self.braking = True
+            self.plant.brake()
             self.last_command_wall = time.monotonic()
             self.last_advance_wall = time.monotonic()
             self.create_timer(self.control_period, self.realtime_tick)
@@ -164,7 +167,7 @@ class PlantNode(Node):
             self.last_command_wall = time.monotonic()
             if self.braking:
                 self.braking = False
-                self.get_logger().info('valid commands again: brakes released')
+                self.get_logger().info('valid command: brakes released')
 
     def on_reading(self, msg: JointState) -> None:
         self.last_reading_ns = max(self.last_reading_ns, nanoseconds_from_stamp(msg.header.stamp))
@@ -211,12 +214,13 @@ class PlantNode(Node):
     # -- realtime --------------------------------------------------------------------------
     def realtime_tick(self) -> None:
         now = time.monotonic()
-        if self.command_timeout > 0.0 and now - self.last_command_wall > self.command_timeout:
-            if not self.braking:
-                self.braking = True
-                self.get_logger().warning(
-                    f'no valid /effort_command for {now - self.last_command_wall:.3f} s '
-                    f'(> {self.command_timeout} s): braking, holding position')
+        silent = now - self.last_command_wall
+        if not self.braking and self.command_timeout > 0.0 and silent > self.command_timeout:
+            self.braking = True
+            self.get_logger().warning(
+                f'no valid /effort_command for {silent:.3f} s (> {self.command_timeout} s): '
+                'braking, holding position')
+        if self.braking:
             self.plant.brake()
         elapsed = min(now - self.last_advance_wall, 10 * self.control_period)  # no catch-up storm
         self.last_advance_wall = now

@@ -1,0 +1,142 @@
+"""plant_node in-process: lockstep ring, bad commands, the realtime watchdog."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from ros_helpers import spin_until
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from kapvik_description.joint_state_io import joint_state_msg
+from kapvik_dynamics.dynamics import ArmDynamics
+from kapvik_dynamics.plant_node import LOOP_QOS, PlantNode
+from kapvik_interfaces.msg import PlantStatus
+
+
+class FakeRing(Node):
+    """Encoder and controller stand-in: echoes the true state, answers with tau = G(q)."""
+
+    def __init__(self, robot, context, *, answer=True):
+        super().__init__('fake_ring', context=context)
+        self.robot = robot
+        self.dynamics = ArmDynamics(robot)
+        self.answer = answer
+        self.states: list[JointState] = []
+        self.statuses: list[PlantStatus] = []
+        self.clock: list[int] = []
+        self.reading = self.create_publisher(JointState, 'joint_states', LOOP_QOS)
+        self.command = self.create_publisher(JointState, 'effort_command', LOOP_QOS)
+        self.create_subscription(JointState, 'plant/joint_states', self.on_state, LOOP_QOS)
+        self.create_subscription(PlantStatus, 'plant/status', self.statuses.append, LOOP_QOS)
+        self.create_subscription(Clock, 'clock', lambda msg: self.clock.append(
+            msg.clock.sec * 10**9 + msg.clock.nanosec), LOOP_QOS)
+
+    def on_state(self, msg: JointState) -> None:
+        self.states.append(msg)
+        self.reading.publish(joint_state_msg(msg.name, msg.header.stamp, position=msg.position))
+        if self.answer:
+            torque = self.dynamics.gravity_torque(np.array(msg.position))
+            self.command.publish(joint_state_msg(msg.name, msg.header.stamp, effort=torque))
+
+    def send(self, names, effort, stamp=None):
+        stamp = self.states[-1].header.stamp if stamp is None else stamp
+        msg = JointState(name=list(names), effort=list(effort))
+        msg.header.stamp = stamp
+        self.command.publish(msg)
+
+
+def make_graph(robot, ros_context, mode='lockstep', answer=True, **parameters):
+    overrides = [Parameter('mode', value=mode)] + [
+        Parameter(name, value=value) for name, value in parameters.items()]
+    plant = PlantNode(context=ros_context, parameter_overrides=overrides)
+    ring = FakeRing(robot, ros_context, answer=answer)
+    executor = EventsExecutor(context=ros_context)
+    executor.add_node(plant)
+    executor.add_node(ring)
+    return plant, ring, executor
+
+
+def test_lockstep_advances_one_period_per_command_and_holds(robot, ros_context):
+    plant, ring, executor = make_graph(robot, ros_context, initial_configuration='navigation')
+    assert spin_until(executor, lambda: len(ring.states) >= 201, 20.0)
+    # /clock advanced by exactly one control period per answered tick.
+    assert np.all(np.diff(ring.clock[:200]) == 10_000_000)
+    first, last = np.array(ring.states[0].position), np.array(ring.states[200].position)
+    assert last == pytest.approx(first, abs=1e-9)   # tau = G holds the pose
+    assert first == pytest.approx(robot.configuration('navigation').positions)
+    assert ring.statuses[-1].saturation_count == 0
+    assert len(ring.states[-1].effort) == robot.dof
+
+
+def test_lockstep_time_stops_without_the_controller(robot, ros_context):
+    plant, ring, executor = make_graph(robot, ros_context, answer=False)
+    assert spin_until(executor, lambda: len(ring.states) >= 1, 20.0)
+    spin_until(executor, lambda: False, 0.5)
+    assert len(ring.states) == 1 and ring.clock == [0]   # nobody answered: time stopped
+    ring.send(robot.joint_names, [0.0] * 4)              # the late answer arrives
+    assert spin_until(executor, lambda: len(ring.states) == 2, 5.0)
+    assert ring.clock[-1] == 10_000_000
+
+
+@pytest.mark.parametrize('names, effort, problem', [
+    (None, [math.nan, 0.0, 0.0, 0.0], 'NaN'),
+    (None, [math.inf, 0.0, 0.0, 0.0], 'inf'),
+    (None, [0.0, 0.0, 0.0], 'wrong length'),
+    (['azimuth_joint', 'shoulder_joint', 'elbow_joint', 'gripper'], [0.0] * 4, 'unknown name'),
+])
+def test_bad_commands_are_rejected_and_counted(robot, ros_context, names, effort, problem):
+    plant, ring, executor = make_graph(robot, ros_context, answer=False)
+    assert spin_until(executor, lambda: len(ring.states) >= 1, 20.0)
+    ring.send(robot.joint_names if names is None else names, effort)
+    assert spin_until(executor, lambda: plant.rejected_commands == 1, 5.0), problem
+    ring.send(robot.joint_names, [0.0] * 4, stamp=ring.states[0].header.stamp)
+    assert spin_until(executor, lambda: len(ring.statuses) == 2, 5.0)   # still serving
+    assert ring.statuses[-1].rejected_commands == 1
+
+
+def test_stale_command_is_not_taken_for_this_tick(robot, ros_context):
+    plant, ring, executor = make_graph(robot, ros_context, answer=False)
+    assert spin_until(executor, lambda: len(ring.states) >= 1, 20.0)
+    future = ring.states[0].header.stamp
+    future.sec += 5
+    ring.send(robot.joint_names, [0.0] * 4, stamp=future)
+    assert spin_until(executor, lambda: plant.rejected_commands == 1, 5.0)
+    assert len(ring.states) == 1
+
+
+def test_torque_saturation_is_reported(robot, ros_context):
+    plant, ring, executor = make_graph(robot, ros_context, answer=False)
+    assert spin_until(executor, lambda: len(ring.states) >= 1, 20.0)
+    ring.send(robot.joint_names, [0.0, 500.0, 0.0, 0.0])
+    assert spin_until(executor, lambda: len(ring.states) >= 2 and len(ring.statuses) >= 2, 5.0)
+    status = ring.statuses[-1]
+    assert list(status.saturated) == [False, True, False, False]
+    assert status.saturation_count == 1
+    assert status.commanded_effort[1] == 500.0
+    assert ring.states[-1].effort[1] == pytest.approx(robot.torque_limits[1])
+
+
+def test_realtime_watchdog_brakes_and_releases(robot, ros_context):
+    plant, ring, executor = make_graph(robot, ros_context, mode='realtime', answer=False,
+                                       initial_configuration='navigation',
+                                       command_timeout=0.05)
+    navigation = robot.configuration('navigation').positions
+    # Brakes hold the arm until the first command (navigation falls without them).
+    assert spin_until(executor, lambda: len(ring.statuses) >= 10, 5.0)
+    assert all(status.braking for status in ring.statuses)
+    assert np.array(ring.states[-1].position) == pytest.approx(navigation, abs=1e-12)
+    ring.answer = True   # commands (tau = G): brakes released
+    assert spin_until(executor, lambda: not ring.statuses[-1].braking, 5.0)
+    ring.answer = False  # commands stop: the watchdog brakes within its timeout
+    silent_from = len(ring.statuses)
+    assert spin_until(executor, lambda: ring.statuses[-1].braking, 5.0)
+    assert len(ring.statuses) - silent_from <= 10   # 50 ms = 5 periods, with slack for load
+    held = np.array(ring.states[-1].position)
+    spin_until(executor, lambda: False, 0.3)
+    assert np.array(ring.states[-1].position) == pytest.approx(held, abs=1e-12)
