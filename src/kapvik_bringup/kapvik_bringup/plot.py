@@ -1,0 +1,299 @@
+"""The report's figures (8-17) from a bag alone: tracking error, joint trajectories, torque.
+
+Pure Python (no rclpy); matplotlib's object API with the Agg canvas (no pyplot, no
+display, no global state). Angles are plotted in degrees, torques in N m, time in s of
+the recording's clock (simulation time in lockstep runs) from the first control tick.
+
+Figures of one bag named <bag>:
+- <bag>_tracking_error.png (report Figures 8, 11, 14): per joint, the true error
+  q_d - q_true (plant) and the measured error q_d - q_measured (encoder), with the
+  encoder's +-3 sigma band;
+- <bag>_<joint>.png for each joint that moves (Figures 9, 10, 12, 13, 15, 16, 17):
+  position, velocity and acceleration against time, desired (reference) vs measured
+  (encoder reading, the controller's velocity estimate and its finite difference) vs true
+  (plant state; acceleration by finite difference of the true velocity);
+- <bag>_torque.png: per joint, the commanded torque and the applied torque (plant effort)
+  with the joint-side limits +-tau_m G and a mark at every saturated step.
+
+Topics read: /controller/state (reference, estimate, command) or else /planned_trajectory
+(reference only), /plant/joint_states (true), /joint_states (measured), /plant/status
+(saturation).
+"""
+
+from __future__ import annotations
+
+import math
+import pathlib
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from kapvik_bringup import bag_reader
+from kapvik_description import RobotDescription, load_description
+
+FloatArray = npt.NDArray[np.float64]
+MOVING_THRESHOLD = 1e-4       # rad of reference travel below which a joint "holds"
+DPI = 110
+COLORS = {'desired': '#1f77b4', 'measured': '#ff7f0e', 'true': '#2ca02c', 'limit': '#d62728'}
+
+
+@dataclass(frozen=True)
+class Curve:
+    """One quantity per joint against time: time (N,), values (N, dof)."""
+
+    time: FloatArray
+    values: FloatArray
+
+
+@dataclass(frozen=True)
+class RunData:
+    """Everything one bag holds for the figures, on a common time origin (s)."""
+
+    name: str
+    joint_names: tuple[str, ...]
+    reference_position: Curve | None
+    reference_velocity: Curve | None
+    reference_acceleration: Curve | None
+    true_position: Curve | None
+    true_velocity: Curve | None
+    true_effort: Curve | None
+    measured_position: Curve | None
+    estimated_velocity: Curve | None
+    torque_command: Curve | None
+    saturated: Curve | None
+
+    def moving_joints(self) -> list[int]:
+        reference = self.reference_position or self.true_position
+        if reference is None:
+            return []
+        travel = np.nanmax(reference.values, axis=0) - np.nanmin(reference.values, axis=0)
+        return [index for index, value in enumerate(travel) if value > MOVING_THRESHOLD]
+
+
+def _series(bag: pathlib.Path, topics: set[str], topic: str, fields: Sequence[str],
+            joint_names: Sequence[str]) -> bag_reader.TopicSeries | None:
+    if topic not in topics:
+        return None
+    return bag_reader.read_topic_series(bag, topic, fields, joint_names)
+
+
+def load_run(bag: str | pathlib.Path, robot: RobotDescription) -> RunData:
+    """Read the plotted topics of a bag; missing topics leave their curves None."""
+    bag = pathlib.Path(bag)
+    info = bag_reader.bag_info(bag)
+    topics = {topic.name for topic in info.topics if topic.message_count}
+    names = robot.joint_names
+    controller = _series(bag, topics, '/controller/state', (
+        'reference_position', 'reference_velocity', 'reference_acceleration',
+        'measured_position', 'estimated_velocity', 'torque_command'), names)
+    plant = _series(bag, topics, '/plant/joint_states', ('position', 'velocity', 'effort'),
+                    names)
+    measured = _series(bag, topics, '/joint_states', ('position',), names)
+    status = _series(bag, topics, '/plant/status', ('saturated',), names)
+
+    reference: dict[str, Curve | None] = {'position': None, 'velocity': None,
+                                          'acceleration': None}
+    if controller is not None:
+        for key in reference:
+            reference[key] = Curve(controller.stamp, controller[f'reference_{key}'])
+    elif '/planned_trajectory' in topics:
+        trajectories = bag_reader.read_trajectories(bag)
+        pieces = [(item.time, item.positions, item.velocities, item.accelerations)
+                  for item in trajectories if tuple(item.joint_names) == names]
+        if pieces:
+            time = np.concatenate([piece[0] for piece in pieces])
+            for offset, key in enumerate(reference, start=1):
+                reference[key] = Curve(time, np.concatenate([piece[offset] for piece in pieces]))
+    starts = [curve.time[0] for curve in (reference['position'],) if curve is not None]
+    if not starts:
+        starts = [series.stamp[0] for series in (plant, measured) if series is not None]
+    if not starts:
+        raise bag_reader.BagReadError(
+            f'{bag}: nothing to plot (no /controller/state, /planned_trajectory, '
+            '/plant/joint_states or /joint_states)')
+    origin = min(starts)
+
+    def curve(series: bag_reader.TopicSeries | None, field: str) -> Curve | None:
+        if series is None:
+            return None
+        return Curve(series.stamp - origin, series[field])
+
+    def shifted(value: Curve | None) -> Curve | None:
+        return None if value is None else Curve(value.time - origin, value.values)
+
+    return RunData(
+        name=bag.stem if bag.is_file() else bag.name, joint_names=names,
+        reference_position=shifted(reference['position']),
+        reference_velocity=shifted(reference['velocity']),
+        reference_acceleration=shifted(reference['acceleration']),
+        true_position=curve(plant, 'position'), true_velocity=curve(plant, 'velocity'),
+        true_effort=curve(plant, 'effort'),
+        measured_position=curve(measured, 'position') if measured is not None
+        else curve(controller, 'measured_position'),
+        estimated_velocity=curve(controller, 'estimated_velocity'),
+        torque_command=curve(controller, 'torque_command'),
+        saturated=curve(status, 'saturated'))
+
+
+def _at(curve: Curve, time: FloatArray, joint: int) -> FloatArray:
+    """A curve's joint column interpolated at the given times (NaN outside its span)."""
+    return np.interp(time, curve.time, curve.values[:, joint], left=np.nan, right=np.nan)
+
+
+def _derivative(curve: Curve, joint: int) -> tuple[FloatArray, FloatArray]:
+    """Finite-difference rate of one joint column (central differences)."""
+    if len(curve.time) < 3:
+        return curve.time, np.full(len(curve.time), np.nan)
+    return curve.time, np.gradient(curve.values[:, joint], curve.time)
+
+
+def _figure(rows: int, title: str, height_per_row: float = 2.1):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(10.0, 1.2 + height_per_row * rows), dpi=DPI,
+                    layout='constrained')
+    FigureCanvasAgg(figure)
+    axes = figure.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
+    figure.suptitle(title, fontsize=13)
+    for axis in axes:
+        axis.grid(True, alpha=0.3)
+    axes[-1].set_xlabel('time (s)')
+    return figure, axes
+
+
+def _save(figure, path: pathlib.Path) -> pathlib.Path:
+    figure.savefig(path)
+    return path
+
+
+def plot_tracking_error(run: RunData, robot: RobotDescription, out_dir: pathlib.Path
+                        ) -> pathlib.Path | None:
+    if run.reference_position is None or (run.true_position is None
+                                          and run.measured_position is None):
+        return None
+    reference = run.reference_position
+    three_sigma = math.degrees(3.0 * robot.encoder_noise_stddev)
+    figure, axes = _figure(len(run.joint_names), f'{run.name}: tracking error per joint')
+    for joint, (axis, name) in enumerate(zip(axes, run.joint_names)):
+        if run.measured_position is not None:
+            error = reference.values[:, joint] - _at(run.measured_position, reference.time,
+                                                     joint)
+            axis.plot(reference.time, np.degrees(error), color=COLORS['measured'], lw=0.6,
+                      alpha=0.7, label='measured  q_d - q_enc')
+        if run.true_position is not None:
+            error = reference.values[:, joint] - _at(run.true_position, reference.time, joint)
+            axis.plot(reference.time, np.degrees(error), color=COLORS['true'], lw=1.4,
+                      label='true  q_d - q')
+        for sign in (1.0, -1.0):
+            axis.axhline(sign * three_sigma, color='0.4', ls='--', lw=0.8,
+                         label='encoder ±3σ' if sign > 0 else None)
+        axis.set_ylabel(f'{name}\nerror (deg)')
+    axes[0].legend(loc='upper right', fontsize=8, ncol=3)
+    return _save(figure, out_dir / f'{run.name}_tracking_error.png')
+
+
+def plot_joint(run: RunData, joint: int, out_dir: pathlib.Path) -> pathlib.Path:
+    name = run.joint_names[joint]
+    figure, axes = _figure(3, f'{run.name}: {name} (joint {joint + 1}) trajectory')
+    position_axis, velocity_axis, acceleration_axis = axes
+
+    def desired(axis, curve: Curve | None) -> None:
+        if curve is not None:
+            axis.plot(curve.time, np.degrees(curve.values[:, joint]), color=COLORS['desired'],
+                      lw=1.6, ls='--', label='desired')
+
+    desired(position_axis, run.reference_position)
+    if run.measured_position is not None:
+        position_axis.plot(run.measured_position.time,
+                           np.degrees(run.measured_position.values[:, joint]),
+                           color=COLORS['measured'], lw=0.6, alpha=0.8, label='measured')
+    if run.true_position is not None:
+        position_axis.plot(run.true_position.time, np.degrees(run.true_position.values[:, joint]),
+                           color=COLORS['true'], lw=1.0, label='true')
+    position_axis.set_ylabel('position (deg)')
+
+    desired(velocity_axis, run.reference_velocity)
+    if run.estimated_velocity is not None:
+        velocity_axis.plot(run.estimated_velocity.time,
+                           np.degrees(run.estimated_velocity.values[:, joint]),
+                           color=COLORS['measured'], lw=0.6, alpha=0.8, label='estimated')
+    if run.true_velocity is not None:
+        velocity_axis.plot(run.true_velocity.time, np.degrees(run.true_velocity.values[:, joint]),
+                           color=COLORS['true'], lw=1.0, label='true')
+    velocity_axis.set_ylabel('velocity (deg/s)')
+
+    desired(acceleration_axis, run.reference_acceleration)
+    scale_curves = []
+    if run.reference_acceleration is not None:
+        scale_curves.append(run.reference_acceleration.values[:, joint])
+    if run.estimated_velocity is not None:
+        time, rate = _derivative(run.estimated_velocity, joint)
+        acceleration_axis.plot(time, np.degrees(rate), color=COLORS['measured'], lw=0.4,
+                               alpha=0.4, label='d/dt estimated')
+    if run.true_velocity is not None:
+        time, rate = _derivative(run.true_velocity, joint)
+        acceleration_axis.plot(time, np.degrees(rate), color=COLORS['true'], lw=1.0,
+                               label='true (d/dt q̇)')
+        scale_curves.append(rate)
+    _limit_to(acceleration_axis, scale_curves)
+    acceleration_axis.set_ylabel('acceleration (deg/s²)')
+    for axis in axes:
+        axis.legend(loc='upper right', fontsize=8, ncol=3)
+    return _save(figure, out_dir / f'{run.name}_{name}.png')
+
+
+def _limit_to(axis, curves: Sequence[FloatArray]) -> None:
+    """Scale the y axis to the desired and true curves; the noisy estimate may clip."""
+    finite = [np.degrees(values[np.isfinite(values)]) for values in curves]
+    finite = [values for values in finite if values.size]
+    if not finite:
+        return
+    low = min(float(np.percentile(values, 0.5)) for values in finite)
+    high = max(float(np.percentile(values, 99.5)) for values in finite)
+    # A constant acceleration (a blend) still gets a readable axis around it.
+    span = max(high - low, 0.2 * max(abs(low), abs(high)), 1e-3)
+    axis.set_ylim(low - 0.25 * span, high + 0.25 * span)
+    axis.ticklabel_format(axis='y', useOffset=False)
+
+
+def plot_torque(run: RunData, robot: RobotDescription, out_dir: pathlib.Path
+                ) -> pathlib.Path | None:
+    if run.torque_command is None and run.true_effort is None:
+        return None
+    figure, axes = _figure(len(run.joint_names), f'{run.name}: joint torques')
+    for joint, (axis, name) in enumerate(zip(axes, run.joint_names)):
+        limit = float(robot.torque_limits[joint])
+        if run.torque_command is not None:
+            axis.plot(run.torque_command.time, run.torque_command.values[:, joint],
+                      color=COLORS['desired'], lw=0.8, label='commanded')
+        if run.true_effort is not None:
+            axis.plot(run.true_effort.time, run.true_effort.values[:, joint],
+                      color=COLORS['true'], lw=1.0, label='applied')
+        for sign in (1.0, -1.0):
+            axis.axhline(sign * limit, color=COLORS['limit'], ls='--', lw=0.9,
+                         label=f'limit ±{limit:.1f} N m' if sign > 0 else None)
+        if run.saturated is not None:
+            hits = run.saturated.values[:, joint] > 0.5
+            if np.any(hits) and run.true_effort is not None:
+                marks = _at(run.true_effort, run.saturated.time[hits], joint)
+                axis.plot(run.saturated.time[hits], marks, 'x', color=COLORS['limit'], ms=4,
+                          label=f'saturated ({int(np.sum(hits))} steps)')
+        axis.set_ylabel(f'{name}\ntorque (N m)')
+        axis.legend(loc='upper right', fontsize=8, ncol=4)
+    return _save(figure, out_dir / f'{run.name}_torque.png')
+
+
+def plot_bag(bag_path: str | pathlib.Path, out_dir: str | pathlib.Path,
+             robot: RobotDescription | None = None) -> list[pathlib.Path]:
+    """Write the figure set of one bag into out_dir; the PNG paths written."""
+    robot = robot or load_description()
+    out = pathlib.Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    run = load_run(bag_path, robot)
+    written = [plot_tracking_error(run, robot, out)]
+    written += [plot_joint(run, joint, out) for joint in run.moving_joints()]
+    written.append(plot_torque(run, robot, out))
+    return [path for path in written if path is not None]

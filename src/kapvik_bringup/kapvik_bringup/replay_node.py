@@ -1,0 +1,188 @@
+"""replay_node: publishes a recorded bag on its topics, paced by the recorded times.
+
+Each message goes out as its recorded CDR bytes (rclpy's Publisher.publish accepts a
+serialized `bytes` message and sends it unchanged: nothing is decoded or re-encoded), in
+logTime order, at wall time start + (logTime - first logTime) / rate, with the QoS its
+publishers offered when it was recorded (recorder_node.offer_qos: a transient-local topic
+is replayed transient local). Topics whose message package is not installed here (e.g.
+tf2_msgs) cannot be published from Python and are skipped with a warning.
+
+With `clock`, /clock (rosgraph_msgs/Clock) is published with each message's logTime just
+before the message, so use_sim_time nodes run on the recorded time; the bag's own /clock
+is then not replayed. With `loop`, the bag restarts from its first message when it ends;
+otherwise the node reports `finished` and main() exits.
+
+Published topics: the bag's topics (or `topics`), and /clock with `clock`.
+Parameters (all read-only):
+  bag (string): the bag (folder or .mcap file); required.
+  rate (double): speed factor, > 0; default 1.0.
+  topics (string[]): topics to replay; empty (default): all.
+  clock (bool): publish /clock from logTime; default false.
+  loop (bool): start over at the end; default false.
+  start_delay (double): wall s between creating the publishers and the first message, for
+    subscribers to connect; default 1.0.
+  tick (double): wall s between pacing checks (the timing resolution); default 0.002.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Iterator, Sequence
+from typing import Any
+
+from rcl_interfaces.msg import FloatingPointRange
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+from kapvik_bringup import bag_reader, mcap_schema
+from kapvik_bringup.recorder_node import declare_read_only, offer_qos
+
+CLOCK_TOPIC = '/clock'
+CLOCK_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+
+class ReplayNode(Node):
+    """Publishes one bag; `finished` turns true after its last message (unless looping)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('replay_node', **kwargs)
+
+        def declare(name: str, value: Any, description: str, **extra: Any) -> Any:
+            return declare_read_only(self, name, value, description, **extra)
+
+        def positive(low: float, high: float) -> dict[str, Any]:
+            return {'floating_point_range': [FloatingPointRange(from_value=low, to_value=high)]}
+
+        bag = declare('bag', '', 'bag to replay (rosbag2 folder or .mcap file)')
+        self.rate = declare('rate', 1.0, 'speed factor (2 = twice as fast)',
+                            **positive(1e-3, 1e3))
+        topics = declare('topics', [], 'topics to replay; empty = all')
+        self.publish_clock = declare('clock', False, 'publish /clock from the logTimes')
+        self.loop = declare('loop', False, 'start over when the bag ends')
+        start_delay = declare('start_delay', 1.0, 'wall s before the first message',
+                              **positive(0.0, 60.0))
+        tick = declare('tick', 0.002, 'wall s between pacing checks', **positive(1e-4, 1.0))
+        if not bag:
+            raise ValueError('parameter bag is required: the bag folder or .mcap file')
+        self.bag = bag
+        info = bag_reader.bag_info(bag)
+        known = {topic.name: topic for topic in info.topics}
+        unknown = [topic for topic in topics if topic not in known]
+        if unknown:
+            raise ValueError(f'{bag} has no topic {", ".join(unknown)}; it has '
+                             f'{", ".join(known)}')
+        chosen = [known[name] for name in (topics or known)]
+        if self.publish_clock and any(topic.name == CLOCK_TOPIC for topic in chosen):
+            self.get_logger().info(f'not replaying the recorded {CLOCK_TOPIC}: '
+                                   'it is generated from the logTimes')
+            chosen = [topic for topic in chosen if topic.name != CLOCK_TOPIC]
+        self.publishers_by_topic: dict[str, Any] = {}
+        for topic in chosen:
+            try:
+                message_class = mcap_schema.import_message_class(topic.type)
+            except mcap_schema.SchemaError as error:
+                self.get_logger().warning(f'skipping {topic.name}: {error}')
+                continue
+            self.publishers_by_topic[topic.name] = self.create_publisher(
+                message_class, topic.name, offer_qos(topic.offered_qos_profiles))
+        self.clock_publisher = None
+        if self.publish_clock:
+            from rosgraph_msgs.msg import Clock as ClockMessage
+
+            self._clock_message = ClockMessage
+            self.clock_publisher = self.create_publisher(ClockMessage, CLOCK_TOPIC, CLOCK_QOS)
+        self.published_count = 0
+        self.loops = 0
+        self.finished = not self.publishers_by_topic
+        self._wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self._start_delay_ns = int(start_delay * 1e9)
+        self._restart(self._start_delay_ns)
+        self.timer = self.create_timer(tick, self.step, clock=self._wall)
+        self.get_logger().info(
+            f'replaying {len(self.publishers_by_topic)} topics of {bag} '
+            f'({info.duration:.3f} s recorded) at rate {self.rate:g}'
+            + (' with /clock' if self.publish_clock else '') + (', looping' if self.loop else ''))
+
+    def _restart(self, delay_ns: int) -> None:
+        self._messages: Iterator[bag_reader.RawMessage] = bag_reader.iter_raw_messages(
+            self.bag, list(self.publishers_by_topic))
+        self._pending = next(self._messages, None)
+        self._bag_start_ns = self._pending.log_time_ns if self._pending is not None else 0
+        self._wall_start_ns = self._wall.now().nanoseconds + delay_ns
+        self._last_clock_ns = -1
+
+    def due_ns(self, log_time_ns: int) -> int:
+        """Wall time (steady clock, ns) at which a message of this logTime goes out."""
+        return self._wall_start_ns + int((log_time_ns - self._bag_start_ns) / self.rate)
+
+    def step(self) -> None:
+        """Publish every message that is due; restart or finish at the end of the bag."""
+        if self.finished:
+            return
+        now = self._wall.now().nanoseconds
+        while self._pending is not None and self.due_ns(self._pending.log_time_ns) <= now:
+            message = self._pending
+            if self.clock_publisher is not None and message.log_time_ns > self._last_clock_ns:
+                clock = self._clock_message()
+                clock.clock.sec, clock.clock.nanosec = divmod(message.log_time_ns, 1_000_000_000)
+                self.clock_publisher.publish(clock)
+                self._last_clock_ns = message.log_time_ns
+            self.publishers_by_topic[message.topic].publish(message.data)
+            self.published_count += 1
+            self._pending = next(self._messages, None)
+        if self._pending is None:
+            self.loops += 1
+            if self.loop:
+                self._restart(0)
+            else:
+                self.finished = True
+                self.get_logger().info(f'replay of {self.bag} done: '
+                                       f'{self.published_count} messages')
+
+    def wait_for_delivery(self, timeout: float = 2.0) -> bool:
+        """Block until reliable subscribers acknowledged everything (or timeout s)."""
+        from rclpy.duration import Duration
+
+        deadline = time.monotonic() + timeout
+        publishers = list(self.publishers_by_topic.values())
+        if self.clock_publisher is not None:
+            publishers.append(self.clock_publisher)
+        return all(publisher.wait_for_all_acked(
+            Duration(seconds=max(deadline - time.monotonic(), 0.0))) for publisher in publishers)
+
+
+def run_replay(overrides: Sequence[Parameter] = (), args: Sequence[str] | None = None) -> int:
+    """Run a ReplayNode until the bag is done (or SIGINT); the process exit code."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.experimental import EventsExecutor
+
+    from kapvik_description.node_main import spin_nodes
+
+    rclpy.init(args=None if args is None else list(args))
+    try:
+        node = ReplayNode(parameter_overrides=list(overrides))
+    except (ValueError, RuntimeError, KeyError, OSError) as error:
+        print(f'replay_node: error: {error}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 1
+    try:
+        spin_nodes(EventsExecutor(), [node], until=lambda: node.finished)
+        node.wait_for_delivery()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    return run_replay(args=args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

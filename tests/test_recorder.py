@@ -1,0 +1,363 @@
+"""recorder_node: a live graph recorded to MCAP, read back by independent readers.
+
+In process: synthetic publishers (volatile and transient local) and the recorder on a
+private context. As processes: .venv/bin/recorder_node stopped by SIGINT / SIGTERM (a
+complete file) and by SIGKILL (a file whose finished chunks are readable).
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import time
+from typing import Any
+
+import numpy as np
+import pytest
+
+from ros_helpers import spin_until
+from test_bag_writer import counts, plain, read_with_mcap_ros2, read_with_rosbags
+
+from kapvik_bringup import bag_reader
+
+RECORDER = pathlib.Path(sys.prefix) / 'bin' / 'recorder_node'
+
+
+def joint_state(robot: Any, tick: int, position: Any) -> Any:
+    from sensor_msgs.msg import JointState
+
+    message = JointState(name=list(robot.joint_names), position=[float(v) for v in position],
+                         velocity=[0.1 * tick, 0.0, -0.2, 0.0], effort=[1.0, 2.0, 3.0, 4.0])
+    message.header.stamp.sec, message.header.stamp.nanosec = 100 + tick // 100, \
+        (tick % 100) * 10_000_000
+    return message
+
+
+def controller_state(robot: Any, tick: int) -> Any:
+    from kapvik_interfaces.msg import ControllerState
+
+    message = ControllerState(joint_names=list(robot.joint_names),
+                              reference_position=[0.0, 1.0 + 0.01 * tick, 0.5, 0.0],
+                              torque_command=[0.0, 12.5, -3.25, 0.0], tracking=True)
+    message.header.stamp.sec, message.header.stamp.nanosec = 100 + tick // 100, \
+        (tick % 100) * 10_000_000
+    return message
+
+
+class Graph:
+    """Synthetic publishers of a few of the graph's topics, on their documented QoS."""
+
+    def __init__(self, context: Any, depth: int = 10) -> None:
+        import rclpy
+        from kapvik_interfaces.msg import ControllerState
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import String
+
+        self.node = rclpy.create_node('synthetic_graph', context=context)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        reliable = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
+        self.description = self.node.create_publisher(String, '/robot_description', latched)
+        self.true_state = self.node.create_publisher(JointState, '/plant/joint_states', reliable)
+        self.measured = self.node.create_publisher(JointState, '/joint_states', reliable)
+        self.controller = self.node.create_publisher(ControllerState, '/controller/state',
+                                                     reliable)
+        self.sent: dict[str, list[Any]] = {}
+
+    def publish(self, publisher: Any, message: Any) -> None:
+        publisher.publish(message)
+        self.sent.setdefault(publisher.topic_name, []).append(message)
+
+    def matched(self, subscribers: int = 1) -> bool:
+        return all(publisher.get_subscription_count() >= subscribers for publisher in (
+            self.description, self.true_state, self.measured, self.controller))
+
+
+def recorder(context: Any, output: pathlib.Path, **parameters: Any) -> Any:
+    from rclpy.parameter import Parameter
+
+    from kapvik_bringup.recorder_node import RecorderNode
+
+    overrides = [Parameter('output', value=str(output))]
+    for name, value in parameters.items():
+        overrides.append(Parameter(name, Parameter.Type.STRING_ARRAY, value)
+                         if isinstance(value, list) else Parameter(name, value=value))
+    return RecorderNode(context=context, parameter_overrides=overrides)
+
+
+def test_records_the_graph_with_qos_stamps_and_tf(ros_context: Any, tmp_path: pathlib.Path,
+                                                  robot: Any) -> None:
+    from rclpy.experimental import EventsExecutor
+    from std_msgs.msg import String
+
+    from kapvik_dynamics.kinematics import Kinematics
+
+    graph = Graph(ros_context)
+    graph.publish(graph.description, String(data='<robot name="kapvik_arm"/>'))  # before
+    bag = tmp_path / 'graph'
+    node = recorder(ros_context, bag)
+    executor = EventsExecutor(context=ros_context)
+    executor.add_node(graph.node)
+    executor.add_node(node)
+    try:
+        assert spin_until(executor, lambda: graph.matched() and node.ready(
+            ['/plant/joint_states', 'joint_states', '/controller/state']), 10.0)
+        assert not node.ready(['/planned_trajectory'])
+        positions = [np.array([0.1, 0.4 + 0.01 * tick, -0.3, 0.05]) for tick in range(30)]
+        for tick, position in enumerate(positions):
+            graph.publish(graph.true_state, joint_state(robot, tick, position))
+            graph.publish(graph.measured, joint_state(robot, tick, position + 1e-4))
+            graph.publish(graph.controller, controller_state(robot, tick))
+            executor.spin_once(timeout_sec=0.0)
+        expected = {topic: len(messages) for topic, messages in graph.sent.items()}
+        assert spin_until(executor, lambda: all(
+            node.writer.topics[topic].message_count == count
+            for topic, count in expected.items()), 10.0), node.writer.topics
+    finally:
+        executor.remove_node(node)
+        node.destroy_node()   # closes the bag
+        graph.node.destroy_node()
+
+    expected['/tf'] = expected['/plant/joint_states']
+    by_rosbags = read_with_rosbags(bag)
+    by_mcap = read_with_mcap_ros2(bag)
+    recorded = {topic: count for topic, count in counts(by_mcap).items() if topic != '/rosout'}
+    assert recorded == expected
+    assert {topic: count for topic, count in counts(by_rosbags).items()
+            if topic != '/rosout'} == expected
+    for topic, messages in graph.sent.items():   # same payloads, in order
+        assert [item[2] for item in by_mcap[topic]] == [plain(msg) for msg in messages], topic
+    # publishTime = header stamp; logTime = receive time on the node clock (wall here).
+    for log_time, publish_time, message in by_mcap['/controller/state']:
+        stamp = message['header']['stamp']
+        assert publish_time == stamp['sec'] * 1_000_000_000 + stamp['nanosec']
+        assert abs(log_time - time.time_ns()) < 60e9
+    info = bag_reader.bag_info(bag)
+    assert info.complete
+    latched = info.topic('/robot_description').offered_qos_profiles
+    assert [(qos.reliability, qos.durability) for qos in latched] == \
+        [('reliable', 'transient_local')]
+    assert info.topic('/plant/joint_states').type_description_hash.startswith('RIHS01_')
+
+    # /tf: the chain of recorded transforms gives the kinematics' tool pose.
+    kinematics = Kinematics(robot)
+    frames = [robot.base_frame] + [joint.child_link for joint in robot.joints] + \
+        [robot.tool_frame]
+    for (_, publish_time, tf), position in zip(by_mcap['/tf'], positions):
+        transforms = tf['transforms']
+        assert [(item['header']['frame_id'], item['child_frame_id']) for item in transforms] \
+            == list(zip(frames[:-1], frames[1:]))
+        pose = np.eye(4)
+        for item in transforms:
+            pose = pose @ matrix(item['transform'])
+        np.testing.assert_allclose(pose, kinematics.tool_pose(position), atol=1e-12)
+    assert [item[1] for item in by_mcap['/tf']] == \
+        [item[1] for item in by_mcap['/plant/joint_states']]
+
+
+def matrix(transform: dict[str, Any]) -> Any:
+    x, y, z, w = (transform['rotation'][key] for key in 'xyzw')
+    rotation = np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    result = np.eye(4)
+    result[:3, :3] = rotation
+    result[:3, 3] = [transform['translation'][key] for key in 'xyz']
+    return result
+
+
+def test_tf_frames_match_the_urdf(robot: Any) -> None:
+    """Foxglove places the URDF links by /tf: each recorded transform must be the URDF
+    joint's origin times its rotation about z, for the same link names."""
+    import xml.etree.ElementTree as ElementTree
+
+    from kapvik_bringup.recorder_node import ArmTransforms
+    from kapvik_description.model import share_directory
+
+    urdf = ElementTree.parse(share_directory() / 'urdf' / 'kapvik.urdf').getroot()
+    joints = {joint.find('child').get('link'): joint for joint in urdf.findall('joint')}
+    arm = ArmTransforms(robot)
+    q = np.array([0.3, -0.4, 0.7, -0.2])
+    for index, ((parent, child), transform) in enumerate(zip(arm.frames, arm.transforms(q))):
+        joint = joints[child]
+        assert joint.find('parent').get('link') == parent
+        origin = joint.find('origin')
+        roll, pitch, yaw = (float(value) for value in origin.get('rpy').split())
+        expected = np.eye(4)
+        expected[:3, :3] = rotation_z(yaw) @ rotation_y(pitch) @ rotation_x(roll)
+        expected[:3, 3] = [float(value) for value in origin.get('xyz').split()]
+        if joint.get('type') == 'revolute':
+            turn = np.eye(4)
+            turn[:3, :3] = rotation_z(q[index])
+            expected = expected @ turn
+        np.testing.assert_allclose(transform, expected, atol=1e-12, err_msg=child)
+
+
+def rotation_x(angle: float) -> Any:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def rotation_y(angle: float) -> Any:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def rotation_z(angle: float) -> Any:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def test_log_time_is_sim_time_under_use_sim_time(ros_context: Any, tmp_path: pathlib.Path,
+                                                 robot: Any) -> None:
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from rclpy.qos import QoSProfile
+    from rosgraph_msgs.msg import Clock
+
+    graph = Graph(ros_context)
+    clock = graph.node.create_publisher(Clock, '/clock', QoSProfile(depth=10))
+    node = recorder(ros_context, tmp_path / 'sim.mcap', topics=['/joint_states'],
+                    derive_tf=False, use_sim_time=True)
+    executor = EventsExecutor(context=ros_context)
+    executor.add_node(graph.node)
+    executor.add_node(node)
+    try:
+        assert spin_until(executor, lambda: node.ready(['/joint_states'])
+                          and clock.get_subscription_count() >= 1, 10.0)
+        for tick in range(3):
+            now = rclpy.time.Time(seconds=42.0 + tick * 0.01).to_msg()
+            clock.publish(Clock(clock=now))
+            assert spin_until(executor, lambda: node.get_clock().now().nanoseconds
+                              == now.sec * 1_000_000_000 + now.nanosec, 5.0)
+            graph.publish(graph.measured, joint_state(robot, tick, np.zeros(4)))
+            assert spin_until(executor, lambda: node.writer.message_count == tick + 1, 5.0)
+    finally:
+        executor.remove_node(node)
+        node.destroy_node()
+        graph.node.destroy_node()
+    log_times = [raw.log_time_ns for raw in bag_reader.iter_raw_messages(tmp_path / 'sim.mcap')]
+    assert log_times == [42_000_000_000, 42_010_000_000, 42_020_000_000]
+
+
+def test_topic_list_and_exclude(ros_context: Any, tmp_path: pathlib.Path, robot: Any) -> None:
+    from rclpy.experimental import EventsExecutor
+
+    graph = Graph(ros_context)
+    node = recorder(ros_context, tmp_path / 'some.mcap',
+                    topics=['/joint_states', 'controller/state'], exclude=['/controller/state'],
+                    derive_tf=False)
+    executor = EventsExecutor(context=ros_context)
+    executor.add_node(graph.node)
+    executor.add_node(node)
+    try:
+        assert spin_until(executor, lambda: graph.measured.get_subscription_count() >= 1, 10.0)
+        for tick in range(5):
+            graph.publish(graph.measured, joint_state(robot, tick, np.zeros(4)))
+            graph.publish(graph.true_state, joint_state(robot, tick, np.zeros(4)))
+        assert spin_until(executor,
+                          lambda: node.writer.topics['/joint_states'].message_count == 5, 10.0)
+        assert set(node.recording) == {'/joint_states'}
+    finally:
+        executor.remove_node(node)
+        node.destroy_node()
+        graph.node.destroy_node()
+    assert {topic.name: topic.message_count
+            for topic in bag_reader.bag_info(tmp_path / 'some.mcap').topics} == \
+        {'/joint_states': 5}
+
+
+def test_bad_parameters_are_refused(ros_context: Any, tmp_path: pathlib.Path) -> None:
+    from kapvik_bringup.bag_writer import BagError
+
+    with pytest.raises(BagError, match='compression'):
+        recorder(ros_context, tmp_path / 'x', compression='rar')
+
+
+# -- as a process -----------------------------------------------------------------------------
+
+def start_recorder(output: pathlib.Path, *parameters: str) -> subprocess.Popen[bytes]:
+    command = [str(RECORDER), '--ros-args', '-p', f'output:={output}',
+               '-p', 'topics:=[/joint_states]', '-p', 'derive_tf:=false', *parameters]
+    return subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, env=dict(os.environ))
+
+
+def publish_to_process(ros_context: Any, robot: Any, process: subprocess.Popen[bytes],
+                       count: int) -> Any:
+    """Publish count JointStates once the recorder process subscribed; the graph."""
+    from rclpy.duration import Duration
+    from rclpy.experimental import EventsExecutor
+
+    graph = Graph(ros_context, depth=count)   # a burst: keep all of it until acknowledged
+    executor = EventsExecutor(context=ros_context)
+    executor.add_node(graph.node)
+    try:
+        assert spin_until(executor, lambda: graph.measured.get_subscription_count() >= 1
+                          or process.poll() is not None, 20.0), 'the recorder did not subscribe'
+        assert process.poll() is None, process.stdout.read().decode() if process.stdout else ''
+        for tick in range(count):
+            graph.publish(graph.measured, joint_state(robot, tick, np.full(4, tick * 1e-3)))
+        assert graph.measured.wait_for_all_acked(Duration(seconds=10.0))
+    finally:
+        executor.remove_node(graph.node)
+    return graph
+
+
+@pytest.mark.parametrize('stop_signal', [signal.SIGINT, signal.SIGTERM])
+def test_signal_finishes_the_bag(ros_context: Any, tmp_path: pathlib.Path, robot: Any,
+                                 stop_signal: signal.Signals) -> None:
+    bag = tmp_path / 'stopped'
+    process = start_recorder(bag)
+    try:
+        graph = publish_to_process(ros_context, robot, process, 200)
+    finally:
+        process.send_signal(stop_signal)
+        output, _ = process.communicate(timeout=20)
+    assert process.returncode == 0, output.decode()
+    info = bag_reader.bag_info(bag)
+    assert info.complete and (bag / 'metadata.yaml').is_file()
+    assert info.topic('/joint_states').message_count == 200
+    recorded = read_with_mcap_ros2(bag)['/joint_states']
+    assert [item[2] for item in recorded] == [plain(msg) for msg in graph.sent['/joint_states']]
+    graph.node.destroy_node()
+
+
+def test_sigkill_leaves_readable_finished_chunks(ros_context: Any, tmp_path: pathlib.Path,
+                                                 robot: Any) -> None:
+    from mcap.exceptions import McapError
+    from mcap.reader import NonSeekingReader
+
+    bag = tmp_path / 'killed.mcap'
+    process = start_recorder(bag, '-p', 'flush_period:=0.1', '-p', 'chunk_size:=4096')
+    try:
+        publish_to_process(ros_context, robot, process, 300).node.destroy_node()
+
+        def recovered() -> list[int]:
+            stamps = []
+            with open(bag, 'rb') as stream:
+                try:
+                    for _, _, message in NonSeekingReader(stream).iter_messages(
+                            log_time_order=False):
+                        stamps.append(message.publish_time)
+                except McapError:   # where the unfinished part begins
+                    pass
+            return stamps
+
+        deadline = time.monotonic() + 10.0
+        while len(recovered()) < 300 and time.monotonic() < deadline:
+            time.sleep(0.05)   # the recorder finishes a chunk every flush_period
+    finally:
+        process.kill()
+        process.communicate(timeout=10)
+    assert process.returncode == -signal.SIGKILL
+    stamps = recovered()
+    assert stamps == [(100 + tick // 100) * 1_000_000_000 + (tick % 100) * 10_000_000
+                      for tick in range(300)]
+    info = bag_reader.bag_info(bag)
+    assert not info.complete and info.topic('/joint_states').message_count == 300

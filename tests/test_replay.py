@@ -1,0 +1,227 @@
+"""replay_node and `kapvik replay`: a bag played into a fresh recorder gives the same bag.
+
+Source bags are written with rosbags-serialized payloads; the replay publishes those bytes
+unchanged and a recorder in the same process records them again. With /clock the replay
+drives use_sim_time nodes.
+"""
+
+from __future__ import annotations
+
+import pathlib
+import subprocess
+import sys
+from typing import Any
+
+import pytest
+
+from ros_helpers import spin_until
+from test_bag_writer import (
+    LATCHED, VOLATILE, read_with_mcap_ros2, read_with_rosbags, serialize, synthetic_run,
+    typestore)
+
+from kapvik_bringup import bag_reader
+from kapvik_bringup.bag_writer import BagWriter
+
+KAPVIK = pathlib.Path(sys.prefix) / 'bin' / 'kapvik'
+TICKS = 50          # 0.5 s of a 100 Hz run
+
+
+def source_bag(path: pathlib.Path, robot: Any) -> dict[str, int]:
+    """A recorded-looking bag: latched description, the run's topics and their /tf."""
+    from mcap_ros2._dynamic import serialize_dynamic
+
+    from kapvik_bringup import mcap_schema
+    from kapvik_bringup.recorder_node import TF_QOS, TF_TYPE, ArmTransforms, tf_message
+
+    store = typestore()
+    arm = ArmTransforms(robot)
+    encode = serialize_dynamic(TF_TYPE, mcap_schema.message_definition(TF_TYPE))[TF_TYPE]
+    written: dict[str, int] = {'/robot_description': 1}
+    with BagWriter(path) as writer:
+        writer.add_topic('/robot_description', 'std_msgs/msg/String', [LATCHED])
+        writer.add_topic('/tf', TF_TYPE, [TF_QOS])
+        writer.write('/robot_description', serialize(
+            store, store.types['std_msgs/msg/String'](data='<robot name="kapvik_arm"/>')), 5)
+        for topic, type_name, message, stamp_ns in synthetic_run(store, robot, TICKS):
+            writer.add_topic(topic, type_name, [VOLATILE])
+            log_time = 1_000_000_000 + stamp_ns + 1_000 * (written.get(topic, 0) % 7)
+            writer.write(topic, serialize(store, message), log_time, stamp_ns)
+            written[topic] = written.get(topic, 0) + 1
+            if topic == '/plant/joint_states':
+                data = encode(tf_message(arm.frames, arm.transforms(message.position), stamp_ns))
+                writer.write('/tf', bytes(data), log_time, stamp_ns)
+                written['/tf'] = written.get('/tf', 0) + 1
+    return written
+
+
+def replay_node(context: Any, bag: pathlib.Path, **parameters: Any) -> Any:
+    from rclpy.parameter import Parameter
+
+    from kapvik_bringup.replay_node import ReplayNode
+
+    overrides = [Parameter('bag', value=str(bag))]
+    overrides += [Parameter(name, Parameter.Type.STRING_ARRAY, value) if isinstance(value, list)
+                  else Parameter(name, value=value) for name, value in parameters.items()]
+    return ReplayNode(context=context, parameter_overrides=overrides)
+
+
+def test_replay_into_a_fresh_recorder_reproduces_the_bag(ros_context: Any,
+                                                         tmp_path: pathlib.Path,
+                                                         robot: Any) -> None:
+    from rclpy.experimental import EventsExecutor
+    from rclpy.parameter import Parameter
+
+    from kapvik_bringup.recorder_node import RecorderNode
+
+    source = tmp_path / 'source'
+    written = source_bag(source, robot)
+    copy = tmp_path / 'copy'
+    recorder = RecorderNode(context=ros_context, parameter_overrides=[
+        Parameter('output', value=str(copy)),
+        Parameter('exclude', value=['/parameter_events', '/rosout'])])
+    replay = replay_node(ros_context, source, rate=4.0, start_delay=1.0)
+    assert '/tf' not in replay.publishers_by_topic   # tf2_msgs has no Python package here
+    executor = EventsExecutor(context=ros_context)
+    executor.add_node(recorder)
+    executor.add_node(replay)
+    try:
+        assert spin_until(executor, lambda: replay.finished, 20.0)
+        assert replay.wait_for_delivery()
+        assert spin_until(executor, lambda: recorder.writer.message_count == sum(
+            written.values()), 10.0), recorder.writer.topics
+    finally:
+        executor.remove_node(recorder)
+        executor.remove_node(replay)
+        recorder.destroy_node()
+        replay.destroy_node()
+    assert replay.published_count == sum(written.values()) - written['/tf']
+
+    original = read_with_mcap_ros2(source)
+    again = read_with_mcap_ros2(copy)
+    assert {topic: len(items) for topic, items in again.items()} == written
+    for topic, items in original.items():
+        # Same payloads; same header stamps (publishTime) where there is a header; logTime
+        # is the new receive time.
+        assert [item[2] for item in again[topic]] == [item[2] for item in items], topic
+        if 'header' in items[0][2]:
+            assert [item[1] for item in again[topic]] == [item[1] for item in items], topic
+    assert {topic: len(items) for topic, items in read_with_rosbags(copy).items()} == written
+    # The latched topic was replayed transient local and recorded as such.
+    qos = bag_reader.bag_info(copy).topic('/robot_description').offered_qos_profiles
+    assert [profile.durability for profile in qos] == ['transient_local']
+    # Pacing: the replayed log times keep the recorded spacing, divided by the rate.
+    first = [item[0] for item in original['/plant/joint_states']]
+    second = [item[0] for item in again['/plant/joint_states']]
+    span = (first[-1] - first[0]) / 4.0
+    assert abs((second[-1] - second[0]) - span) < 0.5 * span
+
+
+def test_clock_drives_a_use_sim_time_node(ros_context: Any, tmp_path: pathlib.Path,
+                                          robot: Any) -> None:
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from rclpy.parameter import Parameter
+
+    source = tmp_path / 'source'
+    source_bag(source, robot)
+    last_log_time = last_log_time_of(source, '/plant/joint_states')
+    listener = rclpy.create_node('sim_time_listener', context=ros_context, parameter_overrides=[
+        Parameter('use_sim_time', value=True)])
+    replay = replay_node(ros_context, source, rate=10.0, clock=True, start_delay=0.5,
+                         topics=['/plant/joint_states'])
+    executor = EventsExecutor(context=ros_context)
+    executor.add_node(listener)
+    executor.add_node(replay)
+    seen: list[int] = []
+
+    def sample_clock() -> bool:
+        seen.append(listener.get_clock().now().nanoseconds)
+        return replay.finished
+
+    try:
+        assert listener.get_clock().now().nanoseconds == 0
+        assert spin_until(executor, sample_clock, 20.0)
+        assert spin_until(executor, lambda: listener.get_clock().now().nanoseconds
+                          == last_log_time, 5.0)
+    finally:
+        executor.remove_node(listener)
+        executor.remove_node(replay)
+        listener.destroy_node()
+        replay.destroy_node()
+    advancing = [value for value in seen if value > 0]
+    assert len(set(advancing)) > 5 and advancing == sorted(advancing)
+
+
+def last_log_time_of(bag: pathlib.Path, topic: str) -> int:
+    return max(raw.log_time_ns for raw in bag_reader.iter_raw_messages(bag, [topic]))
+
+
+def test_bad_requests_are_refused(ros_context: Any, tmp_path: pathlib.Path, robot: Any) -> None:
+    source = tmp_path / 'source'
+    source_bag(source, robot)
+    with pytest.raises(ValueError, match='has no topic /nope'):
+        replay_node(ros_context, source, topics=['/nope'])
+    with pytest.raises(ValueError, match='no bag at'):
+        replay_node(ros_context, tmp_path / 'missing')
+    from kapvik_bringup.replay_node import ReplayNode
+    with pytest.raises(ValueError, match='bag is required'):
+        ReplayNode(context=ros_context)
+    result = subprocess.run([str(KAPVIK), 'replay', str(source), '--rate', '0'],
+                            capture_output=True, text=True, timeout=30)
+    assert result.returncode == 2 and '--rate must be > 0' in result.stderr
+
+
+def test_kapvik_replay_command_plays_the_bag(ros_context: Any, tmp_path: pathlib.Path,
+                                             robot: Any) -> None:
+    """`kapvik replay BAG --topics .. --clock` as a process, heard by an in-process node."""
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from rclpy.parameter import Parameter
+    from rclpy.qos import QoSProfile
+    from sensor_msgs.msg import JointState
+
+    source = tmp_path / 'source'
+    written = source_bag(source, robot)
+    listener = rclpy.create_node('replay_listener', context=ros_context, parameter_overrides=[
+        Parameter('use_sim_time', value=True)])
+    received: list[Any] = []
+    listener.create_subscription(JointState, '/joint_states', received.append,
+                                 QoSProfile(depth=100))
+    executor = EventsExecutor(context=ros_context)
+    executor.add_node(listener)
+    process = subprocess.Popen([str(KAPVIK), 'replay', str(source), '--rate', '5', '--clock',
+                                '--topics', '/joint_states', '--start-delay', '1.5'],
+                               stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                               stderr=subprocess.STDOUT)
+    try:
+        assert spin_until(executor, lambda: process.poll() is not None, 25.0)
+        spin_until(executor, lambda: len(received) == written['/joint_states'], 2.0)
+        sim_time = listener.get_clock().now().nanoseconds
+    finally:
+        if process.poll() is None:
+            process.kill()
+        output = process.communicate(timeout=10)[0].decode()
+        executor.remove_node(listener)
+        listener.destroy_node()
+    assert process.returncode == 0, output
+    assert len(received) == written['/joint_states'], output
+    assert sim_time == last_log_time_of(source, '/joint_states')
+
+
+def test_loop_starts_over(ros_context: Any, tmp_path: pathlib.Path, robot: Any) -> None:
+    from rclpy.experimental import EventsExecutor
+
+    source = tmp_path / 'source'
+    written = source_bag(source, robot)
+    replay = replay_node(ros_context, source, rate=50.0, loop=True, start_delay=0.0,
+                         topics=['/joint_states'])
+    executor = EventsExecutor(context=ros_context)
+    executor.add_node(replay)
+    try:
+        assert spin_until(executor, lambda: replay.loops >= 3, 10.0)
+    finally:
+        executor.remove_node(replay)
+        replay.destroy_node()
+    assert not replay.finished
+    assert written['/joint_states'] * 3 <= replay.published_count \
+        < written['/joint_states'] * 4
