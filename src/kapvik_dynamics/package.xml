@@ -10,6 +10,7 @@
   <exec_depend>kapvik_description</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>kapvik_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

@@ -40,6 +40,9 @@ NODES = {
                  'RecorderNode'),
 }
 MODES = ('lockstep', 'realtime')
+# Topics the recorder must be connected to before the first tick, so the bag has them all.
+RECORDED_LOOP_TOPICS = ('/plant/joint_states', '/joint_states', '/effort_command',
+                        '/controller/state', '/plant/status', '/clock')
 
 
 class SimError(RuntimeError):
@@ -81,6 +84,7 @@ def node_parameters(role: str, scenario: Route, options: SimOptions) -> dict[str
     parameters: dict[str, Any] = {'use_sim_time': lockstep and role != 'plant'}
     if role == 'plant':
         parameters.update(mode=options.mode, initial_configuration=scenario.start,
+                          start_on_request=lockstep,
                           mass_scale=options.mass_scale, friction_scale=options.friction_scale)
     elif role == 'encoder':
         parameters.update(mode=options.mode, seed=options.seed)
@@ -160,6 +164,24 @@ def _spin_until(executor: Any, condition: Callable[[], bool], timeout: float,
         executor.spin_once(timeout_sec=0.05)
 
 
+def _recorder_connected(runner: Any) -> bool:
+    """The recorder (in this process or another) subscribes to every loop topic."""
+    return all(any(info.node_name == 'recorder_node'
+                   for info in runner.get_subscriptions_info_by_topic(topic))
+               for topic in RECORDED_LOOP_TOPICS)
+
+
+def _start_clock(executor: Any, runner: Any) -> None:
+    """Ask the lockstep plant to start its clock (it waits for encoder and controller)."""
+    from std_srvs.srv import Trigger
+
+    client = runner.create_client(Trigger, 'plant/start')
+    _spin_until(executor, client.service_is_ready, 60.0, 'the plant')
+    future = client.call_async(Trigger.Request())
+    _spin_until(executor, future.done, 30.0, 'the plant to start')
+    runner.destroy_client(client)
+
+
 def _node_command(role: str, parameters: dict[str, Any]) -> list[str]:
     """The command line `ros2 run <pkg> <exe> --ros-args -p ...` would execute."""
     package, executable, module, _ = NODES[role]
@@ -209,6 +231,11 @@ def run_scenario(robot: RobotDescription, scenario: Route, options: SimOptions
         say(f'{scenario.name}: waiting for the graph')
         _spin_until(executor, supervisor.action_client.server_is_ready, 60.0,
                     'the planner action server')
+        if options.bag is not None:
+            _spin_until(executor, lambda: _recorder_connected(runner), 60.0,
+                        'the recorder to subscribe to the control loop')
+        if options.mode == 'lockstep':
+            _start_clock(executor, runner)
         goal_sent_wall = time.monotonic()
         result = _drive(executor, supervisor, scenario, options, say)
         wall = time.monotonic() - goal_sent_wall
@@ -224,6 +251,10 @@ def run_scenario(robot: RobotDescription, scenario: Route, options: SimOptions
                 process.wait(timeout=10)
             except subprocess.TimeoutExpired:
                 process.kill()
+        for node in nodes:
+            if type(node).__name__ == 'RecorderNode':
+                from kapvik_bringup.recorder_node import drain
+                drain(executor, node)
         for node in nodes:
             executor.remove_node(node)
             node.destroy_node()

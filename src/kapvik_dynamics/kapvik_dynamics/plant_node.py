@@ -12,6 +12,9 @@ Subscribed topics:
   /effort_command (sensor_msgs/JointState): joint torques (N m) in `effort`, with names.
   /joint_states (sensor_msgs/JointState): the encoder's readings, only to tell in lockstep
     which node is late.
+Services:
+  /plant/start (std_srvs/Trigger): lockstep with `start_on_request`: start the clock (a
+    runner first waits for its recorder to connect so that the bag holds every tick).
 Modes (parameter `mode`):
   lockstep: the plant owns /clock and advances one control period only once the
     controller's command for the current tick (same stamp as the reading) has arrived.
@@ -33,6 +36,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
 
 from kapvik_description import load_description
 from kapvik_description.joint_state_io import joint_state_msg, read_joint_vector
@@ -101,6 +105,10 @@ class PlantNode(Node):
         friction_scale = self.declare_parameter(
             'friction_scale', 1.0, _descriptor('scale of Coulomb friction vs the description',
                                                double, read_only=True, low=0.0, high=2.0)).value
+        self.start_requested = not self.declare_parameter(
+            'start_on_request', False,
+            _descriptor('lockstep: wait for a /plant/start call before the first tick',
+                        ParameterType.PARAMETER_BOOL, read_only=True)).value
         gravity = self.declare_parameter(
             'gravity', robot.gravity, _descriptor('gravity (m/s^2)', double, read_only=True,
                                                   low=0.0, high=20.0)).value
@@ -132,6 +140,7 @@ class PlantNode(Node):
             self.started = False
             self.waiting_since = time.monotonic()
             self.create_timer(0.05, self.lockstep_supervisor)
+            self.create_service(Trigger, 'plant/start', self.on_start_request)
         else:
             # Brakes stay engaged until the first valid command, as on the real arm.
             self.braking = True
@@ -169,6 +178,13 @@ class PlantNode(Node):
                 self.braking = False
                 self.get_logger().info('valid command: brakes released')
 
+    def on_start_request(self, request: Trigger.Request, response: Trigger.Response
+                         ) -> Trigger.Response:
+        response.success = not self.started
+        response.message = 'starting the clock' if response.success else 'already running'
+        self.start_requested = True
+        return response
+
     def on_reading(self, msg: JointState) -> None:
         self.last_reading_ns = max(self.last_reading_ns, nanoseconds_from_stamp(msg.header.stamp))
 
@@ -183,7 +199,7 @@ class PlantNode(Node):
     def lockstep_supervisor(self) -> None:
         waited = time.monotonic() - self.waiting_since
         if not self.started:
-            if self.graph_ready():
+            if self.start_requested and self.graph_ready():
                 self.started = True
                 self.publish_tick()
             elif waited > self.lockstep_warn_after:
