@@ -82,7 +82,7 @@ def bare_ring_ticks_per_second(ticks: int = RING_TICKS) -> float:
         rclpy.try_shutdown(context=context)
 
 
-RING_PROCESS = '''
+RING_PROCESS = """
 import sys, time, rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
@@ -97,7 +97,7 @@ try:
         executor.spin_once(timeout_sec=0.1)
 except (KeyboardInterrupt, ExternalShutdownException):
     pass
-'''
+"""
 
 
 def bare_ring_processes_ticks_per_second(ticks: int = RING_TICKS) -> float:

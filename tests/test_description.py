@@ -29,7 +29,8 @@ def test_joint_records_in_base_to_tip_order(robot):
 
 def test_convention_of_the_brief(robot):
     """offset [0, 90, 180, 0] deg and a = [0, 0, 0.44, 0.46] m reproduce the report."""
-    assert np.degrees([joint.mdh.offset for joint in robot.joints]) == pytest.approx([0, 90, 180, 0])
+    offsets_deg = np.degrees([joint.mdh.offset for joint in robot.joints])
+    assert offsets_deg == pytest.approx([0, 90, 180, 0])
     assert [joint.mdh.a for joint in robot.joints] == [0.0, 0.0, 0.44, 0.46]
     assert np.degrees([joint.mdh.alpha for joint in robot.joints]) == pytest.approx([0, 90, 0, 0])
 
@@ -108,7 +109,8 @@ def test_load_is_cached(robot):
 
 @pytest.mark.parametrize('edit, field', [
     (lambda doc: doc['joints'].pop(2), 'joints'),
-    (lambda doc: doc['joints'][1]['limits_deg'].update(lower=100.0), 'joints[1] (shoulder_joint).limits_deg'),
+    (lambda doc: doc['joints'][1]['limits_deg'].update(lower=100.0),
+     'joints[1] (shoulder_joint).limits_deg'),
     (lambda doc: doc['configurations'][1].update(positions_deg=[0, 95, -83.58, 0]),
      'configurations[1] (navigation).positions_deg[1]'),
     (lambda doc: doc['joints'][0].pop('gear_ratio'), 'joints[0] (azimuth_joint).gear_ratio'),
@@ -119,9 +121,11 @@ def test_load_is_cached(robot):
      'scenarios[0] (stowage_to_navigation).segment_times'),
     (lambda doc: doc['scenarios'][2]['via_points_deg'][0].__setitem__(1, -70.2),
      'scenarios[2] (sample_retrieval_to_sample_transfer).via_points_deg'),
-    (lambda doc: doc['scenarios'][0].update(goal='parking'), 'scenarios[0] (stowage_to_navigation).goal'),
+    (lambda doc: doc['scenarios'][0].update(goal='parking'),
+     'scenarios[0] (stowage_to_navigation).goal'),
     (lambda doc: doc['motor'].update(efficiency=1.5), 'motor.efficiency'),
-    (lambda doc: doc['joints'][1]['tube'].update(inner_radius=0.03), 'joints[1] (shoulder_joint).tube'),
+    (lambda doc: doc['joints'][1]['tube'].update(inner_radius=0.03),
+     'joints[1] (shoulder_joint).tube'),
     (lambda doc: doc['joints'][1].update(name='azimuth_joint'), 'joints[1].name'),
 ])
 def test_malformed_file_names_the_field(edit, field):

@@ -39,7 +39,8 @@ def test_service_and_action_round_trip(ros_context):
         return response
 
     def list_configurations(request, response):
-        response.configurations = [NamedConfiguration(name='stowage', positions=[0.0, 1.57, 0.0, 0.0])]
+        response.configurations = [
+            NamedConfiguration(name='stowage', positions=[0.0, 1.57, 0.0, 0.0])]
         response.current_configuration = 'stowage'
         return response
 

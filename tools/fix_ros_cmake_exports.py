@@ -13,7 +13,8 @@ import sysconfig
 import numpy
 
 BUILD_HOST_PYTHON_INCLUDE = '/opt/python/cp311-cp311/include/python3.11'
-BUILD_HOST_NUMPY_INCLUDE = '/opt/python/cp311-cp311/lib/python3.11/site-packages/numpy/_core/include'
+BUILD_HOST_NUMPY_INCLUDE = (
+    '/opt/python/cp311-cp311/lib/python3.11/site-packages/numpy/_core/include')
 
 
 def main() -> int:

@@ -15,7 +15,8 @@ setup(
     zip_safe=False,
     maintainer='Kapvik arm maintainers',
     maintainer_email='maintainers@kapvik-arm.org',
-    description='Bring-up of the Kapvik arm stack: the kapvik CLI, the MCAP recorder and replay, and the simulation runner.',
+    description=('Bring-up of the Kapvik arm stack: the kapvik CLI, the MCAP recorder and replay, '
+                 'and the simulation runner.'),
     license='Apache-2.0',
     extras_require={'test': ['pytest']},
     entry_points={

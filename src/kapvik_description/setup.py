@@ -17,7 +17,9 @@ setup(
     zip_safe=False,
     maintainer='Kapvik arm maintainers',
     maintainer_email='maintainers@kapvik-arm.org',
-    description='Robot description of the Kapvik arm: the YAML source of truth, its typed loader, the generated URDF and the /robot_description publisher.',
+    description=('Robot description of the Kapvik arm: the YAML source of truth, its typed '
+                 'loader, '
+                 'the generated URDF and the /robot_description publisher.'),
     license='Apache-2.0',
     extras_require={'test': ['pytest']},
     entry_points={

@@ -15,7 +15,8 @@ setup(
     zip_safe=False,
     maintainer='Kapvik arm maintainers',
     maintainer_email='maintainers@kapvik-arm.org',
-    description='Simulated load-side magnetic encoders of the Kapvik arm: noisy JointState from the true state.',
+    description=('Simulated load-side magnetic encoders of the Kapvik arm: noisy JointState from '
+                 'the true state.'),
     license='Apache-2.0',
     extras_require={'test': ['pytest']},
     entry_points={

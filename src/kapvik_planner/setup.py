@@ -15,7 +15,9 @@ setup(
     zip_safe=False,
     maintainer='Kapvik arm maintainers',
     maintainer_email='maintainers@kapvik-arm.org',
-    description='LSPB trajectory planner between named configurations of the Kapvik arm, with its ROS 2 service and action.',
+    description=('LSPB trajectory planner between named configurations of the Kapvik arm, '
+                 'with its '
+                 'ROS 2 service and action.'),
     license='Apache-2.0',
     extras_require={'test': ['pytest']},
     entry_points={

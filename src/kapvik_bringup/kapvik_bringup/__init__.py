@@ -1,1 +1,4 @@
-"""Bring-up of the Kapvik arm stack: the kapvik CLI, the MCAP recorder and replay, and the simulation runner."""
+"""Bring-up of the Kapvik arm stack.
+
+The kapvik CLI, the MCAP recorder and replay, plots and the simulation runner.
+"""

@@ -208,8 +208,10 @@ class RobotDescription:
             raise KeyError(f'unknown arm length variant {variant!r}; known: '
                            f'{", ".join(self.arm_length_variants)}') from None
         joints = list(self.joints)
-        joints[2] = dataclasses.replace(joints[2], mdh=dataclasses.replace(joints[2].mdh, a=upper_arm))
-        joints[3] = dataclasses.replace(joints[3], mdh=dataclasses.replace(joints[3].mdh, a=forearm))
+        joints[2] = dataclasses.replace(
+            joints[2], mdh=dataclasses.replace(joints[2].mdh, a=upper_arm))
+        joints[3] = dataclasses.replace(
+            joints[3], mdh=dataclasses.replace(joints[3].mdh, a=forearm))
         return dataclasses.replace(self, joints=tuple(joints))
 
     # -- derived joint arrays (read-only numpy, shape (dof,)) ------------------------------
@@ -358,7 +360,7 @@ class _Reader:
                ) -> tuple[Any, ...]:
         if not isinstance(value, list) or len(value) != length:
             raise self.fail(field, f'must be a list of {length} numbers, got {value!r}')
-        result = []
+        result: list[float | None] = []
         for index, item in enumerate(value):
             if item is None and allow_none:
                 result.append(None)
@@ -383,7 +385,8 @@ class _Reader:
         doc = self.document
         version = self.get(doc, 'schema_version', 'schema_version')
         if version != SUPPORTED_SCHEMA_VERSION:
-            raise self.fail('schema_version', f'expected {SUPPORTED_SCHEMA_VERSION}, got {version!r}')
+            raise self.fail('schema_version',
+                            f'expected {SUPPORTED_SCHEMA_VERSION}, got {version!r}')
         robot = self.get(doc, 'robot', 'robot')
         gravity = self.get(doc, 'gravity', 'gravity')
         joints = self.joints()
@@ -405,7 +408,8 @@ class _Reader:
             name=self.text(robot, 'name', 'robot.name'),
             base_frame=self.text(robot, 'base_frame', 'robot.base_frame'),
             tool_frame=self.text(robot, 'tool_frame', 'robot.tool_frame'),
-            gravity=self.number(gravity, 'acceleration', 'gravity.acceleration', non_negative=True),
+            gravity=self.number(gravity, 'acceleration', 'gravity.acceleration',
+                                non_negative=True),
             motor=motor,
             joints=joints,
             tool=self.tool(),
@@ -450,7 +454,8 @@ class _Reader:
                 raise self.fail(f'{field}.limits_deg', f'lower {lower} > upper {upper}')
             friction = self.get(record, 'coulomb_friction', f'{field}.coulomb_friction')
             friction_positive = self.number(friction, 'positive',
-                                            f'{field}.coulomb_friction.positive', non_negative=True)
+                                            f'{field}.coulomb_friction.positive',
+                                            non_negative=True)
             friction_negative = self.number(friction, 'negative',
                                             f'{field}.coulomb_friction.negative')
             if friction_negative > 0.0:
@@ -475,7 +480,8 @@ class _Reader:
                     alpha=math.radians(self.number(mdh, 'alpha_deg', f'{field}.mdh.alpha_deg')),
                     a=self.number(mdh, 'a', f'{field}.mdh.a', non_negative=True),
                     d=self.number(mdh, 'd', f'{field}.mdh.d'),
-                    offset=math.radians(self.number(mdh, 'offset_deg', f'{field}.mdh.offset_deg'))),
+                    offset=math.radians(
+                        self.number(mdh, 'offset_deg', f'{field}.mdh.offset_deg'))),
                 lower=math.radians(lower),
                 upper=math.radians(upper),
                 actuator_mass=self.number(record, 'actuator_mass', f'{field}.actuator_mass',
@@ -501,8 +507,10 @@ class _Reader:
             raise self.fail('motor.efficiency', f'must be <= 1, got {efficiency}')
         return Motor(
             rated_torque=self.number(motor, 'rated_torque', 'motor.rated_torque', positive=True),
-            rated_current=self.number(motor, 'rated_current', 'motor.rated_current', positive=True),
-            rotor_inertia=self.number(motor, 'rotor_inertia', 'motor.rotor_inertia', positive=True),
+            rated_current=self.number(motor, 'rated_current', 'motor.rated_current',
+                                      positive=True),
+            rotor_inertia=self.number(motor, 'rotor_inertia', 'motor.rotor_inertia',
+                                      positive=True),
             max_speed=self.number(motor, 'max_speed_rpm', 'motor.max_speed_rpm', positive=True)
             * RPM_TO_RAD_PER_S,
             efficiency=efficiency,
@@ -529,14 +537,15 @@ class _Reader:
 
     def configurations(self, dof: int, lower: FloatArray, upper: FloatArray
                        ) -> tuple[NamedConfiguration, ...]:
-        result = []
+        result: list[NamedConfiguration] = []
         for index, record in enumerate(self.records('configurations')):
             name = self.text(record, 'name', f'configurations[{index}].name')
             field = f'configurations[{index}] ({name})'
             if any(config.name == name for config in result):
                 raise self.fail(f'{field}.name', f'duplicate configuration name {name!r}')
-            positions_deg = self.vector(self.get(record, 'positions_deg', f'{field}.positions_deg'),
-                                        f'{field}.positions_deg', dof)
+            positions_deg = self.vector(
+                self.get(record, 'positions_deg', f'{field}.positions_deg'),
+                f'{field}.positions_deg', dof)
             positions = tuple(math.radians(value) for value in positions_deg)
             self.check_within_limits(positions, lower, upper, f'{field}.positions_deg')
             target = record.get('cartesian_target')
@@ -545,7 +554,7 @@ class _Reader:
                 description=self.text(record, 'description', f'{field}.description'),
                 positions=positions,
                 cartesian_target=None if target is None
-                else self.vector(target, f'{field}.cartesian_target', 3),  # type: ignore[arg-type]
+                else self.vector(target, f'{field}.cartesian_target', 3),
                 source=self.text(record, 'source', f'{field}.source'),
             ))
         return tuple(result)
@@ -568,7 +577,8 @@ class _Reader:
             via_points = []
             for point_index, point in enumerate(raw_points):
                 point_field = f'{field}.via_points_deg[{point_index}]'
-                radians = tuple(math.radians(value) for value in self.vector(point, point_field, dof))
+                radians = tuple(math.radians(value)
+                                for value in self.vector(point, point_field, dof))
                 self.check_within_limits(radians, lower, upper, point_field)
                 via_points.append(radians)
             for key, point in (('start', via_points[0]), ('goal', via_points[-1])):
@@ -586,7 +596,8 @@ class _Reader:
                                 f'must list {len(via_points) - 1} times, one per segment')
             for time_index, value in enumerate(times):
                 if value <= 0.0:
-                    raise self.fail(f'{field}.segment_times[{time_index}]', f'must be > 0, got {value}')
+                    raise self.fail(f'{field}.segment_times[{time_index}]',
+                                    f'must be > 0, got {value}')
             result.append(Route(
                 name=name, start=endpoints['start'], goal=endpoints['goal'],
                 via_points=tuple(via_points), segment_times=times,

@@ -33,7 +33,7 @@ def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None)
     from rclpy.executors import ExternalShutdownException
     from rclpy.experimental import EventsExecutor
 
-    rclpy.init(args=args)
+    rclpy.init(args=None if args is None else list(args))  # rclpy wants a list
     try:
         node = node_factory()
     except (ValueError, RuntimeError, KeyError) as error:  # a bad parameter or description

@@ -1,1 +1,4 @@
-"""Simulated load-side magnetic encoders of the Kapvik arm: noisy JointState from the true state."""
+"""Simulated load-side magnetic encoders of the Kapvik arm.
+
+Noisy sensor_msgs/JointState readings from the plant's true state.
+"""

@@ -1,1 +1,4 @@
-"""LSPB trajectory planner between named configurations of the Kapvik arm, with its ROS 2 service and action."""
+"""LSPB trajectory planner of the Kapvik arm.
+
+Trajectories between named configurations, with the ROS 2 service and action.
+"""

@@ -1,0 +1,110 @@
+"""The whole graph, spawned in-process without launch, driven through the planner's action.
+
+These are the acceptance runs of the closed loop (report tasks 6 and 7): every scenario
+reaches its goal, the true tracking error stays bounded by the encoder's 3 sigma at every
+tick after the first second, the bag holds every tick, and lockstep runs are reproducible.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from kapvik_bringup.bag_reader import bag_info, read_topic_series
+from kapvik_bringup.sim import SimOptions, run_scenario
+
+SIGMA_DEG = 0.025
+SCENARIOS = ('stowage_to_navigation', 'stowage_to_sample_retrieval',
+             'sample_retrieval_to_sample_transfer')
+
+
+def check_tracking(result, robot, *, max_error_deg=3 * SIGMA_DEG, rms_error_deg=SIGMA_DEG / 2):
+    assert result.success, result.message
+    for joint in result.metrics.joints:
+        assert abs(joint.final_error_deg) < 0.01, joint
+        assert joint.max_error_deg <= max_error_deg, joint
+        assert joint.rms_error_deg <= rms_error_deg, joint
+        assert joint.saturations == 0, joint
+    torques = np.array([joint.max_torque for joint in result.metrics.joints])
+    assert np.all(torques <= robot.torque_limits), torques
+
+
+@pytest.fixture(scope='module')
+def runs(robot, tmp_path_factory):
+    """Each report scenario once, recorded, lockstep, seed 1."""
+    results = {}
+    for name in SCENARIOS:
+        bag = tmp_path_factory.mktemp(name) / 'bag'
+        results[name] = run_scenario(robot, robot.scenario(name), SimOptions(seed=1, bag=bag))
+    return results
+
+
+@pytest.mark.parametrize('name', SCENARIOS)
+def test_scenario_reaches_its_goal_within_three_sigma(runs, robot, name):
+    check_tracking(runs[name], robot)
+
+
+@pytest.mark.parametrize('name', SCENARIOS)
+def test_bag_holds_every_control_tick(runs, robot, name):
+    bag = runs[name].bag
+    info = bag_info(bag)
+    counts = {topic.name: topic.message_count for topic in info.topics}
+    controller = read_topic_series(bag, '/controller/state', ['reference_position'],
+                                   robot.joint_names)
+    duration = controller.stamp[-1] - controller.stamp[0]
+    assert abs(len(controller) - (round(duration * 100) + 1)) <= 1   # the 100 Hz rate holds
+    stamps = np.round(controller.stamp * 100)
+    assert np.all(np.diff(stamps) == 1)                               # no tick missing
+    for topic in ('/plant/joint_states', '/joint_states', '/effort_command'):
+        assert abs(counts[topic] - len(controller)) <= 1, (topic, counts)
+    assert counts['/robot_description'] == 1
+    assert counts['/planned_trajectory'] >= 1
+    assert counts['/tf'] == counts['/plant/joint_states']
+
+
+@pytest.mark.parametrize('name', SCENARIOS)
+def test_measured_encoder_noise_is_the_reports_sigma(runs, robot, name):
+    bag = runs[name].bag
+    true = read_topic_series(bag, '/plant/joint_states', ['position'], robot.joint_names)
+    measured = read_topic_series(bag, '/joint_states', ['position'], robot.joint_names)
+    true_by_stamp = dict(zip(np.round(true.stamp * 1e9).astype(np.int64), true['position']))
+    noise = np.array([position - true_by_stamp[stamp] for stamp, position in zip(
+        np.round(measured.stamp * 1e9).astype(np.int64), measured['position'])
+        if stamp in true_by_stamp])
+    assert noise.shape[0] >= len(measured) - 1
+    assert math.degrees(np.std(noise)) == pytest.approx(SIGMA_DEG, rel=0.05)
+
+
+@pytest.mark.parametrize('scale', [0.9, 1.1])
+def test_tracking_holds_with_the_plant_perturbed(robot, scale):
+    """Plant masses and friction +-10 % off the controller's model."""
+    result = run_scenario(robot, robot.scenario('stowage_to_navigation'),
+                          SimOptions(seed=2, mass_scale=scale, friction_scale=scale))
+    check_tracking(result, robot)
+
+
+def test_lockstep_runs_are_reproducible(robot, tmp_path):
+    scenario = robot.scenario('sample_retrieval_to_sample_transfer')
+
+    def record(seed, name):
+        bag = tmp_path / name
+        run_scenario(robot, scenario, SimOptions(seed=seed, bag=bag))
+        series = read_topic_series(bag, '/plant/joint_states', ['position', 'effort'],
+                                   robot.joint_names)
+        return series.stamp, series['position'], series['effort']
+
+    first, again, other = record(7, 'a'), record(7, 'b'), record(8, 'c')
+    for left, right in zip(first, again):
+        np.testing.assert_array_equal(left, right)
+    assert first[1].shape != other[1].shape or not np.array_equal(first[1], other[1])
+
+
+def test_graph_with_one_process_per_node(robot, tmp_path):
+    """Each node as its own process, started from its installed executable."""
+    result = run_scenario(robot, robot.scenario('sample_retrieval_to_sample_transfer'),
+                          SimOptions(seed=3, processes=True, bag=tmp_path / 'bag'))
+    check_tracking(result, robot)
+    counts = {topic.name: topic.message_count for topic in bag_info(tmp_path / 'bag').topics}
+    assert counts['/controller/state'] == result.metrics.ticks
