@@ -1,175 +1,33 @@
 """bag_writer and mcap_schema: rosbag2's MCAP layout, checked with independent readers.
 
-Payloads are serialized by the rosbags library (an implementation independent of rclpy and
-of mcap-ros2-support) and read back by rosbags (with our embedded schemas AND with types
-registered from the installed .msg files) and by mcap-ros2-support's decoder. The helpers
-at the top are shared by the other bag tests (test_recorder, test_replay, test_plot).
+Payloads are serialized by the rosbags library and read back by rosbags (with our embedded
+schemas AND with types registered from the installed .msg files) and by mcap-ros2-support's
+decoder (helpers in bag_helpers). Bags written by the writer and by the real recorder node
+pass tools/mcap_check, the project's stand-in for `mcap doctor`, which must also find
+damage in them.
 """
 
 from __future__ import annotations
 
-import array
 import dataclasses
-import os
 import pathlib
 import shutil
-import subprocess
+import struct
 import sys
-from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
 import pytest
 import yaml
 
+from bag_helpers import (
+    LATCHED, build_mcap_check, counts, plain, read_with_mcap_ros2, read_with_rosbags,
+    record_live_graph, run_mcap_check, serialize, stamp, synthetic_run, typestore,
+    write_synthetic_bag)
+
 from kapvik_bringup import bag_reader, mcap_schema
 from kapvik_bringup.bag_writer import (
     BagError, BagWriter, QosProfile, parse_qos_profiles, serialize_qos_profiles)
-
-INTERFACES_MSG = pathlib.Path(__file__).resolve().parents[1] / 'src' / 'kapvik_interfaces' / 'msg'
-LATCHED = QosProfile(history='unknown', depth=0, durability='transient_local')
-VOLATILE = QosProfile(history='unknown', depth=0)
-MCAP_CLI = shutil.which('mcap') or ('/tmp/gobin/mcap' if os.path.exists('/tmp/gobin/mcap')
-                                    else None)
-
-
-# -- shared helpers ---------------------------------------------------------------------------
-
-def typestore() -> Any:
-    """rosbags' Jazzy types plus kapvik_interfaces registered from its .msg source files."""
-    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-
-    store = get_typestore(Stores.ROS2_JAZZY)
-    types: dict[str, Any] = {}
-    for path in sorted(INTERFACES_MSG.glob('*.msg')):
-        types.update(get_types_from_msg(path.read_text(), f'kapvik_interfaces/msg/{path.stem}'))
-    store.register(types)
-    return store
-
-
-def plain(value: Any) -> Any:
-    """Nested Python values of a message of any library (rosbags, mcap_ros2, rclpy)."""
-    if value is None or isinstance(value, (bool, int, float, str)):
-        return value
-    if isinstance(value, (np.generic,)):
-        return value.item()
-    if isinstance(value, (bytes, bytearray)):
-        return list(value)
-    if isinstance(value, np.ndarray):
-        return [plain(item) for item in value.tolist()]
-    if isinstance(value, (list, tuple, array.array)):
-        return [plain(item) for item in value]
-    if dataclasses.is_dataclass(value):
-        return {item.name: plain(getattr(value, item.name)) for item in dataclasses.fields(value)
-                if not item.name.startswith('__')}
-    if hasattr(value, 'get_fields_and_field_types'):
-        return {name: plain(getattr(value, name)) for name in value.get_fields_and_field_types()}
-    slots = getattr(type(value), '__slots__', ())
-    return {name: plain(getattr(value, name)) for name in slots if not name.startswith('_')}
-
-
-def read_with_rosbags(bag: pathlib.Path) -> dict[str, list[tuple[int, Any]]]:
-    """(logTime, plain message) per topic, decoded twice by rosbags: with the bag's embedded
-    schemas and with the independent type store; both decodings must agree."""
-    from rosbags.highlevel import AnyReader
-
-    store = typestore()
-    result: dict[str, list[tuple[int, Any]]] = {}
-    with AnyReader([bag]) as reader:
-        for connection, timestamp, raw in reader.messages():
-            embedded = plain(reader.deserialize(raw, connection.msgtype))
-            independent = plain(store.deserialize_cdr(raw, connection.msgtype))
-            assert embedded == independent, connection.topic
-            result.setdefault(connection.topic, []).append((timestamp, embedded))
-    return result
-
-
-def read_with_mcap_ros2(bag: pathlib.Path) -> dict[str, list[tuple[int, int, Any]]]:
-    """(logTime, publishTime, plain message) per topic from mcap + mcap_ros2's decoder."""
-    from mcap.reader import make_reader
-    from mcap_ros2.decoder import DecoderFactory
-
-    result: dict[str, list[tuple[int, int, Any]]] = {}
-    for path in bag_reader.mcap_files(bag):
-        with open(path, 'rb') as stream:
-            reader = make_reader(stream, decoder_factories=[DecoderFactory()])
-            for _, channel, message, decoded in reader.iter_decoded_messages():
-                result.setdefault(channel.topic, []).append(
-                    (message.log_time, message.publish_time, plain(decoded)))
-    return result
-
-
-def counts(messages: dict[str, list[Any]]) -> dict[str, int]:
-    return {topic: len(items) for topic, items in messages.items()}
-
-
-def serialize(store: Any, message: Any) -> bytes:
-    return bytes(store.serialize_cdr(message, message.__msgtype__))
-
-
-def stamp(store: Any, nanoseconds: int) -> Any:
-    time_type = store.types['builtin_interfaces/msg/Time']
-    return store.types['std_msgs/msg/Header'](
-        stamp=time_type(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000),
-        frame_id='')
-
-
-def synthetic_run(store: Any, robot: Any, ticks: int, period_ns: int = 10_000_000
-                  ) -> Iterable[tuple[str, str, Any, int]]:
-    """(topic, type, message, stamp ns) of a small closed-loop run: shoulder and elbow move,
-    the elbow torque saturates for a while, the encoder is noisy."""
-    types = store.types
-    names = list(robot.joint_names)
-    limits = np.asarray(robot.torque_limits)
-    rng = np.random.default_rng(7)
-    for tick in range(ticks):
-        t = tick * period_ns * 1e-9
-        ns = tick * period_ns
-        header = stamp(store, ns)
-        q_d = np.array([0.0, 1.5 - 0.05 * t, 0.02 * t * t, 0.0])
-        v_d = np.array([0.0, -0.05, 0.04 * t, 0.0])
-        a_d = np.array([0.0, 0.0, 0.04, 0.0])
-        q = q_d - 2e-4 * np.sin(3.0 * t)
-        q_enc = q + rng.normal(0.0, robot.encoder_noise_stddev, 4)
-        command = np.array([0.0, 20.0 * np.sin(t), 60.0 if 0.2 < t < 0.3 else 10.0, 1.0])
-        yield '/plant/joint_states', 'sensor_msgs/msg/JointState', types[
-            'sensor_msgs/msg/JointState'](header=header, name=names, position=q, velocity=v_d,
-                                          effort=np.clip(command, -limits, limits)), ns
-        yield '/joint_states', 'sensor_msgs/msg/JointState', types['sensor_msgs/msg/JointState'](
-            header=header, name=names, position=q_enc, velocity=np.array([], dtype=float),
-            effort=np.array([], dtype=float)), ns
-        yield '/controller/state', 'kapvik_interfaces/msg/ControllerState', types[
-            'kapvik_interfaces/msg/ControllerState'](
-            header=header, joint_names=names, reference_position=q_d, reference_velocity=v_d,
-            reference_acceleration=a_d, measured_position=q_enc, estimated_position=q_enc,
-            estimated_velocity=v_d + rng.normal(0.0, 1e-3, 4), position_error=q_d - q_enc,
-            velocity_error=np.zeros(4), torque_command=command, tracking=True,
-            measurement_stale=False), ns
-        yield '/plant/status', 'kapvik_interfaces/msg/PlantStatus', types[
-            'kapvik_interfaces/msg/PlantStatus'](
-            header=header, joint_names=names, saturated=np.abs(command) > limits,
-            at_limit=np.zeros(4, dtype=bool), commanded_effort=command,
-            saturation_count=tick, rejected_commands=0, braking=False), ns
-
-
-def write_synthetic_bag(path: pathlib.Path, robot: Any, ticks: int = 60,
-                        description: str = '<robot name="kapvik_arm"/>') -> dict[str, int]:
-    """A bag like a recorded run (incl. a latched /robot_description); counts per topic."""
-    store = typestore()
-    written: dict[str, int] = {}
-    with BagWriter(path) as writer:
-        writer.add_topic('/robot_description', 'std_msgs/msg/String', [LATCHED])
-        writer.write('/robot_description',
-                     serialize(store, store.types['std_msgs/msg/String'](data=description)), 1)
-        written['/robot_description'] = 1
-        for topic, type_name, message, stamp_ns in synthetic_run(store, robot, ticks):
-            if topic not in written:
-                writer.add_topic(topic, type_name, [VOLATILE])
-                written[topic] = 0
-            writer.write(topic, serialize(store, message), stamp_ns + 1_000 + written[topic],
-                         stamp_ns)
-            written[topic] += 1
-    return written
 
 
 # -- schema text --------------------------------------------------------------------------------
@@ -383,15 +241,103 @@ def test_flushed_chunks_survive_a_crash(tmp_path: pathlib.Path) -> None:
     assert len(list(bag_reader.iter_raw_messages(crashed))) == 300
 
 
-@pytest.mark.skipif(MCAP_CLI is None, reason='the mcap Go CLI is not installed (go install '
-                    'github.com/foxglove/mcap/go/cli/mcap is refused by the Go module proxy '
-                    'here; put a release binary named mcap on PATH to run this check)')
-def test_mcap_doctor_accepts_the_bag(tmp_path: pathlib.Path, robot: Any) -> None:
-    write_synthetic_bag(tmp_path / 'run', robot, ticks=20)
-    result = subprocess.run([str(MCAP_CLI), 'doctor', str(tmp_path / 'run' / 'run_0.mcap')],
-                            capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL)
+# -- tools/mcap_check: the mcap doctor stand-in -------------------------------------------------
+
+@pytest.fixture(scope='session')
+def mcap_check(tmp_path_factory: pytest.TempPathFactory) -> pathlib.Path:
+    """tools/mcap_check, built once per test session (skips without Go or its modules)."""
+    return build_mcap_check(tmp_path_factory.mktemp('mcap_check'))
+
+
+def channel_counts(report: str) -> dict[str, int]:
+    """{topic: count} from mcap_check -v lines '<file>: channel <id> <topic>: <n> messages'."""
+    result = {}
+    for line in report.splitlines():
+        words = line.split()
+        if len(words) == 6 and words[1] == 'channel' and words[5] == 'messages':
+            result[words[3].rstrip(':')] = int(words[4])
+    return result
+
+
+def test_mcap_check_accepts_a_bag_of_the_recorder_node(mcap_check: pathlib.Path,
+                                                       ros_context: Any, tmp_path: pathlib.Path,
+                                                       robot: Any) -> None:
+    bag = tmp_path / 'recorded'
+    graph, _ = record_live_graph(ros_context, bag, robot, ticks=40)
+    result = run_mcap_check(mcap_check, '-v', '-strict-order', bag / 'recorded_0.mcap')
     assert result.returncode == 0, result.stdout + result.stderr
-    assert 'error' not in (result.stdout + result.stderr).lower(), result.stdout
+    assert ': OK: profile "ros2"' in result.stdout and ', 0 warnings' in result.stdout
+    recorded = {topic: count for topic, count in channel_counts(result.stdout).items()
+                if topic != '/rosout'}
+    expected = {topic: len(messages) for topic, messages in graph.sent.items()}
+    assert recorded == dict(expected, **{'/tf': expected['/plant/joint_states']})
+
+
+@pytest.mark.parametrize('compression', ['zstd', 'lz4', 'none'])
+def test_mcap_check_accepts_writer_bags(mcap_check: pathlib.Path, tmp_path: pathlib.Path,
+                                        robot: Any, compression: str) -> None:
+    path = tmp_path / 'run.mcap'
+    store = typestore()
+    with BagWriter(path, compression=compression, chunk_size=4096) as writer:
+        writer.add_topic('/never', 'std_msgs/msg/String')   # declared, no message
+        for topic, type_name, message, stamp_ns in synthetic_run(store, robot, 30):
+            writer.add_topic(topic, type_name)
+            writer.write(topic, serialize(store, message), 1_000 + stamp_ns, stamp_ns)
+    result = run_mcap_check(mcap_check, '-v', '-strict-order', path)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert channel_counts(result.stdout) == {'/plant/joint_states': 30, '/joint_states': 30,
+                                             '/controller/state': 30, '/plant/status': 30}
+    assert ' in 1 chunks' not in result.stdout   # several chunks, each checked
+
+
+def mcap_records(data: bytes) -> list[tuple[int, int, int]]:
+    """(opcode, offset, body length) of the top-level records of an MCAP file."""
+    records, offset = [], 8
+    while offset + 9 <= len(data) - 8:
+        opcode, length = struct.unpack_from('<BQ', data, offset)
+        records.append((opcode, offset, length))
+        offset += 9 + length
+    return records
+
+
+def test_mcap_check_finds_damage(mcap_check: pathlib.Path, tmp_path: pathlib.Path,
+                                 robot: Any) -> None:
+    """Each kind of damage is reported (exit status 1) with what is wrong."""
+    bag = tmp_path / 'run'
+    write_synthetic_bag(bag, robot, ticks=20)
+    original = (bag / 'run_0.mcap').read_bytes()
+    records = mcap_records(original)
+    chunk = next(record for record in records if record[0] == 0x06)
+    statistics = next(record for record in records if record[0] == 0x0B)
+    message_index = next(record for record in records if record[0] == 0x07)
+
+    def damaged(name: str, change: Any) -> str:
+        data = bytearray(original)
+        change(data)
+        path = tmp_path / f'{name}.mcap'
+        path.write_bytes(data)
+        result = run_mcap_check(mcap_check, path)
+        assert result.returncode == 1, result.stdout
+        return result.stdout
+
+    def flip_chunk_byte(data: bytearray) -> None:
+        data[chunk[1] + 9 + chunk[2] // 2] ^= 0xFF
+
+    def statistics_count(data: bytearray) -> None:   # message_count, the first field
+        struct.pack_into('<Q', data, statistics[1] + 9, 999)
+
+    def index_offset(data: bytearray) -> None:   # channel u16, byte length u32, (time, offset)
+        struct.pack_into('<Q', data, message_index[1] + 9 + 6 + 8, 3)
+
+    assert 'the chunk at offset' in damaged('flipped', flip_chunk_byte)
+    report = damaged('statistics', statistics_count)
+    assert 'Statistics count 999 messages, the file has 81' in report
+    assert 'summary CRC' in report
+    assert 'points at no message of this channel' in damaged('index', index_offset)
+    assert 'a truncated file' in damaged('killed', lambda data: data.__delitem__(
+        slice(len(data) // 2, None)))
+    assert 'not exactly the closing magic' in damaged('trailing', lambda data: data.extend(b'x'))
+    assert run_mcap_check(mcap_check).returncode == 2   # no file: usage
 
 
 if __name__ == '__main__':

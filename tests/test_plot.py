@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from test_bag_writer import VOLATILE, serialize, stamp, typestore, write_synthetic_bag
+from bag_helpers import VOLATILE, serialize, stamp, typestore, write_synthetic_bag
 
 from kapvik_bringup import cli, plot
 from kapvik_bringup.bag_writer import BagWriter

@@ -18,110 +18,23 @@ from typing import Any
 import numpy as np
 import pytest
 
+from bag_helpers import (
+    Graph, counts, joint_state, plain, read_with_mcap_ros2, read_with_rosbags, record_live_graph,
+    recorder, serialize, typestore)
 from ros_helpers import spin_until
-from test_bag_writer import counts, plain, read_with_mcap_ros2, read_with_rosbags
 
 from kapvik_bringup import bag_reader
 
 RECORDER = pathlib.Path(sys.prefix) / 'bin' / 'recorder_node'
 
 
-def joint_state(robot: Any, tick: int, position: Any) -> Any:
-    from sensor_msgs.msg import JointState
-
-    message = JointState(name=list(robot.joint_names), position=[float(v) for v in position],
-                         velocity=[0.1 * tick, 0.0, -0.2, 0.0], effort=[1.0, 2.0, 3.0, 4.0])
-    message.header.stamp.sec, message.header.stamp.nanosec = 100 + tick // 100, \
-        (tick % 100) * 10_000_000
-    return message
-
-
-def controller_state(robot: Any, tick: int) -> Any:
-    from kapvik_interfaces.msg import ControllerState
-
-    message = ControllerState(joint_names=list(robot.joint_names),
-                              reference_position=[0.0, 1.0 + 0.01 * tick, 0.5, 0.0],
-                              torque_command=[0.0, 12.5, -3.25, 0.0], tracking=True)
-    message.header.stamp.sec, message.header.stamp.nanosec = 100 + tick // 100, \
-        (tick % 100) * 10_000_000
-    return message
-
-
-class Graph:
-    """Synthetic publishers of a few of the graph's topics, on their documented QoS."""
-
-    def __init__(self, context: Any, depth: int = 10) -> None:
-        import rclpy
-        from kapvik_interfaces.msg import ControllerState
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-        from sensor_msgs.msg import JointState
-        from std_msgs.msg import String
-
-        self.node = rclpy.create_node('synthetic_graph', context=context)
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        reliable = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
-        self.description = self.node.create_publisher(String, '/robot_description', latched)
-        self.true_state = self.node.create_publisher(JointState, '/plant/joint_states', reliable)
-        self.measured = self.node.create_publisher(JointState, '/joint_states', reliable)
-        self.controller = self.node.create_publisher(ControllerState, '/controller/state',
-                                                     reliable)
-        self.sent: dict[str, list[Any]] = {}
-
-    def publish(self, publisher: Any, message: Any) -> None:
-        publisher.publish(message)
-        self.sent.setdefault(publisher.topic_name, []).append(message)
-
-    def matched(self, subscribers: int = 1) -> bool:
-        return all(publisher.get_subscription_count() >= subscribers for publisher in (
-            self.description, self.true_state, self.measured, self.controller))
-
-
-def recorder(context: Any, output: pathlib.Path, **parameters: Any) -> Any:
-    from rclpy.parameter import Parameter
-
-    from kapvik_bringup.recorder_node import RecorderNode
-
-    overrides = [Parameter('output', value=str(output))]
-    for name, value in parameters.items():
-        overrides.append(Parameter(name, Parameter.Type.STRING_ARRAY, value)
-                         if isinstance(value, list) else Parameter(name, value=value))
-    return RecorderNode(context=context, parameter_overrides=overrides)
-
-
 def test_records_the_graph_with_qos_stamps_and_tf(ros_context: Any, tmp_path: pathlib.Path,
                                                   robot: Any) -> None:
-    from rclpy.experimental import EventsExecutor
-    from std_msgs.msg import String
-
     from kapvik_dynamics.kinematics import Kinematics
 
-    graph = Graph(ros_context)
-    graph.publish(graph.description, String(data='<robot name="kapvik_arm"/>'))  # before
     bag = tmp_path / 'graph'
-    node = recorder(ros_context, bag)
-    executor = EventsExecutor(context=ros_context)
-    executor.add_node(graph.node)
-    executor.add_node(node)
-    try:
-        assert spin_until(executor, lambda: graph.matched() and node.ready(
-            ['/plant/joint_states', 'joint_states', '/controller/state']), 10.0)
-        assert not node.ready(['/planned_trajectory'])
-        positions = [np.array([0.1, 0.4 + 0.01 * tick, -0.3, 0.05]) for tick in range(30)]
-        for tick, position in enumerate(positions):
-            graph.publish(graph.true_state, joint_state(robot, tick, position))
-            graph.publish(graph.measured, joint_state(robot, tick, position + 1e-4))
-            graph.publish(graph.controller, controller_state(robot, tick))
-            executor.spin_once(timeout_sec=0.0)
-        expected = {topic: len(messages) for topic, messages in graph.sent.items()}
-        assert spin_until(executor, lambda: all(
-            node.writer.topics[topic].message_count == count
-            for topic, count in expected.items()), 10.0), node.writer.topics
-    finally:
-        executor.remove_node(node)
-        node.destroy_node()   # closes the bag
-        graph.node.destroy_node()
-
+    graph, positions = record_live_graph(ros_context, bag, robot, ticks=30)
+    expected = {topic: len(messages) for topic, messages in graph.sent.items()}
     expected['/tf'] = expected['/plant/joint_states']
     by_rosbags = read_with_rosbags(bag)
     by_mcap = read_with_mcap_ros2(bag)
@@ -213,6 +126,109 @@ def rotation_z(angle: float) -> Any:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+# -- /tf serialized straight to CDR --------------------------------------------------------------
+
+def test_tf_bytes_equal_the_generic_encoder_and_decode_everywhere(robot: Any) -> None:
+    """TfSerializer's fixed-layout bytes equal mcap_ros2's schema-driven encoder's, and
+    rosbags and mcap_ros2's decoder read back the reference values (frames, stamp, pose)."""
+    from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
+
+    from kapvik_bringup import mcap_schema
+    from kapvik_bringup.recorder_node import TF_TYPE, TfSerializer, tf_message
+
+    definition = mcap_schema.message_definition(TF_TYPE)
+    encode = serialize_dynamic(TF_TYPE, definition)[TF_TYPE]
+    decode = generate_dynamic(TF_TYPE, definition)[TF_TYPE]
+    store = typestore()
+    serializer = TfSerializer(robot)
+    largest_stamp = (2 ** 31 - 1) * 1_000_000_000 + 999_999_999   # int32 seconds
+    for q, stamp_ns in ((np.array([0.3, -0.4, 0.7, -0.2]), 0),
+                        (np.zeros(4), 1),
+                        (np.array([-2.7, 1.5, -2.6, 0.08]), 1_765_000_000_123_456_789),
+                        (np.array([np.pi, -np.pi / 2, 1.9, -1.5]), largest_stamp)):
+        data = serializer.serialize(q, stamp_ns)
+        reference = tf_message(serializer.arm.frames, serializer.arm.transforms(q), stamp_ns)
+        assert data == bytes(encode(reference))
+        assert plain(decode(data)) == reference
+        assert plain(store.deserialize_cdr(data, TF_TYPE)) == reference
+    with pytest.raises(ValueError, match='does not fit a ROS Time'):
+        serializer.serialize(np.zeros(4), largest_stamp + 1)
+
+
+def test_joint_positions_are_read_from_the_cdr_bytes(robot: Any) -> None:
+    """The fast path (plant layout) and the general reader (other order, big endian) give
+    the description-order vector; malformed data raises naming the problem."""
+    from rclpy.serialization import serialize_message
+
+    from kapvik_bringup.recorder_node import TfSerializer
+
+    serializer = TfSerializer(robot)
+    q = [0.1, -0.2, 0.3, 0.4]
+    for frame_id in ('', 'a', 'ab', 'abc', 'abcd', 'arm_base'):   # every padding
+        message = joint_state(robot, 7, q)
+        message.header.frame_id = frame_id
+        data = serialize_message(message)   # rclpy leaves padding bytes uninitialised
+        assert serializer.plant_layout_positions(data).tolist() == q
+        assert serializer.joint_positions(data).tolist() == q
+    reordered = joint_state(robot, 7, q[::-1])
+    reordered.name = list(robot.joint_names)[::-1]
+    assert serializer.plant_layout_positions(serialize_message(reordered)) is None
+    assert serializer.joint_positions(serialize_message(reordered)).tolist() == q
+    store = typestore()
+    rosbags_state = store.types['sensor_msgs/msg/JointState'](
+        header=store.types['std_msgs/msg/Header'](
+            stamp=store.types['builtin_interfaces/msg/Time'](sec=1, nanosec=2), frame_id='x'),
+        name=list(robot.joint_names), position=np.array(q), velocity=np.array([], dtype=float),
+        effort=np.array([], dtype=float))
+    big_endian = bytes(store.serialize_cdr(rosbags_state, rosbags_state.__msgtype__,
+                                           little_endian=False))
+    assert serializer.plant_layout_positions(big_endian) is None
+    assert serializer.joint_positions(big_endian).tolist() == q
+    assert serializer.joint_positions(serialize(store, rosbags_state)).tolist() == q
+
+    good = serialize_message(joint_state(robot, 7, q))
+    unknown = joint_state(robot, 7, q)
+    unknown.name[0] = 'antenna_joint'
+    short = joint_state(robot, 7, q[:3])
+    for data, problem in ((serialize_message(unknown), "unknown joints \\['antenna_joint'\\]"),
+                          (serialize_message(short), 'position has 3 values for 4'),
+                          (good[:-84], 'malformed JointState'),   # ends in position
+                          (good[:40], 'malformed JointState'),   # ends in the names
+                          (b'\x00\x07' + good[2:], 'not a plain CDR message')):
+        with pytest.raises(ValueError, match=problem):
+            serializer.joint_positions(data)
+    with pytest.raises(ValueError, match='must be finite'):
+        serializer.from_joint_state(serialize_message(joint_state(robot, 7, [0.0, np.nan, 0, 0])),
+                                    0)
+
+
+def test_bad_true_state_is_recorded_without_tf(ros_context: Any, tmp_path: pathlib.Path,
+                                               robot: Any) -> None:
+    from rclpy.experimental import EventsExecutor
+
+    graph = Graph(ros_context)
+    node = recorder(ros_context, tmp_path / 'bad.mcap', topics=['/plant/joint_states'])
+    executor = EventsExecutor(context=ros_context)
+    executor.add_node(graph.node)
+    executor.add_node(node)
+    bad = joint_state(robot, 1, np.zeros(4))
+    bad.name[2] = bad.name[1]   # a duplicate joint name
+    try:
+        assert spin_until(executor, lambda: node.ready(['/plant/joint_states']), 10.0)
+        for message in (joint_state(robot, 0, np.zeros(4)), bad,
+                        joint_state(robot, 2, np.full(4, 0.1))):
+            graph.publish(graph.true_state, message)
+        assert spin_until(executor, lambda: node.writer.topics[
+            '/plant/joint_states'].message_count == 3, 10.0)
+    finally:
+        executor.remove_node(node)
+        node.destroy_node()
+        graph.node.destroy_node()
+    by_mcap = read_with_mcap_ros2(tmp_path / 'bad.mcap')
+    assert len(by_mcap['/plant/joint_states']) == 3   # recorded as received
+    assert [item[1] for item in by_mcap['/tf']] == [100_000_000_000, 100_020_000_000]
+
+
 def test_log_time_is_sim_time_under_use_sim_time(ros_context: Any, tmp_path: pathlib.Path,
                                                  robot: Any) -> None:
     import rclpy
@@ -256,7 +272,8 @@ def test_topic_list_and_exclude(ros_context: Any, tmp_path: pathlib.Path, robot:
     executor.add_node(graph.node)
     executor.add_node(node)
     try:
-        assert spin_until(executor, lambda: graph.measured.get_subscription_count() >= 1, 10.0)
+        assert spin_until(executor, lambda: node.ready(['/joint_states']), 10.0)
+        assert not node.ready(['/controller/state', '/planned_trajectory'])   # not recorded
         for tick in range(5):
             graph.publish(graph.measured, joint_state(robot, tick, np.zeros(4)))
             graph.publish(graph.true_state, joint_state(robot, tick, np.zeros(4)))

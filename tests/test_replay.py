@@ -14,10 +14,10 @@ from typing import Any
 
 import pytest
 
-from ros_helpers import spin_until
-from test_bag_writer import (
+from bag_helpers import (
     LATCHED, VOLATILE, read_with_mcap_ros2, read_with_rosbags, serialize, synthetic_run,
     typestore)
+from ros_helpers import spin_until
 
 from kapvik_bringup import bag_reader
 from kapvik_bringup.bag_writer import BagWriter

@@ -21,7 +21,8 @@ sys.path.insert(0, str(ROOT))
 
 from benchmarks.common import Row  # noqa: E402
 
-MODULES = ('bench_kinematics', 'bench_dynamics', 'bench_control', 'bench_graph')
+MODULES = ('bench_kinematics', 'bench_dynamics', 'bench_control', 'bench_recorder',
+           'bench_graph')
 
 
 def machine() -> str:

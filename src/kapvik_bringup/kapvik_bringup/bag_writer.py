@@ -49,6 +49,7 @@ DEFAULT_CHUNK_SIZE = 256 * 1024   # bytes before compression: about 1 s of a 100
 COMPRESSIONS: Mapping[str, CompressionType] = {
     'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4, 'none': CompressionType.NONE}
 
+_TIME_LIMIT_NS = 2 ** 64   # MCAP times are uint64 ns
 # rmw's "infinite" duration (RMW_DURATION_INFINITE): what rosbag2 writes for unset limits.
 INFINITE_DURATION_NS = 9_223_372_036_854_775_807
 HISTORY_POLICIES = ('system_default', 'keep_last', 'keep_all', 'unknown')
@@ -267,7 +268,8 @@ class BagWriter:
         self._writer = Writer(self._stream,  # type: ignore[arg-type]
                               chunk_size=chunk_size, compression=COMPRESSIONS[compression])
         self._writer.start(profile=PROFILE, library=LIBRARY)
-        self._topics: dict[str, TopicRecord] = {}
+        self._topics: dict[str, TopicRecord] = {}   # message_count stays 0: see _counts
+        self._counts: dict[str, int] = {}
         self._schema_texts: dict[str, str] = {}
         self._schema_ids: dict[str, int] = {}
         self._channel_ids: dict[str, int] = {}
@@ -298,20 +300,23 @@ class BagWriter:
                 raise BagError(f'topic {name}: {error}') from None
         self._topics[name] = TopicRecord(name, full_type, tuple(offered_qos_profiles),
                                          type_description_hash)
+        self._counts[name] = 0
 
     @property
     def topics(self) -> dict[str, TopicRecord]:
         """The declared topics with their message counts so far."""
-        return dict(self._topics)
+        return {name: dataclasses.replace(topic, message_count=self._counts[name])
+                for name, topic in self._topics.items()}
 
     @property
     def message_count(self) -> int:
-        return sum(topic.message_count for topic in self._topics.values())
+        return sum(self._counts.values())
 
-    def _channel_id(self, topic: TopicRecord) -> int:
-        channel_id = self._channel_ids.get(topic.name)
-        if channel_id is not None:
-            return channel_id
+    def _register_channel(self, topic_name: str) -> int:
+        """Write the channel (and schema) of a topic at its first message; its id."""
+        topic = self._topics.get(topic_name)
+        if topic is None:
+            raise BagError(f'topic {topic_name} was not added to the bag (add_topic first)')
         schema_id = self._schema_ids.get(topic.type)
         if schema_id is None:
             schema_id = self._writer.register_schema(
@@ -329,23 +334,27 @@ class BagWriter:
     # -- messages ----------------------------------------------------------------------------
     def write(self, topic_name: str, data: bytes, log_time_ns: int,
               publish_time_ns: int | None = None) -> None:
-        """Append one serialized (CDR) message; times are ns since the clock's epoch."""
+        """Append one serialized (CDR) message; times are ns since the clock's epoch.
+
+        The recorder calls this for every message it receives, so the common case (a known
+        channel, valid times) costs a few look-ups and comparisons on top of mcap's writer.
+        """
         self._check_open()
-        topic = self._topics.get(topic_name)
-        if topic is None:
-            raise BagError(f'topic {topic_name} was not added to the bag (add_topic first)')
         publish = log_time_ns if publish_time_ns is None else publish_time_ns
-        for label, value in (('log time', log_time_ns), ('publish time', publish)):
-            if not 0 <= value < 2 ** 64:
-                raise BagError(f'{topic_name}: {label} must be in [0, 2^64) ns, got {value}')
-        channel_id = self._channel_id(topic)
+        if not (0 <= log_time_ns < _TIME_LIMIT_NS and 0 <= publish < _TIME_LIMIT_NS):
+            label, value = ('publish time', publish) if 0 <= log_time_ns < _TIME_LIMIT_NS \
+                else ('log time', log_time_ns)
+            raise BagError(f'{topic_name}: {label} must be in [0, 2^64) ns, got {value}')
+        channel_id = self._channel_ids.get(topic_name)
+        if channel_id is None:
+            channel_id = self._register_channel(topic_name)
         self._writer.add_message(channel_id=channel_id, log_time=log_time_ns, data=data,
                                  publish_time=publish)
-        self._topics[topic_name] = dataclasses.replace(topic,
-                                                       message_count=topic.message_count + 1)
-        self._start_ns = log_time_ns if self._start_ns is None else min(self._start_ns,
-                                                                        log_time_ns)
-        self._end_ns = log_time_ns if self._end_ns is None else max(self._end_ns, log_time_ns)
+        self._counts[topic_name] += 1
+        if self._start_ns is None or log_time_ns < self._start_ns:
+            self._start_ns = log_time_ns
+        if self._end_ns is None or log_time_ns > self._end_ns:
+            self._end_ns = log_time_ns
 
     def flush(self) -> None:
         """Finish the chunk in progress so that everything so far survives a crash."""
@@ -366,7 +375,7 @@ class BagWriter:
             'starting_time': {'nanoseconds_since_epoch': start},
             'message_count': count,
             'topics_with_message_count': [topic.metadata_yaml()
-                                          for topic in self._topics.values()],
+                                          for topic in self.topics.values()],
             'compression_format': '',   # chunk compression is internal to the MCAP file
             'compression_mode': '',
             'relative_file_paths': [relative],

@@ -15,7 +15,9 @@ std_msgs/Header, read from the first 8 bytes after the 4-byte CDR encapsulation 
 transform per joint (parent link -> child link, the MDH joint transform of
 kapvik_dynamics.kinematics) plus the fixed tool frame, stamped like the joint state. With
 /robot_description in the same bag, Foxglove's 3D panel animates the arm from the bag alone.
-tf2_msgs has no Python package here, so the recorder serializes it from its schema text.
+The joint positions are read from the CDR bytes and the TFMessage is written straight to
+CDR in its fixed layout (TfSerializer: no rclpy decode, no generic encoder), because in
+lockstep every microsecond spent here per tick slows the whole graph.
 
 Published topics: none.
 Subscribed topics: every discovered topic (or `topics`), rediscovered every
@@ -45,10 +47,12 @@ import datetime
 import functools
 import math
 import signal
+import struct
 import sys
 import threading
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -60,8 +64,6 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (
     DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy)
-from rclpy.serialization import deserialize_message
-from sensor_msgs.msg import JointState
 
 from kapvik_bringup import mcap_schema
 from kapvik_bringup.bag_writer import (
@@ -145,46 +147,53 @@ def offer_qos(recorded: Sequence[QosProfile], volatile_depth: int = 100) -> QoSP
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
 
-# -- /tf from the true joint state (pure math) ----------------------------------------------
+# -- /tf from the true joint state (pure math and CDR) -----------------------------------------
 
-def quaternion_from_rotation(rotation: FloatArray) -> tuple[float, float, float, float]:
-    """(x, y, z, w) unit quaternion of a 3x3 rotation matrix (Shepperd's method)."""
-    r = np.asarray(rotation, dtype=float)
-    trace = r[0, 0] + r[1, 1] + r[2, 2]
+def _quaternion(r00: float, r01: float, r02: float, r10: float, r11: float, r12: float,
+                r20: float, r21: float, r22: float) -> tuple[float, float, float, float]:
+    """(x, y, z, w) unit quaternion of a rotation matrix given by rows (Shepperd's method).
+
+    Plain floats: on 3x3 matrices numpy's per-element indexing costs more than the math.
+    """
+    trace = r00 + r11 + r22
     if trace > 0.0:
         s = 2.0 * math.sqrt(1.0 + trace)
-        w, x, y, z = 0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, \
-            (r[1, 0] - r[0, 1]) / s
-    elif r[0, 0] > r[1, 1] and r[0, 0] > r[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + r[0, 0] - r[1, 1] - r[2, 2])
-        w, x, y, z = (r[2, 1] - r[1, 2]) / s, 0.25 * s, (r[0, 1] + r[1, 0]) / s, \
-            (r[0, 2] + r[2, 0]) / s
-    elif r[1, 1] > r[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + r[1, 1] - r[0, 0] - r[2, 2])
-        w, x, y, z = (r[0, 2] - r[2, 0]) / s, (r[0, 1] + r[1, 0]) / s, 0.25 * s, \
-            (r[1, 2] + r[2, 1]) / s
+        w, x, y, z = 0.25 * s, (r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s
+    elif r00 > r11 and r00 > r22:
+        s = 2.0 * math.sqrt(1.0 + r00 - r11 - r22)
+        w, x, y, z = (r21 - r12) / s, 0.25 * s, (r01 + r10) / s, (r02 + r20) / s
+    elif r11 > r22:
+        s = 2.0 * math.sqrt(1.0 + r11 - r00 - r22)
+        w, x, y, z = (r02 - r20) / s, (r01 + r10) / s, 0.25 * s, (r12 + r21) / s
     else:
-        s = 2.0 * math.sqrt(1.0 + r[2, 2] - r[0, 0] - r[1, 1])
-        w, x, y, z = (r[1, 0] - r[0, 1]) / s, (r[0, 2] + r[2, 0]) / s, \
-            (r[1, 2] + r[2, 1]) / s, 0.25 * s
+        s = 2.0 * math.sqrt(1.0 + r22 - r00 - r11)
+        w, x, y, z = (r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s, 0.25 * s
     norm = math.sqrt(w * w + x * x + y * y + z * z)
     return x / norm, y / norm, z / norm, w / norm
 
 
+def pose_values(transform: Sequence[Sequence[float]]) -> tuple[float, ...]:
+    """Translation x, y, z then rotation x, y, z, w of a 4x4 transform (nested lists)."""
+    (r00, r01, r02, x), (r10, r11, r12, y), (r20, r21, r22, z) = transform[:3]
+    return (x, y, z) + _quaternion(r00, r01, r02, r10, r11, r12, r20, r21, r22)
+
+
 def tf_message(frames: Sequence[tuple[str, str]], transforms: FloatArray, stamp_ns: int
                ) -> dict[str, Any]:
-    """A TFMessage (as a dict for the schema encoder) of parent->child 4x4 transforms."""
+    """A TFMessage as a dict (for a generic schema encoder) of parent->child transforms.
+
+    The recorder writes TfSerializer's bytes instead; this form is the reference they are
+    tested against.
+    """
     stamp = {'sec': stamp_ns // 1_000_000_000, 'nanosec': stamp_ns % 1_000_000_000}
     result = []
-    for (parent, child), transform in zip(frames, transforms):
-        x, y, z, w = quaternion_from_rotation(transform[:3, :3])
+    for (parent, child), transform in zip(frames, np.asarray(transforms).tolist()):
+        x, y, z, qx, qy, qz, qw = pose_values(transform)
         result.append({
             'header': {'stamp': stamp, 'frame_id': parent},
             'child_frame_id': child,
-            'transform': {
-                'translation': {'x': float(transform[0, 3]), 'y': float(transform[1, 3]),
-                                'z': float(transform[2, 3])},
-                'rotation': {'x': x, 'y': y, 'z': z, 'w': w}}})
+            'transform': {'translation': {'x': x, 'y': y, 'z': z},
+                          'rotation': {'x': qx, 'y': qy, 'z': qz, 'w': qw}}})
     return {'transforms': result}
 
 
@@ -204,6 +213,163 @@ class ArmTransforms:
     def transforms(self, q: FloatArray) -> FloatArray:
         """(dof + 1, 4, 4): each joint's transform, then the fixed tool transform."""
         return np.concatenate([self.kinematics.joint_transforms(q), self.tool_transform[None]])
+
+
+# Plain CDR (XCDR1) as ROS 2 publishes it: a 4-byte encapsulation header (0, 1 = little
+# endian, 0, 0 = big endian, then two option bytes), then the body, whose alignment counts
+# from the end of that header: 4 for (u)int32 and string lengths, 8 for float64.
+CDR_LITTLE_ENDIAN = b'\x00\x01\x00\x00'
+_UINT32_LE = struct.Struct('<I')
+
+
+def _padding(body_offset: int, alignment: int) -> int:
+    return -body_offset % alignment
+
+
+def cdr_string(text: str) -> bytes:
+    """A CDR string: uint32 length (with the terminating NUL), the UTF-8 bytes, NUL."""
+    encoded = text.encode('utf-8') + b'\x00'
+    return _UINT32_LE.pack(len(encoded)) + encoded
+
+
+@dataclass(frozen=True)
+class JointPositions:
+    """Names and positions of a decoded sensor_msgs/JointState, for read_joint_vector."""
+
+    name: tuple[str, ...]
+    position: tuple[float, ...]
+
+
+def read_joint_state_positions(data: bytes) -> JointPositions:
+    """Names and positions of a serialized sensor_msgs/JointState (plain CDR, either byte
+    order), without rclpy. ValueError names what is wrong with malformed data."""
+    if len(data) < 4 or data[0] != 0 or data[1] not in (0, 1):
+        raise ValueError(f'not a plain CDR message (encapsulation {bytes(data[:4]).hex()})')
+    order = '<' if data[1] == 1 else '>'
+    uint32 = struct.Struct(f'{order}I')
+
+    def aligned(offset: int, alignment: int) -> int:   # absolute offset; body = offset - 4
+        return offset + _padding(offset - 4, alignment)
+
+    def string_at(offset: int) -> tuple[str, int]:
+        offset = aligned(offset, 4)
+        (length,) = uint32.unpack_from(data, offset)
+        end = offset + 4 + length
+        if length == 0 or end > len(data):
+            raise ValueError(f'malformed JointState ({len(data)} bytes): a string of {length} '
+                             f'bytes at offset {offset}')
+        return bytes(data[offset + 4:end - 1]).decode('utf-8'), end
+
+    try:
+        offset = string_at(12)[1]   # skip the stamp (8 bytes) and the frame_id
+        (count,) = uint32.unpack_from(data, aligned(offset, 4))
+        offset = aligned(offset, 4) + 4
+        names = []
+        for _ in range(count):
+            name, offset = string_at(offset)
+            names.append(name)
+        (count,) = uint32.unpack_from(data, aligned(offset, 4))
+        offset = aligned(aligned(offset, 4) + 4, 8)
+        positions = struct.unpack_from(f'{order}{count}d', data, offset)
+    except struct.error as error:
+        raise ValueError(f'malformed JointState ({len(data)} bytes): {error}') from None
+    return JointPositions(tuple(names), positions)
+
+
+class TfSerializer:
+    """The arm's /tf (tf2_msgs/TFMessage) as CDR bytes, from a JointState's CDR bytes.
+
+    The frame names never change, so the message has one fixed layout: per TransformStamped
+    int32 sec, uint32 nanosec, the parent and child names (CDR strings and the padding that
+    brings the translation to an 8-byte boundary, precomputed once) and seven float64 (the
+    translation, then the rotation x, y, z, w). One struct.pack writes it, in a tenth of
+    the time of mcap-ros2-support's schema-driven encoder.
+
+    Reading the joint state has a fast path for what the plant publishes (little endian,
+    the arm's joint names in description order): the name bytes are compared with the
+    expected ones and the positions are read in place. Anything else goes through
+    read_joint_state_positions and read_joint_vector (reordering, clear errors).
+    """
+
+    def __init__(self, robot: RobotDescription) -> None:
+        self.arm = ArmTransforms(robot)
+        self.joint_names = robot.joint_names
+        layout = ['<4sI']                 # encapsulation header, number of transforms
+        body_offset = 4
+        self._name_parts: list[bytes] = []
+        for parent, child in self.arm.frames:
+            pad = _padding(body_offset, 4)
+            layout.append('x' * pad + 'iI')   # header.stamp
+            body_offset += pad + 8
+            part = cdr_string(parent)
+            part += b'\x00' * _padding(body_offset + len(part), 4) + cdr_string(child)
+            part += b'\x00' * _padding(body_offset + len(part), 8)
+            layout.append(f'{len(part)}s7d')  # frame names, translation, rotation
+            body_offset += len(part) + 7 * 8
+            self._name_parts.append(part)
+        self._layout = struct.Struct(''.join(layout))
+        self._tool_values = pose_values(self.arm.tool_transform.tolist())
+        # The name sequence of a JointState in description order, as (offset, bytes) pieces
+        # without the padding between them: serializers leave padding bytes uninitialised.
+        # It starts 4-aligned, so the offsets do not depend on where it starts.
+        pieces = [(0, _UINT32_LE.pack(len(self.joint_names)))]
+        end = 4
+        for name in self.joint_names:
+            encoded = cdr_string(name)
+            pieces.append((end + _padding(end, 4), encoded))
+            end = pieces[-1][0] + len(encoded)
+        self._joint_name_pieces = tuple(pieces)
+        self._joint_names_length = end
+
+    def plant_layout_positions(self, data: bytes) -> FloatArray | None:
+        """The positions, read in place, of a JointState in the plant's layout (little
+        endian, the arm's joint names in description order); None for any other layout."""
+        if data[:2] != CDR_LITTLE_ENDIAN[:2] or len(data) < 16:
+            return None
+        offset = 16 + _UINT32_LE.unpack_from(data, 12)[0]   # past the stamp and frame_id
+        offset += _padding(offset, 4)
+        for start, piece in self._joint_name_pieces:
+            if data[offset + start:offset + start + len(piece)] != piece:
+                return None
+        offset += self._joint_names_length
+        offset += _padding(offset, 4)
+        if data[offset:offset + 4] != self._joint_name_pieces[0][1]:   # as many as names
+            return None
+        # The float64 follow the count at a body offset (absolute - 4) that is 8-aligned.
+        offset += 4 + _padding(offset, 8)
+        dof = len(self.joint_names)
+        if offset + 8 * dof > len(data):
+            return None
+        return np.frombuffer(data, dtype='<f8', count=dof, offset=offset)
+
+    def joint_positions(self, joint_state: bytes) -> FloatArray:
+        """The positions of a serialized JointState in description order (ValueError if bad)."""
+        positions = self.plant_layout_positions(joint_state)
+        if positions is None:
+            positions = read_joint_vector(read_joint_state_positions(joint_state), 'position',
+                                          self.joint_names)
+        return positions
+
+    def serialize(self, q: FloatArray, stamp_ns: int) -> bytes:
+        """The TFMessage of joint vector q, every transform stamped stamp_ns."""
+        sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+        values: list[Any] = [CDR_LITTLE_ENDIAN, len(self._name_parts)]
+        extend = values.extend
+        # pose_values() inlined: this loop runs for every true state the recorder receives.
+        for part, ((r00, r01, r02, x), (r10, r11, r12, y), (r20, r21, r22, z), _) in zip(
+                self._name_parts, self.arm.kinematics.joint_transforms(q).tolist()):
+            extend((sec, nanosec, part, x, y, z))
+            extend(_quaternion(r00, r01, r02, r10, r11, r12, r20, r21, r22))
+        extend((sec, nanosec, self._name_parts[-1]))
+        extend(self._tool_values)
+        try:
+            return self._layout.pack(*values)
+        except struct.error as error:   # a stamp outside int32 seconds
+            raise ValueError(f'stamp {stamp_ns} ns does not fit a ROS Time: {error}') from None
+
+    def from_joint_state(self, joint_state: bytes, stamp_ns: int) -> bytes:
+        """The TFMessage bytes of one serialized true joint state."""
+        return self.serialize(self.joint_positions(joint_state), stamp_ns)
 
 
 # -- the node ------------------------------------------------------------------------------------
@@ -272,12 +438,11 @@ class RecorderNode(Node):
         self.excluded = frozenset(_absolute(topic) for topic in exclude)
         self.recording: dict[str, Any] = {}
         self.skipped: set[str] = set()
-        self._tf: ArmTransforms | None = None
-        self._tf_encoder: Any = None
-        if self.derive_tf:
-            self._setup_tf(description)
+        self._tf = TfSerializer(load_description(description or None)) if self.derive_tf \
+            else None
         self.writer = BagWriter(output or default_output(), compression=compression,
                                 chunk_size=chunk_size)
+        self._now = self.get_clock().now   # the node clock: sim time under use_sim_time
         if self._tf is not None:
             self.writer.add_topic(TF_TOPIC, TF_TYPE, [TF_QOS])
         wall_clock = Clock(clock_type=ClockType.STEADY_TIME)
@@ -287,14 +452,6 @@ class RecorderNode(Node):
         self.get_logger().info(f'recording to {self.writer.mcap_path} ({compression}); '
                                f'topics: {", ".join(self.selected) or "all"}')
         self.discover()
-
-    def _setup_tf(self, description: str) -> None:
-        from mcap_ros2._dynamic import serialize_dynamic
-
-        robot = load_description(description or None)
-        self._tf = ArmTransforms(robot)
-        self._tf_encoder = serialize_dynamic(
-            TF_TYPE, mcap_schema.cached_message_definition(TF_TYPE))[TF_TYPE]
 
     # -- discovery ---------------------------------------------------------------------------
     def wanted(self, topic: str) -> bool:
@@ -330,7 +487,9 @@ class RecorderNode(Node):
             self.skipped.add(topic)
             return
         has_header = mcap_schema.starts_with_header(type_name)
-        callback = functools.partial(self.on_message, topic, has_header)
+        handler = self.on_true_state if topic == self.tf_source and self._tf is not None \
+            else self.on_message
+        callback = functools.partial(handler, topic, has_header)
         self.recording[topic] = self.create_subscription(
             message_class, topic, callback, request_qos(offers, self.queue_depth), raw=True)
         latched = ' (transient local)' if all(
@@ -351,33 +510,39 @@ class RecorderNode(Node):
             self.writer.flush()
 
     def on_message(self, topic: str, has_header: bool, data: bytes) -> None:
+        self._record(topic, has_header, data)
+
+    def on_true_state(self, topic: str, has_header: bool, data: bytes) -> None:
+        """A message of tf_source: write it, then the /tf derived from it."""
+        times = self._record(topic, has_header, data)
+        if times is not None:
+            self.write_tf(data, *times)
+
+    def _record(self, topic: str, has_header: bool, data: bytes) -> tuple[int, int] | None:
+        """Write one received message; (log time, publish time), or None if not written."""
         if self.writer.closed:
-            return
-        log_time = self.get_clock().now().nanoseconds
+            return None
+        log_time = self._now().nanoseconds
         stamp = mcap_schema.header_stamp_ns(data) if has_header else None
+        publish_time = log_time if stamp is None else stamp
         try:
-            self.writer.write(topic, data, log_time, stamp)
+            self.writer.write(topic, data, log_time, publish_time)
         except BagError as error:
             self.get_logger().error(f'dropped a message on {topic}: {error}',
                                     throttle_duration_sec=1.0)
-            return
-        if topic == self.tf_source and self._tf is not None:
-            self.write_tf(data, log_time, stamp)
+            return None
+        return log_time, publish_time
 
-    def write_tf(self, joint_state: bytes, log_time: int, stamp: int | None) -> None:
+    def write_tf(self, joint_state: bytes, log_time: int, stamp_ns: int) -> None:
         """Append the /tf of one true joint state (same stamp, same receive time)."""
         assert self._tf is not None
         try:
-            state = deserialize_message(joint_state, JointState)
-            q = read_joint_vector(state, 'position', self._tf.robot.joint_names)
-            transforms = self._tf.transforms(q)
+            data = self._tf.from_joint_state(joint_state, stamp_ns)
         except ValueError as error:
             self.get_logger().warning(f'no /tf for a {self.tf_source} message: {error}',
                                       throttle_duration_sec=1.0)
             return
-        stamp_ns = log_time if stamp is None else stamp
-        data = self._tf_encoder(tf_message(self._tf.frames, transforms, stamp_ns))
-        self.writer.write(TF_TOPIC, bytes(data), log_time, stamp_ns)
+        self.writer.write(TF_TOPIC, data, log_time, stamp_ns)
 
     # -- shutdown ----------------------------------------------------------------------------
     def close(self) -> None:
