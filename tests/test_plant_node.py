@@ -33,6 +33,7 @@ class FakeRing(Node):
         self.reading = self.create_publisher(JointState, 'joint_states', LOOP_QOS)
         self.command = self.create_publisher(JointState, 'effort_command', LOOP_QOS)
         self.create_subscription(JointState, 'plant/joint_states', self.on_state, LOOP_QOS)
+        self.create_subscription(JointState, 'joint_states', self.on_reading, LOOP_QOS)
         self.create_subscription(PlantStatus, 'plant/status', self.statuses.append, LOOP_QOS)
         self.create_subscription(Clock, 'clock', lambda msg: self.clock.append(
             msg.clock.sec * 10**9 + msg.clock.nanosec), LOOP_QOS)
@@ -40,6 +41,8 @@ class FakeRing(Node):
     def on_state(self, msg: JointState) -> None:
         self.states.append(msg)
         self.reading.publish(joint_state_msg(msg.name, msg.header.stamp, position=msg.position))
+
+    def on_reading(self, msg: JointState) -> None:
         if self.answer:
             torque = self.dynamics.gravity_torque(np.array(msg.position))
             self.command.publish(joint_state_msg(msg.name, msg.header.stamp, effort=torque))
@@ -65,6 +68,7 @@ def make_graph(robot, ros_context, mode='lockstep', answer=True, **parameters):
 def test_lockstep_advances_one_period_per_command_and_holds(robot, ros_context):
     plant, ring, executor = make_graph(robot, ros_context, initial_configuration='navigation')
     assert spin_until(executor, lambda: len(ring.states) >= 201, 20.0)
+    assert len(ring.statuses) < 50   # /plant/status at 10 Hz while nothing happens
     # /clock advanced by exactly one control period per answered tick.
     assert np.all(np.diff(ring.clock[:200]) == 10_000_000)
     first, last = np.array(ring.states[0].position), np.array(ring.states[200].position)

@@ -81,7 +81,9 @@ class ScenarioResult:
 def node_parameters(role: str, scenario: Route, options: SimOptions) -> dict[str, Any]:
     """The parameters each node gets for a run; the plant owns the clock in lockstep."""
     lockstep = options.mode == 'lockstep'
-    parameters: dict[str, Any] = {'use_sim_time': lockstep and role != 'plant'}
+    # The plant owns the clock; the description node never reads one.
+    parameters: dict[str, Any] = {
+        'use_sim_time': lockstep and role not in ('plant', 'description')}
     if role == 'plant':
         parameters.update(mode=options.mode, initial_configuration=scenario.start,
                           start_on_request=lockstep,
@@ -221,8 +223,7 @@ def run_scenario(robot: RobotDescription, scenario: Route, options: SimOptions
             node_class = getattr(importlib.import_module(module), class_name)
             overrides = [Parameter(name, value=value) for name, value in parameters.items()]
             nodes.append(node_class(context=context, parameter_overrides=overrides))
-        runner = rclpy.create_node('kapvik_sim_runner', context=context, parameter_overrides=[
-            Parameter('use_sim_time', value=options.mode == 'lockstep')])
+        runner = rclpy.create_node('kapvik_sim_runner', context=context)
         nodes.append(runner)
         for node in nodes:
             executor.add_node(node)
@@ -265,21 +266,17 @@ def _drive(executor: Any, supervisor: _Supervisor, scenario: Route, options: Sim
            say: Callable[[str], None]) -> Any:
     """Send the goal for the scenario and spin until its result arrives."""
     goal = supervisor.goal_type(configuration=scenario.goal)
-    # The planner needs a measurement at a known pose; in lockstep the first tick runs as
-    # soon as every node is connected. Retry while it says the arm is not ready yet.
-    deadline = time.monotonic() + 60.0
-    while True:
-        future = supervisor.action_client.send_goal_async(goal,
-                                                          feedback_callback=supervisor.on_feedback)
-        _spin_until(executor, future.done, 30.0, 'the planner to answer the goal')
-        goal_handle = future.result()
-        if goal_handle.accepted:
-            break
-        if time.monotonic() > deadline:
-            raise SimError(f'the planner rejected {scenario.goal!r}')
-        for _ in range(10):
-            executor.spin_once(timeout_sec=0.05)
-    say(f'{scenario.name}: goal {scenario.goal!r} accepted')
+    # The planner starts a motion only from rest at a known pose: give it half a second of
+    # readings (lockstep: 50 ticks of simulated time) before asking.
+    _spin_until(executor, lambda: len(supervisor.true_by_stamp) >= 50, 60.0,
+                'the first control ticks')
+    future = supervisor.action_client.send_goal_async(goal,
+                                                      feedback_callback=supervisor.on_feedback)
+    _spin_until(executor, future.done, 30.0, 'the planner to answer the goal')
+    goal_handle = future.result()
+    if not goal_handle.accepted:
+        raise SimError(f'the planner refused the goal {scenario.goal!r}')
+    say(f'{scenario.name}: moving to {scenario.goal!r}')
     result_future = goal_handle.get_result_async()
     last_report = -1.0
     deadline = time.monotonic() + options.timeout

@@ -6,12 +6,11 @@ Published topics:
   /plant/joint_states (sensor_msgs/JointState): true position (rad), velocity (rad/s) and
     effort = the applied (saturated) torque (N m), once per control period.
   /plant/status (kapvik_interfaces/PlantStatus): saturation, hard stops, watchdog,
-    rejected commands, once per control period.
+    rejected commands: at every step with a saturated joint or a change, else every
+    `status_period`.
   /clock (rosgraph_msgs/Clock): simulated time, lockstep mode only.
 Subscribed topics:
   /effort_command (sensor_msgs/JointState): joint torques (N m) in `effort`, with names.
-  /joint_states (sensor_msgs/JointState): the encoder's readings, only to tell in lockstep
-    which node is late.
 Services:
   /plant/start (std_srvs/Trigger): lockstep with `start_on_request`: start the clock (a
     runner first waits for its recorder to connect so that the bag holds every tick).
@@ -109,6 +108,10 @@ class PlantNode(Node):
             'start_on_request', False,
             _descriptor('lockstep: wait for a /plant/start call before the first tick',
                         ParameterType.PARAMETER_BOOL, read_only=True)).value
+        self.status_period_ns = round(self.declare_parameter(
+            'status_period', 0.1,
+            _descriptor('longest interval between /plant/status messages (s)', double,
+                        low=0.0, high=10.0)).value * NANOSECONDS)
         gravity = self.declare_parameter(
             'gravity', robot.gravity, _descriptor('gravity (m/s^2)', double, read_only=True,
                                                   low=0.0, high=20.0)).value
@@ -126,6 +129,8 @@ class PlantNode(Node):
         self.rejected_commands = 0
         self.braking = False
         self.saturated = np.zeros(robot.dof, dtype=bool)
+        self.last_status: tuple[Any, ...] | None = None
+        self.last_status_ns = 0
         self.at_limit = np.zeros(robot.dof, dtype=bool)
         self.commanded_effort = np.zeros(robot.dof)
 
@@ -135,8 +140,6 @@ class PlantNode(Node):
 
         if self.mode == 'lockstep':
             self.clock_publisher = self.create_publisher(Clock, 'clock', LOOP_QOS)
-            self.create_subscription(JointState, 'joint_states', self.on_reading, LOOP_QOS)
-            self.last_reading_ns = -1
             self.started = False
             self.waiting_since = time.monotonic()
             self.create_timer(0.05, self.lockstep_supervisor)
@@ -185,9 +188,6 @@ class PlantNode(Node):
         self.start_requested = True
         return response
 
-    def on_reading(self, msg: JointState) -> None:
-        self.last_reading_ns = max(self.last_reading_ns, nanoseconds_from_stamp(msg.header.stamp))
-
     # -- lockstep --------------------------------------------------------------------------
     def graph_ready(self) -> bool:
         """Encoder and controller both connected: the first tick will not be lost."""
@@ -209,8 +209,10 @@ class PlantNode(Node):
                     throttle_duration_sec=5.0)
             return
         if waited > self.lockstep_warn_after:
-            late = ('encoder_node: no /joint_states reading' if self.last_reading_ns < self.tick_ns
-                    else 'controller_node: no /effort_command')
+            late = ('no encoder publishes /joint_states' if self.count_publishers('joint_states') == 0
+                    else 'no controller publishes /effort_command'
+                    if self.count_publishers('effort_command') == 0
+                    else 'the encoder or the controller has not answered')
             self.get_logger().warning(
                 f'lockstep: time stopped at {self.tick_ns / NANOSECONDS:.3f} s for '
                 f'{waited:.1f} s; {late} for this tick', throttle_duration_sec=5.0)
@@ -250,6 +252,15 @@ class PlantNode(Node):
         self.state_publisher.publish(joint_state_msg(
             names, stamp, position=self.plant.positions, velocity=self.plant.velocities,
             effort=self.plant.applied_torque))
+        # Status on every saturated step or change, else at a low rate: it is per-tick
+        # information only while something happens.
+        now_ns = nanoseconds_from_stamp(stamp)
+        summary = (tuple(self.saturated), tuple(self.at_limit), self.rejected_commands,
+                   self.braking)
+        if (not any(self.saturated) and summary == self.last_status
+                and now_ns - self.last_status_ns < self.status_period_ns):
+            return
+        self.last_status, self.last_status_ns = summary, now_ns
         status = PlantStatus()
         status.header.stamp = stamp
         status.joint_names = list(names)
