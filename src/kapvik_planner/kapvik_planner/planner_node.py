@@ -15,7 +15,10 @@ Interface (docs/architecture.md, docs/planner.md):
   (kapvik_interfaces/msg/PlannerStatus), both reliable + transient local, depth 1.
 
 A new motion starts only from rest at a named configuration (within at_rest_tolerance
-over the last rest_window seconds of readings); it starts at the mean of those readings.
+over the last rest_window seconds of readings); it starts at that configuration's exact
+joint values: the pose the controller was holding, so the reference is continuous (the
+mean of noisy readings is not, and at stowage it lies beyond the shoulder's limit half the
+time).
 Preemption (preempt=true while a motion runs): the running reference goes on to its next
 via point, where it is at rest by construction, and the new motion starts there; the
 published trajectory holds both parts, so the reference stays continuous.
@@ -270,13 +273,13 @@ class PlannerNode(Node):
             if goal == running.goal:
                 raise ValueError(f'a motion to {goal!r} is already running')
             return self._plan_preemption(running, goal, duration_scale)
-        start, reason, measured = self._resting_configuration()
+        start, reason, _ = self._resting_configuration()
         if start is None:
             raise ValueError(reason)
         if start == goal:
             raise ValueError(f'the arm is already at {goal!r}')
         plan = plan_between(self._robot, start, goal, duration_scale=duration_scale,
-                            torque_model=self._torque_model, start_positions=measured)
+                            torque_model=self._torque_model)
         start_time = self.get_clock().now() + _seconds(self._number('start_delay'))
         return plan.trajectory, f'{start} -> {goal} via route {plan.route.name}', start_time
 
