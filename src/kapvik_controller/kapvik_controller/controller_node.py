@@ -1,0 +1,331 @@
+"""controller_node: 100 Hz computed-torque control of the arm from the encoder readings.
+
+The law is kapvik_controller.control_law.ComputedTorqueController (with the estimator of
+kapvik_controller.estimator and the reference of kapvik_controller.reference); this node
+converts messages, validates them and keeps time.
+
+Subscribed topics:
+  /joint_states (sensor_msgs/JointState): encoder readings, positions with names
+    (reliable, volatile, depth 10). A message with the names and no positions is a lost
+    reading: the controller answers it from its prediction.
+  /planned_trajectory (trajectory_msgs/JointTrajectory): the reference, header stamp = its
+    start on the node clock (0: now), points with positions, velocities, accelerations
+    (reliable, transient local, depth 1). A new trajectory replaces the running one.
+Published topics:
+  /effort_command (sensor_msgs/JointState): names + effort (N m), header stamp = the stamp
+    of the reading it answers (reliable, volatile, depth 10).
+  /controller/state (kapvik_interfaces/ControllerState): reference, reading, estimate,
+    error and torque of each tick (reliable, volatile, depth 10).
+
+Modes (parameter `mode`):
+  lockstep: one command per reading, computed and published in the subscription callback
+    (the plant advances time only once it has it). Readings must have increasing stamps.
+  realtime: a timer at `rate` Hz runs the law on the latest reading; measurement_stale is
+    set when no new reading arrived since the last tick.
+Before any trajectory the arm holds where it rests; after one it holds the last goal.
+Malformed readings (NaN, inf, wrong length, unknown or missing names, a stamp older than
+the last or further than `future_tolerance` ahead of the clock) and malformed
+trajectories (wrong joint names, wrong lengths, non-finite values, times not increasing)
+are rejected, counted (`rejected_readings`, `rejected_trajectories`) and logged with a
+throttle; the node keeps running.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from kapvik_interfaces.msg import ControllerState
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from kapvik_controller import estimator as estimator_defaults
+from kapvik_controller.control_law import (
+    DEFAULT_FRICTION_SMOOTHING_VELOCITY, DEFAULT_HOLD_DEADBAND, ComputedTorqueController,
+    ControlOutput)
+from kapvik_controller.estimator import JointStateEstimator
+from kapvik_controller.reference import Reference, SampledTrajectory
+from kapvik_description import load_description
+from kapvik_description.joint_state_io import joint_state_msg, read_joint_vector
+from kapvik_description.node_main import run_node
+from kapvik_dynamics.dynamics import ArmDynamics
+
+FloatArray = npt.NDArray[np.float64]
+
+# Lockstep needs every message of the ring: reliable, and deep enough for bursts.
+LOOP_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+MODES = ('lockstep', 'realtime')
+NANOSECONDS = 1_000_000_000
+LOG_THROTTLE = 1.0           # s between repeated warnings
+
+
+def _nanoseconds(stamp: Any) -> int:
+    return int(stamp.sec) * NANOSECONDS + int(stamp.nanosec)
+
+
+class ControllerNode(Node):
+    """Computed-torque controller: a reading in, a torque command out."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('controller_node', **kwargs)
+        self.robot = robot = load_description()
+        self.mode = self._declare('mode', 'lockstep', "'lockstep': a command per reading; "
+                                  "'realtime': a timer at `rate` on the latest reading",
+                                  read_only=True)
+        if self.mode not in MODES:
+            raise ValueError(f'mode must be one of {MODES}, got {self.mode!r}')
+        self.rate = self._declare('rate', robot.control.rate, 'control rate (Hz); also the '
+                                  'period the estimator assumes between readings',
+                                  (1.0, 1000.0), read_only=True)
+        kp = self._declare('kp', robot.control.kp, 'position gain (1/s^2)', (0.0, 1e4))
+        kv = self._declare('kv', robot.control.kv, 'velocity gain (1/s)', (0.0, 1e3))
+        friction = self._declare('friction_compensation', True,
+                                 'add Coulomb friction at the sign of the reference velocity')
+        disturbance = self._declare('disturbance_compensation', True,
+                                    'cancel the estimated model error (disturbance)')
+        mass_scale = self._declare('mass_scale', 1.0, "link masses of the controller's model "
+                                   'vs the description', (0.5, 2.0), read_only=True)
+        self.future_tolerance = self._declare(
+            'future_tolerance', 0.5, 'readings stamped further ahead of the clock (s) are '
+            'rejected', (0.0, 10.0), read_only=True)
+        tuning = {
+            'acceleration_noise_stddev': self._declare(
+                'acceleration_noise', estimator_defaults.DEFAULT_ACCELERATION_NOISE,
+                'estimator: unmodelled acceleration per period in motion (rad/s^2)',
+                (1e-6, 10.0), read_only=True),
+            'disturbance_drift': self._declare(
+                'disturbance_drift', estimator_defaults.DEFAULT_DISTURBANCE_DRIFT,
+                'estimator: random walk of the disturbance (rad/s^2 per sqrt(s))',
+                (1e-7, 10.0), read_only=True),
+            'held_acceleration_noise_stddev': self._declare(
+                'held_acceleration_noise', estimator_defaults.DEFAULT_HELD_ACCELERATION_NOISE,
+                'estimator: unmodelled acceleration of a joint held at rest (rad/s^2)',
+                (1e-6, 10.0), read_only=True),
+            'breakaway_disturbance_stddev': self._declare(
+                'breakaway_disturbance_stddev',
+                estimator_defaults.DEFAULT_BREAKAWAY_DISTURBANCE_STDDEV,
+                'estimator: disturbance uncertainty when a joint starts moving (rad/s^2)',
+                (0.0, 10.0), read_only=True),
+            'rest_drift': self._declare(
+                'rest_drift', estimator_defaults.DEFAULT_REST_DRIFT,
+                'estimator: creep of a joint friction holds (rad per sqrt(s))',
+                (1e-9, 1.0), read_only=True),
+        }
+        smoothing = self._declare(
+            'friction_smoothing_velocity', DEFAULT_FRICTION_SMOOTHING_VELOCITY,
+            'v_s of the friction compensation level * tanh(qd_d / v_s) (rad/s)',
+            (1e-7, 1.0), read_only=True)
+        hold_deadband_deg = self._declare(
+            'hold_deadband_deg', math.degrees(DEFAULT_HOLD_DEADBAND),
+            'at rest, errors below this get no friction assist (deg)', (0.0, 1.0),
+            read_only=True)
+        self.add_on_set_parameters_callback(self._check_parameters)
+
+        estimator = JointStateEstimator(robot.dof, 1.0 / self.rate, robot.encoder_noise_stddev,
+                                        **tuning)
+        self.controller = ComputedTorqueController(
+            robot, ArmDynamics(robot, mass_scale=mass_scale), kp=kp, kv=kv,
+            estimator=estimator, friction_compensation=friction,
+            disturbance_compensation=disturbance, friction_smoothing_velocity=smoothing,
+            hold_deadband=math.radians(hold_deadband_deg))
+        self.trajectory: SampledTrajectory | None = None
+        self.rejected_readings = 0
+        self.rejected_trajectories = 0
+        self.commands_published = 0
+        self.stale_ticks = 0
+        self._last_stamp_ns: int | None = None
+        self._latest: tuple[Any, FloatArray | None] | None = None   # realtime: stamp, reading
+        self._latest_used = True
+        self._zeros = np.zeros(robot.dof)
+
+        self.command_publisher = self.create_publisher(JointState, 'effort_command', LOOP_QOS)
+        self.state_publisher = self.create_publisher(ControllerState, 'controller/state',
+                                                     LOOP_QOS)
+        self.create_subscription(JointState, 'joint_states', self.on_reading, LOOP_QOS)
+        self.create_subscription(JointTrajectory, 'planned_trajectory', self.on_trajectory,
+                                 LATCHED_QOS)
+        if self.mode == 'realtime':
+            self.timer = self.create_timer(1.0 / self.rate, self.on_timer)
+        self.get_logger().info(
+            f'{self.mode} computed torque at {self.rate:g} Hz: kp {kp:g}, kv {kv:g}, '
+            f'friction compensation {"on" if friction else "off"}, model masses '
+            f'x{mass_scale:g}')
+
+    # -- parameters ------------------------------------------------------------------------
+    def _declare(self, name: str, default: Any, description: str,
+                 floating_range: tuple[float, float] | None = None, *,
+                 read_only: bool = False) -> Any:
+        kind = {str: ParameterType.PARAMETER_STRING, bool: ParameterType.PARAMETER_BOOL,
+                float: ParameterType.PARAMETER_DOUBLE}[type(default)]
+        descriptor = ParameterDescriptor(type=kind, description=description,
+                                         read_only=read_only)
+        if floating_range is not None:
+            descriptor.floating_point_range = [FloatingPointRange(
+                from_value=floating_range[0], to_value=floating_range[1])]
+        return self.declare_parameter(name, default, descriptor).value
+
+    def _check_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        """kp, kv and the compensation switches may change while running."""
+        for parameter in parameters:
+            if parameter.name in ('kp', 'kv') and not (
+                    isinstance(parameter.value, float) and math.isfinite(parameter.value)
+                    and parameter.value >= 0.0):
+                return SetParametersResult(successful=False,
+                                           reason=f'{parameter.name} must be finite and >= 0')
+        gains = {'kp': self.controller.kp, 'kv': self.controller.kv}
+        for parameter in parameters:
+            if parameter.name in gains:
+                gains[parameter.name] = parameter.value
+            elif parameter.name == 'friction_compensation':
+                self.controller.friction_compensation = bool(parameter.value)
+            elif parameter.name == 'disturbance_compensation':
+                self.controller.disturbance_compensation = bool(parameter.value)
+        self.controller.set_gains(gains['kp'], gains['kv'])
+        return SetParametersResult(successful=True)
+
+    # -- inputs ----------------------------------------------------------------------------
+    def on_trajectory(self, msg: JointTrajectory) -> None:
+        try:
+            self.trajectory = self._trajectory_from(msg)
+        except ValueError as error:
+            self.rejected_trajectories += 1
+            self.get_logger().warning(
+                f'rejected /planned_trajectory ({self.rejected_trajectories} so far): {error}',
+                throttle_duration_sec=LOG_THROTTLE)
+            return
+        self.get_logger().info(
+            f'tracking a trajectory of {len(msg.points)} points, '
+            f'{self.trajectory.end_time - self.trajectory.start_time:.2f} s, from '
+            f't = {self.trajectory.start_time:.3f} s')
+
+    def _trajectory_from(self, msg: JointTrajectory) -> SampledTrajectory:
+        names = self.robot.joint_names
+        if sorted(msg.joint_names) != sorted(names) or len(set(msg.joint_names)) != len(names):
+            raise ValueError(f'joint names {list(msg.joint_names)} do not match the arm '
+                             f'{list(names)}')
+        if not msg.points:
+            raise ValueError('the trajectory has no points')
+        order = [list(msg.joint_names).index(name) for name in names]
+        columns = {}
+        for field in ('positions', 'velocities', 'accelerations'):
+            rows = [getattr(point, field) for point in msg.points]
+            bad = next((index for index, row in enumerate(rows) if len(row) != len(names)),
+                       None)
+            if bad is not None:
+                raise ValueError(f'point {bad} has {len(rows[bad])} {field} for {len(names)} '
+                                 f'joints')
+            columns[field] = np.array(rows, dtype=float)[:, order]
+        times = np.array([point.time_from_start.sec + point.time_from_start.nanosec * 1e-9
+                          for point in msg.points])
+        start_ns = _nanoseconds(msg.header.stamp)
+        start = self.get_clock().now().nanoseconds if start_ns == 0 else start_ns
+        return SampledTrajectory(start * 1e-9, times, columns['positions'],
+                                 columns['velocities'], columns['accelerations'])
+
+    def on_reading(self, msg: JointState) -> None:
+        stamp_ns = _nanoseconds(msg.header.stamp)
+        try:
+            reading = self._reading_from(msg, stamp_ns)
+        except ValueError as error:
+            self.rejected_readings += 1
+            self.get_logger().warning(
+                f'rejected /joint_states ({self.rejected_readings} so far): {error}',
+                throttle_duration_sec=LOG_THROTTLE)
+            return
+        self._last_stamp_ns = stamp_ns
+        if self.mode == 'lockstep':
+            self.control(msg.header.stamp, stamp_ns * 1e-9, reading)
+        else:
+            self._latest = (msg.header.stamp, reading)
+            self._latest_used = False
+
+    def _reading_from(self, msg: JointState, stamp_ns: int) -> FloatArray | None:
+        """The positions in description order, None for a lost reading; ValueError if bad."""
+        last = self._last_stamp_ns
+        if last is not None and (stamp_ns < last or (stamp_ns == last
+                                                     and self.mode == 'lockstep')):
+            raise ValueError(f'stamp {stamp_ns * 1e-9:.3f} s is not after the last reading '
+                             f'{last * 1e-9:.3f} s')
+        now_ns = self.get_clock().now().nanoseconds
+        if stamp_ns > now_ns + self.future_tolerance * NANOSECONDS:
+            raise ValueError(f'stamp {stamp_ns * 1e-9:.3f} s is ahead of the clock '
+                             f'{now_ns * 1e-9:.3f} s')
+        if len(msg.position) == 0 and len(msg.name) > 0:
+            if sorted(msg.name) != sorted(self.robot.joint_names):
+                raise ValueError(f'joint names {list(msg.name)} do not match the arm')
+            if not self.controller.estimator.initialized:
+                raise ValueError('a lost reading before the first one: nothing to predict')
+            return None
+        return read_joint_vector(msg, 'position', self.robot.joint_names)
+
+    def on_timer(self) -> None:
+        if self._latest is None:
+            return   # nothing read yet: no estimate to control from
+        stamp, reading = self._latest
+        stale = self._latest_used
+        self._latest_used = True
+        self.control(stamp, self.get_clock().now().nanoseconds * 1e-9,
+                     None if stale else reading)
+
+    # -- output ----------------------------------------------------------------------------
+    def control(self, stamp: Any, time: float, reading: FloatArray | None) -> None:
+        """Run one tick at time (s, node clock) and publish the command stamped `stamp`."""
+        reference = None if self.trajectory is None else self.trajectory.sample(time)
+        try:
+            output = self.controller.step(reading, reference)
+        except ValueError as error:   # a reference of the wrong size cannot come from here
+            self.get_logger().error(f'control step failed: {error}',
+                                    throttle_duration_sec=LOG_THROTTLE)
+            return
+        if output.stale:
+            self.stale_ticks += 1
+        names = self.robot.joint_names
+        self.command_publisher.publish(joint_state_msg(names, stamp, effort=output.torque))
+        self.commands_published += 1
+        self.state_publisher.publish(self._state_message(stamp, reference, reading, output))
+        if output.saturated.any():
+            self.get_logger().warning(
+                f'torque saturated on {", ".join(n for n, s in zip(names, output.saturated) if s)}'
+                f' ({self.controller.saturation_count} ticks so far)',
+                throttle_duration_sec=LOG_THROTTLE)
+
+    def _state_message(self, stamp: Any, reference: Reference | None,
+                       reading: FloatArray | None, output: ControlOutput) -> ControllerState:
+        if reference is None:
+            hold = self.controller.hold_target
+            positions = output.q_hat if hold is None else hold
+            reference = Reference(positions, self._zeros, self._zeros, tracking=False)
+        msg = ControllerState()
+        msg.header.stamp = stamp
+        msg.joint_names = list(self.robot.joint_names)
+        msg.reference_position = reference.positions.tolist()
+        msg.reference_velocity = reference.velocities.tolist()
+        msg.reference_acceleration = reference.accelerations.tolist()
+        msg.measured_position = [] if reading is None else reading.tolist()
+        msg.estimated_position = output.q_hat.tolist()
+        msg.estimated_velocity = output.qd_hat.tolist()
+        msg.position_error = output.position_error.tolist()
+        msg.velocity_error = output.velocity_error.tolist()
+        msg.torque_command = output.torque.tolist()
+        msg.tracking = bool(reference.tracking)
+        msg.measurement_stale = bool(output.stale)
+        return msg
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    return run_node(ControllerNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

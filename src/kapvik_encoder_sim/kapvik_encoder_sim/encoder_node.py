@@ -1,0 +1,149 @@
+"""encoder_node: the arm's load-side magnetic encoders, reading the simulated true state.
+
+The noise model is kapvik_encoder_sim.encoder_model.EncoderModel; this node wires it to ROS.
+
+Subscribed topics:
+  /plant/joint_states (sensor_msgs/JointState): the plant's true state; only the positions
+    are used (an encoder cannot know velocities).
+Published topics:
+  /joint_states (sensor_msgs/JointState): one noisy reading, names and positions only,
+    header stamp = the stamp of the true state it measured. A lost reading (dropout) is a
+    message with the names and an empty position array in lockstep (the ring must go on:
+    the controller answers it with a predicted estimate), and no message in realtime.
+Both reliable, volatile, depth 10 (docs/architecture.md).
+
+Modes (parameter `mode`):
+  lockstep: one reading per received true state, published from the subscription callback.
+  realtime: a timer at `rate` Hz samples the latest true state (none if the plant has been
+    silent for more than three periods).
+Malformed true states (NaN, inf, wrong length, unknown or missing joint names) are
+rejected, counted in `rejected_states` and logged with a throttle; the node keeps running.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import ParameterType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
+from sensor_msgs.msg import JointState
+
+from kapvik_description import load_description
+from kapvik_description.joint_state_io import joint_state_msg, read_joint_vector
+from kapvik_description.node_main import run_node
+from kapvik_encoder_sim.encoder_model import DEFAULT_TRUNCATE_SIGMA, EncoderModel
+
+# Lockstep needs every message of the ring: reliable, and deep enough for bursts.
+LOOP_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+MODES = ('lockstep', 'realtime')
+SILENT_PLANT_PERIODS = 3.0     # realtime: no reading from a true state older than this
+LOG_THROTTLE = 1.0             # s between repeated warnings
+
+
+class EncoderNode(Node):
+    """Noisy, seeded position readings of the plant's true state."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('encoder_node', **kwargs)
+        self.robot = load_description()
+        self.mode = self._declare('mode', 'lockstep', "'lockstep': one reading per true "
+                                  "state; 'realtime': a timer at `rate` samples the latest")
+        if self.mode not in MODES:
+            raise ValueError(f'mode must be one of {MODES}, got {self.mode!r}')
+        seed = self._declare('seed', 0, 'seed of the noise and dropout streams (a run with '
+                             'the same seed reads the same noise)', integer_range=(0, 2 ** 31 - 1))
+        noise_deg = self._declare(
+            'noise_stddev_deg', math.degrees(self.robot.encoder_noise_stddev),
+            'standard deviation of the Gaussian noise of one reading (deg)', (0.0, 1.0))
+        truncate = self._declare(
+            'truncate_sigma', DEFAULT_TRUNCATE_SIGMA,
+            'noise beyond this many sigma is redrawn; 0 keeps the full Gaussian', (0.0, 10.0))
+        quantization_deg = self._declare(
+            'quantization_deg', 0.0, 'encoder resolution (deg per count); 0: off', (0.0, 1.0))
+        dropout = self._declare('dropout_probability', 0.0,
+                                'chance that a reading is lost', (0.0, 0.99))
+        self.rate = self._declare('rate', self.robot.control.rate,
+                                  'realtime: readings per second (Hz)', (1.0, 1000.0))
+        self.model = EncoderModel(
+            math.radians(noise_deg), seed=seed,
+            truncate_sigma=truncate if truncate > 0.0 else None,
+            quantization=math.radians(quantization_deg), dropout_probability=dropout)
+        self.rejected_states = 0      # malformed true states
+        self.readings_published = 0
+        self.dropouts = 0
+        self._latest: tuple[Any, Any, Time] | None = None   # stamp, positions, received
+
+        self.publisher = self.create_publisher(JointState, 'joint_states', LOOP_QOS)
+        self.create_subscription(JointState, 'plant/joint_states', self.on_true_state, LOOP_QOS)
+        if self.mode == 'realtime':
+            self.timer = self.create_timer(1.0 / self.rate, self.on_timer)
+        self.get_logger().info(
+            f'{self.mode} encoder: sigma {noise_deg:g} deg, seed {seed}, truncated at '
+            f'{truncate:g} sigma, quantum {quantization_deg:g} deg, dropouts {dropout:g}')
+
+    def _declare(self, name: str, default: Any, description: str,
+                 floating_range: tuple[float, float] | None = None, *,
+                 integer_range: tuple[int, int] | None = None) -> Any:
+        """Declare a read-only parameter (the model is built once) and return its value."""
+        kind = {str: ParameterType.PARAMETER_STRING, int: ParameterType.PARAMETER_INTEGER,
+                float: ParameterType.PARAMETER_DOUBLE}[type(default)]
+        descriptor = ParameterDescriptor(type=kind, description=description, read_only=True)
+        if floating_range is not None:
+            descriptor.floating_point_range = [FloatingPointRange(
+                from_value=floating_range[0], to_value=floating_range[1])]
+        if integer_range is not None:
+            descriptor.integer_range = [IntegerRange(
+                from_value=integer_range[0], to_value=integer_range[1], step=1)]
+        return self.declare_parameter(name, default, descriptor).value
+
+    # -- callbacks -------------------------------------------------------------------------
+    def on_true_state(self, msg: JointState) -> None:
+        try:
+            positions = read_joint_vector(msg, 'position', self.robot.joint_names)
+        except ValueError as error:
+            self.rejected_states += 1
+            self.get_logger().warning(
+                f'rejected /plant/joint_states ({self.rejected_states} so far): {error}',
+                throttle_duration_sec=LOG_THROTTLE)
+            return
+        if self.mode == 'lockstep':
+            self.publish_reading(msg.header.stamp, positions)
+        else:
+            self._latest = (msg.header.stamp, positions, self.get_clock().now())
+
+    def on_timer(self) -> None:
+        if self._latest is None:
+            return
+        stamp, positions, received = self._latest
+        silent = (self.get_clock().now() - received).nanoseconds * 1e-9
+        if silent > SILENT_PLANT_PERIODS / self.rate:
+            self.get_logger().warning(
+                f'no true state for {silent:.3f} s: is the plant running?',
+                throttle_duration_sec=LOG_THROTTLE)
+            return
+        self.publish_reading(stamp, positions)
+
+    def publish_reading(self, stamp: Any, positions: Any) -> None:
+        reading = self.model.measure(positions)
+        if reading is None:
+            self.dropouts += 1
+            if self.mode == 'lockstep':   # the ring goes on: "no position known"
+                self.publisher.publish(joint_state_msg(self.robot.joint_names, stamp))
+            return
+        self.publisher.publish(joint_state_msg(self.robot.joint_names, stamp,
+                                               position=reading))
+        self.readings_published += 1
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    return run_node(EncoderNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,196 @@
+"""Computed-torque law: the tick itself, and the closed loop on the plant with the encoder."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from kapvik_controller.control_law import ComputedTorqueController
+from kapvik_controller.estimator import JointMode, JointStateEstimator
+from kapvik_controller.reference import Reference, SampledTrajectory, hold
+from kapvik_dynamics.dynamics import ArmDynamics
+from kapvik_dynamics.plant import ArmPlant
+from kapvik_encoder_sim.encoder_model import EncoderModel
+from kapvik_planner.trajectory import LspbTrajectory, sample_at_rate
+
+LEAD = 1.0      # s the arm holds before the trajectory starts (the planner's reaction time)
+TAIL = 3.0      # s after the trajectory's end
+SETTLE = 1.0    # s: the acceptance counts errors after the first second
+
+
+def make_controller(robot, *, mass_scale=1.0, **options):
+    estimator = JointStateEstimator(robot.dof, 1.0 / robot.control.rate,
+                                    robot.encoder_noise_stddev)
+    return ComputedTorqueController(robot, ArmDynamics(robot, mass_scale=mass_scale),
+                                    kp=robot.control.kp, kv=robot.control.kv,
+                                    estimator=estimator, **options)
+
+
+def scenario_trajectory(robot, name):
+    """The scenario's LSPB via-point trajectory, sampled at the control rate like the
+    planner publishes it, starting after LEAD."""
+    route = robot.scenario(name)
+    lspb = LspbTrajectory(np.array(route.via_points), np.array(route.segment_times),
+                          robot.max_accelerations * route.acceleration_scale)
+    times, (q, qd, qdd) = sample_at_rate(lspb, robot.control.rate)
+    return SampledTrajectory(LEAD, times, q, qd, qdd), np.array(route.via_points[0])
+
+
+def closed_loop(robot, name, *, seed=1, mass_scale=1.0, friction_scale=1.0):
+    """Plant at 1 kHz (perturbed), encoder, controller at 100 Hz: true errors per tick."""
+    trajectory, start = scenario_trajectory(robot, name)
+    plant = ArmPlant(robot, ArmDynamics(robot, mass_scale=mass_scale,
+                                        friction_scale=friction_scale),
+                     initial_positions=start)
+    encoder = EncoderModel(robot.encoder_noise_stddev, seed=seed)
+    controller = make_controller(robot)
+    dt = 1.0 / robot.control.rate
+    ticks = int(round((trajectory.end_time + TAIL) / dt)) + 1
+    errors = np.empty((ticks, robot.dof))
+    torques = np.empty((ticks, robot.dof))
+    for tick in range(ticks):
+        time = tick * dt
+        truth = plant.positions
+        output = controller.step(encoder.measure(truth),
+                                 trajectory.sample(time) if time >= LEAD else None)
+        errors[tick] = trajectory.sample(time).positions - truth
+        torques[tick] = output.torque
+        plant.set_command(output.torque)
+        plant.advance(dt)
+    return np.degrees(errors), torques, controller, plant
+
+
+@pytest.mark.parametrize('mass_scale, friction_scale', [
+    (1.0, 1.0), (1.1, 1.1), (0.9, 0.9), (1.1, 0.9), (0.9, 1.1)])
+def test_closed_loop_tracks_within_the_acceptance_also_perturbed(robot, mass_scale,
+                                                                 friction_scale):
+    errors, torques, controller, plant = closed_loop(
+        robot, 'sample_retrieval_to_sample_transfer', seed=2, mass_scale=mass_scale,
+        friction_scale=friction_scale)
+    settled = errors[int(SETTLE * robot.control.rate):]
+    assert np.abs(settled).max(axis=0) == pytest.approx(np.zeros(4), abs=0.075)   # 3 sigma
+    assert np.sqrt((settled ** 2).mean(axis=0)).max() <= 0.0125                 # sigma / 2
+    assert np.abs(errors[-1]).max() < 0.01                                      # at the goal
+    assert np.all(np.abs(torques) <= robot.torque_limits)
+    assert controller.saturation_count == 0
+    assert plant.positions == pytest.approx(
+        np.array(robot.configuration('sample_transfer').positions), abs=math.radians(0.01))
+
+
+def test_closed_loop_scenario_5a_nominal(robot):
+    errors, _, _, _ = closed_loop(robot, 'stowage_to_navigation', seed=3)
+    settled = errors[int(SETTLE * robot.control.rate):]
+    assert np.abs(settled).max() < 0.075
+    assert np.sqrt((settled ** 2).mean(axis=0)).max() <= 0.0125
+    assert np.abs(errors[-1]).max() < 0.01
+    # the joints the scenario does not move are held still by friction: no error at all
+    assert np.abs(errors[:, [0, 3]]).max() < 1e-9
+
+
+def test_without_the_estimator_noise_would_swamp_the_torque(robot):
+    """The reason for the filter: velocity from a finite difference of the readings."""
+    encoder = EncoderModel(robot.encoder_noise_stddev, seed=4)
+    q = np.array(robot.configuration('navigation').positions)
+    readings = np.array([encoder.measure(q) for _ in range(500)])
+    finite_difference = np.diff(readings, axis=0) * robot.control.rate
+    controller = make_controller(robot)
+    velocities = [controller.step(reading, hold(q)).qd_hat for reading in readings]
+    assert np.degrees(finite_difference.std()) > 3.0            # deg/s, the brief's ~6 deg/s
+    assert np.degrees(np.std(velocities[100:])) < 0.01
+
+
+def test_holding_at_the_reference_is_gravity_compensation(robot):
+    q = np.array(robot.configuration('navigation').positions)
+    controller = make_controller(robot)
+    output = controller.step(q, hold(q))
+    assert output.torque == pytest.approx(ArmDynamics(robot).gravity_torque(q), abs=1e-12)
+    assert np.all(output.position_error == 0.0) and np.all(output.qd_hat == 0.0)
+    assert list(output.modes) == [JointMode.STUCK] * 4
+    assert not output.saturated.any() and not output.stale
+
+
+def test_moving_reference_gets_the_inverse_dynamics_and_smoothed_friction(robot):
+    dynamics = ArmDynamics(robot)
+    q = np.array(robot.configuration('sample_transfer').positions)
+    velocity = np.array([1e-5, -1e-5, 0.05, -0.05])     # two joints inside the smoothing
+    acceleration = np.array([1e-3, -1e-3, 0.0, 0.0])
+    controller = make_controller(robot, disturbance_compensation=False)
+    controller.reset(q)
+    controller.estimator.reset(q, velocity)             # a perfect estimate, moving
+    controller._modes = [int(JointMode.MOVING)] * 4
+    dt = 1.0 / robot.control.rate
+    output = controller.step(q + velocity * dt, Reference(q, velocity, acceleration,
+                                                          tracking=True))
+    assert output.q_hat == pytest.approx(q + velocity * dt, abs=1e-15)   # no innovation
+    assert not output.saturated.any()
+    # the estimate moved one period; the law acts on the estimate it reports
+    expected = dynamics.inverse_dynamics(output.q_hat, output.qd_hat, output.tau_prime,
+                                         friction_velocity=np.zeros(4)) \
+        + dynamics.friction_torque(velocity, smoothing_velocity=3e-5)
+    assert output.torque == pytest.approx(expected, rel=1e-12, abs=1e-12)
+    friction = output.torque - dynamics.inverse_dynamics(
+        output.q_hat, output.qd_hat, output.tau_prime, friction_velocity=np.zeros(4))
+    assert 0.0 < friction[0] < robot.friction_positive[0]         # blended near zero speed
+    assert friction[2] == pytest.approx(robot.friction_positive[2], rel=1e-6)
+    assert friction[3] == pytest.approx(robot.friction_negative[3], rel=1e-6)
+
+
+def test_friction_compensation_switch(robot):
+    q = np.array(robot.configuration('stowage').positions)
+    reference = Reference(q, np.full(4, 1e-3), np.zeros(4), tracking=True)
+    on, off = make_controller(robot), make_controller(robot, friction_compensation=False)
+    difference = on.step(q, reference).torque - off.step(q, reference).torque
+    assert difference == pytest.approx(robot.friction_positive, rel=1e-6)
+
+
+def test_saturation_is_clipped_reported_and_counted(robot):
+    q = np.array(robot.configuration('stowage').positions)
+    controller = make_controller(robot)
+    far = hold(q + np.array([0.0, 0.5, -0.5, 0.0]))   # 29 deg off: Kp e M >> tau_m G
+    output = controller.step(q, far)
+    assert list(output.saturated) == [False, True, True, False]
+    assert np.abs(output.torque[1:3]) == pytest.approx(robot.torque_limits[1:3])
+    assert controller.saturation_count == 1
+
+
+def test_lost_reading_gives_a_stale_prediction_and_bad_readings_raise(robot):
+    q = np.array(robot.configuration('stowage').positions)
+    controller = make_controller(robot)
+    with pytest.raises(ValueError, match='no reading yet'):
+        controller.step(None, None)
+    controller.step(q, None)
+    output = controller.step(None, None)
+    assert output.stale and np.all(np.isfinite(output.torque))
+    assert not controller.step(q, None).stale
+    for bad in ([0.0, math.nan, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, math.inf, 0.0, 0.0]):
+        with pytest.raises(ValueError, match='reading'):
+            controller.step(bad, None)
+    with pytest.raises(ValueError, match='reference'):
+        controller.step(q, hold([0.0, 0.0]))
+
+
+def test_hold_without_reference_stays_where_the_arm_rests(robot):
+    q = np.array(robot.configuration('navigation').positions)
+    encoder = EncoderModel(robot.encoder_noise_stddev, seed=5)
+    controller = make_controller(robot)
+    for _ in range(200):
+        output = controller.step(encoder.measure(q), None)
+    assert output.reference.tracking is False
+    # the hold point is the average of the readings, not the first noisy one
+    assert np.abs(controller.hold_target - q).max() < 0.25 * robot.encoder_noise_stddev
+    assert output.torque == pytest.approx(ArmDynamics(robot).gravity_torque(q), abs=0.5)
+
+
+@pytest.mark.parametrize('arguments, message', [
+    ({'kp': -1.0}, 'kp'), ({'kv': math.nan}, 'kv'), ({'kp': [1.0, 2.0]}, 'kp'),
+    ({'friction_smoothing_velocity': 0.0}, 'friction_smoothing_velocity'),
+    ({'hold_friction_fraction': 1.5}, 'hold_friction_fraction'),
+    ({'hold_deadband': -1.0}, 'hold_deadband'),
+])
+def test_bad_settings_are_refused_by_name(robot, arguments, message):
+    settings = {'kp': 100.0, 'kv': 20.0, **arguments}
+    estimator = JointStateEstimator(robot.dof, 0.01, robot.encoder_noise_stddev)
+    with pytest.raises(ValueError, match=message):
+        ComputedTorqueController(robot, ArmDynamics(robot), estimator=estimator, **settings)
