@@ -40,6 +40,7 @@ NODES = {
                  'RecorderNode'),
 }
 MODES = ('lockstep', 'realtime')
+LOCKSTEP_START_DELAY = 2.0   # s of simulated time between planning and the trajectory start
 # Topics the recorder must be connected to before the first tick, so the bag has them all.
 RECORDED_LOOP_TOPICS = ('/plant/joint_states', '/joint_states', '/effort_command',
                         '/controller/state', '/plant/status', '/clock')
@@ -92,6 +93,11 @@ def node_parameters(role: str, scenario: Route, options: SimOptions) -> dict[str
         parameters.update(mode=options.mode, seed=options.seed)
     elif role == 'controller':
         parameters.update(mode=options.mode)
+    elif role == 'planner' and lockstep:
+        # The trajectory (a point per tick) must reach the controller before it starts, or
+        # the reference jumps; simulated time runs at tens of times real time, so the lead
+        # is generous in simulated seconds (and keeps lockstep runs reproducible).
+        parameters.update(start_delay=LOCKSTEP_START_DELAY)
     elif role == 'recorder':
         parameters.update(output=str(options.bag))
     return parameters
