@@ -25,7 +25,7 @@ bench: setup
 	$(PYTHON) tools/bench.py
 
 bags: setup
-	$(VENV)/bin/kapvik sim all --seed 1 --out .
+	$(VENV)/bin/kapvik sim all --seed 1 --lean --out .
 
 urdf: setup
 	$(PYTHON) -m kapvik_description.urdf --write

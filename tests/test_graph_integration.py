@@ -8,6 +8,7 @@ tick after the first second, the bag holds every tick, and lockstep runs are rep
 from __future__ import annotations
 
 import math
+import pathlib
 
 import numpy as np
 import pytest
@@ -108,3 +109,23 @@ def test_graph_with_one_process_per_node(robot, tmp_path):
     check_tracking(result, robot)
     counts = {topic.name: topic.message_count for topic in bag_info(tmp_path / 'bag').topics}
     assert counts['/controller/state'] == result.metrics.ticks
+
+
+REFERENCE_BAGS = pathlib.Path(__file__).resolve().parent.parent / 'bags'
+
+
+@pytest.mark.parametrize('name', SCENARIOS)
+def test_run_matches_its_reference_bag(runs, robot, name):
+    """Regression guard: `make bags` recorded these runs (lockstep, seed 1)."""
+    reference = REFERENCE_BAGS / name
+    assert reference.is_dir(), f'{reference} is missing: run `make bags` and commit it'
+    for topic, field, tolerance in (('/plant/joint_states', 'position', 1e-7),
+                                    ('/effort_command', 'effort', 1e-4),
+                                    ('/joint_states', 'position', 1e-7)):
+        now = read_topic_series(runs[name].bag, topic, [field], robot.joint_names)
+        then = read_topic_series(reference, topic, [field], robot.joint_names)
+        assert abs(len(now) - len(then)) <= 1, (topic, len(now), len(then))
+        count = min(len(now), len(then))
+        np.testing.assert_array_equal(now.stamp[:count], then.stamp[:count])
+        np.testing.assert_allclose(now[field][:count], then[field][:count], rtol=0,
+                                   atol=tolerance, err_msg=topic)

@@ -40,10 +40,12 @@ NODES = {
                  'RecorderNode'),
 }
 MODES = ('lockstep', 'realtime')
+# Reference bags leave out what can be derived (/tf, /clock) or is only diagnostic.
+LEAN_BAG_EXCLUDE = ('/parameter_events', '/rosout', '/clock')
 LOCKSTEP_START_DELAY = 2.0   # s of simulated time between planning and the trajectory start
 # Topics the recorder must be connected to before the first tick, so the bag has them all.
 RECORDED_LOOP_TOPICS = ('/plant/joint_states', '/joint_states', '/effort_command',
-                        '/controller/state', '/plant/status', '/clock')
+                        '/controller/state', '/plant/status')
 
 
 class SimError(RuntimeError):
@@ -58,6 +60,7 @@ class SimOptions:
     bag: pathlib.Path | None = None      # record the run to this MCAP bag
     mass_scale: float = 1.0              # plant vs the controller's model (robustness runs)
     friction_scale: float = 1.0
+    lean_bag: bool = False               # leave derivable topics out of the bag (reference bags)
     timeout: float = 900.0               # wall s for one scenario
     progress: Callable[[str], None] | None = None
 
@@ -100,6 +103,8 @@ def node_parameters(role: str, scenario: Route, options: SimOptions) -> dict[str
         parameters.update(start_delay=LOCKSTEP_START_DELAY)
     elif role == 'recorder':
         parameters.update(output=str(options.bag))
+        if options.lean_bag:
+            parameters.update(derive_tf=False, exclude=list(LEAN_BAG_EXCLUDE))
     return parameters
 
 

@@ -30,6 +30,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="plant masses vs the controller's model (default 1)")
     parser.add_argument('--friction-scale', type=float, default=1.0,
                         help="plant friction vs the controller's model (default 1)")
+    parser.add_argument('--lean', action='store_true',
+                        help='leave derivable topics (/tf, /clock, /rosout) out of the bags')
     add_common_flags(parser, deg=False)
     parser.set_defaults(handler=run)
 
@@ -59,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
     isolate_ros_environment()
     options = SimOptions(seed=args.seed, mode=args.mode, processes=args.processes,
                          bag=args.bag, mass_scale=args.mass_scale,
-                         friction_scale=args.friction_scale,
+                         friction_scale=args.friction_scale, lean_bag=args.lean,
                          progress=None if args.json else _progress)
     try:
         results = run_scenarios(robot, names, options, out_dir=args.out)
