@@ -36,7 +36,7 @@ def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None)
     rclpy.init(args=None if args is None else list(args))  # rclpy wants a list
     try:
         node = node_factory()
-    except (ValueError, RuntimeError, KeyError) as error:  # a bad parameter or description
+    except (ValueError, RuntimeError, KeyError, OSError) as error:  # a bad parameter or file
         print(f'{getattr(node_factory, "__name__", "node")}: error: {error}', file=sys.stderr)
         rclpy.try_shutdown()
         return 1

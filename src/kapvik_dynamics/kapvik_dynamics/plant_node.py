@@ -32,6 +32,7 @@ from builtin_interfaces.msg import Time as TimeMsg
 from kapvik_interfaces.msg import PlantStatus
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -79,10 +80,12 @@ class PlantNode(Node):
         initial_name = self.declare_parameter(
             'initial_configuration', 'stowage',
             _descriptor('named configuration the arm starts at', string, read_only=True)).value
+        # Parameter.Type.DOUBLE_ARRAY as the default declares the type with no value ([]
+        # alone would be taken for a byte array and refuse four doubles).
         initial_positions = self.declare_parameter(
-            'initial_positions', [0.0] * 0,
-            _descriptor('start joint positions (rad); empty: use initial_configuration',
-                        ParameterType.PARAMETER_DOUBLE_ARRAY, read_only=True)).value
+            'initial_positions', Parameter.Type.DOUBLE_ARRAY,
+            _descriptor('start joint positions (rad); unset: use initial_configuration',
+                        ParameterType.PARAMETER_DOUBLE_ARRAY, read_only=True)).value or []
         step = self.declare_parameter(
             'step', 1.0 / robot.plant_rate,
             _descriptor('integration step (s)', double, read_only=True, low=1e-5, high=0.01)).value
@@ -93,11 +96,11 @@ class PlantNode(Node):
         self.command_timeout = self.declare_parameter(
             'command_timeout', 0.05,
             _descriptor('realtime: brake when no valid command for this long (s)', double,
-                        low=0.0, high=10.0)).value
+                        read_only=True, low=0.0, high=10.0)).value
         self.lockstep_warn_after = self.declare_parameter(
             'lockstep_warn_after', 2.0,
             _descriptor('lockstep: warn who is late after this many wall seconds', double,
-                        low=0.1, high=60.0)).value
+                        read_only=True, low=0.1, high=60.0)).value
         mass_scale = self.declare_parameter(
             'mass_scale', 1.0, _descriptor('scale of link masses vs the description', double,
                                            read_only=True, low=0.5, high=2.0)).value
@@ -111,15 +114,19 @@ class PlantNode(Node):
         self.status_period_ns = round(self.declare_parameter(
             'status_period', 0.1,
             _descriptor('longest interval between /plant/status messages (s)', double,
-                        low=0.0, high=10.0)).value * NANOSECONDS)
+                        read_only=True, low=0.0, high=10.0)).value * NANOSECONDS)
         gravity = self.declare_parameter(
             'gravity', robot.gravity, _descriptor('gravity (m/s^2)', double, read_only=True,
                                                   low=0.0, high=20.0)).value
 
+        start_name = initial_name
         if len(initial_positions) == 0:
             initial_positions = robot.configuration(initial_name).positions
-        elif len(initial_positions) != robot.dof:
-            raise ValueError(f'initial_positions needs {robot.dof} values')
+        elif len(initial_positions) != robot.dof or not robot.within_limits(initial_positions):
+            raise ValueError(f'initial_positions needs {robot.dof} values within the joint '
+                             f'limits, got {list(initial_positions)}')
+        else:
+            start_name = 'initial_positions'
         dynamics = ArmDynamics(robot, gravity=gravity, mass_scale=mass_scale,
                                friction_scale=friction_scale)
         self.plant = ArmPlant(robot, dynamics, step=step,
@@ -152,7 +159,7 @@ class PlantNode(Node):
             self.last_advance_wall = time.monotonic()
             self.create_timer(self.control_period, self.realtime_tick)
         self.get_logger().info(
-            f'{self.mode} plant at {initial_name if len(initial_positions) else "custom"}, '
+            f'{self.mode} plant at {start_name}, '
             f'step {step * 1e3:g} ms, masses x{mass_scale:g}, friction x{friction_scale:g}')
 
     # -- commands --------------------------------------------------------------------------

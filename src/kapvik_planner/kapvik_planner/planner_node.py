@@ -52,6 +52,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from kapvik_description import RobotDescription, load_description
+from kapvik_description.joint_state_io import read_joint_vector
 from kapvik_description.node_main import run_node
 from kapvik_planner.planning import (
     InfeasibleTrajectory, TorqueModel, dynamics_torque_model, plan_between,
@@ -99,6 +100,7 @@ class PlannerNode(Node):
         self._torque_model = torque_model if torque_model is not None \
             else dynamics_torque_model(self._robot)
         # bounded: under a stalled sim clock the time window alone would never prune
+        self.rejected_readings = 0   # malformed /joint_states messages ignored
         self._readings: collections.deque[tuple[Time, FloatArray]] = collections.deque(
             maxlen=MAX_READINGS)
         self._motion: Motion | None = None
@@ -107,8 +109,8 @@ class PlannerNode(Node):
 
         topic = self.get_parameter('joint_state_topic').value
         self._trajectory_publisher = self.create_publisher(
-            JointTrajectory, '/planned_trajectory', LATCHED_QOS)
-        self._status_publisher = self.create_publisher(PlannerStatus, '/planner/status',
+            JointTrajectory, 'planned_trajectory', LATCHED_QOS)
+        self._status_publisher = self.create_publisher(PlannerStatus, 'planner/status',
                                                        LATCHED_QOS)
         self._joint_state_subscription = self.create_subscription(
             JointState, topic, self._on_joint_state, JOINT_STATE_QOS)
@@ -140,7 +142,7 @@ class PlannerNode(Node):
                                    type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
                                    description='names of the configurations the planner '
                                                'moves between (from the description)'))
-        self.declare_parameter('joint_state_topic', '/joint_states', ParameterDescriptor(
+        self.declare_parameter('joint_state_topic', 'joint_states', ParameterDescriptor(
             type=ParameterType.PARAMETER_STRING, read_only=True,
             description='measured joint positions (sensor_msgs/JointState, encoder)'))
         number('at_rest_tolerance', 0.01, 'rad: a new motion starts only when every reading of '
@@ -168,17 +170,13 @@ class PlannerNode(Node):
 
     # -- measurements ----------------------------------------------------------------------
     def _on_joint_state(self, message: JointState) -> None:
-        names = self._robot.joint_names
+        if message.name and not message.position:
+            return   # a lost reading (encoder dropout): nothing to learn from it
         try:
-            order = [list(message.name).index(name) for name in names]
-            positions = np.array([message.position[index] for index in order], dtype=float)
-        except (ValueError, IndexError):
-            self.get_logger().warning(
-                f'ignoring a joint state without positions for all of {", ".join(names)}',
-                throttle_duration_sec=5.0)
-            return
-        if not np.all(np.isfinite(positions)):
-            self.get_logger().warning('ignoring a joint state with non-finite positions',
+            positions = read_joint_vector(message, 'position', self._robot.joint_names)
+        except ValueError as error:
+            self.rejected_readings += 1
+            self.get_logger().warning(f'ignoring a joint state: {error}',
                                       throttle_duration_sec=5.0)
             return
         now = self.get_clock().now()
@@ -193,7 +191,7 @@ class PlannerNode(Node):
     def _resting_configuration(self) -> tuple[str | None, str, FloatArray | None]:
         """(name, reason, mean positions): the named configuration the arm rests at, if any."""
         if not self._readings:
-            topic = self.get_parameter('joint_state_topic').value
+            topic = self._joint_state_subscription.topic_name
             return None, f'no joint state received on {topic} yet', None
         age = (self.get_clock().now() - self._readings[-1][0]).nanoseconds * 1e-9
         if age > self._number('rest_window') + STALE_AFTER:
