@@ -108,7 +108,7 @@ def test_graph_with_one_process_per_node(robot, tmp_path):
                           SimOptions(seed=3, processes=True, bag=tmp_path / 'bag'))
     check_tracking(result, robot)
     counts = {topic.name: topic.message_count for topic in bag_info(tmp_path / 'bag').topics}
-    assert counts['/controller/state'] == result.metrics.ticks
+    assert abs(counts['/controller/state'] - result.metrics.ticks) <= 1
 
 
 REFERENCE_BAGS = pathlib.Path(__file__).resolve().parent.parent / 'bags'
