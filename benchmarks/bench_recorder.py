@@ -72,7 +72,7 @@ def tf_rows(data: bytes) -> list[Row]:
     from sensor_msgs.msg import JointState
 
     from kapvik_bringup import mcap_schema
-    from kapvik_bringup.recorder_node import TF_TYPE, TfSerializer, tf_message
+    from kapvik_bringup.tf_cdr import TF_TYPE, TfSerializer, tf_message
     from kapvik_description.joint_state_io import read_joint_vector
 
     robot = load_description()

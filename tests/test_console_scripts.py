@@ -49,7 +49,7 @@ PURE_MODULES = (
     'kapvik_controller.control_law', 'kapvik_controller.estimator',
     'kapvik_controller.reference', 'kapvik_bringup.tracking_metrics',
     'kapvik_bringup.mcap_schema', 'kapvik_bringup.bag_writer', 'kapvik_bringup.bag_reader',
-    'kapvik_bringup.plot',
+    'kapvik_bringup.plot', 'kapvik_bringup.tf_cdr',
 )
 
 

@@ -89,7 +89,7 @@ def test_tf_frames_match_the_urdf(robot: Any) -> None:
     joint's origin times its rotation about z, for the same link names."""
     import xml.etree.ElementTree as ElementTree
 
-    from kapvik_bringup.recorder_node import ArmTransforms
+    from kapvik_bringup.tf_cdr import ArmTransforms
     from kapvik_description.model import share_directory
 
     urdf = ElementTree.parse(share_directory() / 'urdf' / 'kapvik.urdf').getroot()
@@ -134,7 +134,7 @@ def test_tf_bytes_equal_the_generic_encoder_and_decode_everywhere(robot: Any) ->
     from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
 
     from kapvik_bringup import mcap_schema
-    from kapvik_bringup.recorder_node import TF_TYPE, TfSerializer, tf_message
+    from kapvik_bringup.tf_cdr import TF_TYPE, TfSerializer, tf_message
 
     definition = mcap_schema.message_definition(TF_TYPE)
     encode = serialize_dynamic(TF_TYPE, definition)[TF_TYPE]
@@ -160,7 +160,7 @@ def test_joint_positions_are_read_from_the_cdr_bytes(robot: Any) -> None:
     the description-order vector; malformed data raises naming the problem."""
     from rclpy.serialization import serialize_message
 
-    from kapvik_bringup.recorder_node import TfSerializer
+    from kapvik_bringup.tf_cdr import TfSerializer
 
     serializer = TfSerializer(robot)
     q = [0.1, -0.2, 0.3, 0.4]

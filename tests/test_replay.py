@@ -31,7 +31,7 @@ def source_bag(path: pathlib.Path, robot: Any) -> dict[str, int]:
     from mcap_ros2._dynamic import serialize_dynamic
 
     from kapvik_bringup import mcap_schema
-    from kapvik_bringup.recorder_node import TF_QOS, TF_TYPE, ArmTransforms, tf_message
+    from kapvik_bringup.tf_cdr import TF_QOS, TF_TYPE, ArmTransforms, tf_message
 
     store = typestore()
     arm = ArmTransforms(robot)

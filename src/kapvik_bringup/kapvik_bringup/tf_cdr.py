@@ -1,0 +1,262 @@
+"""tf_cdr: the recorder's /tf derivation and the CDR byte layouts it reads and writes.
+
+Pure (no rclpy): from the true joint state (sensor_msgs/JointState as plain CDR bytes) to
+the arm's tf2_msgs/TFMessage, one transform per joint (parent link -> child link, the MDH
+joint transform of kapvik_dynamics.kinematics) plus the fixed tool frame, all with the
+joint state's stamp.
+
+- ArmTransforms: the frames and 4x4 transforms of a joint vector; tf_message: the same as
+  a dict for a generic schema encoder (the reference the bytes are tested against).
+- read_joint_state_positions: names and positions of JointState CDR bytes (either byte
+  order, clear ValueError on malformed data).
+- TfSerializer: JointState bytes in, TFMessage bytes out, in one precomputed fixed layout
+  (a struct.pack, no generic encoder), because in lockstep every microsecond the
+  recorder spends per tick slows the whole graph.
+- TF_TOPIC, TF_TYPE, TF_QOS: the /tf channel the recorder writes.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from kapvik_bringup.bag_writer import QosProfile
+from kapvik_description import RobotDescription
+from kapvik_description.joint_state_io import read_joint_vector
+from kapvik_dynamics.kinematics import Kinematics
+
+FloatArray = npt.NDArray[np.float64]
+TF_TOPIC = '/tf'
+TF_TYPE = 'tf2_msgs/msg/TFMessage'
+# tf2_ros' publisher QoS for /tf (what a real TransformBroadcaster offers).
+TF_QOS = QosProfile(history='keep_last', depth=100, reliability='reliable',
+                    durability='volatile')
+
+
+def _quaternion(r00: float, r01: float, r02: float, r10: float, r11: float, r12: float,
+                r20: float, r21: float, r22: float) -> tuple[float, float, float, float]:
+    """(x, y, z, w) unit quaternion of a rotation matrix given by rows (Shepperd's method).
+
+    Plain floats: on 3x3 matrices numpy's per-element indexing costs more than the math.
+    """
+    trace = r00 + r11 + r22
+    if trace > 0.0:
+        s = 2.0 * math.sqrt(1.0 + trace)
+        w, x, y, z = 0.25 * s, (r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s
+    elif r00 > r11 and r00 > r22:
+        s = 2.0 * math.sqrt(1.0 + r00 - r11 - r22)
+        w, x, y, z = (r21 - r12) / s, 0.25 * s, (r01 + r10) / s, (r02 + r20) / s
+    elif r11 > r22:
+        s = 2.0 * math.sqrt(1.0 + r11 - r00 - r22)
+        w, x, y, z = (r02 - r20) / s, (r01 + r10) / s, 0.25 * s, (r12 + r21) / s
+    else:
+        s = 2.0 * math.sqrt(1.0 + r22 - r00 - r11)
+        w, x, y, z = (r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s, 0.25 * s
+    norm = math.sqrt(w * w + x * x + y * y + z * z)
+    return x / norm, y / norm, z / norm, w / norm
+
+
+def pose_values(transform: Sequence[Sequence[float]]) -> tuple[float, ...]:
+    """Translation x, y, z then rotation x, y, z, w of a 4x4 transform (nested lists)."""
+    (r00, r01, r02, x), (r10, r11, r12, y), (r20, r21, r22, z) = transform[:3]
+    return (x, y, z) + _quaternion(r00, r01, r02, r10, r11, r12, r20, r21, r22)
+
+
+def tf_message(frames: Sequence[tuple[str, str]], transforms: FloatArray, stamp_ns: int
+               ) -> dict[str, Any]:
+    """A TFMessage as a dict (for a generic schema encoder) of parent->child transforms.
+
+    The recorder writes TfSerializer's bytes instead; this form is the reference they are
+    tested against.
+    """
+    stamp = {'sec': stamp_ns // 1_000_000_000, 'nanosec': stamp_ns % 1_000_000_000}
+    result = []
+    for (parent, child), transform in zip(frames, np.asarray(transforms).tolist()):
+        x, y, z, qx, qy, qz, qw = pose_values(transform)
+        result.append({
+            'header': {'stamp': stamp, 'frame_id': parent},
+            'child_frame_id': child,
+            'transform': {'translation': {'x': x, 'y': y, 'z': z},
+                          'rotation': {'x': qx, 'y': qy, 'z': qz, 'w': qw}}})
+    return {'transforms': result}
+
+
+class ArmTransforms:
+    """Parent->child link transforms of the arm for a joint vector (and the tool frame)."""
+
+    def __init__(self, robot: RobotDescription) -> None:
+        self.robot = robot
+        self.kinematics = Kinematics(robot)
+        parents = (robot.base_frame,) + tuple(joint.child_link for joint in robot.joints[:-1])
+        self.frames = tuple(zip(parents, (joint.child_link for joint in robot.joints))) + (
+            (robot.joints[-1].child_link, robot.tool_frame),)
+        tool = np.eye(4)
+        tool[:3, 3] = robot.tool.offset   # the tool point shares frame 4's orientation
+        self.tool_transform = tool
+
+    def transforms(self, q: FloatArray) -> FloatArray:
+        """(dof + 1, 4, 4): each joint's transform, then the fixed tool transform."""
+        return np.concatenate([self.kinematics.joint_transforms(q), self.tool_transform[None]])
+
+
+# Plain CDR (XCDR1) as ROS 2 publishes it: a 4-byte encapsulation header (0, 1 = little
+# endian, 0, 0 = big endian, then two option bytes), then the body, whose alignment counts
+# from the end of that header: 4 for (u)int32 and string lengths, 8 for float64.
+CDR_LITTLE_ENDIAN = b'\x00\x01\x00\x00'
+_UINT32_LE = struct.Struct('<I')
+
+
+def _padding(body_offset: int, alignment: int) -> int:
+    return -body_offset % alignment
+
+
+def cdr_string(text: str) -> bytes:
+    """A CDR string: uint32 length (with the terminating NUL), the UTF-8 bytes, NUL."""
+    encoded = text.encode('utf-8') + b'\x00'
+    return _UINT32_LE.pack(len(encoded)) + encoded
+
+
+@dataclass(frozen=True)
+class JointPositions:
+    """Names and positions of a decoded sensor_msgs/JointState, for read_joint_vector."""
+
+    name: tuple[str, ...]
+    position: tuple[float, ...]
+
+
+def read_joint_state_positions(data: bytes) -> JointPositions:
+    """Names and positions of a serialized sensor_msgs/JointState (plain CDR, either byte
+    order), without rclpy. ValueError names what is wrong with malformed data."""
+    if len(data) < 4 or data[0] != 0 or data[1] not in (0, 1):
+        raise ValueError(f'not a plain CDR message (encapsulation {bytes(data[:4]).hex()})')
+    order = '<' if data[1] == 1 else '>'
+    uint32 = struct.Struct(f'{order}I')
+
+    def aligned(offset: int, alignment: int) -> int:   # absolute offset; body = offset - 4
+        return offset + _padding(offset - 4, alignment)
+
+    def string_at(offset: int) -> tuple[str, int]:
+        offset = aligned(offset, 4)
+        (length,) = uint32.unpack_from(data, offset)
+        end = offset + 4 + length
+        if length == 0 or end > len(data):
+            raise ValueError(f'malformed JointState ({len(data)} bytes): a string of {length} '
+                             f'bytes at offset {offset}')
+        return bytes(data[offset + 4:end - 1]).decode('utf-8'), end
+
+    try:
+        offset = string_at(12)[1]   # skip the stamp (8 bytes) and the frame_id
+        (count,) = uint32.unpack_from(data, aligned(offset, 4))
+        offset = aligned(offset, 4) + 4
+        names = []
+        for _ in range(count):
+            name, offset = string_at(offset)
+            names.append(name)
+        (count,) = uint32.unpack_from(data, aligned(offset, 4))
+        offset = aligned(aligned(offset, 4) + 4, 8)
+        positions = struct.unpack_from(f'{order}{count}d', data, offset)
+    except struct.error as error:
+        raise ValueError(f'malformed JointState ({len(data)} bytes): {error}') from None
+    return JointPositions(tuple(names), positions)
+
+
+class TfSerializer:
+    """The arm's /tf (tf2_msgs/TFMessage) as CDR bytes, from a JointState's CDR bytes.
+
+    The frame names never change, so the message has one fixed layout: per TransformStamped
+    int32 sec, uint32 nanosec, the parent and child names (CDR strings and the padding that
+    brings the translation to an 8-byte boundary, precomputed once) and seven float64 (the
+    translation, then the rotation x, y, z, w). One struct.pack writes it, in a tenth of
+    the time of mcap-ros2-support's schema-driven encoder.
+
+    Reading the joint state has a fast path for what the plant publishes (little endian,
+    the arm's joint names in description order): the name bytes are compared with the
+    expected ones and the positions are read in place. Anything else goes through
+    read_joint_state_positions and read_joint_vector (reordering, clear errors).
+    """
+
+    def __init__(self, robot: RobotDescription) -> None:
+        self.arm = ArmTransforms(robot)
+        self.joint_names = robot.joint_names
+        layout = ['<4sI']                 # encapsulation header, number of transforms
+        body_offset = 4
+        self._name_parts: list[bytes] = []
+        for parent, child in self.arm.frames:
+            pad = _padding(body_offset, 4)
+            layout.append('x' * pad + 'iI')   # header.stamp
+            body_offset += pad + 8
+            part = cdr_string(parent)
+            part += b'\x00' * _padding(body_offset + len(part), 4) + cdr_string(child)
+            part += b'\x00' * _padding(body_offset + len(part), 8)
+            layout.append(f'{len(part)}s7d')  # frame names, translation, rotation
+            body_offset += len(part) + 7 * 8
+            self._name_parts.append(part)
+        self._layout = struct.Struct(''.join(layout))
+        self._tool_values = pose_values(self.arm.tool_transform.tolist())
+        # The name sequence of a JointState in description order, as (offset, bytes) pieces
+        # without the padding between them: serializers leave padding bytes uninitialised.
+        # It starts 4-aligned, so the offsets do not depend on where it starts.
+        pieces = [(0, _UINT32_LE.pack(len(self.joint_names)))]
+        end = 4
+        for name in self.joint_names:
+            encoded = cdr_string(name)
+            pieces.append((end + _padding(end, 4), encoded))
+            end = pieces[-1][0] + len(encoded)
+        self._joint_name_pieces = tuple(pieces)
+        self._joint_names_length = end
+
+    def plant_layout_positions(self, data: bytes) -> FloatArray | None:
+        """The positions, read in place, of a JointState in the plant's layout (little
+        endian, the arm's joint names in description order); None for any other layout."""
+        if data[:2] != CDR_LITTLE_ENDIAN[:2] or len(data) < 16:
+            return None
+        offset = 16 + _UINT32_LE.unpack_from(data, 12)[0]   # past the stamp and frame_id
+        offset += _padding(offset, 4)
+        for start, piece in self._joint_name_pieces:
+            if data[offset + start:offset + start + len(piece)] != piece:
+                return None
+        offset += self._joint_names_length
+        offset += _padding(offset, 4)
+        if data[offset:offset + 4] != self._joint_name_pieces[0][1]:   # as many as names
+            return None
+        # The float64 follow the count at a body offset (absolute - 4) that is 8-aligned.
+        offset += 4 + _padding(offset, 8)
+        dof = len(self.joint_names)
+        if offset + 8 * dof > len(data):
+            return None
+        return np.frombuffer(data, dtype='<f8', count=dof, offset=offset)
+
+    def joint_positions(self, joint_state: bytes) -> FloatArray:
+        """The positions of a serialized JointState in description order (ValueError if bad)."""
+        positions = self.plant_layout_positions(joint_state)
+        if positions is None:
+            positions = read_joint_vector(read_joint_state_positions(joint_state), 'position',
+                                          self.joint_names)
+        return positions
+
+    def serialize(self, q: FloatArray, stamp_ns: int) -> bytes:
+        """The TFMessage of joint vector q, every transform stamped stamp_ns."""
+        sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+        values: list[Any] = [CDR_LITTLE_ENDIAN, len(self._name_parts)]
+        extend = values.extend
+        # pose_values() inlined: this loop runs for every true state the recorder receives.
+        for part, ((r00, r01, r02, x), (r10, r11, r12, y), (r20, r21, r22, z), _) in zip(
+                self._name_parts, self.arm.kinematics.joint_transforms(q).tolist()):
+            extend((sec, nanosec, part, x, y, z))
+            extend(_quaternion(r00, r01, r02, r10, r11, r12, r20, r21, r22))
+        extend((sec, nanosec, self._name_parts[-1]))
+        extend(self._tool_values)
+        try:
+            return self._layout.pack(*values)
+        except struct.error as error:   # a stamp outside int32 seconds
+            raise ValueError(f'stamp {stamp_ns} ns does not fit a ROS Time: {error}') from None
+
+    def from_joint_state(self, joint_state: bytes, stamp_ns: int) -> bytes:
+        """The TFMessage bytes of one serialized true joint state."""
+        return self.serialize(self.joint_positions(joint_state), stamp_ns)
