@@ -148,7 +148,7 @@ class PlannerNode(Node):
         number('at_rest_tolerance', 0.01, 'rad: a new motion starts only when every reading of '
                'the last rest_window s is this close to a named configuration', 1e-6, 0.5)
         number('rest_window', 0.25, 's of readings that must all be at rest', 0.0, 10.0)
-        number('goal_tolerance', 0.005, 'rad: the arm has settled when the mean reading of '
+        number('goal_tolerance', 0.0005, 'rad: the arm has settled when the mean reading of '
                'the last rest_window s is this close to the goal on every joint', 1e-6, 0.5)
         number('settle_timeout', 10.0, 's after the planned end before an unsettled motion '
                'is aborted', 0.0, 3600.0)
