@@ -194,3 +194,67 @@ def test_bad_settings_are_refused_by_name(robot, arguments, message):
     estimator = JointStateEstimator(robot.dof, 0.01, robot.encoder_noise_stddev)
     with pytest.raises(ValueError, match=message):
         ComputedTorqueController(robot, ArmDynamics(robot), estimator=estimator, **settings)
+
+
+# -- the reference -------------------------------------------------------------------------
+
+def small_trajectory(start_time=2.0):
+    times = np.array([0.0, 0.01, 0.02, 0.03])
+    positions = np.array([[0.0, 1.0], [0.1, 1.1], [0.3, 1.2], [0.6, 1.2]])
+    velocities = np.array([[0.0, 0.0], [20.0, 10.0], [25.0, 5.0], [0.0, 0.0]])
+    accelerations = np.array([[2e3, 1e3], [1e3, -5e2], [-2e3, -5e2], [0.0, 0.0]])
+    return SampledTrajectory(start_time, times, positions, velocities, accelerations)
+
+
+def test_reference_is_exact_at_samples_linear_between_and_at_rest_outside():
+    trajectory = small_trajectory()
+    sample = trajectory.sample(2.02)
+    assert sample.positions.tolist() == [0.3, 1.2] and sample.tracking
+    assert sample.velocities.tolist() == [25.0, 5.0]
+    assert trajectory.sample(2.0 + 0.02 + 1e-12).positions.tolist() == [0.3, 1.2]
+    middle = trajectory.sample(2.015)
+    assert middle.positions == pytest.approx([0.2, 1.15])
+    assert middle.velocities == pytest.approx([22.5, 7.5])
+    assert middle.accelerations == pytest.approx([-500.0, -500.0])
+    before, after = trajectory.sample(1.0), trajectory.sample(5.0)
+    assert before.positions.tolist() == [0.0, 1.0] and not before.tracking
+    assert after.positions.tolist() == [0.6, 1.2] and not after.tracking
+    for rest in (before, after):
+        assert np.all(rest.velocities == 0.0) and np.all(rest.accelerations == 0.0)
+    # going back in time (a new tick source) still finds the right segment
+    assert trajectory.sample(2.005).positions == pytest.approx([0.05, 1.05])
+    assert trajectory.end_time == pytest.approx(2.03) and trajectory.goal.tolist() == [0.6, 1.2]
+
+
+def test_reference_arrays_are_read_only():
+    sample = small_trajectory().sample(2.01)
+    with pytest.raises(ValueError):
+        sample.positions[0] = 1.0
+    with pytest.raises(ValueError):
+        hold([0.1, 0.2]).velocities[0] = 1.0
+
+
+@pytest.mark.parametrize('change, message', [
+    (lambda a: a.update(times=[0.0, 0.02, 0.01, 0.03]), 'increase'),
+    (lambda a: a.update(times=[-0.01, 0.0, 0.01, 0.02]), '>= 0'),
+    (lambda a: a.update(positions=np.zeros((3, 2))), 'positions'),
+    (lambda a: a.update(velocities=np.full((4, 2), math.nan)), 'velocities'),
+    (lambda a: a.update(accelerations=np.zeros((4, 3))), 'accelerations'),
+    (lambda a: a.update(start=math.inf), 'start time'),
+    (lambda a: a.update(times=[]), 'at least one point'),
+])
+def test_reference_refuses_malformed_trajectories(change, message):
+    arguments = {'start': 0.0, 'times': [0.0, 0.01, 0.02, 0.03],
+                 'positions': np.zeros((4, 2)), 'velocities': np.zeros((4, 2)),
+                 'accelerations': np.zeros((4, 2))}
+    change(arguments)
+    with pytest.raises(ValueError, match=message):
+        SampledTrajectory(arguments['start'], arguments['times'], arguments['positions'],
+                          arguments['velocities'], arguments['accelerations'])
+
+
+def test_hold_is_at_rest_and_refuses_non_finite_positions():
+    reference = hold([0.1, -0.2, 0.3, 0.0])
+    assert not reference.tracking and np.all(reference.velocities == 0.0)
+    with pytest.raises(ValueError, match='hold'):
+        hold([0.1, math.nan])

@@ -42,7 +42,7 @@ NODES = {
 MODES = ('lockstep', 'realtime')
 # Reference bags leave out what can be derived (/tf, /clock) or is only diagnostic.
 LEAN_BAG_EXCLUDE = ('/parameter_events', '/rosout', '/clock')
-SETTLE_HOLD_TICKS = 100     # control ticks (1 s) of holding after the goal is reached
+SETTLE_HOLD_TICKS = 300     # control ticks (3 s) of holding after the goal is reached
 LOCKSTEP_START_DELAY = 2.0   # s of simulated time between planning and the trajectory start
 # Topics the recorder must be connected to before the first tick, so the bag has them all.
 RECORDED_LOOP_TOPICS = ('/plant/joint_states', '/joint_states', '/effort_command',
@@ -302,7 +302,8 @@ def _drive(executor: Any, supervisor: _Supervisor, scenario: Route, options: Sim
             say(f'{scenario.name}: {feedback.progress * 100:3.0f} % '
                 f'({feedback.elapsed.sec} s of sim time)')
     # The result comes once the mean reading is within the planner's goal tolerance; hold
-    # one more second so that the final error is that of an arm at rest, not settling.
+    # 3 s more: the hold assist breaks a joint out of stiction within about 2 s, so the
+    # final error is that of an arm at rest, not one still settling.
     ticks_at_result = len(supervisor.true_by_stamp)
     _spin_until(executor, lambda: len(supervisor.true_by_stamp) >= ticks_at_result
                 + SETTLE_HOLD_TICKS, 60.0, 'the arm to hold at the goal')

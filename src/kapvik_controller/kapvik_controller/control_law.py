@@ -11,15 +11,19 @@ with Kp = 100, Kv = 20 (critically damped), one Newton-Euler pass for M u + C qd
 tau_m G, and:
 
 - d_hat, the estimator's disturbance (the acceleration the model misses: friction, gravity
-  and inertia errors), cancelled while the joint moves;
-- friction compensation F at the sign of the *reference* velocity qd_d, smoothed by
-  ArmDynamics.friction_torque (level * tanh(qd_d / v_s)): the reference is noise-free, so
-  the compensation cannot chatter, and it is 0 when the reference is at rest;
-- at rest no friction compensation: the plant's static friction holds a resting joint
-  while |tau - G| is below the Coulomb level, which is exactly a brake. The controller
-  tells the estimator which joints friction holds (STUCK: qd = 0, the readings averaged),
-  which ones it pushes beyond friction (HELD), and which ones move (MOVING), so the
-  estimate is precise at rest and never winds a disturbance up against stiction.
+  and inertia errors), cancelled; one value is remembered per direction of motion, since
+  the friction error depends on it;
+- friction compensation F at the sign of the *reference* velocity qd_d, smoothed as
+  ArmDynamics.friction_torque does (level * tanh(qd_d / v_s)): the reference is
+  noise-free, so the compensation cannot chatter, and it is 0 when the reference rests;
+- at rest the plant's static friction holds a joint while |tau - G| is below the Coulomb
+  level, which is a brake: no friction compensation there, except the part an error the
+  estimate is sure of needs to break away toward the goal (the hold assist). The
+  controller tells the estimator which joints friction holds (STUCK: qd = 0, the readings
+  averaged), which ones may slide (HELD) and which ones move (MOVING), so the estimate is
+  precise at rest and never winds a disturbance up against stiction.
+
+docs/control.md has the design, its tuning and the measured numbers.
 
 Typical use::
 
@@ -55,6 +59,7 @@ DEFAULT_HOLD_FRICTION_FRACTION = 1.0
 DEFAULT_HOLD_DEADBAND = math.radians(0.003)
 STICK_MARGIN = 0.8      # a joint counts as stuck while its drive is within 80 % of friction
 MIN_HELD_TICKS = 10     # a joint held (possibly sliding) rests this long before it is stuck
+FRICTION_HIGH = 1.1     # the plant's friction may be this much above the model's
 
 
 @dataclass(frozen=True)
@@ -129,15 +134,14 @@ class ComputedTorqueController:
         self._limits = robot.torque_limits.tolist()
         self._positive = dynamics.friction_positive.tolist()   # N m, friction while qd > 0
         self._negative = dynamics.friction_negative.tolist()   # N m (< 0), while qd < 0
-        # momentum friction stops within one period, per unit inertia (N m s)
-        self._stopping = [min(positive, -negative) * self.dt
-                          for positive, negative in zip(self._positive, self._negative)]
         # What the estimator assumes over the period after a tick, decided at the tick.
         self._expected = [0.0] * dof
         self._modes = [int(JointMode.STUCK)] * dof
         self._held_ticks = [0] * dof
+        self._sliding = [False] * dof                # at rest in the reference, still sliding
         self._direction = [0] * dof                  # of the motion now (0: at rest)
         self._memory = ([0.0] * dof, [0.0] * dof)    # d learned moving +, moving -
+        self._learned = ([False] * dof, [False] * dof)   # whether it was
         self._hold_target: list[float] | None = None
         self._zeros = np.zeros(dof)
         self._zeros.flags.writeable = False
@@ -184,8 +188,10 @@ class ComputedTorqueController:
         self._expected = [0.0] * self.dof
         self._modes = [int(JointMode.STUCK)] * self.dof
         self._held_ticks = [0] * self.dof
+        self._sliding = [False] * self.dof
         self._direction = [0] * self.dof
         self._memory = ([0.0] * self.dof, [0.0] * self.dof)
+        self._learned = ([False] * self.dof, [False] * self.dof)
 
     # -- the tick ------------------------------------------------------------------------
     def step(self, measured_positions: npt.ArrayLike | None, reference: Reference | None
@@ -209,12 +215,15 @@ class ComputedTorqueController:
         q_hat, qd_hat, d_hat = estimator.state_lists()
         if reference is None:
             reference = self._hold_reference(q_hat)
+        dof = self.dof
+        shape = (dof,)
+        if reference.positions.shape != shape or reference.velocities.shape != shape \
+                or reference.accelerations.shape != shape:
+            raise ValueError(f'reference must have {dof} joints, got positions of shape '
+                             f'{reference.positions.shape}')
         q_d = reference.positions.tolist()
         qd_d = reference.velocities.tolist()
         qdd_d = reference.accelerations.tolist()
-        dof = self.dof
-        if len(q_d) != dof or len(qd_d) != dof or len(qdd_d) != dof:
-            raise ValueError(f'reference must have {dof} joints, got {len(q_d)}')
 
         # report eq. 21: the servo acceleration; a joint moves while its reference does,
         # the way qd_d (or, at the start of a segment, qdd_d) points
@@ -230,9 +239,9 @@ class ComputedTorqueController:
             velocity, acceleration = qd_d[j], qdd_d[j]
             direction[j] = (velocity > 0.0) - (velocity < 0.0) if velocity != 0.0 \
                 else (acceleration > 0.0) - (acceleration < 0.0)
+        if direction != self._direction:
+            d_hat = self._recall_disturbance(direction, d_hat)
         if self.disturbance_compensation:
-            if direction != self._direction:
-                d_hat = self._recall_disturbance(direction, d_hat)
             commanded = [tau_prime[j] - d_hat[j] for j in range(dof)]
         else:
             commanded = tau_prime
@@ -292,6 +301,7 @@ class ComputedTorqueController:
                 continue
             if old != 0:
                 self._memory[old < 0][joint] = d_hat[joint]
+                self._learned[old < 0][joint] = True
             if new != 0:
                 d_hat[joint] = self._memory[new < 0][joint]
                 self.estimator.set_disturbance(joint, d_hat[joint])
@@ -316,7 +326,8 @@ class ComputedTorqueController:
                 if qd_d[j] != 0.0:
                     level = self._positive[j] if qd_d[j] >= 0.0 else -self._negative[j]
                     friction[j] = level * math.tanh(qd_d[j] / smoothing)
-        if self.hold_friction_fraction > 0.0 and not all(direction):
+        if self.friction_compensation and self.hold_friction_fraction > 0.0 \
+                and not all(direction):
             deadband = self.hold_deadband
             sigma = self.estimator.position_stddev_values()
             for j in range(dof):
@@ -337,48 +348,74 @@ class ComputedTorqueController:
                           direction: list[int]) -> None:
         """What the model expects over the coming period, per joint, for the estimator.
 
-        A moving joint accelerates by u (plus what saturation took away). A joint at rest
-        in the reference sticks while its drive (the torque beyond the model's gravity and
-        Coriolis terms, with the disturbance) stays within STICK_MARGIN of the static
-        friction band (the plant's friction may be lower than the model's), the estimator
-        does not see it slip, and it has been stuck, or held for MIN_HELD_TICKS; else it
-        is HELD: still at rest while friction can hold it, sliding beyond.
+        A moving joint accelerates by u (plus what saturation took away). A joint whose
+        reference is at rest either slides (it has just been moving) against kinetic
+        friction until its velocity would change sign, or rests: no acceleration. A resting
+        joint is STUCK while its drive (the torque beyond the model's gravity and Coriolis
+        terms, with the disturbance) stays within STICK_MARGIN of the friction band (the
+        plant's friction may be lower than the model's), the estimator does not see it
+        slip, and it has been stuck, or held for MIN_HELD_TICKS; else it is HELD, watched
+        by the full filter.
         """
         dof = self.dof
         expected = list(acceleration)
         modes = self._modes
+        sliding = self._sliding
         clipped = any(command[j] != torque[j] for j in range(dof))
         if all(direction) and not clipped:
             self._expected = expected
             self._modes = [int(JointMode.MOVING)] * dof
             self._held_ticks = [0] * dof
+            self._sliding = [True] * dof
             return
         inertia = self._kernel.mass_matrix(self.estimator.positions).diagonal().tolist()
         slipping = self.estimator.slipping
         new_modes = [int(JointMode.MOVING)] * dof
+        dt = self.dt
         for j in range(dof):
             expected[j] += (command[j] - torque[j]) / inertia[j]
             if direction[j]:
                 self._held_ticks[j] = 0
+                sliding[j] = True     # when its reference stops, it still has to stop
                 continue
             positive, negative = self._positive[j], self._negative[j]
-            drive = inertia[j] * (expected[j] + d_hat[j]) + friction[j]
+            # The drive in each direction: the torque beyond the model's G + C qd, plus
+            # what the model misses when the joint moves that way (M d_s). With d_s learned
+            # moving that way, "drive_s beyond the friction level" is exactly the plant's
+            # breakaway condition (G and friction errors included); a direction never
+            # moved gets d = 0 and the friction level widened by FRICTION_HIGH.
+            base = inertia[j] * expected[j] + friction[j]
+            if self._learned[0][j]:
+                drive_up = base + inertia[j] * self._memory[0][j]
+            else:
+                drive_up, positive = base, FRICTION_HIGH * positive
+            if self._learned[1][j]:
+                drive_down = base + inertia[j] * self._memory[1][j]
+            else:
+                drive_down, negative = base, FRICTION_HIGH * negative
+            rate = qd_hat[j] if modes[j] != JointMode.STUCK else 0.0
+            if sliding[j] and rate != 0.0:
+                # kinetic friction against the velocity, until the joint stops
+                slide = (drive_up - positive if rate > 0.0 else drive_down - negative) \
+                    / inertia[j]
+                if rate * (rate + slide * dt) <= 0.0:
+                    sliding[j] = False
+                    slide = -rate / dt
+            else:
+                # resting: what exceeds static friction accelerates it
+                sliding[j] = False
+                slide = (max(drive_up - positive, 0.0) + min(drive_down - negative, 0.0)) \
+                    / inertia[j]
             held = modes[j] == JointMode.HELD
             self._held_ticks[j] = self._held_ticks[j] + 1 if held else 0
             settled = modes[j] == JointMode.STUCK or self._held_ticks[j] >= MIN_HELD_TICKS
-            if settled and not slipping[j] and \
-                    STICK_MARGIN * negative <= drive <= STICK_MARGIN * positive:
+            if not sliding[j] and settled and not slipping[j] and \
+                    drive_up <= STICK_MARGIN * positive and \
+                    drive_down >= STICK_MARGIN * negative:
                 new_modes[j] = int(JointMode.STUCK)
                 expected[j] = 0.0
                 continue
             new_modes[j] = int(JointMode.HELD)
-            # friction of a joint at rest supplies up to its level (the excess accelerates
-            # it); a sliding joint gets the kinetic level against its velocity
-            if modes[j] == JointMode.STUCK or abs(qd_hat[j]) * inertia[j] <= self._stopping[j]:
-                resisting = min(max(drive, negative), positive)
-            else:
-                resisting = positive if qd_hat[j] > 0.0 else negative
-            # (the estimator adds d_hat to what it is told for a held joint)
-            expected[j] = (drive - resisting) / inertia[j] - d_hat[j]
+            expected[j] = slide - d_hat[j]   # the estimator adds d_hat for a held joint
         self._expected = expected
         self._modes = new_modes

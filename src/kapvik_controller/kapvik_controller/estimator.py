@@ -32,9 +32,11 @@ reference and the friction model):
 
 Each joint keeps its own covariance, carried across the modes, so a joint that starts to
 move does so with the precise position it averaged at rest, and its disturbance variance
-is widened by breakaway_disturbance_stddev at that moment (friction is least known when
-the joint breaks away), which lets the filter follow a friction mismatch within a few
-ticks instead of seconds. Missed readings (None) predict only and widen the covariance.
+is set to breakaway_disturbance_stddev at that moment (friction is least known when the
+joint breaks away), which lets the filter follow a friction mismatch within a few tenths
+of a second instead of seconds. (Which d a joint starts from is the caller's choice:
+set_disturbance; the control law keeps one per direction of motion.) Missed readings
+(None) predict only and widen the covariance.
 
 Typical use::
 
@@ -57,8 +59,8 @@ FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int_]
 
 # Tuned in closed loop against the true tracking error (docs/control.md).
-DEFAULT_ACCELERATION_NOISE = 1e-3           # rad/s^2 per period
-DEFAULT_DISTURBANCE_DRIFT = 3e-4            # rad/s^2 per sqrt(s)
+DEFAULT_ACCELERATION_NOISE = 2e-3           # rad/s^2 per period
+DEFAULT_DISTURBANCE_DRIFT = 6e-4            # rad/s^2 per sqrt(s)
 DEFAULT_HELD_ACCELERATION_NOISE = 5e-3      # rad/s^2 per period: friction +-10 % / M
 DEFAULT_BREAKAWAY_DISTURBANCE_STDDEV = 1e-2  # rad/s^2: friction +-10 % is 0.004-0.007
 DEFAULT_REST_DRIFT = 1e-5                   # rad per sqrt(s) while stuck
