@@ -2,10 +2,10 @@
 
 - the controller is SIGKILLed mid-motion (realtime): the plant's watchdog brakes and holds
   the arm, the recorder keeps recording, a restarted controller holds the arm again
-  (xfail: it resumes the latched trajectory instead);
+  (it refuses the latched trajectory already under way);
 - encoder dropouts and bursts of lost readings (lockstep): time goes on, the controller
-  predicts through them, flags them, and the arm keeps tracking (xfail: not when the very
-  first reading is lost);
+  predicts through them, flags them, and the arm keeps tracking (also when the very first
+  reading is lost);
 - a planner request flood (100 requests/s for 5 s) while a motion runs: every request is
   answered, none is accepted, the motion finishes unharmed;
 - malformed messages on every input topic are rejected, counted, and survived.
@@ -298,10 +298,6 @@ def test_killed_controller_brakes_the_arm_and_the_recorder_goes_on(robot, ros_co
         assert any(braking) and not all(braking)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    'controller_node subscribes /planned_trajectory transient local and takes the latched '
-    'trajectory already in progress: a restarted controller jumps to the reference of now, '
-    'seconds ahead of the braked arm, instead of holding it'))
 def test_restarted_controller_holds_the_arm_where_it_braked(robot, ros_context, tmp_path):
     with controller_killed_mid_motion(robot, ros_context, tmp_path) as killed:
         plant, probe = killed.nodes['plant'], killed.probe
@@ -415,9 +411,6 @@ def test_dropouts_and_bursts_are_predicted_through_and_flagged(robot, ros_contex
     assert np.degrees(np.abs(estimate_error).max()) < ESTIMATE_ERROR_LIMIT_DEG
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    'controller_node._reading_from rejects a lost reading before the first one, so in '
-    'lockstep the first tick gets no command and time stops for good'))
 def test_lockstep_survives_losing_the_very_first_reading(robot, ros_context):
     # With seed 3 the encoder's first reading at a 20 % dropout rate is lost.
     scenario = robot.scenario('stowage_to_navigation')
@@ -740,12 +733,17 @@ def test_controller_rejects_and_counts_malformed_readings(robot, ros_context):
         def rejected() -> int:
             return controller.rejected_readings
 
-        reject_each(executor, read, [('a lost reading before any reading', joint_state_msg(
-            names, time_msg(now_ns())))], rejected)
+        # Lockstep waits for every tick's command: a lost reading before any reading is
+        # answered with no torque (nothing to estimate from yet), not rejected.
+        lost_first = now_ns()
+        read(joint_state_msg(names, time_msg(lost_first)))
+        assert spin_until(executor, lambda: len(commands) == 1, 5.0)
+        assert stamp_ns(commands[0]) == lost_first and list(commands[0].effort) == [0.0] * 4
+        assert controller.rejected_readings == 0
         first = now_ns()
         read(joint_state_msg(names, time_msg(first), position=positions))
-        assert spin_until(executor, lambda: len(commands) == 1, 5.0)
-        assert stamp_ns(commands[0]) == first
+        assert spin_until(executor, lambda: len(commands) == 2, 5.0)
+        assert stamp_ns(commands[1]) == first
         bad = bad_joint_states(robot, 'position', positions, time_msg(now_ns()),
                                lost_reading_is_valid=True)
         bad += [
@@ -760,16 +758,16 @@ def test_controller_rejects_and_counts_malformed_readings(robot, ros_context):
         ]
         # Bad readings carry newer stamps than the last good one: only their content is bad.
         reject_each(executor, read, bad, rejected)
-        assert len(commands) == 1
+        assert len(commands) == 2
         later = now_ns()
         read(joint_state_msg(names, time_msg(later), position=positions))
-        assert spin_until(executor, lambda: len(commands) == 2, 5.0)
-        read(joint_state_msg(names, time_msg(now_ns())))   # a lost reading: predicted
         assert spin_until(executor, lambda: len(commands) == 3, 5.0)
-        assert stamp_ns(commands[1]) == later
-        assert np.all(np.isfinite(commands[2].effort)) and len(commands[2].effort) == len(names)
-        assert controller.rejected_readings == len(bad) + 1
-        assert controller.stale_ticks == 1
+        read(joint_state_msg(names, time_msg(now_ns())))   # a lost reading: predicted
+        assert spin_until(executor, lambda: len(commands) == 4, 5.0)
+        assert stamp_ns(commands[2]) == later
+        assert np.all(np.isfinite(commands[3].effort)) and len(commands[3].effort) == len(names)
+        assert controller.rejected_readings == len(bad)
+        assert controller.stale_ticks == 2
 
 
 def trajectory_msg(names: Sequence[str], times: Sequence[float],

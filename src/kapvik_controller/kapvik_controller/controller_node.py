@@ -74,6 +74,10 @@ def _nanoseconds(stamp: Any) -> int:
     return int(stamp.sec) * NANOSECONDS + int(stamp.nanosec)
 
 
+class _NothingToPredict(ValueError):
+    """A lost reading before any reading: there is no estimate to predict from."""
+
+
 class ControllerNode(Node):
     """Computed-torque controller: a reading in, a torque command out."""
 
@@ -99,6 +103,11 @@ class ControllerNode(Node):
         self.future_tolerance = self._declare(
             'future_tolerance', 0.5, 'readings stamped further ahead of the clock (s) are '
             'rejected', (0.0, 10.0), read_only=True)
+        self.late_trajectory_tolerance = self._declare(
+            'late_trajectory_tolerance', 0.5, 'trajectories that started longer ago than this '
+            '(s) are refused: the reference of now would be a jump away from the arm (e.g. the '
+            'latched trajectory a restarted controller receives)', (0.0, 3600.0),
+            read_only=True)
         tuning = {
             'acceleration_noise_stddev': self._declare(
                 'acceleration_noise', estimator_defaults.DEFAULT_ACCELERATION_NOISE,
@@ -197,7 +206,12 @@ class ControllerNode(Node):
     # -- inputs ----------------------------------------------------------------------------
     def on_trajectory(self, msg: JointTrajectory) -> None:
         try:
-            self.trajectory = self._trajectory_from(msg)
+            trajectory = self._trajectory_from(msg)
+            late = self.get_clock().now().nanoseconds * 1e-9 - trajectory.start_time
+            if late > self.late_trajectory_tolerance:
+                raise ValueError(f'it started {late:.2f} s ago (> late_trajectory_tolerance '
+                                 f'{self.late_trajectory_tolerance:g} s): holding instead')
+            self.trajectory = trajectory
         except ValueError as error:
             self.rejected_trajectories += 1
             self.get_logger().warning(
@@ -237,6 +251,15 @@ class ControllerNode(Node):
         stamp_ns = _nanoseconds(msg.header.stamp)
         try:
             reading = self._reading_from(msg, stamp_ns)
+        except _NothingToPredict:
+            # Lockstep waits for this tick's command: answer with no torque (for one period
+            # the resting arm barely moves) rather than stopping time.
+            self._last_stamp_ns = stamp_ns
+            self.stale_ticks += 1
+            self.command_publisher.publish(joint_state_msg(
+                self.robot.joint_names, msg.header.stamp, effort=[0.0] * self.robot.dof))
+            self.commands_published += 1
+            return
         except ValueError as error:
             self.rejected_readings += 1
             self.get_logger().warning(
@@ -265,6 +288,8 @@ class ControllerNode(Node):
             if sorted(msg.name) != sorted(self.robot.joint_names):
                 raise ValueError(f'joint names {list(msg.name)} do not match the arm')
             if not self.controller.estimator.initialized:
+                if self.mode == 'lockstep':
+                    raise _NothingToPredict('a lost reading before the first one')
                 raise ValueError('a lost reading before the first one: nothing to predict')
             return None
         return read_joint_vector(msg, 'position', self.robot.joint_names)
