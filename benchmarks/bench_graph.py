@@ -40,48 +40,6 @@ def _ring_node(context, name: str, listen: str, speak: str, on_tick=None):
     return node, publisher
 
 
-def bare_ring_ticks_per_second(ticks: int = RING_TICKS) -> float:
-    """One process, three nodes, EventsExecutor."""
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.experimental import EventsExecutor
-    from sensor_msgs.msg import JointState
-
-    context = Context()
-    rclpy.init(context=context)
-    count = [0]
-
-    def tick():
-        count[0] += 1
-
-    try:
-        executor = EventsExecutor(context=context)
-        nodes = [_ring_node(context, 'ring_plant', 'ring_c', 'ring_a', tick),
-                 _ring_node(context, 'ring_encoder', 'ring_a', 'ring_b'),
-                 _ring_node(context, 'ring_controller', 'ring_b', 'ring_c')]
-        for node, _ in nodes:
-            executor.add_node(node)
-        plant, publisher = nodes[0]
-        deadline = time.monotonic() + 10.0
-        while plant.count_subscribers('ring_a') == 0 or plant.count_publishers('ring_c') == 0:
-            executor.spin_once(timeout_sec=0.05)
-            if time.monotonic() > deadline:
-                raise RuntimeError('ring did not connect')
-        for _ in range(20):
-            executor.spin_once(timeout_sec=0.01)
-        message = JointState(name=['a', 'b', 'c', 'd'], position=[0.0] * 4)
-        start = time.perf_counter()
-        publisher.publish(message)
-        while count[0] < ticks:
-            executor.spin_once(timeout_sec=1.0)
-        elapsed = time.perf_counter() - start
-        for node, _ in nodes:
-            node.destroy_node()
-        return ticks / elapsed
-    finally:
-        rclpy.try_shutdown(context=context)
-
-
 RING_PROCESS = """
 import sys, time, rclpy
 from rclpy.executors import ExternalShutdownException
@@ -100,18 +58,19 @@ except (KeyboardInterrupt, ExternalShutdownException):
 """
 
 
-def bare_ring_processes_ticks_per_second(ticks: int = RING_TICKS) -> float:
-    """Encoder and controller ring members in processes of their own; plant here."""
+def bare_ring_ticks_per_second(ticks: int = RING_TICKS, *, processes: bool = False) -> float:
+    """Ticks per second of the ring: all in one process, or encoder and controller members
+    in processes of their own (the plant member, which counts, is always here)."""
     import rclpy
     from rclpy.context import Context
     from rclpy.experimental import EventsExecutor
     from sensor_msgs.msg import JointState
 
+    others = (('ring_encoder', 'ring_a', 'ring_b'), ('ring_controller', 'ring_b', 'ring_c'))
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     children = [subprocess.Popen([sys.executable, '-c', RING_PROCESS.format(
         root=root, name=name, listen=listen, speak=speak)])
-        for name, listen, speak in (('ring_encoder', 'ring_a', 'ring_b'),
-                                    ('ring_controller', 'ring_b', 'ring_c'))]
+        for name, listen, speak in others] if processes else []
     context = Context()
     rclpy.init(context=context)
     count = [0]
@@ -121,23 +80,29 @@ def bare_ring_processes_ticks_per_second(ticks: int = RING_TICKS) -> float:
 
     try:
         executor = EventsExecutor(context=context)
-        plant, publisher = _ring_node(context, 'ring_plant', 'ring_c', 'ring_a', tick)
-        executor.add_node(plant)
+        nodes = [_ring_node(context, 'ring_plant', 'ring_c', 'ring_a', tick)]
+        if not processes:
+            nodes += [_ring_node(context, *member) for member in others]
+        for node, _ in nodes:
+            executor.add_node(node)
+        plant, publisher = nodes[0]
         deadline = time.monotonic() + 30.0
         while plant.count_subscribers('ring_a') == 0 or plant.count_publishers('ring_c') == 0:
             executor.spin_once(timeout_sec=0.05)
             if time.monotonic() > deadline:
                 raise RuntimeError('ring did not connect')
-        time.sleep(1.0)  # let the other processes' readers and writers match
-        message = JointState(name=['a', 'b', 'c', 'd'], position=[0.0] * 4)
+        settle = time.monotonic() + (1.0 if processes else 0.2)   # let readers and writers match
+        while time.monotonic() < settle:
+            executor.spin_once(timeout_sec=0.01)
         start = time.perf_counter()
-        publisher.publish(message)
+        publisher.publish(JointState(name=['a', 'b', 'c', 'd'], position=[0.0] * 4))
         while count[0] < ticks:
             executor.spin_once(timeout_sec=1.0)
             if time.perf_counter() - start > 60.0:
                 raise RuntimeError('ring stalled')
         elapsed = time.perf_counter() - start
-        plant.destroy_node()
+        for node, _ in nodes:
+            node.destroy_node()
         return ticks / elapsed
     finally:
         rclpy.try_shutdown(context=context)
@@ -163,7 +128,7 @@ def graph_real_time_factor(*, processes: bool, record: bool) -> float:
 def run() -> list[Row]:
     rows = []
     ring_one = bare_ring_ticks_per_second() / CONTROL_RATE
-    ring_many = bare_ring_processes_ticks_per_second() / CONTROL_RATE
+    ring_many = bare_ring_ticks_per_second(processes=True) / CONTROL_RATE
     for processes, ring, target in ((False, ring_one, 100.0), (True, ring_many, 20.0)):
         where = 'one process per node' if processes else 'one process'
         for record in (False, True):

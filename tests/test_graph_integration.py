@@ -107,8 +107,12 @@ def test_graph_with_one_process_per_node(robot, tmp_path):
     result = run_scenario(robot, robot.scenario('sample_retrieval_to_sample_transfer'),
                           SimOptions(seed=3, processes=True, bag=tmp_path / 'bag'))
     check_tracking(result, robot)
-    counts = {topic.name: topic.message_count for topic in bag_info(tmp_path / 'bag').topics}
-    assert abs(counts['/controller/state'] - result.metrics.ticks) <= 1
+    # The other processes run on until they get SIGINT: the bag may hold a few more ticks,
+    # but none missing.
+    controller = read_topic_series(tmp_path / 'bag', '/controller/state',
+                                   ['reference_position'], robot.joint_names)
+    assert len(controller) >= result.metrics.ticks
+    assert np.all(np.diff(np.round(controller.stamp * 100)) == 1)
 
 
 REFERENCE_BAGS = pathlib.Path(__file__).resolve().parent.parent / 'bags'
