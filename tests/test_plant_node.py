@@ -15,7 +15,8 @@ from sensor_msgs.msg import JointState
 
 from kapvik_description.joint_state_io import joint_state_msg
 from kapvik_dynamics.dynamics import ArmDynamics
-from kapvik_dynamics.plant_node import LOOP_QOS, PlantNode
+from kapvik_description.qos import LOOP_QOS
+from kapvik_dynamics.plant_node import PlantNode
 from kapvik_interfaces.msg import PlantStatus
 
 

@@ -43,7 +43,6 @@ from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, Paramete
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
@@ -56,15 +55,11 @@ from kapvik_controller.reference import Reference, SampledTrajectory
 from kapvik_description import load_description
 from kapvik_description.joint_state_io import joint_state_msg, read_joint_vector
 from kapvik_description.node_main import run_node
+from kapvik_description.qos import LATCHED_QOS, LOOP_QOS
 from kapvik_dynamics.dynamics import ArmDynamics
 
 FloatArray = npt.NDArray[np.float64]
 
-# Lockstep needs every message of the ring: reliable, and deep enough for bursts.
-LOOP_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
-LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 MODES = ('lockstep', 'realtime')
 NANOSECONDS = 1_000_000_000
 LOG_THROTTLE = 1.0           # s between repeated warnings

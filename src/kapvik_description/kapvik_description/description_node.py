@@ -15,13 +15,10 @@ from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
 from kapvik_description.node_main import run_node
-
-ROBOT_DESCRIPTION_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                                   durability=DurabilityPolicy.TRANSIENT_LOCAL)
+from kapvik_description.qos import LATCHED_QOS
 
 
 def default_urdf_path() -> pathlib.Path:
@@ -40,7 +37,7 @@ class DescriptionNode(Node):
         urdf = pathlib.Path(path).read_text()
         if '<robot' not in urdf:
             raise ValueError(f'{path} is not a URDF (no <robot> element)')
-        self.publisher = self.create_publisher(String, 'robot_description', ROBOT_DESCRIPTION_QOS)
+        self.publisher = self.create_publisher(String, 'robot_description', LATCHED_QOS)
         self.publisher.publish(String(data=urdf))
         self.get_logger().info(f'publishing {path} on /robot_description ({len(urdf)} bytes)')
 

@@ -33,7 +33,6 @@ from kapvik_interfaces.msg import PlantStatus
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -41,12 +40,10 @@ from std_srvs.srv import Trigger
 from kapvik_description import load_description
 from kapvik_description.joint_state_io import joint_state_msg, read_joint_vector
 from kapvik_description.node_main import run_node
+from kapvik_description.qos import LOOP_QOS
 from kapvik_dynamics.dynamics import ArmDynamics
 from kapvik_dynamics.plant import ArmPlant
 
-# Lockstep needs every message of the ring: reliable, and deep enough for bursts.
-LOOP_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
 NANOSECONDS = 1_000_000_000
 
 
@@ -216,7 +213,8 @@ class PlantNode(Node):
                     throttle_duration_sec=5.0)
             return
         if waited > self.lockstep_warn_after:
-            late = ('no encoder publishes /joint_states' if self.count_publishers('joint_states') == 0
+            encoder_missing = self.count_publishers('joint_states') == 0
+            late = ('no encoder publishes /joint_states' if encoder_missing
                     else 'no controller publishes /effort_command'
                     if self.count_publishers('effort_command') == 0
                     else 'the encoder or the controller has not answered')

@@ -29,18 +29,15 @@ from typing import Any
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rcl_interfaces.msg import ParameterType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
 from kapvik_description import load_description
 from kapvik_description.joint_state_io import joint_state_msg, read_joint_vector
 from kapvik_description.node_main import run_node
+from kapvik_description.qos import LOOP_QOS
 from kapvik_encoder_sim.encoder_model import DEFAULT_TRUNCATE_SIGMA, EncoderModel
 
-# Lockstep needs every message of the ring: reliable, and deep enough for bursts.
-LOOP_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
 MODES = ('lockstep', 'realtime')
 SILENT_PLANT_PERIODS = 3.0     # realtime: no reading from a true state older than this
 LOG_THROTTLE = 1.0             # s between repeated warnings

@@ -45,7 +45,6 @@ from rclpy.action.server import ServerGoalHandle
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
@@ -54,6 +53,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from kapvik_description import RobotDescription, load_description
 from kapvik_description.joint_state_io import read_joint_vector
 from kapvik_description.node_main import run_node
+from kapvik_description.qos import LATCHED_QOS, LOOP_QOS
 from kapvik_planner.planning import (
     InfeasibleTrajectory, TorqueModel, dynamics_torque_model, plan_between,
     plan_to_configuration)
@@ -61,10 +61,6 @@ from kapvik_planner.trajectory import SplicedTrajectory, Trajectory, sample_at_r
 
 FloatArray = npt.NDArray[np.float64]
 
-LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-JOINT_STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.VOLATILE)
 MONITOR_PERIOD = 0.1    # s: feedback, settling checks
 STATUS_PERIOD = 1.0     # s: status heartbeat
 VIA_POINT_TOLERANCE = 1e-9  # s: a time this close to a via point is at it
@@ -113,7 +109,7 @@ class PlannerNode(Node):
         self._status_publisher = self.create_publisher(PlannerStatus, 'planner/status',
                                                        LATCHED_QOS)
         self._joint_state_subscription = self.create_subscription(
-            JointState, topic, self._on_joint_state, JOINT_STATE_QOS)
+            JointState, topic, self._on_joint_state, LOOP_QOS)
         self._move_service = self.create_service(
             MoveToConfiguration, 'move_to_configuration', self._on_move_request)
         self._list_service = self.create_service(
