@@ -59,7 +59,9 @@ DEFAULT_HOLD_FRICTION_FRACTION = 1.0
 DEFAULT_HOLD_DEADBAND = math.radians(0.003)
 STICK_MARGIN = 0.8      # a joint counts as stuck while its drive is within 80 % of friction
 MIN_HELD_TICKS = 10     # a joint held (possibly sliding) rests this long before it is stuck
-FRICTION_HIGH = 1.1     # the plant's friction may be this much above the model's
+FRICTION_UNCERTAINTY = 0.1   # the plant's friction is the model's within 10 %
+MASS_UNCERTAINTY = 0.1       # and its gravity load within 10 % (the robustness runs)
+GRAVITY_REFRESH_TICKS = 10
 
 
 @dataclass(frozen=True)
@@ -142,6 +144,8 @@ class ComputedTorqueController:
         self._direction = [0] * dof                  # of the motion now (0: at rest)
         self._memory = ([0.0] * dof, [0.0] * dof)    # d learned moving +, moving -
         self._learned = ([False] * dof, [False] * dof)   # whether it was
+        self._gravity: list[float] | None = None       # G(q_hat) for the slacks
+        self._gravity_age = 0
         self._hold_target: list[float] | None = None
         self._zeros = np.zeros(dof)
         self._zeros.flags.writeable = False
@@ -192,6 +196,7 @@ class ComputedTorqueController:
         self._direction = [0] * self.dof
         self._memory = ([0.0] * self.dof, [0.0] * self.dof)
         self._learned = ([False] * self.dof, [False] * self.dof)
+        self._gravity = None
 
     # -- the tick ------------------------------------------------------------------------
     def step(self, measured_positions: npt.ArrayLike | None, reference: Reference | None
@@ -342,6 +347,16 @@ class ComputedTorqueController:
                         3.0 - 2.0 * ramp)
         return friction
 
+    def _slack(self, joint: int, level: float) -> float:
+        """N m: how far the plant's breakaway may lie from the model's in a direction the
+        joint has not moved yet (friction and gravity load each off by their uncertainty).
+        G(q_hat) is refreshed every GRAVITY_REFRESH_TICKS: it changes by well under 1 %
+        in that time, and the slack is a 10 % bound."""
+        if self._gravity is None or self._gravity_age >= GRAVITY_REFRESH_TICKS:
+            self._gravity = self._kernel.gravity_torque(self.estimator.positions).tolist()
+            self._gravity_age = 0
+        return FRICTION_UNCERTAINTY * level + MASS_UNCERTAINTY * abs(self._gravity[joint])
+
     def _plan_next_period(self, qd_hat: list[float], d_hat: list[float],
                           acceleration: list[float], friction: list[float],
                           command: list[float], torque: list[float],
@@ -369,6 +384,7 @@ class ComputedTorqueController:
             self._sliding = [True] * dof
             return
         inertia = self._kernel.mass_matrix(self.estimator.positions).diagonal().tolist()
+        self._gravity_age += 1
         slipping = self.estimator.slipping
         new_modes = [int(JointMode.MOVING)] * dof
         dt = self.dt
@@ -382,17 +398,19 @@ class ComputedTorqueController:
             # The drive in each direction: the torque beyond the model's G + C qd, plus
             # what the model misses when the joint moves that way (M d_s). With d_s learned
             # moving that way, "drive_s beyond the friction level" is exactly the plant's
-            # breakaway condition (G and friction errors included); a direction never
-            # moved gets d = 0 and the friction level widened by FRICTION_HIGH.
+            # breakaway condition, gravity and friction errors included. A direction not
+            # learned yet gets d = 0 and an uncertain level: friction and the gravity load
+            # may each be off by their uncertainty, so the joint is trusted to stick only
+            # well inside, and predicted to break away only well beyond.
             base = inertia[j] * expected[j] + friction[j]
             if self._learned[0][j]:
-                drive_up = base + inertia[j] * self._memory[0][j]
+                drive_up, slack_up = base + inertia[j] * self._memory[0][j], 0.0
             else:
-                drive_up, positive = base, FRICTION_HIGH * positive
+                drive_up, slack_up = base, self._slack(j, positive)
             if self._learned[1][j]:
-                drive_down = base + inertia[j] * self._memory[1][j]
+                drive_down, slack_down = base + inertia[j] * self._memory[1][j], 0.0
             else:
-                drive_down, negative = base, FRICTION_HIGH * negative
+                drive_down, slack_down = base, self._slack(j, -negative)
             rate = qd_hat[j] if modes[j] != JointMode.STUCK else 0.0
             if sliding[j] and rate != 0.0:
                 # kinetic friction against the velocity, until the joint stops
@@ -402,16 +420,16 @@ class ComputedTorqueController:
                     sliding[j] = False
                     slide = -rate / dt
             else:
-                # resting: what exceeds static friction accelerates it
+                # resting: what surely exceeds static friction accelerates it
                 sliding[j] = False
-                slide = (max(drive_up - positive, 0.0) + min(drive_down - negative, 0.0)) \
-                    / inertia[j]
+                slide = (max(drive_up - positive - slack_up, 0.0)
+                         + min(drive_down - negative + slack_down, 0.0)) / inertia[j]
             held = modes[j] == JointMode.HELD
             self._held_ticks[j] = self._held_ticks[j] + 1 if held else 0
             settled = modes[j] == JointMode.STUCK or self._held_ticks[j] >= MIN_HELD_TICKS
             if not sliding[j] and settled and not slipping[j] and \
-                    drive_up <= STICK_MARGIN * positive and \
-                    drive_down >= STICK_MARGIN * negative:
+                    drive_up <= STICK_MARGIN * (positive - slack_up) and \
+                    drive_down >= STICK_MARGIN * (negative + slack_down):
                 new_modes[j] = int(JointMode.STUCK)
                 expected[j] = 0.0
                 continue

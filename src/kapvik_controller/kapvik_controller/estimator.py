@@ -62,14 +62,14 @@ IntArray = npt.NDArray[np.int_]
 DEFAULT_ACCELERATION_NOISE = 2e-3           # rad/s^2 per period
 DEFAULT_DISTURBANCE_DRIFT = 6e-4            # rad/s^2 per sqrt(s)
 DEFAULT_HELD_ACCELERATION_NOISE = 5e-3      # rad/s^2 per period: friction +-10 % / M
-DEFAULT_BREAKAWAY_DISTURBANCE_STDDEV = 1e-2  # rad/s^2: friction +-10 % is 0.004-0.007
+DEFAULT_BREAKAWAY_DISTURBANCE_STDDEV = 3e-3  # rad/s^2: tuned, see docs/control.md
 DEFAULT_REST_DRIFT = 1e-5                   # rad per sqrt(s) while stuck
 DEFAULT_INITIAL_VELOCITY_STDDEV = 0.2       # rad/s, about the fastest joint speed (0.204)
 DEFAULT_INITIAL_DISTURBANCE_STDDEV = 1e-2   # rad/s^2
 CONVERGED_RELATIVE = 1e-4    # a covariance this close to the steady state is the steady state
 CONVERGENCE_CHECK_PERIOD = 10   # exact steps between convergence checks (a check costs 2 steps)
-SLIP_SMOOTHING = 0.2         # weight of a new innovation in a stuck joint's running mean
-SLIP_THRESHOLD = 4.5         # running mean of innovations beyond this many of its sigmas: slip
+SLIP_SMOOTHING = 0.1         # weight of a new innovation in a stuck joint's running mean
+SLIP_THRESHOLD = 4.0         # running mean of innovations beyond this many of its sigmas: slip
 
 
 class JointMode(enum.IntEnum):
