@@ -7,7 +7,10 @@ Three groups of rows, all measured in the same run on the same state:
 - the public ArmDynamics API with backend='auto' (input validation and friction included):
   what the controller and the planner pay, with the 20 us target on the controller's fast
   path inverse_dynamics;
-- one 1 ms plant step (RK4, stick-slip) in its three regimes, against four bare ABA calls.
+- one 1 ms plant step (RK4, stick-slip) in its three regimes, against four bare ABA calls;
+  and one 10 ms control tick, advance(10 ms), with smooth_step = 10 ms against None (one
+  RK4 step of 10 ms instead of ten of 1 ms while every joint slides; held at rest, one
+  breakaway test per advance instead of one per step, whatever smooth_step).
 Robotics Toolbox for Python is measured when it is importable (it is not a dependency:
 install it in a separate venv to compare); otherwise its rows are skipped with a note.
 """
@@ -36,27 +39,66 @@ def _row(name: str, value: float, baseline_name: str | None = None,
                met=None if target is None else value < target)
 
 
-def _plant_step_cost(robot: RobotDescription, dynamics: ArmDynamics,
-                     velocities: np.ndarray, seconds: float = 2.0, repeats: int = 5
+def _plant_tick_cost(robot: RobotDescription, dynamics: ArmDynamics,
+                     velocities: np.ndarray, *, smooth_step: float | None = None,
+                     calls_per_tick: int = 1, seconds: float = 2.0, repeats: int = 5
                      ) -> tuple[float, bool]:
-    """Best-of-repeats us per 1 ms step, advancing 10 ms control periods (as the plant node
-    does) for a few simulated seconds from a fresh plant each time, and whether the plant
-    stayed in its regime. The command G + F(qd) keeps the moving joints moving (off the
-    stops) and holds the resting ones."""
+    """Best-of-repeats us per 10 ms control tick, advance(10 ms) as the plant node does in
+    lockstep (calls_per_tick 10: ten advance(1 ms), the step-by-step cost), for a few
+    simulated seconds from a fresh plant each time, and whether the plant stayed in its
+    regime. The command G + F(qd) keeps the moving joints moving (off the stops) and holds
+    the resting ones."""
     q, _, _ = STATE
     torque = dynamics.gravity_torque(q) + dynamics.friction_torque(velocities)
     best, kept = math.inf, True
     for _ in range(repeats):
-        plant = ArmPlant(robot, dynamics, initial_positions=q, initial_velocities=velocities)
+        plant = ArmPlant(robot, dynamics, initial_positions=q, initial_velocities=velocities,
+                         smooth_step=smooth_step)
         plant.set_command(torque)
-        period = 10 * plant.step
-        periods = round(seconds / period)
+        period = 10 * plant.step / calls_per_tick
+        calls = round(seconds / period)
         start = time.perf_counter()
-        for _ in range(periods):
+        for _ in range(calls):
             plant.advance(period)
-        best = min(best, (time.perf_counter() - start) / (10 * periods))
+        best = min(best, (time.perf_counter() - start) / (calls / calls_per_tick))
         kept = kept and bool(np.all((plant.velocities != 0.0) == (velocities != 0.0)))
     return best * 1e6, kept
+
+
+def _plant_rows(robot: RobotDescription, dynamics: ArmDynamics, floor: float) -> list[Row]:
+    """The 1 ms step (advance(10 ms) / 10, smooth_step None) in its three regimes against
+    the RK4 floor, then the 10 ms tick with smooth_step = 10 ms against None."""
+    regimes = (   # (the step row's name, the tick row's, the initial velocities)
+        ('every joint moving', 'all moving', np.array([0.05, -0.05, 0.05, 0.05])),
+        ('J1 and J4 at rest (stick test each step)', 'J1, J4 at rest',
+         np.array([0.0, -0.05, 0.05, 0.0])),
+        ('all at rest and held by friction', 'all at rest', np.zeros(4)))
+
+    def note(*kept: bool) -> str:
+        return '' if all(kept) else ' (left its regime: not representative)'
+    step_rows, tick_rows = [], []
+    for regime, short, velocities in regimes:
+        fine, fine_kept = _plant_tick_cost(robot, dynamics, velocities)
+        smooth, smooth_kept = _plant_tick_cost(robot, dynamics, velocities, smooth_step=0.01)
+        step_rows.append(_row(f'ArmPlant 1 ms step (RK4), {regime}{note(fine_kept)}',
+                              fine / 10.0, 'pinocchio aba x 4 (the RK4 floor)', floor,
+                              TARGET_US))
+        tick_rows.append(Row(
+            name=f'ArmPlant advance(10 ms), smooth 10 ms: {short}'
+                 f'{note(fine_kept, smooth_kept)}', value=smooth,
+            unit='us/call', baseline_name='smooth_step None',
+            baseline_value=fine, target='< 1/5 of None' if velocities.all() else None,
+            met=smooth < fine / 5.0 if velocities.all() else None))
+    # held at rest (the last regime): its steps are counted, not integrated; against ten
+    # advance(1 ms), where no step can be skipped (a breakaway test per step, as before)
+    held, held_kept = fine, fine_kept
+    stepped, stepped_kept = _plant_tick_cost(robot, dynamics, np.zeros(4), calls_per_tick=10)
+    tick_rows.append(Row(
+        name=f'ArmPlant advance(10 ms), smooth None: all at rest, held'
+             f'{note(held_kept, stepped_kept)}', value=held, unit='us/call',
+        baseline_name='10 x advance(1 ms) (a breakaway test per step)',
+        baseline_value=stepped, target='< 1/5 of stepped', met=held < stepped / 5.0))
+    return step_rows + tick_rows
 
 
 def _pinocchio_rows(robot: RobotDescription, numpy_dynamics: ArmDynamics) -> list[Row]:
@@ -120,16 +162,7 @@ def _pinocchio_rows(robot: RobotDescription, numpy_dynamics: ArmDynamics) -> lis
         for _ in range(4):
             pinocchio.aba(model, data, q, qd, tau)
 
-    floor = time_per_call(four_abas)
-    for regime, velocities in (
-            ('every joint moving', np.array([0.05, -0.05, 0.05, 0.05])),
-            ('J1 and J4 at rest (stick test each step)', np.array([0.0, -0.05, 0.05, 0.0])),
-            ('all at rest and held by friction', np.zeros(4))):
-        cost, kept = _plant_step_cost(robot, auto, velocities)
-        note = '' if kept else ' (left its regime: not representative)'
-        rows.append(_row(f'ArmPlant 1 ms step (RK4), {regime}{note}', cost,
-                         'pinocchio aba x 4 (the RK4 floor)', floor, TARGET_US))
-    return rows
+    return rows + _plant_rows(robot, auto, time_per_call(four_abas))
 
 
 def _toolbox_rows(robot: RobotDescription, numpy_dynamics: ArmDynamics,

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pytest
 
 from kapvik_description import RobotDescription
 from kapvik_dynamics.dynamics import ArmDynamics
-from kapvik_dynamics.plant import ArmPlant
+from kapvik_dynamics.plant import ArmPlant, PlantStepReport
 
 RAISED = np.array([0.3, -0.3, 0.8, -0.2])   # rad: upper arm and forearm up, off every stop
 
@@ -24,11 +25,14 @@ def total_energy(dynamics: ArmDynamics, plant: ArmPlant) -> float:
         + dynamics.potential_energy(plant.positions)
 
 
-def test_energy_is_conserved_without_friction_and_torque(robot: RobotDescription) -> None:
-    """RK4 at the default 1 ms step: 10 s of free fall and swing, every joint moving."""
+@pytest.mark.parametrize('smooth_step', [None, 0.01])
+def test_energy_is_conserved_without_friction_and_torque(robot: RobotDescription,
+                                                         smooth_step: float | None) -> None:
+    """RK4 at the default 1 ms step: 10 s of free fall and swing, every joint moving (with
+    the smooth step, one RK4 step of 10 ms per block: drift 1.6e-13 of the total)."""
     frictionless = ArmDynamics(robot, friction_scale=0.0)
     plant = ArmPlant(robot, frictionless, initial_positions=RAISED,
-                     initial_velocities=[0.05, 0.02, -0.03, -0.04])
+                     initial_velocities=[0.05, 0.02, -0.03, -0.04], smooth_step=smooth_step)
     assert plant.step == 1e-3
     start = total_energy(frictionless, plant)
     largest_kinetic, drift = 0.0, 0.0
@@ -276,3 +280,233 @@ def test_numpy_and_pinocchio_plants_agree(robot: RobotDescription) -> None:
     np.testing.assert_allclose(numpy_plant.velocities, pinocchio_plant.velocities, rtol=0,
                                atol=1e-13)
     assert np.all(numpy_plant.velocities[1:3] != 0.0)
+
+
+# -- the smooth step and the held arm ------------------------------------------------------
+Torque = Callable[[np.ndarray, np.ndarray, int], np.ndarray]   # (q, qd, tick) -> N m
+State = tuple[bytes, bytes, float, list[bool], list[bool]]
+
+
+def run_ticks(plant: ArmPlant, torque: Torque, ticks: int, *, substeps: int = 1
+              ) -> tuple[np.ndarray, np.ndarray, list[list[bool]]]:
+    """Positions, velocities and at_limit after each 10 ms control tick, the command set
+    from the state at the tick's start; substeps advance calls per tick (10: one step each,
+    so that no block and no skip can form)."""
+    positions, velocities, at_limit = [], [], []
+    for tick in range(ticks):
+        plant.set_command(torque(plant.positions, plant.velocities, tick))
+        reports = [plant.advance(0.01 / substeps) for _ in range(substeps)]
+        positions.append(plant.positions)
+        velocities.append(plant.velocities)
+        at_limit.append(np.any([report.at_limit for report in reports], axis=0).tolist())
+    return np.array(positions), np.array(velocities), at_limit
+
+
+def count_calls(monkeypatch: pytest.MonkeyPatch, plant: ArmPlant, method: str
+                ) -> list[float]:
+    """Record the plant's time at each call of one of its private step methods (which path
+    it takes, and when)."""
+    calls: list[float] = []
+    original = getattr(plant, method)
+
+    def counting(*args: object) -> object:
+        calls.append(plant.time)
+        return original(*args)
+    monkeypatch.setattr(plant, method, counting)
+    return calls
+
+
+def state(plant: ArmPlant, report: PlantStepReport) -> State:
+    return (plant.positions.tobytes(), plant.velocities.tobytes(), plant.time,
+            report.at_limit.tolist(), report.saturated.tolist())
+
+
+def scripted_run(plant: ArmPlant, script: list[tuple[object, float]], period: float,
+                 per_call: int) -> list[State]:
+    """Commands (an array, or 'brake') each held for a duration, advanced in periods, each
+    period in per_call advance calls; the state after each period."""
+    states = []
+    for command, duration in script:
+        if isinstance(command, str):
+            plant.brake()
+        else:
+            plant.set_command(command)
+        for _ in range(round(duration / period)):
+            reports = [plant.advance(period / per_call) for _ in range(per_call)]
+            at_limit = np.any([report.at_limit for report in reports], axis=0)
+            states.append(state(plant, PlantStepReport(reports[-1].saturated, at_limit)))
+    return states
+
+
+def test_smooth_step_off_is_the_step_by_step_integration(
+        robot: RobotDescription, dynamics: ArmDynamics) -> None:
+    """smooth_step None (and == step) changes nothing: 10 ms ticks give, bit for bit, what
+    advancing one step at a time gives (falling, a stop, breakaway, sticking, brake,
+    saturation; durations that are not whole steps)."""
+    start = np.array(robot.configuration('navigation').positions)
+    gravity = dynamics.gravity_torque(start)
+    script: list[tuple[object, float]] = [
+        (np.zeros(4), 0.6),                          # J2 and J3 fall, J2 to its stop
+        (gravity + [3.0, 0.0, 0.0, 20.0], 0.5),      # J1 breaks away, J4 into its stop
+        (gravity + [-3.0, 0.0, 0.0, -20.0], 0.5),    # J1 sticks, J4 leaves the stop
+        ('brake', 0.1),
+        (gravity + [100.0, 0.0, 0.0, 0.0], 0.3),     # saturated
+        (gravity, 0.6)]
+    for period in (0.01, 0.0135):
+        runs = []
+        # off, equal to the step (1 ms), and off advanced one step at a time
+        for smooth_step, per_call in ((None, 1), (1e-3, 1), (None, 10)):
+            plant = ArmPlant(robot, dynamics, initial_positions=start,
+                             initial_velocities=[0.0, 0.05, -0.05, 0.0],
+                             smooth_step=smooth_step)
+            runs.append(scripted_run(plant, script, period, per_call))
+        assert runs[0] == runs[1] == runs[2]
+
+
+def test_held_arm_skips_its_steps_bit_for_bit(robot: RobotDescription, dynamics: ArmDynamics,
+                                              monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every joint locked and none breaking away: one breakaway test per advance, not one per
+    step, and the same positions, velocities, time and at_limit reports, bit for bit, as
+    advancing one step at a time (a stop holding J2, a breakaway, a stick, held again)."""
+    start = np.array(robot.configuration('stowage').positions)   # J2 on its 90 deg stop
+    gravity = dynamics.gravity_torque(start)
+    push = gravity.copy()
+    push[2] += 1.05 * robot.friction_positive[2]   # J3 breaks away, then sticks again
+    script: list[tuple[object, float]] = [(gravity, 1.0), (np.zeros(4), 1.0), (push, 0.3),
+                                          (gravity, 1.7), ('brake', 0.2), (gravity, 0.5)]
+    ticked = ArmPlant(robot, dynamics, initial_positions=start)
+    first_stages = count_calls(monkeypatch, ticked, '_first_stage')
+    stepped = ArmPlant(robot, dynamics, initial_positions=start)
+    ticks = scripted_run(ticked, script, 0.01, 1)
+    steps = scripted_run(stepped, script, 0.01, 10)
+    assert ticks == steps
+    assert all(at_limit[1] for _, _, _, at_limit, _ in ticks)   # J2 held on its stop
+    moved = ticked.positions - start
+    assert moved[2] > 0.0 and np.all(moved[[0, 1, 3]] == 0.0)   # J3 slid and stuck
+    assert np.all(ticked.velocities == 0.0)
+    # held, the steps are counted, not integrated: one breakaway test per 10 ms tick, and
+    # one per 1 ms step only while J3 slides (~0.32 s): 735 tests for 4,700 steps
+    assert len(first_stages) < 0.2 * round(ticked.time / ticked.step)
+    assert ticked.time == pytest.approx(4.7)
+
+
+def tracking(robot: RobotDescription, dynamics: ArmDynamics, speed: float, wave: float,
+             hertz: float) -> tuple[np.ndarray, Torque]:
+    """Initial velocities and a PD tracking torque (computed torque, 2 rad/s bandwidth) for
+    q_d = RAISED + v t + a sin(w t), a w = wave v_max < v = speed v_max: every joint keeps
+    moving one way, as in a control tick of the lockstep simulation."""
+    velocity = np.array([1.0, -1.0, 1.0, 1.0]) * speed * np.array(robot.velocity_limits)
+    omega = 2.0 * math.pi * hertz
+    amplitude = wave * np.array(robot.velocity_limits) / omega
+
+    def torque(q: np.ndarray, qd: np.ndarray, tick: int) -> np.ndarray:
+        t = 0.01 * tick
+        desired = RAISED + velocity * t + amplitude * np.sin(omega * t)
+        rate = velocity + amplitude * omega * np.cos(omega * t)
+        acceleration = -amplitude * omega ** 2 * np.sin(omega * t)
+        feedback = acceleration + 4.0 * (desired - q) + 4.0 * (rate - qd)
+        return dynamics.gravity_torque(q) + dynamics.friction_torque(rate) \
+            + dynamics.mass_matrix(q) @ feedback
+    return velocity, torque
+
+
+@pytest.mark.parametrize('speed, wave, hertz', [(0.8, 0.5, 2.0), (0.5, 0.45, 0.5)])
+def test_smooth_step_matches_fine_steps_on_a_sliding_motion(
+        robot: RobotDescription, dynamics: ArmDynamics, monkeypatch: pytest.MonkeyPatch,
+        speed: float, wave: float, hertz: float) -> None:
+    """smooth_step = 10 ms, torque held per 10 ms tick, 2 s with every joint sliding: one
+    RK4 step per tick, no fine step, and the 1 ms trajectory to 1e-10 rad and rad/s (the
+    measured worst is 1.2e-12 rad, 1.1e-12 rad/s at 2 Hz; 1 ms against 0.1 ms steps
+    differ by 1e-14): the rotors (G^2 Jm = 40-100 kg m^2) make the arm slow on 10 ms."""
+    velocity, torque = tracking(robot, dynamics, speed, wave, hertz)
+    fine = ArmPlant(robot, dynamics, initial_positions=RAISED, initial_velocities=velocity)
+    smooth = ArmPlant(robot, dynamics, initial_positions=RAISED, initial_velocities=velocity,
+                      smooth_step=0.01)
+    assert smooth.smooth_step == pytest.approx(0.01)
+    fine_steps = count_calls(monkeypatch, smooth, '_integrate_step')
+    q_fine, qd_fine, _ = run_ticks(fine, torque, 200)
+    q_smooth, qd_smooth, _ = run_ticks(smooth, torque, 200)
+    assert fine_steps == []
+    assert np.min(np.abs(qd_fine)) > 0.002   # sliding throughout
+    assert np.max(np.abs(q_fine[-1] - RAISED)) > 0.19   # and really moving
+    assert np.max(np.abs(q_smooth - q_fine)) < 1e-10
+    assert np.max(np.abs(qd_smooth - qd_fine)) < 1e-10
+    assert smooth.time == fine.time
+
+
+@pytest.mark.parametrize('azimuth_torque, reverses', [(0.0, False), (-6.0, True)])
+def test_smooth_step_falls_back_to_fine_steps_where_a_joint_sticks(
+        robot: RobotDescription, dynamics: ArmDynamics, monkeypatch: pytest.MonkeyPatch,
+        azimuth_torque: float, reverses: bool) -> None:
+    """Every joint sliding, the azimuth braked by friction (and by -6 N m: it then breaks
+    away backwards, -6 < G Tc- = -4.2): the block in which its velocity changes sign is
+    integrated by 1 ms steps, so it sticks at the same step as with fine stepping, and the
+    trajectory agrees to 1e-10 rad all along (measured: 2e-14 rad, 4e-16 rad/s)."""
+    velocity = np.array([0.02, -0.05, 0.05, 0.05])
+
+    def torque(q: np.ndarray, qd: np.ndarray, tick: int) -> np.ndarray:
+        command = dynamics.gravity_torque(q) + dynamics.friction_torque(velocity)
+        command[0] = azimuth_torque
+        return command
+    plants, sticks = [], []
+    for smooth_step in (None, 0.01):
+        plant = ArmPlant(robot, dynamics, initial_positions=RAISED,
+                         initial_velocities=velocity, smooth_step=smooth_step)
+        locks = count_calls(monkeypatch, plant, '_lock')
+        plants.append(run_ticks(plant, torque, 200))
+        sticks.append(locks)
+    (q_fine, qd_fine, _), (q_smooth, qd_smooth, _) = plants
+    assert sticks[0] == sticks[1] and len(sticks[0]) == 1   # the same step
+    stuck = int(np.flatnonzero(qd_fine[:, 0] <= 0.0)[0])   # the tick of the stop
+    assert 0.1 < 0.01 * stuck < 1.9
+    if reverses:
+        assert np.all(qd_fine[stuck + 1:, 0] < 0.0) and np.all(qd_smooth[stuck + 1:, 0] < 0.0)
+    else:
+        assert np.all(qd_smooth[stuck:, 0] == 0.0) and np.all(qd_fine[stuck:, 0] == 0.0)
+    assert np.max(np.abs(q_smooth - q_fine)) < 1e-10
+    assert np.max(np.abs(qd_smooth - qd_fine)) < 1e-10
+
+
+def test_smooth_step_hard_stop_still_clamps(robot: RobotDescription, dynamics: ArmDynamics,
+                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every joint sliding, the wrist driven into its +5 deg stop: clamped at the same step
+    as with fine stepping (the same at_limit reports, tick by tick), exactly at the limit;
+    the trajectories agree to 1e-10 rad (measured: 1e-14)."""
+    start = RAISED.copy()
+    start[3] = 0.0
+    velocity = np.array([0.02, -0.05, 0.05, 0.05])
+
+    def torque(q: np.ndarray, qd: np.ndarray, tick: int) -> np.ndarray:
+        return dynamics.gravity_torque(q) + dynamics.friction_torque(velocity) \
+            + [0.0, 0.0, 0.0, 2.0]
+    runs, locks = [], []
+    for smooth_step in (None, 0.01):
+        plant = ArmPlant(robot, dynamics, initial_positions=start, initial_velocities=velocity,
+                         smooth_step=smooth_step)
+        locks.append(count_calls(monkeypatch, plant, '_lock'))
+        runs.append(run_ticks(plant, torque, 200))
+        assert plant.positions[3] == robot.upper_limits[3] and plant.velocities[3] == 0.0
+    (q_fine, qd_fine, limit_fine), (q_smooth, qd_smooth, limit_smooth) = runs
+    assert locks[0] == locks[1] and len(locks[0]) == 1
+    assert limit_fine == limit_smooth and limit_fine[-1] == [False, False, False, True]
+    assert not limit_fine[0][3]
+    np.testing.assert_allclose(q_smooth, q_fine, rtol=0.0, atol=1e-10)
+    np.testing.assert_allclose(qd_smooth, qd_fine, rtol=0.0, atol=1e-10)
+
+
+@pytest.mark.parametrize('smooth_step', [0.0015, 0.0005, 0.0, -0.01, math.nan, math.inf,
+                                         True, '0.01'])
+def test_smooth_step_must_be_a_whole_multiple_of_step(
+        robot: RobotDescription, dynamics: ArmDynamics, smooth_step: object) -> None:
+    with pytest.raises(ValueError, match='smooth_step'):
+        ArmPlant(robot, dynamics, smooth_step=smooth_step)   # type: ignore[arg-type]
+
+
+def test_smooth_step_accepts_whole_multiples(robot: RobotDescription,
+                                             dynamics: ArmDynamics) -> None:
+    assert ArmPlant(robot, dynamics).smooth_step is None
+    assert ArmPlant(robot, dynamics, smooth_step=0.01).smooth_step == 10 * 0.001
+    assert ArmPlant(robot, dynamics, smooth_step=0.003).smooth_step == 3 * 0.001
+    assert ArmPlant(robot, dynamics, step=0.002, smooth_step=0.01).smooth_step == 5 * 0.002
+    with pytest.raises(ValueError, match='whole multiple'):
+        ArmPlant(robot, dynamics, step=0.002, smooth_step=0.011)

@@ -24,6 +24,18 @@ between is smooth and costs four ABA calls. One step of length h:
 Commanded torque is saturated at robot.torque_limits (tau_m G efficiency); set_command
 returns which joints were clipped and counts it. brake() holds the arm until the next
 command (the plant node brakes when commands stop arriving).
+
+Two shortcuts in advance(), both within one held command:
+- Held arm (exact, always on): when every joint is locked and none breaks away, the next
+  step would repeat the same breakaway test on the same q, qd = 0 and tau, so nothing can
+  move before the command changes: the remaining steps of the advance are counted, not
+  integrated (bit for bit what stepping them gives). Likewise while braked.
+- Smooth step (opt-in, smooth_step = n h): a block of n steps that starts with every joint
+  sliding is integrated by ONE RK4 step of n h. The torque is held and the mode cannot
+  change without an event, so the dynamics are smooth over the block and RK4 keeps its
+  4th order. The trial step is kept only when it is event-free (no sliding joint with
+  friction changed velocity sign, no joint crossed a stop); otherwise it is discarded and
+  the block is integrated by steps of h as ever, so events keep the resolution h.
 """
 
 from __future__ import annotations
@@ -58,11 +70,14 @@ class ArmPlant:
     dynamics: the model the plant integrates (default ArmDynamics(robot)); pass one with
     mass_scale / friction_scale to run the plant perturbed against the controller's
     nominal model. step: s, default 1 / robot.plant_rate. Integrator: classic RK4.
+    smooth_step: s, a whole multiple n of step, or None (off): integrate event-free blocks
+    of n steps with one RK4 step of n h (module docstring); with the control period (10 ms)
+    a sliding arm costs one RK4 step per tick instead of n.
     """
 
     def __init__(self, robot: RobotDescription, dynamics: ArmDynamics | None = None, *,
                  step: float | None = None, initial_positions: Any = None,
-                 initial_velocities: Any = None) -> None:
+                 initial_velocities: Any = None, smooth_step: float | None = None) -> None:
         self.robot = robot
         self.dof = robot.dof
         self.dynamics = ArmDynamics(robot) if dynamics is None else dynamics
@@ -92,9 +107,11 @@ class ArmPlant:
         self._steps = 0             # time = _steps * step exactly, no accumulated rounding
         self._requested = 0.0       # s, the sum of the durations asked for
         self.saturation_count = 0   # commands with at least one joint clipped
-        self._rk4_constants = tuple(np.full(self.dof, value) for value in (
-            self.step, self.step / 2.0, self.step ** 2 / 4.0, self.step / 6.0,
-            self.step ** 2 / 6.0))
+        self._fine = self._rk4_constants(self.step)
+        # the smooth step: blocks of _block steps (0: off), each one RK4 step of _smooth
+        self.smooth_step, self._block = self._smooth_block_size(smooth_step)
+        self._smooth = self._rk4_constants(self.step if self.smooth_step is None
+                                           else self.smooth_step)
         # per-joint scalars for the stick-slip test (Python floats: 4 joints, no numpy calls)
         self._hold_positive = self._kernel.friction_positive.tolist()
         self._hold_negative = self._kernel.friction_negative.tolist()
@@ -161,12 +178,29 @@ class ArmPlant:
         ratio = self._requested / self.step
         target = round(ratio) if abs(ratio - round(ratio)) < 1e-6 else math.floor(ratio)
         at_limit = self._at_limit()
-        for _ in range(target - self._steps):
-            if not self._braked:
-                clamped = self._integrate_step()
-                if clamped is not None:
-                    at_limit |= clamped
+        fine_until = self._steps   # a block whose trial step showed an event: fine up to here
+        while self._steps < target and not self._braked:
+            sliding = not self._locked_joints   # at the block's start: no breakaway test
+            acceleration = self._first_stage()
+            if acceleration is None:
+                # every joint locked and none breaks away: each further step would repeat
+                # this test on the same q, qd = 0 and tau, so nothing moves before the
+                # command changes (the steps are counted below)
+                break
+            if sliding and self._block and self._steps >= fine_until \
+                    and target - self._steps >= self._block:
+                if self._smooth_block(acceleration):
+                    self._steps += self._block
+                    continue
+                # an event within the block: its steps of h resolve it as without the
+                # smooth step (the first reuses this first stage: same q, qd, mode)
+                fine_until = self._steps + self._block
+            clamped = self._integrate_step(acceleration)
+            if clamped is not None:
+                at_limit |= clamped
             self._steps += 1
+        # braked or held at rest: the steps left change nothing, time still passes
+        self._steps = max(self._steps, target)
         return PlantStepReport(saturated=self._saturated.copy(), at_limit=at_limit)
 
     # -- one step --------------------------------------------------------------------------
@@ -186,20 +220,50 @@ class ArmPlant:
         friction[joints] = 0.0
         self._set_mode([old or bool(new) for old, new in zip(self._locked, joints)], friction)
 
-    def _integrate_step(self) -> BoolArray | None:
-        """One step of h; returns the joints clamped at a stop (None when none was)."""
-        q, qd = self._q, self._qd
-        a1 = self._accelerate(q, qd, self._tau_net)
+    def _rk4_constants(self, h: float) -> tuple[FloatArray, ...]:
+        """The RK4 step constants h, h/2, h^2/4, h/6, h^2/6 as (dof,) arrays (array * array
+        is cheaper than float * array)."""
+        return tuple(np.full(self.dof, value) for value in (
+            h, h / 2.0, h ** 2 / 4.0, h / 6.0, h ** 2 / 6.0))
+
+    def _smooth_block_size(self, smooth_step: float | None) -> tuple[float | None, int]:
+        """Validate smooth_step: (its length, s, as a whole number of steps; the block in
+        steps, 0 when off). smooth_step == step is the fine step itself: no block."""
+        if smooth_step is None:
+            return None, 0
+        if isinstance(smooth_step, bool) or not isinstance(smooth_step, (int, float)) \
+                or not math.isfinite(smooth_step) or smooth_step <= 0.0:
+            raise ValueError(f'smooth_step must be None or a finite number of seconds > 0, '
+                             f'got {smooth_step!r}')
+        ratio = smooth_step / self.step
+        steps = round(ratio)
+        if steps < 1 or abs(ratio - steps) > 1e-9 * ratio:
+            raise ValueError(f'smooth_step must be a whole multiple of step = {self.step!r} s, '
+                             f'got {smooth_step!r} s ({ratio:.6g} steps)')
+        # its length from the whole number of steps: time stays _steps * step exactly
+        return steps * self.step, steps if steps > 1 else 0
+
+    def _first_stage(self) -> FloatArray | None:
+        """The acceleration at the step's start, after the breakaway test; None when every
+        joint is locked and stays locked (nothing moves)."""
+        acceleration = self._accelerate(self._q, self._qd, self._tau_net)
         if self._locked_joints:
-            a1 = self._break_away(q, qd, a1)
+            acceleration = self._break_away(self._q, self._qd, acceleration)
             if len(self._locked_joints) == self.dof:
-                return None   # nothing moves: positions stay, velocities stay exactly 0
+                return None
+        return acceleration
+
+    def _rk4(self, a1: FloatArray, constants: tuple[FloatArray, ...]
+             ) -> tuple[FloatArray, FloatArray]:
+        """(q, qd) after one RK4 step from the state, its first stage a1 given, with the
+        mode (locked set, friction levels) and the torque held; constants from
+        _rk4_constants(h) pick the step length h."""
+        q, qd = self._q, self._qd
         accelerate, tau = self._accelerate, self._tau_net
-        # classic RK4 with the mode (locked set, friction levels) held over the step, its
-        # position stages and update multiplied out: q3 = q + h/2 v2 = q + h/2 qd + h^2/4 a1,
+        # classic RK4, its position stages and update multiplied out:
+        # q3 = q + h/2 v2 = q + h/2 qd + h^2/4 a1,
         # q' = q + h/6 (qd + 2 v2 + 2 v3 + v4) = q + h qd + h^2/6 (a1 + a2 + a3)
-        # (the step constants are (dof,) arrays: array * array is cheaper than float * array)
-        h, half, quarter_h2, sixth_h, sixth_h2 = self._rk4_constants
+        h, half, quarter_h2, sixth_h, sixth_h2 = constants
         q2 = q + half * qd
         a2 = accelerate(q2, qd + half * a1, tau)
         v3 = qd + half * a2
@@ -207,8 +271,25 @@ class ArmPlant:
         a4 = accelerate(q + h * v3, qd + h * a3, tau)
         late = a2 + a3
         early = a1 + late
-        q_next = q + h * qd + sixth_h2 * early
-        qd_next = qd + sixth_h * (early + late + a4)
+        return q + h * qd + sixth_h2 * early, qd + sixth_h * (early + late + a4)
+
+    def _smooth_block(self, a1: FloatArray) -> bool:
+        """Try one RK4 step of smooth_step over a block that starts with every joint
+        sliding; keep it (True) only when it is event-free, else leave the state as it was."""
+        q_next, qd_next = self._rk4(a1, self._smooth)
+        # no sliding joint with friction passed through rest (friction * qd < 0, the test
+        # of _integrate_step) and no joint crossed a stop: no event, the mode holds
+        if (self._friction * qd_next).min() < 0.0 or not all(
+                low <= value <= high
+                for low, value, high in zip(self._lower, q_next.tolist(), self._upper)):
+            return False
+        self._q, self._qd = q_next, qd_next
+        return True
+
+    def _integrate_step(self, a1: FloatArray) -> BoolArray | None:
+        """One step of h from its first stage a1 (_first_stage), then the events; returns
+        the joints clamped at a stop (None when none was)."""
+        q_next, qd_next = self._rk4(a1, self._fine)
         self._q, self._qd = q_next, qd_next
         # a sliding joint whose velocity changed sign passed through rest: it stops there
         # and the next step decides whether it sticks or reverses (friction * qd < 0 only
