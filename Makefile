@@ -21,7 +21,8 @@ demo: setup
 test: setup
 	$(PYTHON) -m pytest tests
 
-bench: setup
+bench:
+	@bash tools/setup.sh --bench
 	$(PYTHON) tools/bench.py
 
 bags: setup

@@ -145,3 +145,35 @@ def test_realtime_watchdog_brakes_and_releases(robot, ros_context):
     held = np.array(ring.states[-1].position)
     spin_until(executor, lambda: False, 0.3)
     assert np.array(ring.states[-1].position) == pytest.approx(held, abs=1e-12)
+
+
+def _run(executor, node, pause_at_ns):
+    from builtin_interfaces.msg import Time
+    from kapvik_interfaces.srv import RunSimulation
+    from ros_helpers import spin_until_future
+
+    client = node.create_client(RunSimulation, 'plant/run')
+    assert spin_until(executor, client.service_is_ready, 10.0)
+    response = spin_until_future(executor, client.call_async(RunSimulation.Request(
+        pause_at=Time(sec=pause_at_ns // 10**9, nanosec=pause_at_ns % 10**9))))
+    node.destroy_client(client)
+    return response
+
+
+def test_lockstep_pauses_at_the_requested_time_and_resumes(robot, ros_context):
+    plant, ring, executor = make_graph(robot, ros_context, start_on_request=True)
+    spin_until(executor, lambda: False, 0.3)
+    assert ring.states == []                          # waits for a start request
+    response = _run(executor, ring, 250_000_000)      # 0.25 s: the tick at 0.25 s is the last
+    assert response.success and 'pausing at 0.250' in response.message
+    assert spin_until(executor, lambda: len(ring.states) == 26, 20.0)
+    spin_until(executor, lambda: False, 0.5)
+    assert len(ring.states) == 26 and ring.clock[-1] == 250_000_000   # paused
+    response = _run(executor, ring, 0)                # run on: the held answer advances
+    assert response.now.nanosec == 260_000_000 and response.message == 'running on'
+    assert spin_until(executor, lambda: len(ring.states) >= 60, 20.0)
+    assert np.all(np.diff(ring.clock[:60]) == 10_000_000)   # no tick lost or repeated
+    response = _run(executor, ring, 1)                # a time already past: pause now
+    count = len(ring.states)
+    spin_until(executor, lambda: False, 0.5)
+    assert len(ring.states) <= count + 1

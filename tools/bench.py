@@ -43,7 +43,10 @@ def format_row(row: Row) -> str:
     if row.baseline_value is not None:
         baseline = f'{row.baseline_value:12.3f}  {row.ratio:8.3f}  {row.baseline_name}'
     target = '' if row.target is None else f'{row.target} {"met" if row.met else "NOT met"}'
-    return f'{row.name:<62}{row.value:12.3f} {row.unit:<12}{target:<20}{baseline}'
+    # differences and other small figures in exponent form, the rest with 3 decimals
+    small = row.value != 0.0 and abs(row.value) < 0.01
+    value = f'{row.value:12.2e}' if small else f'{row.value:12.3f}'
+    return f'{row.name:<62}{value} {row.unit:<12}{target:<20}{baseline}'
 
 
 def main() -> int:

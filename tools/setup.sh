@@ -4,8 +4,17 @@
 #   2. kapvik_interfaces built with rosidl (CMake) and installed into that venv prefix;
 #   3. every ament_python package under src/ installed into the venv (editable).
 # Each step runs only when its inputs changed (hash stamps in .venv/.kapvik/), so a second
-# run takes a second or two.
+# run takes a second or two. `--bench` also installs requirements/bench.txt (Robotics
+# Toolbox for Python, a baseline of `make bench` only).
 set -euo pipefail
+
+with_bench=false
+for argument in "$@"; do
+  case $argument in
+    --bench) with_bench=true ;;
+    *) echo "usage: $0 [--bench]" >&2; exit 2 ;;
+  esac
+done
 
 root=$(cd "$(dirname "$0")/.." && pwd)
 venv=${KAPVIK_VENV:-$root/.venv}
@@ -43,7 +52,7 @@ cat > "$site/00_kapvik_ament_prefix.pth" <<'EOF'
 import os, sys; os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
 EOF
 
-requirements_hash=$(hash_of requirements)
+requirements_hash=$(hash_of requirements/runtime.txt requirements/build.txt requirements/test.txt)
 if ! up_to_date requirements "$requirements_hash"; then
   log 'installing pinned requirements (ROS 2 Jazzy wheels, pin, mcap, numpy, pytest)'
   "${pip[@]}" install -r "$root/requirements/runtime.txt" -r "$root/requirements/build.txt" \
@@ -96,5 +105,16 @@ if ! up_to_date packages "$packages_hash"; then
     done
   done
   echo "$packages_hash" > "$stamps/packages"
+fi
+if $with_bench; then
+  bench_hash=$(hash_of requirements)
+  if ! up_to_date bench "$bench_hash"; then
+    log 'installing the benchmark baselines (requirements/bench.txt)'
+    constraints=$stamps/constraints.txt
+    grep -h -v -e '^#' -e '^$' "$root/requirements/runtime.txt" \
+      "$root/requirements/test.txt" > "$constraints"
+    "${pip[@]}" install -r "$root/requirements/bench.txt" -c "$constraints"
+    echo "$bench_hash" > "$stamps/bench"
+  fi
 fi
 log "ready: $venv"

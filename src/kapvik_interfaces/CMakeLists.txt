@@ -14,6 +14,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/PlantStatus.msg"
   "srv/MoveToConfiguration.srv"
   "srv/ListConfigurations.srv"
+  "srv/RunSimulation.srv"
   "action/MoveToConfiguration.action"
   DEPENDENCIES builtin_interfaces std_msgs trajectory_msgs
 )

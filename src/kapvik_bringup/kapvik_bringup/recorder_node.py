@@ -64,7 +64,7 @@ from kapvik_bringup import mcap_schema
 from kapvik_bringup.bag_writer import (
     COMPRESSIONS, DEFAULT_CHUNK_SIZE, INFINITE_DURATION_NS, BagError, BagWriter, QosProfile)
 from kapvik_bringup.tf_cdr import TF_QOS, TF_TOPIC, TF_TYPE, TfSerializer
-from kapvik_description import load_description
+from kapvik_description import intra_process, load_description
 
 DEFAULT_EXCLUDE = ('/parameter_events',)
 
@@ -253,8 +253,9 @@ class RecorderNode(Node):
         handler = self.on_true_state if topic == self.tf_source and self._tf is not None \
             else self.on_message
         callback = functools.partial(handler, topic, has_header)
-        self.recording[topic] = self.create_subscription(
-            message_class, topic, callback, request_qos(offers, self.queue_depth), raw=True)
+        self.recording[topic] = intra_process.create_subscription(
+            self, message_class, topic, callback, request_qos(offers, self.queue_depth),
+            raw=True)
         latched = ' (transient local)' if all(
             offer.durability == 'transient_local' for offer in offers) else ''
         self.get_logger().info(f'recording {topic} [{type_name}]{latched}')

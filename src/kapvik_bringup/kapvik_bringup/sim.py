@@ -44,6 +44,14 @@ MODES = ('lockstep', 'realtime')
 LEAN_BAG_EXCLUDE = ('/parameter_events', '/rosout', '/clock')
 SETTLE_HOLD_TICKS = 300     # control ticks (3 s) of holding after the goal is reached
 LOCKSTEP_START_DELAY = 2.0   # s of simulated time between planning and the trajectory start
+# Lockstep runs are reproducible because the runner acts at fixed simulated times: the
+# plant pauses at GOAL_TIME (half a second of readings at rest for the planner), the goal
+# is sent and accepted while it is paused, and the run ends HOLD_AFTER_TRAJECTORY after
+# the planned trajectory ends (the planner reports the goal reached about 1 s after the
+# end; the hold assist breaks a joint out of stiction within about 2 s, so the final
+# error is that of an arm at rest, not one still settling).
+GOAL_TIME_NS = 500_000_000
+HOLD_AFTER_TRAJECTORY = 4.0  # s
 # Topics the recorder must be connected to before the first tick, so the bag has them all.
 RECORDED_LOOP_TOPICS = ('/plant/joint_states', '/joint_states', '/effort_command',
                         '/controller/state', '/plant/status')
@@ -58,6 +66,7 @@ class SimOptions:
     seed: int = 1
     mode: str = 'lockstep'
     processes: bool = False              # one process per node instead of one in total
+    intra_process: bool = True           # one process: loop messages skip DDS (the bus)
     bag: pathlib.Path | None = None      # record the run to this MCAP bag
     mass_scale: float = 1.0              # plant vs the controller's model (robustness runs)
     friction_scale: float = 1.0
@@ -125,6 +134,10 @@ class _Supervisor:
         from rclpy.action import ActionClient
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import JointState
+        from trajectory_msgs.msg import JointTrajectory
+
+        from kapvik_description.intra_process import create_subscription
+        from kapvik_description.qos import LATCHED_QOS
 
         self.node = node
         self.robot = robot
@@ -132,9 +145,13 @@ class _Supervisor:
         self.true_by_stamp: dict[int, tuple[list[float], list[float]]] = {}
         self.reference_by_stamp: dict[int, list[float]] = {}
         self.saturated_by_stamp: dict[int, list[bool]] = {}
-        node.create_subscription(JointState, 'plant/joint_states', self.on_true_state, qos)
-        node.create_subscription(ControllerState, 'controller/state', self.on_controller, qos)
-        node.create_subscription(PlantStatus, 'plant/status', self.on_status, qos)
+        create_subscription(node, JointState, 'plant/joint_states', self.on_true_state, qos)
+        create_subscription(node, ControllerState, 'controller/state', self.on_controller, qos)
+        create_subscription(node, PlantStatus, 'plant/status', self.on_status, qos)
+        self.trajectory_end_ns: int | None = None
+        self.latest_ns = -1    # the newest true state's stamp
+        node.create_subscription(JointTrajectory, 'planned_trajectory', self.on_trajectory,
+                                 LATCHED_QOS)
         self.action_client = ActionClient(node, MoveToConfiguration, 'move_to_configuration')
         self.goal_type = MoveToConfiguration.Goal
         self.last_feedback: Any = None
@@ -144,13 +161,24 @@ class _Supervisor:
         return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
     def on_true_state(self, msg: Any) -> None:
-        self.true_by_stamp[self._stamp(msg)] = (list(msg.position), list(msg.effort))
+        stamp = self._stamp(msg)
+        self.true_by_stamp[stamp] = (list(msg.position), list(msg.effort))
+        self.latest_ns = max(self.latest_ns, stamp)
 
     def on_controller(self, msg: Any) -> None:
         self.reference_by_stamp[self._stamp(msg)] = list(msg.reference_position)
 
     def on_status(self, msg: Any) -> None:
         self.saturated_by_stamp[self._stamp(msg)] = list(msg.saturated)
+
+    def on_trajectory(self, msg: Any) -> None:
+        if msg.points:
+            last = msg.points[-1].time_from_start
+            self.trajectory_end_ns = self._stamp(msg) + last.sec * 1_000_000_000 + last.nanosec
+
+    def reached(self, stamp_ns: int) -> bool:
+        """A true state stamped stamp_ns or later has arrived."""
+        return self.latest_ns >= stamp_ns
 
     def on_feedback(self, feedback_msg: Any) -> None:
         self.last_feedback = feedback_msg.feedback
@@ -187,12 +215,20 @@ def _recorder_connected(runner: Any) -> bool:
 
 def _start_clock(executor: Any, runner: Any) -> None:
     """Ask the lockstep plant to start its clock (it waits for encoder and controller)."""
-    from std_srvs.srv import Trigger
+    _run_plant(executor, runner, 0)
 
-    client = runner.create_client(Trigger, 'plant/start')
+
+def _run_plant(executor: Any, runner: Any, pause_at_ns: int) -> None:
+    """Start or resume the lockstep plant; it pauses at pause_at_ns of simulated time
+    (0: never)."""
+    from builtin_interfaces.msg import Time
+    from kapvik_interfaces.srv import RunSimulation
+
+    client = runner.create_client(RunSimulation, 'plant/run')
     _spin_until(executor, client.service_is_ready, 60.0, 'the plant')
-    future = client.call_async(Trigger.Request())
-    _spin_until(executor, future.done, 30.0, 'the plant to start')
+    future = client.call_async(RunSimulation.Request(pause_at=Time(
+        sec=pause_at_ns // 1_000_000_000, nanosec=pause_at_ns % 1_000_000_000)))
+    _spin_until(executor, future.done, 30.0, 'the plant to answer /plant/run')
     runner.destroy_client(client)
 
 
@@ -218,12 +254,16 @@ def run_scenario(robot: RobotDescription, scenario: Route, options: SimOptions
     from rclpy.experimental import EventsExecutor
     from rclpy.parameter import Parameter
 
+    from kapvik_description.intra_process import IntraProcessBus
+
     say = options.progress or (lambda text: None)
     context = Context()
     rclpy.init(context=context)
     processes: list[subprocess.Popen[bytes]] = []
     nodes: list[Any] = []
     executor = EventsExecutor(context=context)
+    if options.intra_process and not options.processes:
+        IntraProcessBus(context)
     try:
         for role in roles(options):
             parameters = node_parameters(role, scenario, options)
@@ -248,7 +288,7 @@ def run_scenario(robot: RobotDescription, scenario: Route, options: SimOptions
             _spin_until(executor, lambda: _recorder_connected(runner), 60.0,
                         'the recorder to subscribe to the control loop')
         if options.mode == 'lockstep':
-            _start_clock(executor, runner)
+            _run_plant(executor, runner, GOAL_TIME_NS)
         goal_sent_wall = time.monotonic()
         result = _drive(executor, supervisor, scenario, options, say)
         wall = time.monotonic() - goal_sent_wall
@@ -278,9 +318,11 @@ def _drive(executor: Any, supervisor: _Supervisor, scenario: Route, options: Sim
            say: Callable[[str], None]) -> Any:
     """Send the goal for the scenario and spin until its result arrives."""
     goal = supervisor.goal_type(configuration=scenario.goal)
+    lockstep = options.mode == 'lockstep'
     # The planner starts a motion only from rest at a known pose: give it half a second of
-    # readings (lockstep: 50 ticks of simulated time) before asking.
-    _spin_until(executor, lambda: len(supervisor.true_by_stamp) >= 50, 60.0,
+    # readings before asking (lockstep: the plant pauses there until the goal is accepted).
+    _spin_until(executor, (lambda: supervisor.reached(GOAL_TIME_NS)) if lockstep
+                else (lambda: len(supervisor.true_by_stamp) >= 50), 60.0,
                 'the first control ticks')
     future = supervisor.action_client.send_goal_async(goal,
                                                       feedback_callback=supervisor.on_feedback)
@@ -290,6 +332,12 @@ def _drive(executor: Any, supervisor: _Supervisor, scenario: Route, options: Sim
         raise SimError(f'the planner refused the goal {scenario.goal!r}')
     say(f'{scenario.name}: moving to {scenario.goal!r}')
     result_future = goal_handle.get_result_async()
+    end_ns = None
+    if lockstep:
+        _spin_until(executor, lambda: supervisor.trajectory_end_ns is not None, 30.0,
+                    'the planned trajectory')
+        end_ns = supervisor.trajectory_end_ns + round(HOLD_AFTER_TRAJECTORY * 1e9)
+        _run_plant(executor, supervisor.node, end_ns)
     last_report = -1.0
     deadline = time.monotonic() + options.timeout
     while not result_future.done():
@@ -301,9 +349,16 @@ def _drive(executor: Any, supervisor: _Supervisor, scenario: Route, options: Sim
             last_report = math.floor(feedback.progress * 10) / 10
             say(f'{scenario.name}: {feedback.progress * 100:3.0f} % '
                 f'({feedback.elapsed.sec} s of sim time)')
+        if end_ns is not None and supervisor.reached(end_ns) and not result_future.done():
+            # paused at the planned end, not yet settled: run on, as in realtime
+            _run_plant(executor, supervisor.node, 0)
+            end_ns = None
+    if end_ns is not None:   # the usual lockstep end: paused at the planned time
+        _spin_until(executor, lambda: supervisor.reached(end_ns), 60.0,
+                    'the arm to hold at the goal')
+        return result_future.result().result
     # The result comes once the mean reading is within the planner's goal tolerance; hold
-    # 3 s more: the hold assist breaks a joint out of stiction within about 2 s, so the
-    # final error is that of an arm at rest, not one still settling.
+    # 3 s more.
     ticks_at_result = len(supervisor.true_by_stamp)
     _spin_until(executor, lambda: len(supervisor.true_by_stamp) >= ticks_at_result
                 + SETTLE_HOLD_TICKS, 60.0, 'the arm to hold at the goal')

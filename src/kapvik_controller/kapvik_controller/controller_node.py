@@ -52,7 +52,7 @@ from kapvik_controller.control_law import (
     ControlOutput)
 from kapvik_controller.estimator import JointStateEstimator
 from kapvik_controller.reference import Reference, SampledTrajectory
-from kapvik_description import load_description
+from kapvik_description import intra_process, load_description
 from kapvik_description.joint_state_io import joint_state_msg, read_joint_vector
 from kapvik_description.node_main import run_node
 from kapvik_description.qos import LATCHED_QOS, LOOP_QOS
@@ -153,10 +153,12 @@ class ControllerNode(Node):
         self._latest_used = True
         self._zeros = np.zeros(robot.dof)
 
-        self.command_publisher = self.create_publisher(JointState, 'effort_command', LOOP_QOS)
-        self.state_publisher = self.create_publisher(ControllerState, 'controller/state',
-                                                     LOOP_QOS)
-        self.create_subscription(JointState, 'joint_states', self.on_reading, LOOP_QOS)
+        self.command_publisher = intra_process.create_publisher(
+            self, JointState, 'effort_command', LOOP_QOS)
+        self.state_publisher = intra_process.create_publisher(
+            self, ControllerState, 'controller/state', LOOP_QOS)
+        intra_process.create_subscription(self, JointState, 'joint_states', self.on_reading,
+                                          LOOP_QOS)
         self.create_subscription(JointTrajectory, 'planned_trajectory', self.on_trajectory,
                                  LATCHED_QOS)
         if self.mode == 'realtime':

@@ -7,6 +7,7 @@ the same way everywhere (a ValueError naming the problem; the node logs and coun
 
 from __future__ import annotations
 
+import array
 from collections.abc import Sequence
 from typing import Any
 
@@ -44,16 +45,19 @@ def joint_state_msg(joint_names: Sequence[str], stamp: Any, *,
                     effort: Sequence[float] | FloatArray | None = None,
                     frame_id: str = '') -> Any:
     """A sensor_msgs/JointState; fields left None stay empty (nothing we cannot know)."""
+    from std_msgs.msg import Header
     from sensor_msgs.msg import JointState
 
-    msg = JointState()
-    msg.header.stamp = stamp
-    msg.header.frame_id = frame_id
-    msg.name = list(joint_names)
-    if position is not None:
-        msg.position = [float(value) for value in position]
-    if velocity is not None:
-        msg.velocity = [float(value) for value in velocity]
-    if effort is not None:
-        msg.effort = [float(value) for value in effort]
-    return msg
+    # built in one constructor call from arrays of doubles: every control tick builds
+    # three of these, and field-by-field assignment costs twice as much
+    return JointState(header=Header(stamp=stamp, frame_id=frame_id), name=list(joint_names),
+                      position=_doubles(position), velocity=_doubles(velocity),
+                      effort=_doubles(effort))
+
+
+def _doubles(values: Sequence[float] | FloatArray | None) -> array.array[float]:
+    if values is None:
+        return array.array('d')
+    if isinstance(values, np.ndarray):
+        return array.array('d', values.astype(float, copy=False).tobytes())
+    return array.array('d', [float(value) for value in values])

@@ -11,9 +11,12 @@ Published topics:
   /clock (rosgraph_msgs/Clock): simulated time, lockstep mode only.
 Subscribed topics:
   /effort_command (sensor_msgs/JointState): joint torques (N m) in `effort`, with names.
-Services:
-  /plant/start (std_srvs/Trigger): lockstep with `start_on_request`: start the clock (a
-    runner first waits for its recorder to connect so that the bag holds every tick).
+Services (lockstep only):
+  /plant/start (std_srvs/Trigger): with `start_on_request`: start the clock (a runner first
+    waits for its recorder to connect so that the bag holds every tick).
+  /plant/run (kapvik_interfaces/RunSimulation): start the clock if needed and run until the
+    tick stamped `pause_at`, then pause (zero: run on). A runner pauses to send a goal at
+    a known simulated time, which makes whole lockstep runs reproducible.
 Modes (parameter `mode`):
   lockstep: the plant owns /clock and advances one control period only once the
     controller's command for the current tick (same stamp as the reading) has arrived.
@@ -30,6 +33,7 @@ from typing import Any
 import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
 from kapvik_interfaces.msg import PlantStatus
+from kapvik_interfaces.srv import RunSimulation
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -37,7 +41,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from kapvik_description import load_description
+from kapvik_description import intra_process, load_description
 from kapvik_description.joint_state_io import joint_state_msg, read_joint_vector
 from kapvik_description.node_main import run_node
 from kapvik_description.qos import LOOP_QOS
@@ -86,6 +90,11 @@ class PlantNode(Node):
         step = self.declare_parameter(
             'step', 1.0 / robot.plant_rate,
             _descriptor('integration step (s)', double, read_only=True, low=1e-5, high=0.01)).value
+        smooth_step = self.declare_parameter(
+            'smooth_step', 1.0 / robot.control.rate,
+            _descriptor('one RK4 step of this length (s, a multiple of step) where no joint '
+                        'changes friction mode or hits a stop; 0: always `step`', double,
+                        read_only=True, low=0.0, high=0.1)).value
         self.control_period = self.declare_parameter(
             'control_period', 1.0 / robot.control.rate,
             _descriptor('time advanced per command in lockstep, state publication period (s)',
@@ -126,7 +135,7 @@ class PlantNode(Node):
             start_name = 'initial_positions'
         dynamics = ArmDynamics(robot, gravity=gravity, mass_scale=mass_scale,
                                friction_scale=friction_scale)
-        self.plant = ArmPlant(robot, dynamics, step=step,
+        self.plant = ArmPlant(robot, dynamics, step=step, smooth_step=smooth_step or None,
                               initial_positions=np.asarray(initial_positions, dtype=float))
         self.period_ns = round(self.control_period * NANOSECONDS)
         self.tick_ns = 0                 # simulated time of the current tick
@@ -138,16 +147,22 @@ class PlantNode(Node):
         self.at_limit = np.zeros(robot.dof, dtype=bool)
         self.commanded_effort = np.zeros(robot.dof)
 
-        self.state_publisher = self.create_publisher(JointState, 'plant/joint_states', LOOP_QOS)
-        self.status_publisher = self.create_publisher(PlantStatus, 'plant/status', LOOP_QOS)
-        self.create_subscription(JointState, 'effort_command', self.on_command, LOOP_QOS)
+        self.state_publisher = intra_process.create_publisher(
+            self, JointState, 'plant/joint_states', LOOP_QOS)
+        self.status_publisher = intra_process.create_publisher(
+            self, PlantStatus, 'plant/status', LOOP_QOS)
+        intra_process.create_subscription(self, JointState, 'effort_command', self.on_command,
+                                          LOOP_QOS)
 
         if self.mode == 'lockstep':
-            self.clock_publisher = self.create_publisher(Clock, 'clock', LOOP_QOS)
+            self.clock_publisher = intra_process.create_publisher(self, Clock, 'clock', LOOP_QOS)
             self.started = False
             self.waiting_since = time.monotonic()
             self.create_timer(0.05, self.lockstep_supervisor)
             self.create_service(Trigger, 'plant/start', self.on_start_request)
+            self.create_service(RunSimulation, 'plant/run', self.on_run_request)
+            self.pause_ns: int | None = None    # pause after publishing this tick
+            self.paused_with_command = False    # the answer to the paused tick, held
         else:
             # Brakes stay engaged until the first valid command, as on the real arm.
             self.braking = True
@@ -157,7 +172,8 @@ class PlantNode(Node):
             self.create_timer(self.control_period, self.realtime_tick)
         self.get_logger().info(
             f'{self.mode} plant at {start_name}, '
-            f'step {step * 1e3:g} ms, masses x{mass_scale:g}, friction x{friction_scale:g}')
+            f'step {step * 1e3:g} ms (smooth {smooth_step * 1e3:g} ms), masses '
+            f'x{mass_scale:g}, friction x{friction_scale:g}')
 
     # -- commands --------------------------------------------------------------------------
     def on_command(self, msg: JointState) -> None:
@@ -178,6 +194,9 @@ class PlantNode(Node):
         self.commanded_effort = torque
         self.saturated = self.plant.set_command(torque)
         if self.mode == 'lockstep':
+            if self.pause_ns is not None and self.tick_ns >= self.pause_ns:
+                self.paused_with_command = True   # resumed by the next /plant/run
+                return
             self.advance_and_publish()
         else:
             self.last_command_wall = time.monotonic()
@@ -190,6 +209,20 @@ class PlantNode(Node):
         response.success = not self.started
         response.message = 'starting the clock' if response.success else 'already running'
         self.start_requested = True
+        return response
+
+    def on_run_request(self, request: RunSimulation.Request,
+                       response: RunSimulation.Response) -> RunSimulation.Response:
+        pause_ns = nanoseconds_from_stamp(request.pause_at)
+        self.pause_ns = pause_ns or None
+        self.start_requested = True
+        if self.paused_with_command and (self.pause_ns is None or self.pause_ns > self.tick_ns):
+            self.paused_with_command = False
+            self.advance_and_publish()
+        response.success = True
+        response.message = ('running on' if self.pause_ns is None else
+                            f'pausing at {self.pause_ns / NANOSECONDS:.3f} s')
+        response.now = stamp_from_nanoseconds(self.tick_ns)
         return response
 
     # -- lockstep --------------------------------------------------------------------------
@@ -212,7 +245,7 @@ class PlantNode(Node):
                     'and the controller (/joint_states -> /effort_command) to connect',
                     throttle_duration_sec=5.0)
             return
-        if waited > self.lockstep_warn_after:
+        if waited > self.lockstep_warn_after and not self.paused_with_command:
             encoder_missing = self.count_publishers('joint_states') == 0
             late = ('no encoder publishes /joint_states' if encoder_missing
                     else 'no controller publishes /effort_command'

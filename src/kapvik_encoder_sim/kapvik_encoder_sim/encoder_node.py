@@ -32,7 +32,7 @@ from rclpy.node import Node
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
-from kapvik_description import load_description
+from kapvik_description import intra_process, load_description
 from kapvik_description.joint_state_io import joint_state_msg, read_joint_vector
 from kapvik_description.node_main import run_node
 from kapvik_description.qos import LOOP_QOS
@@ -76,8 +76,9 @@ class EncoderNode(Node):
         self.dropouts = 0
         self._latest: tuple[Any, Any, Time] | None = None   # stamp, positions, received
 
-        self.publisher = self.create_publisher(JointState, 'joint_states', LOOP_QOS)
-        self.create_subscription(JointState, 'plant/joint_states', self.on_true_state, LOOP_QOS)
+        self.publisher = intra_process.create_publisher(self, JointState, 'joint_states', LOOP_QOS)
+        intra_process.create_subscription(self, JointState, 'plant/joint_states',
+                                          self.on_true_state, LOOP_QOS)
         if self.mode == 'realtime':
             self.timer = self.create_timer(1.0 / self.rate, self.on_timer)
         self.get_logger().info(

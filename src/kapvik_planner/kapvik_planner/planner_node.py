@@ -50,7 +50,7 @@ from rclpy.time import Time
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from kapvik_description import RobotDescription, load_description
+from kapvik_description import RobotDescription, intra_process, load_description
 from kapvik_description.joint_state_io import read_joint_vector
 from kapvik_description.node_main import run_node
 from kapvik_description.qos import LATCHED_QOS, LOOP_QOS
@@ -108,8 +108,8 @@ class PlannerNode(Node):
             JointTrajectory, 'planned_trajectory', LATCHED_QOS)
         self._status_publisher = self.create_publisher(PlannerStatus, 'planner/status',
                                                        LATCHED_QOS)
-        self._joint_state_subscription = self.create_subscription(
-            JointState, topic, self._on_joint_state, LOOP_QOS)
+        self._joint_state_subscription = intra_process.create_subscription(
+            self, JointState, topic, self._on_joint_state, LOOP_QOS)
         self._move_service = self.create_service(
             MoveToConfiguration, 'move_to_configuration', self._on_move_request)
         self._list_service = self.create_service(

@@ -21,6 +21,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                              '(default); realtime: wall clock')
     parser.add_argument('--processes', action='store_true',
                         help='run each node in its own process')
+    parser.add_argument('--no-intra-process', dest='intra_process', action='store_false',
+                        help='one process: pass the loop messages through DDS too, not the '
+                             'intra-process bus (slower; for comparison)')
     output = parser.add_mutually_exclusive_group()
     output.add_argument('--bag', type=pathlib.Path, default=None,
                         help='record to this bag folder (one scenario only)')
@@ -60,6 +63,7 @@ def run(args: argparse.Namespace) -> int:
 
     isolate_ros_environment()
     options = SimOptions(seed=args.seed, mode=args.mode, processes=args.processes,
+                         intra_process=args.intra_process,
                          bag=args.bag, mass_scale=args.mass_scale,
                          friction_scale=args.friction_scale, lean_bag=args.lean,
                          progress=None if args.json else _progress)
