@@ -9,8 +9,10 @@ Three groups of rows, all measured in the same run on the same state:
   path inverse_dynamics;
 - one 1 ms plant step (RK4, stick-slip) in its three regimes, against four bare ABA calls;
   and one 10 ms control tick, advance(10 ms), with smooth_step = 10 ms against None (one
-  RK4 step of 10 ms instead of ten of 1 ms while every joint slides; held at rest, one
-  breakaway test per advance instead of one per step, whatever smooth_step).
+  RK4 step of 10 ms instead of ten of 1 ms while no event happens: every joint sliding,
+  or J1 and J4 locked by friction while J2 and J3 slide, the mixed regime of the real
+  motions, with the breakaway test at the block's two ends; held at rest, one breakaway
+  test per advance instead of one per step, whatever smooth_step).
 Robotics Toolbox for Python is measured when it is importable (it is not a dependency:
 install it in a separate venv to compare); otherwise its rows are skipped with a note.
 """
@@ -70,7 +72,7 @@ def _plant_rows(robot: RobotDescription, dynamics: ArmDynamics, floor: float) ->
     the RK4 floor, then the 10 ms tick with smooth_step = 10 ms against None."""
     regimes = (   # (the step row's name, the tick row's, the initial velocities)
         ('every joint moving', 'all moving', np.array([0.05, -0.05, 0.05, 0.05])),
-        ('J1 and J4 at rest (stick test each step)', 'J1, J4 at rest',
+        ('J1 and J4 at rest (stick test each step)', 'J1, J4 locked, others sliding',
          np.array([0.0, -0.05, 0.05, 0.0])),
         ('all at rest and held by friction', 'all at rest', np.zeros(4)))
 
@@ -83,12 +85,13 @@ def _plant_rows(robot: RobotDescription, dynamics: ArmDynamics, floor: float) ->
         step_rows.append(_row(f'ArmPlant 1 ms step (RK4), {regime}{note(fine_kept)}',
                               fine / 10.0, 'pinocchio aba x 4 (the RK4 floor)', floor,
                               TARGET_US))
+        sliding = bool(velocities.any())   # all at rest: held, whatever smooth_step
         tick_rows.append(Row(
             name=f'ArmPlant advance(10 ms), smooth 10 ms: {short}'
                  f'{note(fine_kept, smooth_kept)}', value=smooth,
             unit='us/call', baseline_name='smooth_step None',
-            baseline_value=fine, target='< 1/5 of None' if velocities.all() else None,
-            met=smooth < fine / 5.0 if velocities.all() else None))
+            baseline_value=fine, target='< 1/5 of None' if sliding else None,
+            met=smooth < fine / 5.0 if sliding else None))
     # held at rest (the last regime): its steps are counted, not integrated; against ten
     # advance(1 ms), where no step can be skipped (a breakaway test per step, as before)
     held, held_kept = fine, fine_kept

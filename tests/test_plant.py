@@ -510,3 +510,100 @@ def test_smooth_step_accepts_whole_multiples(robot: RobotDescription,
     assert ArmPlant(robot, dynamics, step=0.002, smooth_step=0.01).smooth_step == 5 * 0.002
     with pytest.raises(ValueError, match='whole multiple'):
         ArmPlant(robot, dynamics, step=0.002, smooth_step=0.011)
+
+
+def resting_wrist_and_azimuth(dynamics: ArmDynamics, pd: Torque) -> Torque:
+    """The PD torque on the shoulder and elbow; on the azimuth and the wrist small torques,
+    varying tick by tick, that friction holds ([G Tc-, G Tc+] = [-4.2, 1.26] and
+    [-3.35, 1.005] N m; their gravity load and coupling are ~0): the mixed regime."""
+    def torque(q: np.ndarray, qd: np.ndarray, tick: int) -> np.ndarray:
+        command = pd(q, qd, tick)
+        command[0] = 0.6 + 0.4 * math.sin(0.05 * tick)
+        command[3] = -1.5 + 1.0 * math.cos(0.07 * tick)
+        return command
+    return torque
+
+
+@pytest.mark.parametrize('speed, wave, hertz', [(0.8, 0.5, 2.0), (0.5, 0.45, 0.5)])
+def test_smooth_step_matches_fine_steps_with_two_joints_locked(
+        robot: RobotDescription, dynamics: ArmDynamics, monkeypatch: pytest.MonkeyPatch,
+        speed: float, wave: float, hertz: float) -> None:
+    """smooth_step = 10 ms, 2 s, the azimuth and the wrist held by friction while the
+    shoulder and elbow track a PD motion: one RK4 step per tick with the locked set held
+    (no fine step), the locked joints bit for bit at rest, and the 1 ms trajectory to
+    1e-11 rad and rad/s (measured: 1.2e-12 rad, 1.1e-12 rad/s at 2 Hz; 2.6e-14 rad,
+    6.4e-14 rad/s at 0.5 Hz; 1 ms against 0.1 ms steps: 2.2e-14 rad)."""
+    velocity, pd = tracking(robot, dynamics, speed, wave, hertz)
+    velocity = velocity * [0.0, 1.0, 1.0, 0.0]
+    torque = resting_wrist_and_azimuth(dynamics, pd)
+    fine = ArmPlant(robot, dynamics, initial_positions=RAISED, initial_velocities=velocity)
+    smooth = ArmPlant(robot, dynamics, initial_positions=RAISED, initial_velocities=velocity,
+                      smooth_step=0.01)
+    fine_steps = count_calls(monkeypatch, smooth, '_integrate_step')
+    trials = count_calls(monkeypatch, smooth, '_smooth_block')
+    q_fine, qd_fine, _ = run_ticks(fine, torque, 200)
+    q_smooth, qd_smooth, _ = run_ticks(smooth, torque, 200)
+    assert fine_steps == [] and len(trials) == 200
+    for q, qd in ((q_fine, qd_fine), (q_smooth, qd_smooth)):
+        assert np.all(q[:, [0, 3]] == RAISED[[0, 3]]) and np.all(qd[:, [0, 3]] == 0.0)
+    assert np.min(np.abs(qd_fine[:, 1:3])) > 0.002   # shoulder and elbow slide throughout
+    assert np.max(np.abs(q_fine[-1] - RAISED)) > 0.19
+    assert np.max(np.abs(q_smooth - q_fine)) < 1e-11
+    assert np.max(np.abs(qd_smooth - qd_fine)) < 1e-11
+    assert smooth.time == fine.time
+
+
+@pytest.mark.parametrize('joint', [0, 2], ids=['azimuth torque ramp', 'elbow load ramp'])
+def test_smooth_step_locked_joint_breaks_away_at_the_fine_step(
+        robot: RobotDescription, dynamics: ArmDynamics, monkeypatch: pytest.MonkeyPatch,
+        joint: int) -> None:
+    """A locked joint driven past its friction level while others slide breaks away at
+    the same 1 ms step as with smooth_step None, and the trajectories agree to 1e-12 rad
+    and rad/s (measured: 2.6e-14 rad, 6.4e-14 rad/s; 8.8e-15 rad, 6.8e-15 rad/s).
+
+    - azimuth torque ramp, 0.013 N m per tick (shoulder and elbow tracking, the wrist
+      held): it passes G Tc+ = 1.26 N m at a tick's start (t = 0.97 s), where the first
+      stage's breakaway test releases it: no trial that tick;
+    - elbow load ramp: the elbow held at the torque G_3(q0) + 0.7 N m while the shoulder
+      slides at -0.06 rad/s, lowering the elbow's gravity load by 2 N m per rad, so the
+      friction it needs, tau - G - coupling, reaches G Tc+ = 0.795 N m within a block at
+      held torque (t = 0.762 s): the trial's end test sees it and the block is done by
+      fine steps (without that test it would break away at the next block, 0.770 s).
+    Either way the fine steps are exactly the ten of that tick."""
+    if joint == 0:
+        velocity, pd = tracking(robot, dynamics, 0.5, 0.45, 0.5)
+        velocity = velocity * [0.0, 1.0, 1.0, 0.0]
+
+        def torque(q: np.ndarray, qd: np.ndarray, tick: int) -> np.ndarray:
+            command = pd(q, qd, tick)
+            command[0], command[3] = 0.013 * tick, -1.0
+            return command
+    else:
+        velocity = np.array([0.0, -0.06, 0.0, 0.0])
+        load = dynamics.gravity_torque(RAISED)[2]
+
+        def torque(q: np.ndarray, qd: np.ndarray, tick: int) -> np.ndarray:
+            track = 4.0 * (RAISED + velocity * 0.01 * tick - q) + 4.0 * (velocity - qd)
+            command = dynamics.gravity_torque(q) + dynamics.friction_torque(velocity) \
+                + dynamics.mass_matrix(q) @ track
+            command[[0, 2, 3]] = 0.3, load + 0.7, 0.5
+            return command
+    runs, modes, fine_steps = [], [], []
+    for smooth_step in (None, 0.01):
+        plant = ArmPlant(robot, dynamics, initial_positions=RAISED,
+                         initial_velocities=velocity, smooth_step=smooth_step)
+        modes.append(count_calls(monkeypatch, plant, '_set_mode'))
+        fine_steps.append(count_calls(monkeypatch, plant, '_integrate_step'))
+        runs.append(run_ticks(plant, torque, 200))
+    (q_fine, qd_fine, _), (q_smooth, qd_smooth, _) = runs
+    assert modes[0] == modes[1] and len(modes[0]) == 1   # the one breakaway, same step
+    broke = round(modes[0][0] / 1e-3)
+    assert broke == (970 if joint == 0 else 762)
+    tick = broke // 10
+    assert len(fine_steps[0]) == 2000   # None: every step is a 1 ms step
+    assert [round(t / 1e-3) for t in fine_steps[1]] == list(range(10 * tick, 10 * tick + 10))
+    for qd in (qd_fine, qd_smooth):
+        assert np.all(qd[:tick, joint] == 0.0) and np.all(qd[tick:, joint] > 0.0)
+    assert q_smooth[-1, joint] - RAISED[joint] > 5e-4   # it really slid
+    assert np.max(np.abs(q_smooth - q_fine)) < 1e-12
+    assert np.max(np.abs(qd_smooth - qd_fine)) < 1e-12

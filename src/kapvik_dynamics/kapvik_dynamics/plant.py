@@ -30,12 +30,27 @@ Two shortcuts in advance(), both within one held command:
   step would repeat the same breakaway test on the same q, qd = 0 and tau, so nothing can
   move before the command changes: the remaining steps of the advance are counted, not
   integrated (bit for bit what stepping them gives). Likewise while braked.
-- Smooth step (opt-in, smooth_step = n h): a block of n steps that starts with every joint
-  sliding is integrated by ONE RK4 step of n h. The torque is held and the mode cannot
-  change without an event, so the dynamics are smooth over the block and RK4 keeps its
-  4th order. The trial step is kept only when it is event-free (no sliding joint with
-  friction changed velocity sign, no joint crossed a stop); otherwise it is discarded and
-  the block is integrated by steps of h as ever, so events keep the resolution h.
+- Smooth step (opt-in, smooth_step = n h): a block of n steps is integrated by ONE RK4
+  step of n h with the mode of its start held (locked joints: qdd = 0 exactly, as in the
+  steps of h). The torque is held and the mode cannot change without an event, so the
+  dynamics are smooth over the block and RK4 keeps its 4th order. The trial step is kept
+  only when it is event-free:
+  (a) the breakaway test at the block's start (the first step's own, reused) released no
+      locked joint;
+  (b) the same test at the trial's end state (its q and qd, the same held torque) still
+      releases none;
+  (c) no sliding joint with friction changed velocity sign (the sticking test);
+  (d) no joint crossed a stop.
+  Otherwise it is discarded and the block is integrated by steps of h as ever, so events
+  keep the resolution h. Why (b): at held torque the friction a locked joint must supply,
+  r = tau - (M qdd + C qd + G) with the locked set held, changes only through the sliding
+  joints' q and qd, smoothly, and they change little over a block of this slow arm (the
+  rotors, G^2 Jm = 40-100 kg m^2, keep its accelerations below ~1 rad/s^2). So r is
+  taken to stay in the friction band over the block when it is in it at both ends, as
+  (c) takes one velocity sign at both ends for no stop; a breakaway inside the block
+  fails (b), and the fallback releases the joint at the same step of h as without the
+  smooth step. The limit, like (c)'s: r leaving the band and coming back within one
+  block would go unseen, where steps of h would release the joint.
 """
 
 from __future__ import annotations
@@ -72,7 +87,8 @@ class ArmPlant:
     nominal model. step: s, default 1 / robot.plant_rate. Integrator: classic RK4.
     smooth_step: s, a whole multiple n of step, or None (off): integrate event-free blocks
     of n steps with one RK4 step of n h (module docstring); with the control period (10 ms)
-    a sliding arm costs one RK4 step per tick instead of n.
+    a moving arm (every joint sliding, or some held by friction) costs one RK4 step and
+    the event tests per tick instead of n steps.
     """
 
     def __init__(self, robot: RobotDescription, dynamics: ArmDynamics | None = None, *,
@@ -180,15 +196,17 @@ class ArmPlant:
         at_limit = self._at_limit()
         fine_until = self._steps   # a block whose trial step showed an event: fine up to here
         while self._steps < target and not self._braked:
-            sliding = not self._locked_joints   # at the block's start: no breakaway test
+            locked = len(self._locked_joints)
             acceleration = self._first_stage()
             if acceleration is None:
                 # every joint locked and none breaks away: each further step would repeat
                 # this test on the same q, qd = 0 and tau, so nothing moves before the
                 # command changes (the steps are counted below)
                 break
-            if sliding and self._block and self._steps >= fine_until \
-                    and target - self._steps >= self._block:
+            # a block is tried when the breakaway test at its start released no joint
+            # (the first stage's own test: no event at the block's start)
+            if self._block and len(self._locked_joints) == locked \
+                    and self._steps >= fine_until and target - self._steps >= self._block:
                 if self._smooth_block(acceleration):
                     self._steps += self._block
                     continue
@@ -274,14 +292,20 @@ class ArmPlant:
         return q + h * qd + sixth_h2 * early, qd + sixth_h * (early + late + a4)
 
     def _smooth_block(self, a1: FloatArray) -> bool:
-        """Try one RK4 step of smooth_step over a block that starts with every joint
-        sliding; keep it (True) only when it is event-free, else leave the state as it was."""
+        """Try one RK4 step of smooth_step over a block whose start released no locked
+        joint (a1: its first stage, the locked set held); keep it (True) only when it is
+        event-free, else leave the state as it was."""
         q_next, qd_next = self._rk4(a1, self._smooth)
         # no sliding joint with friction passed through rest (friction * qd < 0, the test
-        # of _integrate_step) and no joint crossed a stop: no event, the mode holds
+        # of _integrate_step) and no joint crossed a stop
         if (self._friction * qd_next).min() < 0.0 or not all(
                 low <= value <= high
                 for low, value, high in zip(self._lower, q_next.tolist(), self._upper)):
+            return False
+        # and friction still holds every locked joint at the block's end (their q and qd
+        # = 0 are unchanged, bit for bit: qdd = 0 exactly): no breakaway, the mode holds
+        if self._locked_joints and self._breaking_joint(
+                q_next, qd_next, self._accelerate(q_next, qd_next, self._tau_net))[0] >= 0:
             return False
         self._q, self._qd = q_next, qd_next
         return True
@@ -309,26 +333,33 @@ class ArmPlant:
         self._lock(outside)
         return outside
 
+    def _breaking_joint(self, q: FloatArray, qd: FloatArray, acceleration: FloatArray
+                        ) -> tuple[int, float]:
+        """The breakaway test at (q, qd), acceleration: the one there with the locked set
+        held. Returns the locked joint that friction cannot hold (the largest excess) and
+        the kinetic level it breaks away with, or (-1, 0.0) when every locked joint holds."""
+        # friction each locked joint must supply to stay at rest: tau - G - coupling
+        needed = (self._tau - self._kernel.inverse_dynamics(q, qd, acceleration)).tolist()
+        joint, worst, level = -1, 0.0, 0.0
+        for index in self._locked_joints:
+            drive = needed[index]
+            positive, negative = self._hold_positive[index], self._hold_negative[index]
+            # a joint resting against a stop is held there while pushed into it
+            if drive > positive and float(q[index]) < self._upper[index]:
+                excess, breakaway = drive - positive, positive
+            elif drive < negative and float(q[index]) > self._lower[index]:
+                excess, breakaway = negative - drive, negative
+            else:
+                continue
+            if excess > worst:
+                joint, worst, level = index, excess, breakaway
+        return joint, level
+
     def _break_away(self, q: FloatArray, qd: FloatArray, acceleration: FloatArray
                     ) -> FloatArray:
         """Release the locked joints that friction cannot hold; the acceleration after."""
-        positions = q.tolist()
         while self._locked_joints:
-            # friction each locked joint must supply to stay at rest: tau - G - coupling
-            needed = (self._tau - self._kernel.inverse_dynamics(q, qd, acceleration)).tolist()
-            joint, worst, level = -1, 0.0, 0.0
-            for index in self._locked_joints:
-                drive = needed[index]
-                positive, negative = self._hold_positive[index], self._hold_negative[index]
-                # a joint resting against a stop is held there while pushed into it
-                if drive > positive and positions[index] < self._upper[index]:
-                    excess, breakaway = drive - positive, positive
-                elif drive < negative and positions[index] > self._lower[index]:
-                    excess, breakaway = negative - drive, negative
-                else:
-                    continue
-                if excess > worst:
-                    joint, worst, level = index, excess, breakaway
+            joint, level = self._breaking_joint(q, qd, acceleration)
             if joint < 0:
                 break
             # the joint breaks away, with kinetic friction in the sense of its drive
