@@ -1,9 +1,11 @@
 """Lockstep real-time factor of the whole graph, next to a bare rclpy ring in the same run.
 
 The baseline is three nodes passing a JointState around a ring (plant -> encoder ->
-controller -> plant) with no work in the callbacks: the most any lockstep graph built on
-rclpy can do on this machine today. Ours does the same ring plus the physics, the
-estimator, the control law, the planner and (optionally) the recorder.
+controller -> plant) over DDS with no work in the callbacks: the most a lockstep graph
+passing its messages through rclpy and DDS can do on this machine. Ours does the same ring
+plus the physics, the estimator, the control law, the planner and (optionally) the
+recorder; in one process its loop messages take the intra-process bus (a run over DDS
+only is measured too, for comparison).
 """
 
 from __future__ import annotations
@@ -111,13 +113,14 @@ def bare_ring_ticks_per_second(ticks: int = RING_TICKS, *, processes: bool = Fal
             child.wait(timeout=10)
 
 
-def graph_real_time_factor(*, processes: bool, record: bool) -> float:
+def graph_real_time_factor(*, processes: bool, record: bool, intra_process: bool = True
+                           ) -> float:
     from kapvik_bringup.sim import SimOptions, run_scenario
     from kapvik_description import load_description
 
     robot = load_description()
     with tempfile.TemporaryDirectory() as folder:
-        options = SimOptions(seed=1, processes=processes,
+        options = SimOptions(seed=1, processes=processes, intra_process=intra_process,
                              bag=pathlib.Path(folder) / 'bench_bag' if record else None)
         result = run_scenario(robot, robot.scenario('stowage_to_navigation'), options)
     if not result.success:
@@ -129,15 +132,19 @@ def run() -> list[Row]:
     rows = []
     ring_one = bare_ring_ticks_per_second() / CONTROL_RATE
     ring_many = bare_ring_ticks_per_second(processes=True) / CONTROL_RATE
-    for processes, ring, target in ((False, ring_one, 100.0), (True, ring_many, 20.0)):
+    # (processes, intra-process bus, record, the ring to compare with, target)
+    runs = ((False, True, False, ring_one, None), (False, True, True, ring_one, 100.0),
+            (False, False, True, ring_one, None),
+            (True, False, False, ring_many, None), (True, False, True, ring_many, 20.0))
+    for processes, bus, record, ring, target in runs:
         where = 'one process per node' if processes else 'one process'
-        for record in (False, True):
-            factor = graph_real_time_factor(processes=processes, record=record)
-            rows.append(Row(
-                name=f'lockstep stowage_to_navigation, {where}, '
-                     f'{"recording" if record else "no recording"}',
-                value=factor, unit='x real time',
-                baseline_name=f'bare 3-node rclpy ring, {where}', baseline_value=ring,
-                target=f'>= {target:g}' if record else None,
-                met=factor >= target if record else None))
+        how = '' if processes else (', bus' if bus else ', DDS only')
+        factor = graph_real_time_factor(processes=processes, record=record, intra_process=bus)
+        rows.append(Row(
+            name=f'lockstep stowage_to_navigation, {where}{how}, '
+                 f'{"recording" if record else "no recording"}',
+            value=factor, unit='x real time',
+            baseline_name=f'bare 3-node rclpy ring, {where}', baseline_value=ring,
+            target=None if target is None else f'>= {target:g}',
+            met=None if target is None else factor >= target))
     return rows
