@@ -4,7 +4,11 @@ The controller runs at 100 Hz, so its budget is 10 ms; the target of 20 us per t
 the whole law a negligible part of a lockstep period next to the messages. Rows:
 - the tick in its usual regimes: all joints moving, some stuck at rest (the friction-aware
   modes cost a mass-matrix diagonal and the hold assist), and the worst case just after a
-  mode change or a lost reading, when the estimator runs its exact covariance step;
+  mode change or a lost reading, when the estimator runs its exact covariance step. Each
+  regime is replayed from one period of an arm that tracks a sine exactly (readings = the
+  reference plus encoder noise), so that every timed tick is in the regime its row names:
+  a fixed reading under a moving reference winds the disturbance up until the torque
+  saturates, after ~1400 ticks, and the row would time the saturated path instead;
 - the estimator's update alone, next to the finite difference it replaces;
 - the encoder model's reading, next to the bare normal draw it is built on.
 The baselines are measured in the same run: Pinocchio's rnea is the one Newton-Euler pass
@@ -12,6 +16,10 @@ inside a tick, the floor no computed-torque law in Python goes below.
 """
 
 from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -25,6 +33,8 @@ from kapvik_encoder_sim.encoder_model import EncoderModel
 
 TARGET_US = 20.0
 WARM_UP_TICKS = 3000    # the estimator's covariance reaches its steady state
+PERIOD_TICKS = 400      # of the replayed sine (4 s at 100 Hz)
+AMPLITUDE = 0.05        # rad, of each moving joint's sine (peak speed 0.08 rad/s)
 
 
 def _row(name: str, value: float, baseline_name: str | None = None,
@@ -41,11 +51,33 @@ def _controller(robot: RobotDescription) -> ComputedTorqueController:
                                     kv=robot.control.kv, estimator=estimator)
 
 
-def _warm(controller: ComputedTorqueController, q: np.ndarray, reference: Reference) -> None:
+def _tracking(controller: ComputedTorqueController, q: np.ndarray, sines: np.ndarray
+              ) -> list[tuple[np.ndarray, Reference]]:
+    """(reading, reference) at each tick of one period: joint j follows
+    q_j + sines_j AMPLITUDE sin(w t) exactly (sines_j = 0: at rest); readings with encoder
+    noise."""
     rng = np.random.default_rng(0)
     sigma = controller.estimator.position_noise_stddev
+    omega = 2.0 * math.pi / (PERIOD_TICKS * controller.dt)
+    amplitude = AMPLITUDE * sines
+    ticks = []
+    for tick in range(PERIOD_TICKS):
+        phase = omega * tick * controller.dt + 0.3   # never exactly at a turning point
+        arrays = (q + amplitude * math.sin(phase), amplitude * omega * math.cos(phase),
+                  -amplitude * omega ** 2 * math.sin(phase))
+        for array in arrays:
+            array.setflags(write=False)
+        ticks.append((arrays[0] + rng.normal(0.0, sigma, q.size), Reference(*arrays, True)))
+    return ticks
+
+
+def _replay(controller: ComputedTorqueController,
+            ticks: list[tuple[np.ndarray, Reference]]) -> Callable[[], object]:
+    """One tick per call, the period over and over; warmed up first."""
+    cycle = itertools.cycle(ticks)
     for _ in range(WARM_UP_TICKS):
-        controller.step(q + rng.normal(0.0, sigma, q.size), reference)
+        controller.step(*next(cycle))
+    return lambda: controller.step(*next(cycle))
 
 
 def run() -> list[Row]:
@@ -61,27 +93,24 @@ def run() -> list[Row]:
         rnea_cost = time_per_call(lambda: work.pin.rnea(work.full, work.full_data, q, qd, qdd))
     baseline_name = None if rnea_cost is None else 'Pinocchio rnea'
 
-    regimes = {
-        'all 4 joints moving': Reference(q, np.full(4, 0.01), np.full(4, 1e-3), True),
-        '2 moving, 2 stuck at rest': Reference(
-            q, np.array([0.0, 0.01, -0.01, 0.0]), np.array([0.0, 1e-3, -1e-3, 0.0]), True),
+    regimes = {   # each joint's sine, times AMPLITUDE (0: at rest)
+        'all 4 joints moving': np.array([1.0, 1.0, 1.0, 1.0]),
+        '2 moving, 2 stuck at rest': np.array([0.0, 1.0, -1.0, 0.0]),
     }
-    for regime, reference in regimes.items():
+    for regime, sines in regimes.items():
         controller = _controller(robot)
-        _warm(controller, q, reference)
-        cost = time_per_call(lambda: controller.step(reading, reference))
-        rows.append(_row(f'control tick (estimator + law), {regime}', cost,
+        tick = _replay(controller, _tracking(controller, q, sines))
+        rows.append(_row(f'control tick (estimator + law), {regime}', time_per_call(tick),
                          baseline_name, rnea_cost))
 
     # worst case: the exact covariance step, as right after a mode change or a dropout
     controller = _controller(robot)
-    reference = regimes['2 moving, 2 stuck at rest']
-    _warm(controller, q, reference)
+    tick = _replay(controller, _tracking(controller, q, regimes['2 moving, 2 stuck at rest']))
     estimator = controller.estimator
 
     def exact_tick() -> None:
         estimator._all_converged = False   # what a mode change or a lost reading does
-        controller.step(reading, reference)
+        tick()
     rows.append(_row('control tick, exact covariance step (mode change)',
                      time_per_call(exact_tick), baseline_name, rnea_cost))
 

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
-from kapvik_controller.control_law import ComputedTorqueController
+from kapvik_controller.control_law import ComputedTorqueController, ControlOutput
 from kapvik_controller.estimator import JointMode, JointStateEstimator
 from kapvik_controller.reference import Reference, SampledTrajectory, hold
 from kapvik_dynamics.dynamics import ArmDynamics
@@ -153,6 +154,34 @@ def test_saturation_is_clipped_reported_and_counted(robot):
     assert list(output.saturated) == [False, True, True, False]
     assert np.abs(output.torque[1:3]) == pytest.approx(robot.torque_limits[1:3])
     assert controller.saturation_count == 1
+
+
+def test_outputs_are_whole_frozen_and_keep_their_values(robot):
+    """Each tick's output is a complete, read-only ControlOutput that the ticks after it
+    do not change (outputs share arrays, the estimator reuses its buffers)."""
+    q = np.array(robot.configuration('stowage').positions)
+    controller = make_controller(robot)
+    outputs = [controller.step(q, hold(q + np.array([0.0, 0.5, -0.5, 0.0]))),
+               controller.step(q, hold(q + np.array([0.5, 0.0, 0.0, 0.5]))),
+               controller.step(None, hold(q))]
+    names = [field.name for field in dataclasses.fields(ControlOutput)]
+    arrays = [name for name in names if isinstance(getattr(outputs[0], name), np.ndarray)]
+    kept = [{name: getattr(output, name).copy() for name in arrays} for output in outputs]
+    for _ in range(50):
+        controller.step(q + 1e-4, None)
+    for output, values in zip(outputs, kept):
+        assert sorted(vars(output)) == sorted(names)
+        assert repr(output) == repr(ControlOutput(**{name: getattr(output, name)
+                                                      for name in names}))
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            output.stale = False  # type: ignore[misc]
+        for name in arrays:
+            assert getattr(output, name).tobytes() == values[name].tobytes(), name
+            with pytest.raises(ValueError):
+                getattr(output, name)[0] = 0
+    assert [output.saturated.tolist() for output in outputs] == [
+        [False, True, True, False], [True, False, False, True], [False] * 4]
+    assert [output.stale for output in outputs] == [False, False, True]
 
 
 def test_lost_reading_gives_a_stale_prediction_and_bad_readings_raise(robot):

@@ -191,7 +191,26 @@ def test_the_steady_shortcut_is_the_exact_filter():
             exact._all_converged = False          # force the covariance step every time
             exact.update(reading, command, modes)
         assert fast._all_converged
-        assert np.abs(fast._workspace - exact._workspace).max() < 1e-15
+        for name in ('positions', 'velocities', 'disturbance'):
+            assert np.abs(getattr(fast, name) - getattr(exact, name)).max() < 1e-15
+
+
+def test_modes_may_be_a_list_a_tuple_an_array_or_members():
+    schedule = [[MOVING, HELD, STUCK, MOVING]] * 300 + [[STUCK, MOVING, HELD, STUCK]] * 300 \
+        + [[HELD, STUCK, MOVING, MOVING]] * 300
+    results = []
+    for spell in (list, tuple, np.array, lambda modes: [JointMode(mode) for mode in modes]):
+        rng = np.random.default_rng(9)
+        estimator = JointStateEstimator(4, DT, SIGMA)
+        estimator.reset(np.zeros(4))
+        for k, modes in enumerate(schedule):
+            reading = None if k % 97 == 0 else rng.normal(0.0, SIGMA, 4)
+            estimator.update(reading, rng.normal(0.0, 1e-3, 4), spell(modes))
+        assert estimator.modes.tolist() == schedule[-1]
+        results.append(np.concatenate([estimator.positions, estimator.velocities,
+                                       estimator.disturbance, estimator.position_stddev]))
+    for result in results[1:]:
+        assert result == pytest.approx(results[0], rel=1e-12, abs=1e-15)
 
 
 @pytest.mark.parametrize('arguments, message', [
@@ -218,7 +237,9 @@ def test_bad_inputs_are_refused():
     with pytest.raises(ValueError, match='reset positions'):
         estimator.reset([0.0, 0.0])
     estimator.reset(np.zeros(4))
-    with pytest.raises(ValueError, match='modes'):
-        estimator.update(np.zeros(4), np.zeros(4), [0, 1, 2, 7])
+    bad_modes = ([0, 1, 2, 7], [0, 1, 2], (0, 1, -1, 2), [0, 1, 2.5, 0], [[0], [1], [2], [0]])
+    for modes in bad_modes:
+        with pytest.raises(ValueError, match='modes'):
+            estimator.update(np.zeros(4), np.zeros(4), modes)
     with pytest.raises(ValueError, match='finite'):
         estimator.set_disturbance(1, math.nan)

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -62,11 +63,14 @@ MIN_HELD_TICKS = 10     # a joint held (possibly sliding) rests this long before
 FRICTION_UNCERTAINTY = 0.1   # the plant's friction is the model's within 10 %
 MASS_UNCERTAINTY = 0.1       # and its gravity load within 10 % (the robustness runs)
 GRAVITY_REFRESH_TICKS = 10
+# plain ints: comparing with them is cheaper than with the enum members, per joint and tick
+_MOVING, _HELD, _STUCK = int(JointMode.MOVING), int(JointMode.HELD), int(JointMode.STUCK)
 
 
 @dataclass(frozen=True)
 class ControlOutput:
-    """One control tick. Arrays have shape (dof,); angles in rad."""
+    """One control tick. Arrays have shape (dof,) and are read-only (saturated and modes
+    are shared by the ticks with the same pattern); angles in rad."""
 
     torque: FloatArray            # N m, the command (saturated at robot.torque_limits)
     tau_prime: FloatArray         # rad/s^2, servo acceleration qdd_d + Kv e_dot + Kp e
@@ -144,11 +148,15 @@ class ComputedTorqueController:
         self._direction = [0] * dof                  # of the motion now (0: at rest)
         self._memory = ([0.0] * dof, [0.0] * dof)    # d learned moving +, moving -
         self._learned = ([False] * dof, [False] * dof)   # whether it was
-        self._gravity: list[float] | None = None       # G(q_hat) for the slacks
+        self._slack_table: tuple[list[float], list[float]] | None = None   # see _slacks
         self._gravity_age = 0
         self._hold_target: list[float] | None = None
-        self._zeros = np.zeros(dof)
-        self._zeros.flags.writeable = False
+        self._zeros = _frozen([0.0] * dof)
+        self._shape = (dof,)
+        self._inverse_dynamics = self._kernel.inverse_dynamics
+        # read-only output arrays of the few patterns of modes and saturation, shared
+        self._mode_arrays: dict[tuple[int, ...], IntArray] = {}
+        self._saturation_arrays: dict[int, BoolArray] = {}
         self.ticks = 0
         self.saturation_count = 0     # ticks with at least one joint clipped
 
@@ -196,7 +204,7 @@ class ComputedTorqueController:
         self._direction = [0] * self.dof
         self._memory = ([0.0] * self.dof, [0.0] * self.dof)
         self._learned = ([False] * self.dof, [False] * self.dof)
-        self._gravity = None
+        self._slack_table = None
 
     # -- the tick ------------------------------------------------------------------------
     def step(self, measured_positions: npt.ArrayLike | None, reference: Reference | None
@@ -220,63 +228,73 @@ class ComputedTorqueController:
         q_hat, qd_hat, d_hat = estimator.state_lists()
         if reference is None:
             reference = self._hold_reference(q_hat)
-        dof = self.dof
-        shape = (dof,)
-        if reference.positions.shape != shape or reference.velocities.shape != shape \
-                or reference.accelerations.shape != shape:
-            raise ValueError(f'reference must have {dof} joints, got positions of shape '
-                             f'{reference.positions.shape}')
-        q_d = reference.positions.tolist()
-        qd_d = reference.velocities.tolist()
-        qdd_d = reference.accelerations.tolist()
+        positions, velocities = reference.positions, reference.velocities
+        accelerations = reference.accelerations
+        shape = self._shape
+        if positions.shape != shape or velocities.shape != shape \
+                or accelerations.shape != shape:
+            raise ValueError(f'reference must have {self.dof} joints, got positions of shape '
+                             f'{positions.shape}')
+        q_d, qd_d, qdd_d = positions.tolist(), velocities.tolist(), accelerations.tolist()
 
         # report eq. 21: the servo acceleration; a joint moves while its reference does,
         # the way qd_d (or, at the start of a segment, qdd_d) points
-        kp, kv = self._kp, self._kv
-        position_error = [0.0] * dof
-        velocity_error = [0.0] * dof
-        tau_prime = [0.0] * dof
-        direction = [0] * dof
-        for j in range(dof):
-            position_error[j] = error = q_d[j] - q_hat[j]
-            velocity_error[j] = rate_error = qd_d[j] - qd_hat[j]
-            tau_prime[j] = qdd_d[j] + kv[j] * rate_error + kp[j] * error
-            velocity, acceleration = qd_d[j], qdd_d[j]
-            direction[j] = (velocity > 0.0) - (velocity < 0.0) if velocity != 0.0 \
-                else (acceleration > 0.0) - (acceleration < 0.0)
-        if direction != self._direction:
+        position_error: list[float] = []
+        velocity_error: list[float] = []
+        tau_prime: list[float] = []
+        commanded: list[float] = []    # tau' - d_hat
+        direction: list[int] = []
+        for goal, estimate, velocity, rate, acceleration, disturbance, kp, kv in zip(
+                q_d, q_hat, qd_d, qd_hat, qdd_d, d_hat, self._kp, self._kv):
+            error, rate_error = goal - estimate, velocity - rate
+            servo = acceleration + kv * rate_error + kp * error
+            position_error.append(error)
+            velocity_error.append(rate_error)
+            tau_prime.append(servo)
+            commanded.append(servo - disturbance)
+            direction.append((velocity > 0.0) - (velocity < 0.0) if velocity != 0.0
+                             else (acceleration > 0.0) - (acceleration < 0.0))
+        if direction != self._direction:   # a joint starts, stops or reverses: rare
             d_hat = self._recall_disturbance(direction, d_hat)
-        if self.disturbance_compensation:
-            commanded = [tau_prime[j] - d_hat[j] for j in range(dof)]
-        else:
+            commanded = [servo - disturbance for servo, disturbance in zip(tau_prime, d_hat)]
+        if not self.disturbance_compensation:
             commanded = tau_prime
         # M u + C qd + G in one Newton-Euler pass (the kernel: the inputs are valid here)
-        torque = self._kernel.inverse_dynamics(estimator.positions, estimator.velocities,
-                                               np.array(commanded)).tolist()
+        torque = self._inverse_dynamics(estimator.positions, estimator.velocities,
+                                        np.array(commanded)).tolist()
         friction = self._friction(qd_d, direction, position_error)
-        command = [0.0] * dof
-        saturated = [False] * dof
-        limits = self._limits
-        for j in range(dof):
-            torque[j] = wanted = torque[j] + friction[j]
-            command[j] = clipped = min(max(wanted, -limits[j]), limits[j])
-            saturated[j] = clipped != wanted
-        if True in saturated:
+        # torque keeps what the law wants, command what is sent (clipped at tau_m G)
+        torque = [rigid + compensation for rigid, compensation in zip(torque, friction)]
+        command = torque     # a copy once a joint is clipped
+        clipped = 0          # bit j set: joint j clipped
+        for j, limit in enumerate(self._limits):
+            wanted = torque[j]
+            if not -limit <= wanted <= limit:   # (NaN too: sent as is, reported saturated)
+                if command is torque:
+                    command = list(torque)
+                command[j] = min(max(wanted, -limit), limit)
+                clipped |= 1 << j
+        if clipped:
             self.saturation_count += 1
-        self._plan_next_period(qd_hat, d_hat, commanded, friction, command, torque, direction)
+        self._plan_next_period(qd_hat, d_hat, commanded, friction, command, torque, direction,
+                               clipped != 0)
         self.ticks += 1
-        # one block for the vectors of the record: a single array allocation per tick
-        block = np.array((command, tau_prime, q_hat, qd_hat, position_error, velocity_error))
-        block.flags.writeable = False
-        return ControlOutput(
-            torque=block[0], tau_prime=block[1], q_hat=block[2], qd_hat=block[3],
-            position_error=block[4], velocity_error=block[5], saturated=np.array(saturated),
-            stale=estimator.stale, reference=reference, modes=np.array(self._modes))
+        # one block for the vectors of the record: a single array allocation per tick (from
+        # one flat list: numpy converts that faster than a nested one)
+        block = np.array(command + tau_prime + q_hat + qd_hat + position_error
+                         + velocity_error, dtype=float).reshape(6, self.dof)
+        block.setflags(write=False)
+        return _control_output({
+            'torque': block[0], 'tau_prime': block[1], 'q_hat': block[2], 'qd_hat': block[3],
+            'position_error': block[4], 'velocity_error': block[5],
+            'saturated': self._saturation_flags(clipped),
+            'stale': estimator.stale, 'reference': reference,
+            'modes': _shared(self._mode_arrays, self._modes)})
 
     # -- internals -----------------------------------------------------------------------
     def _reading(self, values: npt.ArrayLike) -> FloatArray:
         reading = np.asarray(values, dtype=float)
-        if reading.shape != (self.dof,):
+        if reading.shape != self._shape:
             raise ValueError(f'a reading must have {self.dof} positions, got shape '
                              f'{reading.shape}')
         if not math.isfinite(sum(reading.tolist())) and not np.isfinite(reading).all():
@@ -288,11 +306,18 @@ class ComputedTorqueController:
         target = self._hold_target
         assert target is not None
         for joint, mode in enumerate(self._modes):
-            if mode == JointMode.STUCK:
+            if mode == _STUCK:
                 target[joint] = q_hat[joint]
-        positions = np.array(target)
-        positions.flags.writeable = False
-        return Reference(positions, self._zeros, self._zeros, tracking=False)
+        return Reference(_frozen(target), self._zeros, self._zeros, tracking=False)
+
+    def _saturation_flags(self, clipped: int) -> BoolArray:
+        """The saturation flags of a bit mask of clipped joints: one shared read-only array
+        per mask (there are 2^dof, and the arm is rarely clipped)."""
+        flags = self._saturation_arrays.get(clipped)
+        if flags is None:
+            flags = _frozen([bool(clipped >> joint & 1) for joint in range(self.dof)])
+            self._saturation_arrays[clipped] = flags
+        return flags
 
     def _recall_disturbance(self, direction: list[int], d_hat: list[float]) -> list[float]:
         """One disturbance per direction of motion: Coulomb friction, and so the error of
@@ -323,44 +348,60 @@ class ComputedTorqueController:
         sure of (beyond max(deadband, 2 sigma)), ramped over one deadband: the static
         friction a resting joint needs to break away, and only the part the error needs.
         """
-        dof = self.dof
-        friction = [0.0] * dof
-        if self.friction_compensation:
-            smoothing = self.friction_smoothing_velocity
-            for j in range(dof):
-                if qd_d[j] != 0.0:
-                    level = self._positive[j] if qd_d[j] >= 0.0 else -self._negative[j]
-                    friction[j] = level * math.tanh(qd_d[j] / smoothing)
-        if self.friction_compensation and self.hold_friction_fraction > 0.0 \
-                and not all(direction):
-            deadband = self.hold_deadband
-            sigma = self.estimator.position_stddev_values()
-            for j in range(dof):
-                if direction[j]:
-                    continue
+        friction = [0.0] * self.dof
+        if not self.friction_compensation:
+            return friction
+        positive, negative = self._positive, self._negative
+        smoothing, tanh = self.friction_smoothing_velocity, math.tanh
+        fraction, deadband = self.hold_friction_fraction, self.hold_deadband
+        sigma: list[float] | None = None
+        for j, velocity in enumerate(qd_d):
+            if velocity != 0.0:
+                level = positive[j] if velocity >= 0.0 else -negative[j]
+                friction[j] = level * tanh(velocity / smoothing)
+            elif not direction[j] and fraction > 0.0:
+                if sigma is None:
+                    sigma = self.estimator.position_stddev_values()
                 error = position_error[j]
-                threshold = max(deadband, 2.0 * sigma[j])
-                ramp = min(max((abs(error) - threshold) / deadband, 0.0), 1.0)
+                threshold = 2.0 * sigma[j]          # max(deadband, 2 sigma)
+                if threshold < deadband:
+                    threshold = deadband
+                ramp = (abs(error) - threshold) / deadband
                 if ramp > 0.0:
-                    level = self._positive[j] if error > 0.0 else self._negative[j]
-                    friction[j] += self.hold_friction_fraction * level * ramp * ramp * (
-                        3.0 - 2.0 * ramp)
+                    if ramp > 1.0:
+                        ramp = 1.0
+                    level = positive[j] if error > 0.0 else negative[j]
+                    friction[j] += fraction * level * ramp * ramp * (3.0 - 2.0 * ramp)
         return friction
 
-    def _slack(self, joint: int, level: float) -> float:
-        """N m: how far the plant's breakaway may lie from the model's in a direction the
-        joint has not moved yet (friction and gravity load each off by their uncertainty).
-        G(q_hat) is refreshed every GRAVITY_REFRESH_TICKS: it changes by well under 1 %
-        in that time, and the slack is a 10 % bound."""
-        if self._gravity is None or self._gravity_age >= GRAVITY_REFRESH_TICKS:
-            self._gravity = self._kernel.gravity_torque(self.estimator.positions).tolist()
+    def _slacks(self) -> tuple[list[float], list[float]]:
+        """N m per joint, moving + and moving -: how far the plant's breakaway may lie from
+        the model's in a direction the joint has not moved yet (friction and gravity load
+        each off by their uncertainty). G(q_hat) is refreshed every GRAVITY_REFRESH_TICKS:
+        it changes by well under 1 % in that time, and the slack is a 10 % bound; so the
+        slacks are computed once per refresh, not per joint and tick."""
+        if self._slack_table is None or self._gravity_age >= GRAVITY_REFRESH_TICKS:
+            gravity = self._kernel.gravity_torque(self.estimator.positions).tolist()
+            self._slack_table = (
+                [FRICTION_UNCERTAINTY * level + MASS_UNCERTAINTY * abs(load)
+                 for level, load in zip(self._positive, gravity)],
+                [FRICTION_UNCERTAINTY * -level + MASS_UNCERTAINTY * abs(load)
+                 for level, load in zip(self._negative, gravity)])
             self._gravity_age = 0
-        return FRICTION_UNCERTAINTY * level + MASS_UNCERTAINTY * abs(self._gravity[joint])
+        return self._slack_table
+
+    def _inertia(self) -> list[float]:
+        """kg m^2, M(q_hat)'s diagonal: each joint's inertia for the acceleration the torque
+        gives it. (G(q_hat), for the slacks, ages by one with each such tick.)"""
+        self._gravity_age += 1
+        matrix = self._kernel.mass_matrix(self.estimator.positions)
+        inertia: list[float] = matrix.diagonal().tolist()
+        return inertia
 
     def _plan_next_period(self, qd_hat: list[float], d_hat: list[float],
                           acceleration: list[float], friction: list[float],
                           command: list[float], torque: list[float],
-                          direction: list[int]) -> None:
+                          direction: list[int], clipped: bool) -> None:
         """What the model expects over the coming period, per joint, for the estimator.
 
         A moving joint accelerates by u (plus what saturation took away). A joint whose
@@ -373,28 +414,36 @@ class ComputedTorqueController:
         by the full filter.
         """
         dof = self.dof
-        expected = list(acceleration)
-        modes = self._modes
-        sliding = self._sliding
-        clipped = any(command[j] != torque[j] for j in range(dof))
-        if all(direction) and not clipped:
-            self._expected = expected
-            self._modes = [int(JointMode.MOVING)] * dof
+        if 0 not in direction:
+            # every joint moves: by u, less what saturation took away (the list is not
+            # changed later, so u can be kept as it is)
+            if clipped:
+                inertia = self._inertia()
+                acceleration = [u + (sent - wanted) / mass for u, sent, wanted, mass in zip(
+                    acceleration, command, torque, inertia)]
+            self._expected = acceleration
+            self._modes = [_MOVING] * dof
             self._held_ticks = [0] * dof
             self._sliding = [True] * dof
             return
-        inertia = self._kernel.mass_matrix(self.estimator.positions).diagonal().tolist()
-        self._gravity_age += 1
+        expected = list(acceleration)
+        inertia = self._inertia()
         slipping = self.estimator.slipping
-        new_modes = [int(JointMode.MOVING)] * dof
+        modes, sliding, held_ticks = self._modes, self._sliding, self._held_ticks
+        positive_levels, negative_levels = self._positive, self._negative
+        learned_up, learned_down = self._learned
+        memory_up, memory_down = self._memory
+        slacks = None      # computed on the first direction not learned yet
+        new_modes = [_MOVING] * dof
         dt = self.dt
         for j in range(dof):
-            expected[j] += (command[j] - torque[j]) / inertia[j]
+            mass = inertia[j]
+            expected[j] += (command[j] - torque[j]) / mass
             if direction[j]:
-                self._held_ticks[j] = 0
+                held_ticks[j] = 0
                 sliding[j] = True     # when its reference stops, it still has to stop
                 continue
-            positive, negative = self._positive[j], self._negative[j]
+            positive, negative = positive_levels[j], negative_levels[j]
             # The drive in each direction: the torque beyond the model's G + C qd, plus
             # what the model misses when the joint moves that way (M d_s). With d_s learned
             # moving that way, "drive_s beyond the friction level" is exactly the plant's
@@ -402,38 +451,69 @@ class ComputedTorqueController:
             # learned yet gets d = 0 and an uncertain level: friction and the gravity load
             # may each be off by their uncertainty, so the joint is trusted to stick only
             # well inside, and predicted to break away only well beyond.
-            base = inertia[j] * expected[j] + friction[j]
-            if self._learned[0][j]:
-                drive_up, slack_up = base + inertia[j] * self._memory[0][j], 0.0
+            base = mass * expected[j] + friction[j]
+            if learned_up[j]:
+                drive_up, slack_up = base + mass * memory_up[j], 0.0
             else:
-                drive_up, slack_up = base, self._slack(j, positive)
-            if self._learned[1][j]:
-                drive_down, slack_down = base + inertia[j] * self._memory[1][j], 0.0
+                if slacks is None:
+                    slacks = self._slacks()
+                drive_up, slack_up = base, slacks[0][j]
+            if learned_down[j]:
+                drive_down, slack_down = base + mass * memory_down[j], 0.0
             else:
-                drive_down, slack_down = base, self._slack(j, -negative)
-            rate = qd_hat[j] if modes[j] != JointMode.STUCK else 0.0
+                if slacks is None:
+                    slacks = self._slacks()
+                drive_down, slack_down = base, slacks[1][j]
+            mode = modes[j]
+            rate = qd_hat[j] if mode != _STUCK else 0.0
+            slide: float | None = None   # the acceleration if held, found when needed
             if sliding[j] and rate != 0.0:
                 # kinetic friction against the velocity, until the joint stops
-                slide = (drive_up - positive if rate > 0.0 else drive_down - negative) \
-                    / inertia[j]
+                slide = (drive_up - positive if rate > 0.0 else drive_down - negative) / mass
                 if rate * (rate + slide * dt) <= 0.0:
                     sliding[j] = False
                     slide = -rate / dt
             else:
-                # resting: what surely exceeds static friction accelerates it
                 sliding[j] = False
-                slide = (max(drive_up - positive - slack_up, 0.0)
-                         + min(drive_down - negative + slack_down, 0.0)) / inertia[j]
-            held = modes[j] == JointMode.HELD
-            self._held_ticks[j] = self._held_ticks[j] + 1 if held else 0
-            settled = modes[j] == JointMode.STUCK or self._held_ticks[j] >= MIN_HELD_TICKS
+            held_ticks[j] = held_ticks[j] + 1 if mode == _HELD else 0
+            settled = mode == _STUCK or held_ticks[j] >= MIN_HELD_TICKS
             if not sliding[j] and settled and not slipping[j] and \
                     drive_up <= STICK_MARGIN * (positive - slack_up) and \
                     drive_down >= STICK_MARGIN * (negative + slack_down):
-                new_modes[j] = int(JointMode.STUCK)
+                new_modes[j] = _STUCK
                 expected[j] = 0.0
                 continue
-            new_modes[j] = int(JointMode.HELD)
+            if slide is None:
+                # resting: what surely exceeds static friction accelerates it
+                slide = (max(drive_up - positive - slack_up, 0.0)
+                         + min(drive_down - negative + slack_down, 0.0)) / mass
+            new_modes[j] = _HELD
             expected[j] = slide - d_hat[j]   # the estimator adds d_hat for a held joint
         self._expected = expected
         self._modes = new_modes
+
+
+def _frozen(values: list[Any]) -> npt.NDArray[Any]:
+    """A read-only array of values: outputs are shared with their readers, never written."""
+    array = np.array(values)
+    array.setflags(write=False)
+    return array
+
+
+def _control_output(fields: dict[str, Any]) -> ControlOutput:
+    """ControlOutput(**fields) without the frozen dataclass's __init__, which sets each
+    field through object.__setattr__ (about 1 us a tick): the same frozen instance, its
+    __dict__ set at once. fields must name every field (the tests compare the two)."""
+    output = object.__new__(ControlOutput)
+    object.__setattr__(output, '__dict__', fields)
+    return output
+
+
+def _shared(cache: dict[tuple[int, ...], IntArray], values: list[int]) -> IntArray:
+    """_frozen(values), built once per pattern: the modes take only a few (at most 3^dof),
+    and a dict look-up is cheaper than making an array."""
+    key = tuple(values)
+    array = cache.get(key)
+    if array is None:
+        array = cache[key] = _frozen(values)
+    return array

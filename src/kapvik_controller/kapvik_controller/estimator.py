@@ -224,20 +224,31 @@ class JointStateEstimator:
             _update_matrix(self._transitions[mode], self._inputs[mode],
                            steady[mode][:, 0] / variance) for mode in JointMode])
 
-        # Workspace rows: q, qd, d of every joint, then u, then z.
-        self._workspace = np.zeros((5, dof))
-        self._state_t = self._workspace[:3].T              # (dof, 3) view of the state
-        self._next = np.zeros((dof, 3))                    # steady update result
+        # Two workspaces: the steady update writes the state into the spare one, which then
+        # becomes the current one (no copy back).
+        self._work, self._spare = _Workspace(dof), _Workspace(dof)
         self._covariance = np.zeros((dof, 3, 3))
+        self._position_variance = self._covariance[:, 0, 0]
         self._modes = np.full(dof, JointMode.MOVING, dtype=np.int_)
         self._converged = np.zeros(dof, dtype=bool)
         self._all_converged = False
         self._exact_steps = 0
-        self._predicted = np.zeros((dof, 3))
-        self._input_term = np.zeros((dof, 3))
+        # Buffers of the exact step, and the views of them it uses (built once: making a
+        # view costs about as much as a ufunc on 4 joints). Vectors are (3, dof) rows q, qd,
+        # d like the workspace: ufuncs on contiguous rows are the cheaper ones.
+        self._predicted = np.zeros((3, dof))
+        self._predicted_columns = self._predicted.T[:, :, None]   # (dof, 3, 1)
+        self._input_term = np.zeros((3, dof))
         self._prior = np.zeros((dof, 3, 3))
+        self._prior_columns = self._prior[:, :, 0].T       # P H', (3, dof)
+        self._prior_rows = self._prior[:, None, 0, :]      # H P, (dof, 1, 3)
+        self._prior_variance = self._prior[:, 0, 0]        # H P H'
+        self._denominator = np.zeros(dof)
+        self._innovation = np.zeros(dof)
         self._scratch = np.zeros((dof, 3, 3))
-        self._gain = np.zeros((dof, 3))
+        self._gain = np.zeros((3, dof))
+        self._gain_columns = self._gain.T[:, :, None]      # (dof, 3, 1)
+        self._models_by_modes: dict[tuple[int, ...], _Models] = {}
         self._slip_mean = [0.0] * dof             # running mean of a stuck joint's innovation
         self._slip_limit = SLIP_THRESHOLD * self.position_noise_stddev * math.sqrt(
             SLIP_SMOOTHING / (2.0 - SLIP_SMOOTHING))
@@ -250,18 +261,18 @@ class JointStateEstimator:
     # -- public ------------------------------------------------------------------------
     @property
     def positions(self) -> FloatArray:
-        """rad, q_hat (a view, overwritten by the next update)."""
-        return self._workspace[0]
+        """rad, q_hat (a view into the estimator's workspace: copy it to keep it)."""
+        return self._work.positions
 
     @property
     def velocities(self) -> FloatArray:
-        """rad/s, qd_hat (a view, overwritten by the next update)."""
-        return self._workspace[1]
+        """rad/s, qd_hat (a view into the estimator's workspace: copy it to keep it)."""
+        return self._work.velocities
 
     @property
     def disturbance(self) -> FloatArray:
         """rad/s^2, d_hat: the acceleration the model misses in motion (a view)."""
-        return self._workspace[2]
+        return self._work.disturbance
 
     @property
     def position_stddev(self) -> FloatArray:
@@ -271,7 +282,7 @@ class JointStateEstimator:
     def position_stddev_values(self) -> list[float]:
         """position_stddev as a list, cached while the covariance stays at steady state."""
         if self._stddev_cache is None:
-            self._stddev_cache = np.sqrt(self._covariance[:, 0, 0]).tolist()
+            self._stddev_cache = np.sqrt(self._position_variance).tolist()
         return self._stddev_cache
 
     @property
@@ -292,7 +303,7 @@ class JointStateEstimator:
 
     def state_lists(self) -> tuple[list[float], list[float], list[float]]:
         """(q_hat, qd_hat, d_hat) as Python lists: cheaper than arrays for per-joint math."""
-        q, qd, d = self._workspace[:3].tolist()
+        q, qd, d = self._work.state_rows.tolist()
         return q, qd, d
 
     @property
@@ -305,17 +316,18 @@ class JointStateEstimator:
         moved in the direction it is about to move."""
         if not math.isfinite(value):
             raise ValueError(f'disturbance must be finite, got {value}')
-        self._workspace[2, joint] = value
+        self._work.disturbance[joint] = value
 
     def reset(self, positions: npt.ArrayLike, velocities: npt.ArrayLike | None = None) -> None:
         """Start from positions (rad, one reading's worth of trust), velocities (rad/s,
         default rest) and no disturbance, all joints MOVING."""
         q = self._checked(positions, 'reset positions')
         qd = None if velocities is None else self._checked(velocities, 'reset velocities')
-        self._workspace[:] = 0.0
-        self._workspace[0] = q
+        work = self._work
+        work.rows[:] = 0.0
+        work.positions[:] = q
         if qd is not None:
-            self._workspace[1] = qd
+            work.velocities[:] = qd
         self._covariance[:] = np.diag([self._measurement_variance,
                                        self._initial_velocity_variance,
                                        self._initial_disturbance_variance])
@@ -341,33 +353,33 @@ class JointStateEstimator:
             for MOVING joints).
         modes: JointMode per joint over this period (default: unchanged; all MOVING after
             a reset).
-        Returns (q_hat, qd_hat), views overwritten by the next update.
+        Returns (q_hat, qd_hat), views into the workspace (copy them to keep them).
         """
         if not self.initialized:
             if measured_positions is None:
                 raise ValueError('the estimator needs a reading (or reset()) to start')
             self.reset(measured_positions)
-            return self._workspace[0], self._workspace[1]
+            return self._work.positions, self._work.velocities
         if modes is not None:
             if isinstance(modes, np.ndarray):
                 modes = modes.tolist()
             if modes != self._mode_list:
-                self._switch_modes(np.asarray(modes))
-        workspace = self._workspace
-        workspace[3] = expected_acceleration
+                self._switch_modes(modes)
+        work = self._work
+        work.inputs[:] = expected_acceleration
         if measured_positions is None:
             self.missed_readings += 1
             self._exact_step(None)
         else:
             self.missed_readings = 0
-            workspace[4] = measured_positions
+            work.readings[:] = measured_positions
             if self._stuck_joints:
                 self._watch_slip()
             if self._all_converged:
                 self._steady_step()
             else:
-                self._exact_step(workspace[4])
-        return workspace[0], workspace[1]
+                self._exact_step(work.readings)
+        return self._work.positions, self._work.velocities
 
     # -- internals -----------------------------------------------------------------------
     def _checked(self, values: npt.ArrayLike, what: str) -> FloatArray:
@@ -378,30 +390,32 @@ class JointStateEstimator:
 
     def _watch_slip(self) -> None:
         """Running mean of each stuck joint's innovation; beyond its noise: slipping."""
-        readings, estimates = self._workspace[4].tolist(), self._workspace[0].tolist()
+        readings, estimates = self._work.readings.tolist(), self._work.positions.tolist()
         mean, slipping, limit = self._slip_mean, self._slipping, self._slip_limit
         for joint in self._stuck_joints:
-            mean[joint] += SLIP_SMOOTHING * (readings[joint] - estimates[joint] - mean[joint])
-            slipping[joint] = abs(mean[joint]) > limit
+            mean[joint] = average = mean[joint] + SLIP_SMOOTHING * (
+                readings[joint] - estimates[joint] - mean[joint])
+            slipping[joint] = abs(average) > limit
 
     def _steady_step(self) -> None:
         """Every joint at its mode's steady state: x_j = M_mode(j) @ (x_j, u_j, z_j)."""
-        workspace = self._workspace
-        np.matmul(self._joint_updates, workspace.T[:, :, None], out=self._next[:, :, None])
-        workspace[:3] = self._next.T
+        work, spare = self._work, self._spare
+        np.matmul(self._models.joint_updates, work.columns, out=spare.state_columns)
+        self._work, self._spare = spare, work
 
     def _exact_step(self, measured_positions: FloatArray | None) -> None:
         """The Kalman filter step with each joint's covariance."""
         self._stddev_cache = None
-        state, covariance = self._state_t, self._covariance
+        work, models = self._work, self._models
+        state, covariance = work.state_rows, self._covariance
         predicted, prior, scratch = self._predicted, self._prior, self._scratch
         # Predict: x = A x + B u, P = A P A' + Q.
-        np.matmul(self._transition, state[:, :, None], out=predicted[:, :, None])
-        np.multiply(self._input, self._workspace[3][:, None], out=self._input_term)
+        np.matmul(models.transition, work.state_columns, out=self._predicted_columns)
+        np.multiply(models.input_rows, work.inputs, out=self._input_term)
         predicted += self._input_term
-        np.matmul(self._covariance_transition, covariance, out=scratch)
-        np.matmul(scratch, self._transition_t, out=prior)
-        prior += self._process_noise
+        np.matmul(models.covariance_transition, covariance, out=scratch)
+        np.matmul(scratch, models.transition_t, out=prior)
+        prior += models.process_noise
         if measured_positions is None:
             state[:] = predicted
             covariance[:] = prior
@@ -410,21 +424,23 @@ class JointStateEstimator:
             return
         # Correct with the reading: K = P H' / (H P H' + r), H = [1 0 0].
         gain = self._gain
-        np.divide(prior[:, :, 0], (prior[:, 0, 0] + self._measurement_variance)[:, None],
-                  out=gain)
-        innovation = measured_positions - predicted[:, 0]
-        np.multiply(gain, innovation[:, None], out=state)
+        np.add(self._prior_variance, self._measurement_variance, out=self._denominator)
+        np.divide(self._prior_columns, self._denominator, out=gain)
+        np.subtract(measured_positions, predicted[0], out=self._innovation)
+        np.multiply(gain, self._innovation, out=state)
         state += predicted
-        np.multiply(gain[:, :, None], prior[:, None, 0, :], out=scratch)
+        np.multiply(self._gain_columns, self._prior_rows, out=scratch)
         np.subtract(prior, scratch, out=covariance)
         self._exact_steps += 1
         if self._exact_steps % CONVERGENCE_CHECK_PERIOD == 0:
             self._check_convergence()
 
     def _check_convergence(self) -> None:
-        steady = self._steady_posteriors[self._modes]
-        close = np.abs(self._covariance - steady) <= CONVERGED_RELATIVE * np.abs(steady)
-        converged = np.all(close | ~self._converging[self._modes], axis=(1, 2))
+        models = self._models
+        steady = models.steady
+        close = np.abs(self._covariance - steady) <= models.tolerance
+        close |= models.frozen
+        converged = close.reshape(self.dof, 9).all(axis=1)   # cheaper than axis=(1, 2)
         for joint in np.flatnonzero(converged & ~self._converged):
             # Snap to the steady state (keeping a frozen d variance) so that the steady
             # update is exactly this joint's filter from now on.
@@ -433,19 +449,26 @@ class JointStateEstimator:
         self._converged[:] = converged
         self._all_converged = bool(converged.all())
 
-    def _switch_modes(self, modes: IntArray) -> None:
+    def _switch_modes(self, modes: Sequence[int]) -> None:
         """Make each joint's state and covariance fit its new mode."""
-        modes = np.asarray(modes)
-        if modes.shape != (self.dof,) or not np.all((modes >= 0) & (modes <= 2)):
-            raise ValueError(f'modes must be {self.dof} JointMode values, got {modes!r}')
-        for joint in np.flatnonzero(modes != self._modes):
-            new, old = int(modes[joint]), int(self._modes[joint])
+        if isinstance(modes, list) and len(modes) == self.dof and all(
+                isinstance(mode, int) and 0 <= mode <= 2 for mode in modes):
+            # the usual case, checked without numpy calls (a mode change is a worst case)
+            changed = [joint for joint, (new, old) in enumerate(zip(modes, self._mode_list))
+                       if new != old]
+        else:
+            array = np.asarray(modes)
+            if array.shape != (self.dof,) or not np.all((array >= 0) & (array <= 2)):
+                raise ValueError(f'modes must be {self.dof} JointMode values, got {array!r}')
+            changed = np.flatnonzero(array != self._modes).tolist()
+        for joint in changed:
+            new, old = int(modes[joint]), self._mode_list[joint]
             covariance = self._covariance[joint]
             if new != JointMode.MOVING:
                 # d neither acts nor is learned: no correlation may carry readings into it.
                 covariance[2, :2] = covariance[:2, 2] = 0.0
             if new == JointMode.STUCK:
-                self._workspace[1, joint] = 0.0   # at rest, exactly
+                self._work.velocities[joint] = 0.0   # at rest, exactly
                 covariance[1, :] = covariance[:, 1] = 0.0
             if new == JointMode.MOVING and old != JointMode.MOVING:
                 # Friction is least known at breakaway: d (kept, or set by the caller with
@@ -458,22 +481,60 @@ class JointStateEstimator:
         self._select_models()
 
     def _select_models(self) -> None:
-        """Each joint's model for its mode, gathered once per change of modes."""
+        """Each joint's model for its mode, gathered once per set of modes (there are at
+        most 3^dof, and the arm goes back and forth between a few of them)."""
         self._stddev_cache = None
         modes = self._modes
-        self._transition = self._transitions[modes]
-        self._covariance_transition = self._covariance_transitions[modes]
-        self._transition_t = self._covariance_transition.transpose(0, 2, 1).copy()
-        self._input = self._inputs[modes]
-        self._process_noise = self._process_noises[modes]
-        self._joint_updates = self._steady_updates[modes]   # (dof, 3, 5)
         self._mode_list = modes.tolist()
+        key = tuple(self._mode_list)
+        models = self._models_by_modes.get(key)
+        if models is None:
+            covariance_transition = self._covariance_transitions[modes]
+            steady = self._steady_posteriors[modes]
+            models = _Models(
+                transition=self._transitions[modes],
+                covariance_transition=covariance_transition,
+                transition_t=covariance_transition.transpose(0, 2, 1).copy(),
+                input_rows=self._inputs[modes].T.copy(),
+                process_noise=self._process_noises[modes],
+                joint_updates=self._steady_updates[modes],   # (dof, 3, 5)
+                steady=steady, tolerance=CONVERGED_RELATIVE * np.abs(steady),
+                frozen=~self._converging[modes])
+            self._models_by_modes[key] = models
+        self._models = models
         self._stuck_joints = [joint for joint, mode in enumerate(self._mode_list)
                               if mode == JointMode.STUCK]
         for joint, mode in enumerate(self._mode_list):
             if mode != JointMode.STUCK:
                 self._slip_mean[joint] = 0.0
                 self._slipping[joint] = False
+
+
+class _Workspace:
+    """Rows q, qd, d of every joint, then u, then z; and the views of them the steps use."""
+
+    def __init__(self, dof: int) -> None:
+        self.rows = np.zeros((5, dof))
+        self.positions, self.velocities, self.disturbance = self.rows[:3]
+        self.inputs, self.readings = self.rows[3], self.rows[4]
+        self.state_rows = self.rows[:3]
+        self.state_columns = self.rows[:3].T[:, :, None]   # (dof, 3, 1): x of each joint
+        self.columns = self.rows.T[:, :, None]             # (dof, 5, 1): (x, u, z) per joint
+
+
+@dataclass(frozen=True)
+class _Models:
+    """Each joint's model for its mode, stacked (dof, ...), for one set of modes."""
+
+    transition: FloatArray               # A of the state
+    covariance_transition: FloatArray    # A of the covariance (d frozen while held)
+    transition_t: FloatArray             # its transpose, contiguous
+    input_rows: FloatArray               # B, (3, dof)
+    process_noise: FloatArray            # Q
+    joint_updates: FloatArray            # (dof, 3, 5) steady updates
+    steady: FloatArray                   # steady posterior covariances
+    tolerance: FloatArray                # converged within this of steady
+    frozen: npt.NDArray[np.bool_]        # entries that do not converge (d unless moving)
 
 
 def _posterior(transition: FloatArray, process_noise: FloatArray, variance: float
