@@ -2,10 +2,10 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 115510000000
+    nanoseconds: 116500000000
   starting_time:
     nanoseconds_since_epoch: 0
-  message_count: 47483
+  message_count: 47893
   topics_with_message_count:
   - topic_metadata:
       name: /controller/state
@@ -28,7 +28,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_356d4acc4a69a0da8754c8a5a10b845344489da1d22e0335ed80e5633be5ed90
-    message_count: 11551
+    message_count: 11651
   - topic_metadata:
       name: /effort_command
       type: sensor_msgs/msg/JointState
@@ -50,7 +50,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-    message_count: 11551
+    message_count: 11651
   - topic_metadata:
       name: /joint_states
       type: sensor_msgs/msg/JointState
@@ -72,7 +72,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-    message_count: 11551
+    message_count: 11651
   - topic_metadata:
       name: /planned_trajectory
       type: trajectory_msgs/msg/JointTrajectory
@@ -116,7 +116,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_4aa271443b804a4ccde94096213425278899d366f7d81ef32608aaaf52e19af3
-    message_count: 119
+    message_count: 120
   - topic_metadata:
       name: /plant/joint_states
       type: sensor_msgs/msg/JointState
@@ -138,7 +138,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-    message_count: 11552
+    message_count: 11651
   - topic_metadata:
       name: /plant/status
       type: kapvik_interfaces/msg/PlantStatus
@@ -160,7 +160,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_19065982a296eebaeda31592d09a7bfa7edfd702245d50c1ec22851ad0b10651
-    message_count: 1157
+    message_count: 1167
   - topic_metadata:
       name: /robot_description
       type: std_msgs/msg/String
@@ -192,7 +192,7 @@ rosbag2_bagfile_information:
     starting_time:
       nanoseconds_since_epoch: 0
     duration:
-      nanoseconds: 115510000000
-    message_count: 47483
+      nanoseconds: 116500000000
+    message_count: 47893
   custom_data: null
   ros_distro: jazzy
