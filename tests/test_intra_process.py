@@ -140,6 +140,8 @@ def test_sim_time_comes_over_the_bus_in_publish_order(ros_context, graph):
     IntraProcessBus(ros_context)
     plant = make('plant')
     follower = make('follower', parameter_overrides=[Parameter('use_sim_time', value=True)])
+    other = make('other', parameter_overrides=[Parameter('use_sim_time', value=True)])
+    intra_process.create_subscription(other, JointState, 'state', lambda msg: None, LOOP_QOS)
     clock_publisher = intra_process.create_publisher(plant, Clock, 'clock', LOOP_QOS)
     state_publisher = intra_process.create_publisher(plant, JointState, 'state', LOOP_QOS)
     seen = []   # (stamp of the message, the follower's clock when it arrives)
@@ -155,3 +157,4 @@ def test_sim_time_comes_over_the_bus_in_publish_order(ros_context, graph):
         state_publisher.publish(msg)
     assert spin_until(executor, lambda: len(seen) == 50)
     assert all(stamp == clock for stamp, clock in seen), seen
+    assert other.get_clock().now().nanoseconds == 50 * 1_000_000_000   # every member's clock

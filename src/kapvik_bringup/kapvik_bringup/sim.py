@@ -149,7 +149,8 @@ class _Supervisor:
         create_subscription(node, ControllerState, 'controller/state', self.on_controller, qos)
         create_subscription(node, PlantStatus, 'plant/status', self.on_status, qos)
         self.trajectory_end_ns: int | None = None
-        self.latest_ns = -1    # the newest true state's stamp
+        self.latest_ns = -1              # the newest true state's stamp
+        self.latest_reference_ns = -1    # the newest controller state's stamp
         node.create_subscription(JointTrajectory, 'planned_trajectory', self.on_trajectory,
                                  LATCHED_QOS)
         self.action_client = ActionClient(node, MoveToConfiguration, 'move_to_configuration')
@@ -166,7 +167,9 @@ class _Supervisor:
         self.latest_ns = max(self.latest_ns, stamp)
 
     def on_controller(self, msg: Any) -> None:
-        self.reference_by_stamp[self._stamp(msg)] = list(msg.reference_position)
+        stamp = self._stamp(msg)
+        self.reference_by_stamp[stamp] = list(msg.reference_position)
+        self.latest_reference_ns = max(self.latest_reference_ns, stamp)
 
     def on_status(self, msg: Any) -> None:
         self.saturated_by_stamp[self._stamp(msg)] = list(msg.saturated)
@@ -177,8 +180,9 @@ class _Supervisor:
             self.trajectory_end_ns = self._stamp(msg) + last.sec * 1_000_000_000 + last.nanosec
 
     def reached(self, stamp_ns: int) -> bool:
-        """A true state stamped stamp_ns or later has arrived."""
-        return self.latest_ns >= stamp_ns
+        """The true state and the controller's state of the tick stamped stamp_ns (or of a
+        later one) have both arrived: that tick is complete in the metrics."""
+        return min(self.latest_ns, self.latest_reference_ns) >= stamp_ns
 
     def on_feedback(self, feedback_msg: Any) -> None:
         self.last_feedback = feedback_msg.feedback

@@ -65,6 +65,7 @@ class IntraProcessBus:
             raise RuntimeError('this Context has an intra-process bus already')
         _BUSES[context] = self
         self._subscribers: dict[str, list[_Endpoint]] = {}
+        self._readers: dict[str, int] = {}   # DDS readers of the members, per topic
         self._queue: deque[tuple[Callable[[Any], None], Any]] = deque()
         self._member: weakref.ReferenceType[Node] | None = None   # whose executor runs us
         self._scheduled = False
@@ -86,23 +87,34 @@ class IntraProcessBus:
             return
         self._clock_nodes.add(id(node))
         self._time_source.attach_clock(node.get_clock())
-        # its own TimeSource's /clock reader counts as a subscriber on the bus
-        self._subscribers.setdefault(CLOCK_TOPIC, []).append(
-            _Endpoint(self._time_source.clock_callback, raw=False))
+        # its own TimeSource's /clock reader counts as a reader on the bus; the bus's one
+        # TimeSource sets every member's clock
+        self._readers[CLOCK_TOPIC] = self._readers.get(CLOCK_TOPIC, 0) + 1
+        if len(self._clock_nodes) == 1:
+            self._subscribers.setdefault(CLOCK_TOPIC, []).append(
+                _Endpoint(self._time_source.clock_callback, raw=False))
 
     def add_subscription(self, node: Node, subscription: Subscription,
                          callback: Callable[[Any], None], raw: bool) -> None:
         self._join(node)
-        self._subscribers.setdefault(subscription.topic_name, []).append(
-            _Endpoint(callback, raw))
+        topic = subscription.topic_name
+        self._subscribers.setdefault(topic, []).append(_Endpoint(callback, raw))
+        self._readers[topic] = self._readers.get(topic, 0) + 1
 
     def remove_subscription(self, subscription: Subscription,
                             callback: Callable[[Any], None]) -> None:
-        endpoints = self._subscribers.get(subscription.topic_name, [])
-        endpoints[:] = [endpoint for endpoint in endpoints if endpoint.callback != callback]
+        topic = subscription.topic_name
+        endpoints = self._subscribers.get(topic, [])
+        kept = [endpoint for endpoint in endpoints if endpoint.callback != callback]
+        self._readers[topic] = self._readers.get(topic, 0) - (len(endpoints) - len(kept))
+        endpoints[:] = kept
 
     def local_subscribers(self, topic: str) -> list[_Endpoint]:
         return self._subscribers.get(topic, [])
+
+    def local_readers(self, topic: str) -> int:
+        """How many of the topic's DDS readers belong to the bus's members."""
+        return self._readers.get(topic, 0)
 
     def executor(self) -> Any:
         """The executor spinning the bus's nodes (None before they are added to one)."""
@@ -165,7 +177,7 @@ class LoopPublisher:
         now = time.monotonic()
         if now >= self._next_graph_check:
             self._next_graph_check = now + GRAPH_REFRESH
-            local = len(self._bus.local_subscribers(self.topic_name)) if self._bus else 0
+            local = self._bus.local_readers(self.topic_name) if self._bus else 0
             self._outside = self.node.count_subscribers(self.topic_name) > local
         return self._outside
 
