@@ -1,7 +1,8 @@
 """recorder_node: records the graph's topics to an MCAP bag in rosbag2's layout.
 
 Messages are taken as serialized CDR (raw subscriptions: no decode, no re-encode) and
-written by kapvik_bringup.bag_writer. Every topic is subscribed with the QoS its publishers
+written by kapvik_bringup.bag_writer. On an intra-process bus (kapvik sim in one process)
+the bus hands over the same CDR, serialized once per message by rclpy. Every topic is subscribed with the QoS its publishers
 offer, the way `ros2 bag record` adapts: reliable if every publisher is reliable, transient
 local if every publisher is (so the latched /robot_description, /planned_trajectory and
 /planner/status already published before the recorder started are recorded too).
