@@ -158,3 +158,20 @@ def test_sim_time_comes_over_the_bus_in_publish_order(ros_context, graph):
     assert spin_until(executor, lambda: len(seen) == 50)
     assert all(stamp == clock for stamp, clock in seen), seen
     assert other.get_clock().now().nanoseconds == 50 * 1_000_000_000   # every member's clock
+
+
+def test_a_destroyed_subscription_gets_nothing_more(ros_context, graph):
+    executor, make = graph
+    bus = IntraProcessBus(ros_context)
+    talker, listener = make('talker'), make('listener')
+    received = []
+    subscription = intra_process.create_subscription(listener, JointState, 'chatter',
+                                                     received.append, LOOP_QOS)
+    publisher = intra_process.create_publisher(talker, JointState, 'chatter', LOOP_QOS)
+    publisher.publish(_state(1))
+    assert spin_until(executor, lambda: len(received) == 1)
+    intra_process.destroy_subscription(listener, subscription, received.append)
+    assert bus.local_subscribers('/chatter') == [] and bus.local_readers('/chatter') == 0
+    publisher.publish(_state(2))
+    spin_until(executor, lambda: False, timeout=0.2)
+    assert len(received) == 1
