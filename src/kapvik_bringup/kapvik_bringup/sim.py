@@ -145,9 +145,11 @@ class _Supervisor:
         self.true_by_stamp: dict[int, tuple[list[float], list[float]]] = {}
         self.reference_by_stamp: dict[int, list[float]] = {}
         self.saturated_by_stamp: dict[int, list[bool]] = {}
-        create_subscription(node, JointState, 'plant/joint_states', self.on_true_state, qos)
-        create_subscription(node, ControllerState, 'controller/state', self.on_controller, qos)
-        create_subscription(node, PlantStatus, 'plant/status', self.on_status, qos)
+        self.loop_subscriptions = (
+            create_subscription(node, JointState, 'plant/joint_states', self.on_true_state, qos),
+            create_subscription(node, ControllerState, 'controller/state', self.on_controller,
+                                qos),
+            create_subscription(node, PlantStatus, 'plant/status', self.on_status, qos))
         self.trajectory_end_ns: int | None = None
         self.latest_ns = -1              # the newest true state's stamp
         self.latest_reference_ns = -1    # the newest controller state's stamp
@@ -178,6 +180,12 @@ class _Supervisor:
         if msg.points:
             last = msg.points[-1].time_from_start
             self.trajectory_end_ns = self._stamp(msg) + last.sec * 1_000_000_000 + last.nanosec
+
+    def connected(self) -> bool:
+        """Each loop topic it listens to has a publisher matched: no tick will be missed
+        (the lockstep plant pauses after a few ticks, so a late match would miss them)."""
+        return all(subscription.get_publisher_count() > 0
+                   for subscription in self.loop_subscriptions)
 
     def reached(self, stamp_ns: int) -> bool:
         """The true state and the controller's state of the tick stamped stamp_ns (or of a
@@ -292,6 +300,8 @@ def run_scenario(robot: RobotDescription, scenario: Route, options: SimOptions
             _spin_until(executor, lambda: _recorder_connected(runner), 60.0,
                         'the recorder to subscribe to the control loop')
         if options.mode == 'lockstep':
+            _spin_until(executor, supervisor.connected, 60.0,
+                        'the plant and the controller to connect to the runner')
             _run_plant(executor, runner, GOAL_TIME_NS)
         goal_sent_wall = time.monotonic()
         result = _drive(executor, supervisor, scenario, options, say)
