@@ -148,14 +148,15 @@ def test_realtime_watchdog_brakes_and_releases(robot, ros_context):
 
 
 def _run(executor, node, pause_at_ns):
-    from builtin_interfaces.msg import Time
     from kapvik_interfaces.srv import RunSimulation
     from ros_helpers import spin_until_future
+
+    from kapvik_description.stamps import time_msg
 
     client = node.create_client(RunSimulation, 'plant/run')
     assert spin_until(executor, client.service_is_ready, 10.0)
     response = spin_until_future(executor, client.call_async(RunSimulation.Request(
-        pause_at=Time(sec=pause_at_ns // 10**9, nanosec=pause_at_ns % 10**9))))
+        pause_at=time_msg(pause_at_ns))))
     node.destroy_client(client)
     return response
 

@@ -25,6 +25,7 @@ import numpy as np
 
 from kapvik_bringup.tracking_metrics import RunMetrics, tracking_metrics
 from kapvik_description import RobotDescription, Route
+from kapvik_description.stamps import nanoseconds, time_msg
 
 # (package, executable, module with the node class, class name)
 NODES = {
@@ -161,7 +162,7 @@ class _Supervisor:
 
     @staticmethod
     def _stamp(msg: Any) -> int:
-        return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        return nanoseconds(msg.header.stamp)
 
     def on_true_state(self, msg: Any) -> None:
         stamp = self._stamp(msg)
@@ -178,8 +179,8 @@ class _Supervisor:
 
     def on_trajectory(self, msg: Any) -> None:
         if msg.points:
-            last = msg.points[-1].time_from_start
-            self.trajectory_end_ns = self._stamp(msg) + last.sec * 1_000_000_000 + last.nanosec
+            self.trajectory_end_ns = self._stamp(msg) + nanoseconds(
+                msg.points[-1].time_from_start)
 
     def connected(self) -> bool:
         """Each loop topic it listens to has a publisher matched: no tick will be missed
@@ -233,13 +234,11 @@ def _start_clock(executor: Any, runner: Any) -> None:
 def _run_plant(executor: Any, runner: Any, pause_at_ns: int) -> None:
     """Start or resume the lockstep plant; it pauses at pause_at_ns of simulated time
     (0: never)."""
-    from builtin_interfaces.msg import Time
     from kapvik_interfaces.srv import RunSimulation
 
     client = runner.create_client(RunSimulation, 'plant/run')
     _spin_until(executor, client.service_is_ready, 60.0, 'the plant')
-    future = client.call_async(RunSimulation.Request(pause_at=Time(
-        sec=pause_at_ns // 1_000_000_000, nanosec=pause_at_ns % 1_000_000_000)))
+    future = client.call_async(RunSimulation.Request(pause_at=time_msg(pause_at_ns)))
     _spin_until(executor, future.done, 30.0, 'the plant to answer /plant/run')
     runner.destroy_client(client)
 

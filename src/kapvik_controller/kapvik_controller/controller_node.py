@@ -56,17 +56,13 @@ from kapvik_description import intra_process, load_description
 from kapvik_description.joint_state_io import joint_state_msg, read_joint_vector
 from kapvik_description.node_main import run_node
 from kapvik_description.qos import LATCHED_QOS, LOOP_QOS
+from kapvik_description.stamps import NANOSECONDS, nanoseconds
 from kapvik_dynamics.dynamics import ArmDynamics
 
 FloatArray = npt.NDArray[np.float64]
 
 MODES = ('lockstep', 'realtime')
-NANOSECONDS = 1_000_000_000
 LOG_THROTTLE = 1.0           # s between repeated warnings
-
-
-def _nanoseconds(stamp: Any) -> int:
-    return int(stamp.sec) * NANOSECONDS + int(stamp.nanosec)
 
 
 class _NothingToPredict(ValueError):
@@ -239,13 +235,13 @@ class ControllerNode(Node):
             columns[field] = np.array(rows, dtype=float)[:, order]
         times = np.array([point.time_from_start.sec + point.time_from_start.nanosec * 1e-9
                           for point in msg.points])
-        start_ns = _nanoseconds(msg.header.stamp)
+        start_ns = nanoseconds(msg.header.stamp)
         start = self.get_clock().now().nanoseconds if start_ns == 0 else start_ns
         return SampledTrajectory(start * 1e-9, times, columns['positions'],
                                  columns['velocities'], columns['accelerations'])
 
     def on_reading(self, msg: JointState) -> None:
-        stamp_ns = _nanoseconds(msg.header.stamp)
+        stamp_ns = nanoseconds(msg.header.stamp)
         try:
             reading = self._reading_from(msg, stamp_ns)
         except _NothingToPredict:

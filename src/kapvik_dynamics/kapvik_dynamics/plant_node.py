@@ -45,19 +45,9 @@ from kapvik_description import intra_process, load_description
 from kapvik_description.joint_state_io import joint_state_msg, read_joint_vector
 from kapvik_description.node_main import run_node
 from kapvik_description.qos import LOOP_QOS
+from kapvik_description.stamps import NANOSECONDS, nanoseconds, time_msg
 from kapvik_dynamics.dynamics import ArmDynamics
 from kapvik_dynamics.plant import ArmPlant
-
-NANOSECONDS = 1_000_000_000
-
-
-def stamp_from_nanoseconds(nanoseconds: int) -> TimeMsg:
-    return TimeMsg(sec=nanoseconds // NANOSECONDS, nanosec=nanoseconds % NANOSECONDS)
-
-
-def nanoseconds_from_stamp(stamp: TimeMsg) -> int:
-    return stamp.sec * NANOSECONDS + stamp.nanosec
-
 
 def _descriptor(description: str, kind: int, *, read_only: bool = False,
                 low: float | None = None, high: float | None = None) -> ParameterDescriptor:
@@ -184,11 +174,11 @@ class PlantNode(Node):
             self.get_logger().warning(f'rejected /effort_command: {error}',
                                       throttle_duration_sec=1.0)
             return
-        if self.mode == 'lockstep' and nanoseconds_from_stamp(msg.header.stamp) != self.tick_ns:
+        if self.mode == 'lockstep' and nanoseconds(msg.header.stamp) != self.tick_ns:
             # An answer to an earlier reading (or a confused publisher): not this tick's.
             self.rejected_commands += 1
             self.get_logger().warning(
-                f'ignored /effort_command stamped {nanoseconds_from_stamp(msg.header.stamp)} ns '
+                f'ignored /effort_command stamped {nanoseconds(msg.header.stamp)} ns '
                 f'while waiting for tick {self.tick_ns} ns', throttle_duration_sec=1.0)
             return
         self.commanded_effort = torque
@@ -213,7 +203,7 @@ class PlantNode(Node):
 
     def on_run_request(self, request: RunSimulation.Request,
                        response: RunSimulation.Response) -> RunSimulation.Response:
-        pause_ns = nanoseconds_from_stamp(request.pause_at)
+        pause_ns = nanoseconds(request.pause_at)
         self.pause_ns = pause_ns or None
         self.start_requested = True
         if self.paused_with_command and (self.pause_ns is None or self.pause_ns > self.tick_ns):
@@ -222,7 +212,7 @@ class PlantNode(Node):
         response.success = True
         response.message = ('running on' if self.pause_ns is None else
                             f'pausing at {self.pause_ns / NANOSECONDS:.3f} s')
-        response.now = stamp_from_nanoseconds(self.tick_ns)
+        response.now = time_msg(self.tick_ns)
         return response
 
     # -- lockstep --------------------------------------------------------------------------
@@ -262,7 +252,7 @@ class PlantNode(Node):
         self.publish_tick()
 
     def publish_tick(self) -> None:
-        stamp = stamp_from_nanoseconds(self.tick_ns)
+        stamp = time_msg(self.tick_ns)
         self.clock_publisher.publish(Clock(clock=stamp))
         self.publish_state(stamp)
         self.waiting_since = time.monotonic()
@@ -292,7 +282,7 @@ class PlantNode(Node):
             effort=self.plant.applied_torque))
         # Status on every saturated step or change, else at a low rate: it is per-tick
         # information only while something happens.
-        now_ns = nanoseconds_from_stamp(stamp)
+        now_ns = nanoseconds(stamp)
         summary = (tuple(self.saturated), tuple(self.at_limit), self.rejected_commands,
                    self.braking)
         if (not any(self.saturated) and summary == self.last_status
