@@ -69,7 +69,6 @@ class IntraProcessBus:
         self._queue: deque[tuple[Callable[[Any], None], Any]] = deque()
         self._member: weakref.ReferenceType[Node] | None = None   # whose executor runs us
         self._scheduled = False
-        self._executor: Any = None
         self._time_source = TimeSource()   # no node: it never subscribes to /clock itself
         self._time_source.ros_time_is_active = True
         self._clock_nodes: set[int] = set()
@@ -119,10 +118,8 @@ class IntraProcessBus:
 
     def executor(self) -> Any:
         """The executor spinning the bus's nodes (None before they are added to one)."""
-        if self._executor is None:   # looked up once: publish() asks for every message
-            node = None if self._member is None else self._member()
-            self._executor = None if node is None else node.executor
-        return self._executor
+        node = None if self._member is None else self._member()
+        return None if node is None else node.executor
 
     # -- delivery --------------------------------------------------------------------------
     def post(self, endpoints: list[_Endpoint], msg: Any) -> None:
