@@ -28,6 +28,7 @@ import numpy.typing as npt
 
 from kapvik_bringup.bag_writer import QosProfile
 from kapvik_description import RobotDescription
+from kapvik_description.cdr import CDR_LITTLE_ENDIAN, UINT32_LE, cdr_string, padding
 from kapvik_description.joint_state_io import read_joint_vector
 from kapvik_dynamics.kinematics import Kinematics
 
@@ -105,23 +106,6 @@ class ArmTransforms:
         return np.concatenate([self.kinematics.joint_transforms(q), self.tool_transform[None]])
 
 
-# Plain CDR (XCDR1) as ROS 2 publishes it: a 4-byte encapsulation header (0, 1 = little
-# endian, 0, 0 = big endian, then two option bytes), then the body, whose alignment counts
-# from the end of that header: 4 for (u)int32 and string lengths, 8 for float64.
-CDR_LITTLE_ENDIAN = b'\x00\x01\x00\x00'
-_UINT32_LE = struct.Struct('<I')
-
-
-def _padding(body_offset: int, alignment: int) -> int:
-    return -body_offset % alignment
-
-
-def cdr_string(text: str) -> bytes:
-    """A CDR string: uint32 length (with the terminating NUL), the UTF-8 bytes, NUL."""
-    encoded = text.encode('utf-8') + b'\x00'
-    return _UINT32_LE.pack(len(encoded)) + encoded
-
-
 @dataclass(frozen=True)
 class JointPositions:
     """Names and positions of a decoded sensor_msgs/JointState, for read_joint_vector."""
@@ -139,7 +123,7 @@ def read_joint_state_positions(data: bytes) -> JointPositions:
     uint32 = struct.Struct(f'{order}I')
 
     def aligned(offset: int, alignment: int) -> int:   # absolute offset; body = offset - 4
-        return offset + _padding(offset - 4, alignment)
+        return offset + padding(offset - 4, alignment)
 
     def string_at(offset: int) -> tuple[str, int]:
         offset = aligned(offset, 4)
@@ -188,12 +172,12 @@ class TfSerializer:
         body_offset = 4
         self._name_parts: list[bytes] = []
         for parent, child in self.arm.frames:
-            pad = _padding(body_offset, 4)
+            pad = padding(body_offset, 4)
             layout.append('x' * pad + 'iI')   # header.stamp
             body_offset += pad + 8
             part = cdr_string(parent)
-            part += b'\x00' * _padding(body_offset + len(part), 4) + cdr_string(child)
-            part += b'\x00' * _padding(body_offset + len(part), 8)
+            part += b'\x00' * padding(body_offset + len(part), 4) + cdr_string(child)
+            part += b'\x00' * padding(body_offset + len(part), 8)
             layout.append(f'{len(part)}s7d')  # frame names, translation, rotation
             body_offset += len(part) + 7 * 8
             self._name_parts.append(part)
@@ -202,11 +186,11 @@ class TfSerializer:
         # The name sequence of a JointState in description order, as (offset, bytes) pieces
         # without the padding between them: serializers leave padding bytes uninitialised.
         # It starts 4-aligned, so the offsets do not depend on where it starts.
-        pieces = [(0, _UINT32_LE.pack(len(self.joint_names)))]
+        pieces = [(0, UINT32_LE.pack(len(self.joint_names)))]
         end = 4
         for name in self.joint_names:
             encoded = cdr_string(name)
-            pieces.append((end + _padding(end, 4), encoded))
+            pieces.append((end + padding(end, 4), encoded))
             end = pieces[-1][0] + len(encoded)
         self._joint_name_pieces = tuple(pieces)
         self._joint_names_length = end
@@ -216,17 +200,17 @@ class TfSerializer:
         endian, the arm's joint names in description order); None for any other layout."""
         if data[:2] != CDR_LITTLE_ENDIAN[:2] or len(data) < 16:
             return None
-        offset = 16 + _UINT32_LE.unpack_from(data, 12)[0]   # past the stamp and frame_id
-        offset += _padding(offset, 4)
+        offset = 16 + UINT32_LE.unpack_from(data, 12)[0]   # past the stamp and frame_id
+        offset += padding(offset, 4)
         for start, piece in self._joint_name_pieces:
             if data[offset + start:offset + start + len(piece)] != piece:
                 return None
         offset += self._joint_names_length
-        offset += _padding(offset, 4)
+        offset += padding(offset, 4)
         if data[offset:offset + 4] != self._joint_name_pieces[0][1]:   # as many as names
             return None
         # The float64 follow the count at a body offset (absolute - 4) that is 8-aligned.
-        offset += 4 + _padding(offset, 8)
+        offset += 4 + padding(offset, 8)
         dof = len(self.joint_names)
         if offset + 8 * dof > len(data):
             return None

@@ -41,6 +41,8 @@ from rclpy.serialization import serialize_message
 from rclpy.subscription import Subscription
 from rclpy.time_source import CLOCK_TOPIC, TimeSource
 
+from kapvik_description.cdr import fast_serializers
+
 GRAPH_REFRESH = 0.25   # s of wall time between checks for subscribers outside the bus
 ROUND = 32             # messages delivered per executor task at most
 
@@ -72,6 +74,7 @@ class IntraProcessBus:
         self._time_source = TimeSource()   # no node: it never subscribes to /clock itself
         self._time_source.ros_time_is_active = True
         self._clock_nodes: set[int] = set()
+        self._serializers = fast_serializers()   # the loop's types; rclpy for the others
         self.delivered = 0                 # messages handed over without DDS
 
     @staticmethod
@@ -128,7 +131,7 @@ class IntraProcessBus:
         for endpoint in endpoints:
             if endpoint.raw:
                 if data is None:
-                    data = serialize_message(msg)
+                    data = self._serializers.get(type(msg), serialize_message)(msg)
                 self._queue.append((endpoint.callback, data))
             else:
                 self._queue.append((endpoint.callback, msg))

@@ -8,6 +8,7 @@ the same way everywhere (a ValueError naming the problem; the node logs and coun
 from __future__ import annotations
 
 import array
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -23,20 +24,27 @@ def read_joint_vector(msg: Any, field: str, joint_names: Sequence[str]) -> Float
     values = getattr(msg, field)
     if len(values) != len(names):
         raise ValueError(f'{field} has {len(values)} values for {len(names)} joint names')
-    if len(names) != len(joint_names) or set(names) != set(joint_names):
-        unknown = sorted(set(names) - set(joint_names))
-        missing = sorted(set(joint_names) - set(names))
-        detail = '; '.join(part for part in (
-            f'unknown joints {unknown}' if unknown else '',
-            f'missing joints {missing}' if missing else '',
-            'duplicate joint names' if len(set(names)) != len(names) else '') if part)
-        raise ValueError(f'joint names do not match the arm: {detail or names}')
-    vector = np.fromiter(values, dtype=float, count=len(values))
-    if list(joint_names) != names:
-        vector = vector[[names.index(name) for name in joint_names]]
-    if not np.all(np.isfinite(vector)):
+    if names == list(joint_names):   # the usual case, every tick: nothing to reorder
+        vector = np.array(values, dtype=float)
+    else:
+        _check_names(names, joint_names)
+        vector = np.array(values, dtype=float)[[names.index(name) for name in joint_names]]
+    # one sum finds any NaN or inf; only a sum that overflowed needs the elementwise check
+    if not math.isfinite(sum(vector.tolist())) and not np.isfinite(vector).all():
         raise ValueError(f'{field} has non-finite values: {vector.tolist()}')
     return vector
+
+
+def _check_names(names: list[str], joint_names: Sequence[str]) -> None:
+    if len(names) == len(joint_names) and set(names) == set(joint_names):
+        return
+    unknown = sorted(set(names) - set(joint_names))
+    missing = sorted(set(joint_names) - set(names))
+    detail = '; '.join(part for part in (
+        f'unknown joints {unknown}' if unknown else '',
+        f'missing joints {missing}' if missing else '',
+        'duplicate joint names' if len(set(names)) != len(names) else '') if part)
+    raise ValueError(f'joint names do not match the arm: {detail or names}')
 
 
 def joint_state_msg(joint_names: Sequence[str], stamp: Any, *,

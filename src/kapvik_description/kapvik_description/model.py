@@ -165,8 +165,9 @@ class RobotDescription:
     def dof(self) -> int:
         return len(self.joints)
 
-    @property
+    @functools.cached_property
     def joint_names(self) -> tuple[str, ...]:
+        # cached: every node looks the names up for each message it reads or builds
         return tuple(joint.name for joint in self.joints)
 
     @property

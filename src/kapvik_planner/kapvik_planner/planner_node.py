@@ -54,6 +54,7 @@ from kapvik_description import RobotDescription, intra_process, load_description
 from kapvik_description.joint_state_io import read_joint_vector
 from kapvik_description.node_main import run_node
 from kapvik_description.qos import LATCHED_QOS, LOOP_QOS
+from kapvik_description.stamps import NANOSECONDS
 from kapvik_planner.planning import (
     InfeasibleTrajectory, TorqueModel, dynamics_torque_model, plan_between,
     plan_to_configuration)
@@ -93,11 +94,14 @@ class PlannerNode(Node):
         self._robot = robot if robot is not None else load_description()
         self._declare_parameters()
         self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_post_set_parameters_callback(self._cache_parameters)
+        self._cache_parameters()
         self._torque_model = torque_model if torque_model is not None \
             else dynamics_torque_model(self._robot)
         # bounded: under a stalled sim clock the time window alone would never prune
         self.rejected_readings = 0   # malformed /joint_states messages ignored
-        self._readings: collections.deque[tuple[Time, FloatArray]] = collections.deque(
+        # (receive time in ns of the node clock, positions in description order)
+        self._readings: collections.deque[tuple[int, FloatArray]] = collections.deque(
             maxlen=MAX_READINGS)
         self._motion: Motion | None = None
         self._accepted = 0
@@ -164,6 +168,11 @@ class PlannerNode(Node):
     def _number(self, name: str) -> float:
         return float(self.get_parameter(name).value)
 
+    def _cache_parameters(self, parameters: list[Parameter] | None = None) -> None:
+        # read for every joint state (100 Hz): an attribute, not a parameter look-up
+        del parameters
+        self._rest_window_ns = round(self._number('rest_window') * NANOSECONDS)
+
     # -- measurements ----------------------------------------------------------------------
     def _on_joint_state(self, message: JointState) -> None:
         if message.name and not message.position:
@@ -175,21 +184,20 @@ class PlannerNode(Node):
             self.get_logger().warning(f'ignoring a joint state: {error}',
                                       throttle_duration_sec=5.0)
             return
-        now = self.get_clock().now()
-        self._readings.append((now, positions))
-        window = self._number('rest_window')
+        now = self.get_clock().now().nanoseconds
+        readings = self._readings
+        readings.append((now, positions))
+        window = self._rest_window_ns
         # keep at least the newest reading; a clock that jumps back (sim reset) clears all
-        while len(self._readings) > 1 and (
-                (now - self._readings[0][0]).nanoseconds * 1e-9 > window
-                or self._readings[0][0] > now):
-            self._readings.popleft()
+        while len(readings) > 1 and (now - readings[0][0] > window or readings[0][0] > now):
+            readings.popleft()
 
     def _resting_configuration(self) -> tuple[str | None, str, FloatArray | None]:
         """(name, reason, mean positions): the named configuration the arm rests at, if any."""
         if not self._readings:
             topic = self._joint_state_subscription.topic_name
             return None, f'no joint state received on {topic} yet', None
-        age = (self.get_clock().now() - self._readings[-1][0]).nanoseconds * 1e-9
+        age = (self.get_clock().now().nanoseconds - self._readings[-1][0]) * 1e-9
         if age > self._number('rest_window') + STALE_AFTER:
             return None, f'the last joint state is {age:.3g} s old: is the encoder running?', None
         readings = np.array([positions for _, positions in self._readings])
