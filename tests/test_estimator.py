@@ -196,21 +196,26 @@ def test_the_steady_shortcut_is_the_exact_filter():
 
 
 def test_modes_may_be_a_list_a_tuple_an_array_or_members():
-    schedule = [[MOVING, HELD, STUCK, MOVING]] * 300 + [[STUCK, MOVING, HELD, STUCK]] * 300 \
+    # no stuck joint at first (its variance shrinks for long): the filter converges
+    schedule = [[MOVING, HELD, MOVING, MOVING]] * 1000 + [[STUCK, MOVING, HELD, STUCK]] * 300 \
         + [[HELD, STUCK, MOVING, MOVING]] * 300
-    results = []
+    results, steps = [], []
     for spell in (list, tuple, np.array, lambda modes: [JointMode(mode) for mode in modes]):
         rng = np.random.default_rng(9)
         estimator = JointStateEstimator(4, DT, SIGMA)
         estimator.reset(np.zeros(4))
         for k, modes in enumerate(schedule):
-            reading = None if k % 97 == 0 else rng.normal(0.0, SIGMA, 4)
+            reading = None if k % 97 == 0 and k > 1000 else rng.normal(0.0, SIGMA, 4)
             estimator.update(reading, rng.normal(0.0, 1e-3, 4), spell(modes))
         assert estimator.modes.tolist() == schedule[-1]
         results.append(np.concatenate([estimator.positions, estimator.velocities,
                                        estimator.disturbance, estimator.position_stddev]))
+        steps.append(estimator._exact_steps)
+    # the same filter, bit for bit, and the same switch to the steady shortcut: modes
+    # that did not change are no mode change, however they are spelled
     for result in results[1:]:
-        assert result == pytest.approx(results[0], rel=1e-12, abs=1e-15)
+        assert np.array_equal(result, results[0])
+    assert steps == [steps[0]] * len(steps)
 
 
 @pytest.mark.parametrize('arguments, message', [

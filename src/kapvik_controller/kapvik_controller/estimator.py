@@ -361,8 +361,8 @@ class JointStateEstimator:
             self.reset(measured_positions)
             return self._work.positions, self._work.velocities
         if modes is not None:
-            if isinstance(modes, np.ndarray):
-                modes = modes.tolist()
+            # as a list: a tuple or an array never equals the list of current modes
+            modes = modes.tolist() if isinstance(modes, np.ndarray) else list(modes)
             if modes != self._mode_list:
                 self._switch_modes(modes)
         work = self._work
