@@ -50,6 +50,7 @@ from kapvik_bringup.recorder_node import drain
 from kapvik_controller.controller_node import ControllerNode
 from kapvik_description import RobotDescription
 from kapvik_description.joint_state_io import joint_state_msg
+from kapvik_description.qos import SERVICE_QOS
 from kapvik_dynamics.dynamics import ArmDynamics
 from kapvik_dynamics.plant_node import PlantNode
 from kapvik_encoder_sim.encoder_node import EncoderNode
@@ -130,7 +131,10 @@ class Probe:
             msg.clock.sec * NANOSECONDS + msg.clock.nanosec), PROBE_QOS)
         node.create_subscription(PlannerStatus, 'planner/status', self.on_planner_status,
                                  LATCHED_QOS)
-        self.move = node.create_client(MoveToConfiguration, 'move_to_configuration')
+        # the planner's deep service queue on this side too: a flood's responses arrive
+        # in bursts
+        self.move = node.create_client(MoveToConfiguration, 'move_to_configuration',
+                                       qos_profile=SERVICE_QOS)
 
     def on_true_state(self, msg: JointState) -> None:
         self.true_states.append((time.monotonic(), stamp_ns(msg), np.array(msg.position)))

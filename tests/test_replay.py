@@ -166,9 +166,11 @@ def test_bad_requests_are_refused(ros_context: Any, tmp_path: pathlib.Path, robo
     from kapvik_bringup.replay_node import ReplayNode
     with pytest.raises(ValueError, match='bag is required'):
         ReplayNode(context=ros_context)
-    result = subprocess.run([str(KAPVIK), 'replay', str(source), '--rate', '0'],
-                            capture_output=True, text=True, timeout=30)
-    assert result.returncode == 2 and '--rate must be > 0' in result.stderr
+    for flags, message in ((['--rate', '0'], '--rate must be > 0'),
+                           (['--wait-for-subscribers', '-1'], '--wait-for-subscribers must be')):
+        result = subprocess.run([str(KAPVIK), 'replay', str(source), *flags],
+                                capture_output=True, text=True, timeout=30)
+        assert result.returncode == 2 and message in result.stderr, result.stderr
 
 
 def test_kapvik_replay_command_plays_the_bag(ros_context: Any, tmp_path: pathlib.Path,
@@ -189,8 +191,11 @@ def test_kapvik_replay_command_plays_the_bag(ros_context: Any, tmp_path: pathlib
                                  QoSProfile(depth=100))
     executor = EventsExecutor(context=ros_context)
     executor.add_node(listener)
+    # --wait-for-subscribers: the listener is in this process, and discovery across
+    # processes can outlast any start delay on a loaded machine
     process = subprocess.Popen([str(KAPVIK), 'replay', str(source), '--rate', '5', '--clock',
-                                '--topics', '/joint_states', '--start-delay', '1.5'],
+                                '--topics', '/joint_states', '--start-delay', '0.2',
+                                '--wait-for-subscribers', '1'],
                                stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                stderr=subprocess.STDOUT)
     try:
@@ -206,6 +211,36 @@ def test_kapvik_replay_command_plays_the_bag(ros_context: Any, tmp_path: pathlib
     assert process.returncode == 0, output
     assert len(received) == written['/joint_states'], output
     assert sim_time == last_log_time_of(source, '/joint_states')
+
+
+def test_replay_waits_for_its_subscribers(ros_context: Any, tmp_path: pathlib.Path,
+                                          robot: Any) -> None:
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from rclpy.qos import QoSProfile
+    from sensor_msgs.msg import JointState
+
+    source = tmp_path / 'source'
+    written = source_bag(source, robot)
+    replay = replay_node(ros_context, source, rate=10.0, start_delay=0.0,
+                         topics=['/joint_states'], wait_for_subscribers=1)
+    listener = rclpy.create_node('late_listener', context=ros_context)
+    executor = EventsExecutor(context=ros_context)
+    executor.add_node(replay)
+    executor.add_node(listener)
+    received: list[Any] = []
+    try:
+        # nobody listens: the whole bag would be over at rate 10 in 0.15 s
+        spin_until(executor, lambda: replay.finished, 0.5)
+        assert replay.published_count == 0 and not replay.finished
+        listener.create_subscription(JointState, '/joint_states', received.append,
+                                     QoSProfile(depth=100))
+        assert spin_until(executor, lambda: replay.finished, 10.0)
+        assert spin_until(executor, lambda: len(received) == written['/joint_states'], 5.0)
+    finally:
+        for node in (replay, listener):
+            executor.remove_node(node)
+            node.destroy_node()
 
 
 def test_loop_starts_over(ros_context: Any, tmp_path: pathlib.Path, robot: Any) -> None:

@@ -21,6 +21,11 @@ Parameters (all read-only):
   loop (bool): start over at the end; default false.
   start_delay (double): wall s between creating the publishers and the first message, for
     subscribers to connect; default 1.0.
+  wait_for_subscribers (int): before the first message, also wait until every replayed
+    topic has at least this many matched subscriptions (like `ros2 topic pub
+    --wait-matching-subscriptions`): discovery across processes can take longer than any
+    fixed delay on a loaded machine, and volatile messages sent before it are lost to the
+    late subscriber; default 0 (no wait).
   tick (double): wall s between pacing checks (the timing resolution); default 0.002.
 """
 
@@ -31,7 +36,7 @@ import time
 from collections.abc import Iterator, Sequence
 from typing import Any
 
-from rcl_interfaces.msg import FloatingPointRange
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -65,6 +70,10 @@ class ReplayNode(Node):
         start_delay = declare('start_delay', 1.0, 'wall s before the first message',
                               **positive(0.0, 60.0))
         tick = declare('tick', 0.002, 'wall s between pacing checks', **positive(1e-4, 1.0))
+        self.wait_for_subscribers = declare(
+            'wait_for_subscribers', 0, 'matched subscriptions every replayed topic needs '
+            'before the first message (0: do not wait)',
+            integer_range=[IntegerRange(from_value=0, to_value=1000)])
         if not bag:
             raise ValueError('parameter bag is required: the bag folder or .mcap file')
         self.bag = bag
@@ -114,6 +123,22 @@ class ReplayNode(Node):
         self._wall_start_ns = self._wall.now().nanoseconds + delay_ns
         self._last_clock_ns = -1
 
+    def _subscribers_matched(self, now_ns: int) -> bool:
+        """Every replayed topic has wait_for_subscribers matched subscriptions; once they
+        do, the replay starts (no earlier than start_delay) and this stays true."""
+        if self.wait_for_subscribers == 0:
+            return True
+        missing = [topic for topic, publisher in self.publishers_by_topic.items()
+                   if publisher.get_subscription_count() < self.wait_for_subscribers]
+        if missing:
+            self.get_logger().info(
+                f'waiting for {self.wait_for_subscribers} subscriptions on '
+                f'{", ".join(missing)}', throttle_duration_sec=5.0)
+            return False
+        self._wall_start_ns = max(self._wall_start_ns, now_ns)
+        self.wait_for_subscribers = 0
+        return True
+
     def due_ns(self, log_time_ns: int) -> int:
         """Wall time (steady clock, ns) at which a message of this logTime goes out."""
         return self._wall_start_ns + int((log_time_ns - self._bag_start_ns) / self.rate)
@@ -123,6 +148,8 @@ class ReplayNode(Node):
         if self.finished:
             return
         now = self._wall.now().nanoseconds
+        if not self._subscribers_matched(now):
+            return
         while self._pending is not None and self.due_ns(self._pending.log_time_ns) <= now:
             message = self._pending
             if self.clock_publisher is not None and message.log_time_ns > self._last_clock_ns:

@@ -26,6 +26,7 @@ import numpy as np
 from kapvik_bringup.tracking_metrics import RunMetrics, tracking_metrics
 from kapvik_description import RobotDescription, Route
 from kapvik_description.stamps import nanoseconds, time_msg
+from kapvik_description.trajectory_io import read_trajectory
 
 # (package, executable, module with the node class, class name)
 NODES = {
@@ -155,7 +156,7 @@ class _Supervisor:
         self.latest_ns = -1              # the newest true state's stamp
         self.latest_reference_ns = -1    # the newest controller state's stamp
         node.create_subscription(JointTrajectory, 'planned_trajectory', self.on_trajectory,
-                                 LATCHED_QOS)
+                                 LATCHED_QOS, raw=True)
         self.action_client = ActionClient(node, MoveToConfiguration, 'move_to_configuration')
         self.goal_type = MoveToConfiguration.Goal
         self.last_feedback: Any = None
@@ -177,10 +178,13 @@ class _Supervisor:
     def on_status(self, msg: Any) -> None:
         self.saturated_by_stamp[self._stamp(msg)] = list(msg.saturated)
 
-    def on_trajectory(self, msg: Any) -> None:
-        if msg.points:
-            self.trajectory_end_ns = self._stamp(msg) + nanoseconds(
-                msg.points[-1].time_from_start)
+    def on_trajectory(self, data: bytes) -> None:
+        try:
+            trajectory = read_trajectory(data)   # arrays: a long motion has 11,001 points
+        except ValueError:
+            return   # the controller rejects it too and reports why
+        if trajectory.times_ns.size:
+            self.trajectory_end_ns = trajectory.stamp_ns + int(trajectory.times_ns[-1])
 
     def connected(self) -> bool:
         """Each loop topic it listens to has a publisher matched: no tick will be missed

@@ -57,6 +57,7 @@ from kapvik_description.joint_state_io import joint_state_msg, read_joint_vector
 from kapvik_description.node_main import run_node
 from kapvik_description.qos import LATCHED_QOS, LOOP_QOS
 from kapvik_description.stamps import NANOSECONDS, nanoseconds
+from kapvik_description.trajectory_io import TrajectoryArrays, read_trajectory
 from kapvik_dynamics.dynamics import ArmDynamics
 
 FloatArray = npt.NDArray[np.float64]
@@ -155,8 +156,10 @@ class ControllerNode(Node):
             self, ControllerState, 'controller/state', LOOP_QOS)
         intra_process.create_subscription(self, JointState, 'joint_states', self.on_reading,
                                           LOOP_QOS)
+        # raw: read straight into arrays (as message objects, the 11,001 points of a long
+        # motion would stall the control loop for a quarter of a second)
         self.create_subscription(JointTrajectory, 'planned_trajectory', self.on_trajectory,
-                                 LATCHED_QOS)
+                                 LATCHED_QOS, raw=True)
         if self.mode == 'realtime':
             self.timer = self.create_timer(1.0 / self.rate, self.on_timer)
         self.get_logger().info(
@@ -197,9 +200,9 @@ class ControllerNode(Node):
         return SetParametersResult(successful=True)
 
     # -- inputs ----------------------------------------------------------------------------
-    def on_trajectory(self, msg: JointTrajectory) -> None:
+    def on_trajectory(self, data: bytes) -> None:
         try:
-            trajectory = self._trajectory_from(msg)
+            trajectory = self._trajectory_from(read_trajectory(data))
             late = self.get_clock().now().nanoseconds * 1e-9 - trajectory.start_time
             if late > self.late_trajectory_tolerance:
                 raise ValueError(f'it started {late:.2f} s ago (> late_trajectory_tolerance '
@@ -212,33 +215,23 @@ class ControllerNode(Node):
                 throttle_duration_sec=LOG_THROTTLE)
             return
         self.get_logger().info(
-            f'tracking a trajectory of {len(msg.points)} points, '
+            f'tracking a trajectory of {self.trajectory.times_from_start.size} points, '
             f'{self.trajectory.end_time - self.trajectory.start_time:.2f} s, from '
             f't = {self.trajectory.start_time:.3f} s')
 
-    def _trajectory_from(self, msg: JointTrajectory) -> SampledTrajectory:
+    def _trajectory_from(self, received: TrajectoryArrays) -> SampledTrajectory:
         names = self.robot.joint_names
-        if sorted(msg.joint_names) != sorted(names) or len(set(msg.joint_names)) != len(names):
-            raise ValueError(f'joint names {list(msg.joint_names)} do not match the arm '
-                             f'{list(names)}')
-        if not msg.points:
+        given = list(received.joint_names)
+        if sorted(given) != sorted(names) or len(set(given)) != len(names):
+            raise ValueError(f'joint names {given} do not match the arm {list(names)}')
+        if received.times_ns.size == 0:
             raise ValueError('the trajectory has no points')
-        order = [list(msg.joint_names).index(name) for name in names]
-        columns = {}
-        for field in ('positions', 'velocities', 'accelerations'):
-            rows = [getattr(point, field) for point in msg.points]
-            bad = next((index for index, row in enumerate(rows) if len(row) != len(names)),
-                       None)
-            if bad is not None:
-                raise ValueError(f'point {bad} has {len(rows[bad])} {field} for {len(names)} '
-                                 f'joints')
-            columns[field] = np.array(rows, dtype=float)[:, order]
-        times = np.array([point.time_from_start.sec + point.time_from_start.nanosec * 1e-9
-                          for point in msg.points])
-        start_ns = nanoseconds(msg.header.stamp)
+        order = [given.index(name) for name in names]
+        start_ns = received.stamp_ns
         start = self.get_clock().now().nanoseconds if start_ns == 0 else start_ns
-        return SampledTrajectory(start * 1e-9, times, columns['positions'],
-                                 columns['velocities'], columns['accelerations'])
+        return SampledTrajectory(start * 1e-9, received.times, received.positions[:, order],
+                                 received.velocities[:, order],
+                                 received.accelerations[:, order])
 
     def on_reading(self, msg: JointState) -> None:
         stamp_ns = nanoseconds(msg.header.stamp)

@@ -48,13 +48,15 @@ from rclpy.parameter import Parameter
 from rclpy.task import Future
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from trajectory_msgs.msg import JointTrajectory
 
 from kapvik_description import RobotDescription, intra_process, load_description
 from kapvik_description.joint_state_io import read_joint_vector
 from kapvik_description.node_main import run_node
-from kapvik_description.qos import LATCHED_QOS, LOOP_QOS
+from kapvik_description.qos import LATCHED_QOS, LOOP_QOS, SERVICE_QOS
 from kapvik_description.stamps import NANOSECONDS
+from kapvik_description.trajectory_io import (
+    TrajectoryArrays, serialize_trajectory, times_ns, trajectory_message)
 from kapvik_planner.planning import (
     InfeasibleTrajectory, TorqueModel, dynamics_torque_model, plan_between,
     plan_to_configuration)
@@ -115,9 +117,11 @@ class PlannerNode(Node):
         self._joint_state_subscription = intra_process.create_subscription(
             self, JointState, topic, self._on_joint_state, LOOP_QOS)
         self._move_service = self.create_service(
-            MoveToConfiguration, 'move_to_configuration', self._on_move_request)
+            MoveToConfiguration, 'move_to_configuration', self._on_move_request,
+            qos_profile=SERVICE_QOS)
         self._list_service = self.create_service(
-            ListConfigurations, 'list_configurations', self._on_list_request)
+            ListConfigurations, 'list_configurations', self._on_list_request,
+            qos_profile=SERVICE_QOS)
         self._action_server = ActionServer(
             self, MoveToConfigurationAction, 'move_to_configuration', self._execute_goal,
             cancel_callback=self._on_cancel)
@@ -222,13 +226,13 @@ class PlannerNode(Node):
             request.configuration, request.duration_scale, request.preempt)
         response.accepted = motion is not None
         response.message = message
-        if motion is not None:
+        if motion is not None and trajectory is not None:
             response.planned_duration = motion.reference.duration
-            response.trajectory = trajectory
+            response.trajectory = trajectory_message(trajectory)
         return response
 
     def _request_motion(self, goal: str, duration_scale: float, preempt: bool
-                        ) -> tuple[Motion | None, str, JointTrajectory | None]:
+                        ) -> tuple[Motion | None, str, TrajectoryArrays | None]:
         """Validate, plan and start a motion; (motion, message, trajectory) or (None, why)."""
         try:
             reference, summary, start = self._plan(goal, duration_scale, preempt)
@@ -238,13 +242,15 @@ class PlannerNode(Node):
             self.get_logger().warning(f'rejected move to {goal!r}: {reason}')
             self._publish_status()
             return None, f'rejected: {reason}', None
-        trajectory = self._trajectory_message(reference, start)
+        trajectory = self._sampled(reference, start)
         if self._motion is not None:
             self._finish(False, f'preempted by a request to {goal!r}', publish_status=False)
         motion = Motion(goal=goal, reference=reference, start=start,
                         goal_positions=np.array(self._robot.configuration(goal).positions))
         self._motion = motion
-        self._trajectory_publisher.publish(trajectory)
+        # as CDR bytes written from the arrays: as a message object, the 11,001 points of a
+        # long motion take 0.2 s to build and serialize, blocking this node's executor
+        self._trajectory_publisher.publish(serialize_trajectory(trajectory))
         self._accepted += 1
         message = f'accepted: {summary}, {reference.duration:.6g} s'
         self.get_logger().info(message)
@@ -311,17 +317,11 @@ class PlannerNode(Node):
         return reference, (f'preempting the motion to {running.goal!r} at its via point in '
                            f'{lead_end - lead_start:.3g} s, then to {goal!r}'), start_time
 
-    def _trajectory_message(self, reference: Trajectory, start: Time) -> JointTrajectory:
+    def _sampled(self, reference: Trajectory, start: Time) -> TrajectoryArrays:
+        """The reference sampled at the control rate, as /planned_trajectory carries it."""
         times, (q, qd, qdd) = sample_at_rate(reference, self._number('rate'))
-        message = JointTrajectory()
-        message.header.stamp = start.to_msg()
-        message.joint_names = list(self._robot.joint_names)
-        message.points = [
-            JointTrajectoryPoint(positions=q[index].tolist(), velocities=qd[index].tolist(),
-                                 accelerations=qdd[index].tolist(),
-                                 time_from_start=_duration_message(times[index]))
-            for index in range(times.size)]
-        return message
+        return TrajectoryArrays(start.nanoseconds, '', self._robot.joint_names,
+                                times_ns(times), q, qd, qdd)
 
     def _on_list_request(self, request: ListConfigurations.Request,
                          response: ListConfigurations.Response) -> ListConfigurations.Response:

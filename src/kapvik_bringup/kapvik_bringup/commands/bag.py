@@ -34,6 +34,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     replay.add_argument('--loop', action='store_true', help='start over when the bag ends')
     replay.add_argument('--start-delay', type=float, default=1.0, metavar='S',
                         help='wall s for subscribers to connect before the first message')
+    replay.add_argument('--wait-for-subscribers', type=int, default=0, metavar='N',
+                        help='before the first message, wait until every replayed topic has '
+                        'N matched subscriptions (default 0: do not wait)')
     replay.set_defaults(handler=run_replay)
 
     plot = subparsers.add_parser('plot', help="PNG figures of a bag (the report's figures "
@@ -114,6 +117,9 @@ def run_replay(args: argparse.Namespace) -> int:
         raise CliError(f'--rate must be > 0, got {args.rate}')
     if not args.start_delay >= 0.0:
         raise CliError(f'--start-delay must be >= 0, got {args.start_delay}')
+    if not 0 <= args.wait_for_subscribers <= 1000:
+        raise CliError(f'--wait-for-subscribers must be in [0, 1000], got '
+                       f'{args.wait_for_subscribers}')
     try:
         known = {topic.name for topic in bag_reader.bag_info(args.bag).topics}
     except BagError as error:
@@ -124,7 +130,8 @@ def run_replay(args: argparse.Namespace) -> int:
                        f'it has {", ".join(sorted(known))}')
     overrides = [Parameter('bag', value=str(args.bag)), Parameter('rate', value=args.rate),
                  Parameter('clock', value=args.clock), Parameter('loop', value=args.loop),
-                 Parameter('start_delay', value=float(args.start_delay))]
+                 Parameter('start_delay', value=float(args.start_delay)),
+                 Parameter('wait_for_subscribers', value=args.wait_for_subscribers)]
     if args.topics:
         overrides.append(Parameter('topics', value=list(args.topics)))
     return replay(overrides)
