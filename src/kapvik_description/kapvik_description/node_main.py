@@ -4,6 +4,11 @@ init, create the node, spin, handle KeyboardInterrupt and ExternalShutdownExcept
 destroy, try_shutdown. Spinning uses the EventsExecutor (10x the throughput of the
 SingleThreadedExecutor here) in a spin_once loop with a timeout: its spin() without a
 timeout never runs timers or messages from other processes and ignores SIGINT.
+
+A node that keeps coroutines waiting (an action server's execute callback awaiting the
+end of a motion) runs on the SingleThreadedExecutor instead: the EventsExecutor of this
+rclpy resumes a waiting task again at once, so it spins at 100 % CPU for as long as the
+task waits (rclpy issue #1405), taking a core from the rest of the graph.
 """
 
 from __future__ import annotations
@@ -27,10 +32,14 @@ def spin_nodes(executor: Any, nodes: Sequence[Any], until: Callable[[], bool] | 
         executor.spin_once(timeout_sec=SPIN_TIMEOUT)
 
 
-def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None) -> int:
-    """Run one node until SIGINT or an external shutdown; the process exit code."""
+def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None, *,
+             waits_on_tasks: bool = False) -> int:
+    """Run one node until SIGINT or an external shutdown; the process exit code.
+
+    waits_on_tasks: the node keeps coroutines waiting (see the module docstring).
+    """
     import rclpy
-    from rclpy.executors import ExternalShutdownException
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.experimental import EventsExecutor
 
     rclpy.init(args=None if args is None else list(args))  # rclpy wants a list
@@ -41,7 +50,7 @@ def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None)
         rclpy.try_shutdown()
         return 1
     try:
-        spin_nodes(EventsExecutor(), [node])
+        spin_nodes(SingleThreadedExecutor() if waits_on_tasks else EventsExecutor(), [node])
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -450,7 +450,8 @@ def _duration_message(seconds: float) -> DurationMsg:
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(PlannerNode, args)
+    # its action goals wait for the end of a motion (see node_main)
+    return run_node(PlannerNode, args, waits_on_tasks=True)
 
 
 if __name__ == '__main__':
