@@ -234,6 +234,27 @@ def test_inverse_dynamics_is_the_sum_of_its_terms(robot: RobotDescription,
         q, qd, qdd, friction_velocity=desired), expected, rtol=1e-14, atol=1e-14)
 
 
+def test_rows_of_states_are_each_states_inverse_dynamics(robot: RobotDescription,
+                                                        numpy_dynamics: ArmDynamics,
+                                                        pinocchio_dynamics: ArmDynamics) -> None:
+    q, qd, qdd = random_states(robot, 200, seed=12)
+    qd[::7] = 0.0   # at rest: no friction
+    for dynamics in (numpy_dynamics, pinocchio_dynamics):
+        rows = dynamics.inverse_dynamics_rows(q, qd, qdd)
+        assert rows.shape == (200, robot.dof)
+        for row, state in zip(rows, zip(q, qd, qdd)):
+            assert_relative(row, pinocchio_dynamics.inverse_dynamics(*state), 'rows')
+    # one state as the only row: the single-state NE up to rounding
+    np.testing.assert_allclose(numpy_dynamics.inverse_dynamics_rows(q[:1], qd[:1], qdd[:1])[0],
+                               numpy_dynamics.inverse_dynamics(q[0], qd[0], qdd[0]),
+                               rtol=1e-13, atol=1e-13)
+    for bad, message in (((q[:, :3], qd, qdd), r'q must have shape \(rows, 4\)'),
+                         ((q, qd[:10], qdd), 'the same shape'),
+                         ((q, qd, np.full_like(qdd, np.nan)), 'qdd must be finite')):
+        with pytest.raises(ValueError, match=message):
+            numpy_dynamics.inverse_dynamics_rows(*bad)
+
+
 def test_forward_dynamics_inverts_inverse_dynamics(robot: RobotDescription,
                                                    numpy_dynamics: ArmDynamics,
                                                    pinocchio_dynamics: ArmDynamics) -> None:

@@ -217,6 +217,29 @@ def test_a_torque_model_returning_garbage_is_an_error(robot: RobotDescription) -
         plan_route(robot, route, torque_model=lambda q, qd, qdd: np.zeros(3))
 
 
+def test_a_rows_torque_model_checks_the_same_as_one_call_per_state(
+        robot: RobotDescription, scenario_plans: dict[str, Plan]) -> None:
+    batched = dynamics_torque_model(robot)
+    assert hasattr(batched, 'rows')
+    plan = scenario_plans['stowage_to_navigation']
+
+    def one_at_a_time(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        return batched(q, qd, qdd)
+    rows_violations, rows_peaks = check_feasibility(robot, plan.trajectory, batched)
+    one_violations, one_peaks = check_feasibility(robot, plan.trajectory, one_at_a_time)
+    assert rows_violations == one_violations == []
+    np.testing.assert_allclose(rows_peaks, one_peaks, rtol=1e-12, atol=1e-12)
+
+    class Garbage:
+        def __call__(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+            return np.zeros(4)
+
+        def rows(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+            return np.zeros((len(q), 3))
+    with pytest.raises(ValueError, match='finite torques, got shape'):
+        check_feasibility(robot, plan.trajectory, Garbage())
+
+
 @pytest.mark.parametrize('scale', [0.0, -1.0, math.nan, math.inf])
 def test_bad_scales_are_refused(robot: RobotDescription, torque_model: TorqueModel,
                                 scale: float) -> None:

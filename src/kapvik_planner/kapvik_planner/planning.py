@@ -40,6 +40,8 @@ from kapvik_planner.trajectory import (
     InfeasibleTrajectory, LspbTrajectory, sample_at_rate, sample_times)
 
 FloatArray = npt.NDArray[np.float64]
+# (q, qd, qdd) of one state -> tau, N m. A model that also has rows(q, qd, qdd) for (n, dof)
+# arrays is checked in one call for a whole sampled trajectory (dynamics_torque_model does).
 TorqueModel = Callable[[FloatArray, FloatArray, FloatArray], npt.ArrayLike]
 
 __all__ = [
@@ -109,11 +111,22 @@ class Plan:
         return times, q, qd, qdd
 
 
+class _DynamicsTorqueModel:
+    """kapvik_dynamics' inverse dynamics of the arm, for one state or for rows of states."""
+
+    def __init__(self, robot: RobotDescription) -> None:
+        from kapvik_dynamics.dynamics import ArmDynamics
+
+        dynamics = ArmDynamics(robot)
+        self._one, self.rows = dynamics.inverse_dynamics, dynamics.inverse_dynamics_rows
+
+    def __call__(self, q: FloatArray, qd: FloatArray, qdd: FloatArray) -> FloatArray:
+        return self._one(q, qd, qdd)
+
+
 def dynamics_torque_model(robot: RobotDescription) -> TorqueModel:
     """The joint torque a state needs: kapvik_dynamics' inverse dynamics of the arm."""
-    from kapvik_dynamics.dynamics import ArmDynamics
-
-    return ArmDynamics(robot).inverse_dynamics
+    return _DynamicsTorqueModel(robot)
 
 
 def plan_route(robot: RobotDescription, route: Route, *,
@@ -274,13 +287,7 @@ def check_feasibility(robot: RobotDescription, trajectory: LspbTrajectory,
                 names[joint], segment, 'velocity', float(speeds[segment]),
                 float(robot.velocity_limits[joint]), 'cruise speed above the joint speed limit'))
 
-    torques = np.empty_like(q)
-    for index in range(times.size):
-        tau = np.asarray(torque_model(q[index], qd[index], qdd[index]), dtype=float)
-        if tau.shape != (robot.dof,) or not np.all(np.isfinite(tau)):
-            raise ValueError(f'the torque model must return {robot.dof} finite torques, got '
-                             f'{tau!r} at t = {times[index]:.6g} s')
-        torques[index] = tau
+    torques = _torques(torque_model, times, q, qd, qdd)
     magnitudes = np.abs(torques)
     for joint in range(robot.dof):
         limit = robot.torque_limits[joint]
@@ -297,6 +304,26 @@ def check_feasibility(robot: RobotDescription, trajectory: LspbTrajectory,
     peak_torques = magnitudes.max(axis=0)
     peak_torques.flags.writeable = False
     return violations, peak_torques
+
+
+def _torques(torque_model: TorqueModel, times: FloatArray, q: FloatArray, qd: FloatArray,
+             qdd: FloatArray) -> FloatArray:
+    """tau (n, dof) of every sampled state; ValueError naming a bad model output."""
+    rows = getattr(torque_model, 'rows', None)
+    if rows is not None:   # the whole trajectory in one call: 11,001 states in 25 ms
+        torques = np.asarray(rows(q, qd, qdd), dtype=float)
+        if torques.shape == q.shape and np.all(np.isfinite(torques)):
+            return torques
+        raise ValueError(f'the torque model must return {q.shape} finite torques, got '
+                         f'shape {torques.shape}')
+    torques = np.empty_like(q)
+    for index in range(times.size):
+        tau = np.asarray(torque_model(q[index], qd[index], qdd[index]), dtype=float)
+        if tau.shape != (q.shape[1],) or not np.all(np.isfinite(tau)):
+            raise ValueError(f'the torque model must return {q.shape[1]} finite torques, '
+                             f'got {tau!r} at t = {times[index]:.6g} s')
+        torques[index] = tau
+    return torques
 
 
 def _joint_vector(robot: RobotDescription, values: Sequence[float] | FloatArray,
