@@ -14,7 +14,9 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Header  # noqa: E402
 
-from kapvik_description.cdr import JointStateSerializer, fast_serializers, serialize_clock  # noqa: E402,E501
+from kapvik_interfaces.msg import ControllerState, PlannerStatus, PlantStatus  # noqa: E402
+
+from kapvik_description.cdr import FlatSerializer, serialize_clock, serializer_for  # noqa: E402
 
 # frame_id and name lengths that leave every padding case (0-3 bytes before a count,
 # 0-7 before the float64) somewhere in the set
@@ -43,7 +45,8 @@ def _same(a: JointState, b: JointState) -> bool:
 @pytest.mark.parametrize('index', range(len(JOINT_STATES)))
 def test_joint_state_bytes_decode_like_rclpy(index):
     msg = JOINT_STATES[index]
-    serialize = JointStateSerializer()
+    serialize = serializer_for(JointState)
+    assert isinstance(serialize, FlatSerializer)
     ours = serialize(msg)
     assert _same(deserialize_message(ours, JointState), msg)
     # the content of rclpy's bytes (which count up to 8 bytes of padding past the end)
@@ -52,7 +55,7 @@ def test_joint_state_bytes_decode_like_rclpy(index):
 
 
 def test_a_layout_cache_full_of_junk_names_still_serializes_right():
-    serialize = JointStateSerializer()
+    serialize = serializer_for(JointState)
     for index in range(200):
         msg = JointState(name=[f'joint_{index}'], position=[float(index)])
         assert _same(deserialize_message(serialize(msg), JointState), msg)
@@ -64,5 +67,29 @@ def test_clock_bytes_decode_like_rclpy():
     assert serialize_clock(msg) == bytes(serialize_message(msg))
 
 
-def test_fast_serializers_cover_the_loop_types():
-    assert set(fast_serializers()) == {JointState, Clock}
+def _controller_state(index: int) -> ControllerState:
+    rng_values = [math.sin(index + k) for k in range(4)]
+    return ControllerState(
+        header=Header(stamp=Time(sec=index, nanosec=index * 1000), frame_id='x' * (index % 5)),
+        joint_names=['shoulder_joint', 'elbow', 'w'][:1 + index % 3],
+        reference_position=rng_values, reference_velocity=rng_values[:index % 4],
+        reference_acceleration=[], measured_position=rng_values[:1],
+        estimated_position=rng_values, estimated_velocity=rng_values,
+        position_error=rng_values[:2], velocity_error=[math.nan], torque_command=rng_values,
+        tracking=index % 2 == 0, measurement_stale=index % 3 == 0)
+
+
+@pytest.mark.parametrize('index', range(12))
+def test_controller_state_bytes_decode_like_rclpy(index):
+    msg = _controller_state(index)
+    ours = serializer_for(ControllerState)(msg)
+    back = deserialize_message(ours, ControllerState)
+    assert repr(back) == repr(msg)   # repr: NaN compares unequal to itself
+    assert len(ours) <= len(serialize_message(msg)) <= len(ours) + 8
+
+
+def test_only_the_kinds_written_here_get_a_serializer():
+    assert serializer_for(Clock) is serialize_clock
+    assert serializer_for(PlantStatus) is None     # sequence<boolean>, uint64: rclpy's
+    assert serializer_for(PlannerStatus) is None   # a plain string after the header
+    assert serializer_for(int) is None

@@ -6,9 +6,9 @@ option bytes), then the body, whose alignment counts from the end of that header
 
 In a one-process lockstep graph the recorder needs the bytes of every loop message, and
 rclpy's serialize_message (convert to the C struct, then Fast-CDR) costs about 12 us for a
-JointState. serialize_joint_state writes the same message in a few microseconds: the names
-(the same every tick) are encoded once per layout, the float64 sequences are copied from
-their array buffers. The bytes deserialize to the same message as rclpy's (tested). They
+JointState and 25 us for a ControllerState. FlatSerializer writes the same messages in a
+few microseconds: the names (the same every tick) are encoded once per layout, the float64
+sequences are copied from their array buffers. The bytes deserialize to the same message as rclpy's (tested). They
 differ from rclpy's in bytes no reader looks at: padding is zero here, where Fast-CDR
 leaves whatever was in its buffer, and rclpy's length counts up to 8 such bytes past the
 end of the content.
@@ -27,6 +27,10 @@ _STAMP = struct.Struct('<4siI')        # encapsulation header, then a builtin_in
 _COUNT = struct.Struct('<I')
 _LITTLE_ENDIAN_HOST = sys.byteorder == 'little'   # array buffers are in host order
 _MAX_LAYOUTS = 64                      # cached name blocks (a bad publisher cannot grow it)
+# field types as rosidl spells them (get_fields_and_field_types)
+HEADER, TIME = 'std_msgs/Header', 'builtin_interfaces/Time'
+STRINGS, DOUBLES, BOOLEAN = 'sequence<string>', 'sequence<double>', 'boolean'
+FLAT_KINDS = frozenset((STRINGS, DOUBLES, BOOLEAN))
 
 
 def padding(body_offset: int, alignment: int) -> int:
@@ -48,43 +52,68 @@ def _string_sequence(texts: tuple[str, ...], body_offset: int) -> bytes:
     return bytes(block)
 
 
-class JointStateSerializer:
-    """sensor_msgs/JointState -> CDR bytes, little endian.
+class FlatSerializer:
+    """CDR (little endian) of a message made of a std_msgs/Header, then string sequences,
+    float64 sequences and booleans: sensor_msgs/JointState, kapvik's ControllerState.
 
-    Everything between the stamp and the first float64 sequence (frame_id, the names)
-    depends only on frame_id and the names, so it is built once per such pair.
+    Everything from the header's frame_id up to the first field after the leading string
+    sequences depends only on those strings (the frame and the joint names, the same every
+    tick), so that block is built once per such set of values.
     """
 
-    def __init__(self) -> None:
-        self._layouts: dict[tuple[str, tuple[str, ...]], tuple[bytes, int]] = {}
+    def __init__(self, fields: list[tuple[str, str]]) -> None:
+        names = [name for name, _ in fields]
+        if not fields or fields[0][1] != HEADER or any(
+                kind not in FLAT_KINDS for _, kind in fields[1:]):
+            raise ValueError(f'not a flat message: {fields}')
+        leading = 1
+        while leading < len(fields) and fields[leading][1] == STRINGS:
+            leading += 1
+        self._header = names[0]
+        self._leading = names[1:leading]                 # cached with the frame_id
+        self._rest = fields[leading:]
+        self._layouts: dict[tuple[Any, ...], tuple[bytes, int]] = {}
 
-    def _layout(self, frame_id: str, names: tuple[str, ...]) -> tuple[bytes, int]:
-        """(the bytes after the stamp up to the position count, body offset at their end)."""
-        key = (frame_id, names)
+    def _layout(self, key: tuple[Any, ...]) -> tuple[bytes, int]:
+        """(the bytes after the stamp up to the first uncached field, body offset at their
+        end) for key = (frame_id, each leading string sequence)."""
         layout = self._layouts.get(key)
         if layout is None:
-            block = cdr_string(frame_id)
-            offset = 8 + len(block)               # body offset: after the stamp, frame_id
-            block += b'\x00' * padding(offset, 4)
-            block += _string_sequence(names, offset + padding(offset, 4))
+            block = cdr_string(key[0])
+            for texts in key[1:]:
+                block += b'\x00' * padding(8 + len(block), 4)
+                block += _string_sequence(texts, 8 + len(block))
             if len(self._layouts) >= _MAX_LAYOUTS:
                 self._layouts.clear()
             layout = self._layouts[key] = (block, 8 + len(block))
         return layout
 
     def __call__(self, msg: Any) -> bytes:
-        stamp = msg.header.stamp
-        block, offset = self._layout(msg.header.frame_id, tuple(msg.name))
+        header = getattr(msg, self._header)
+        stamp = header.stamp
+        block, offset = self._layout((header.frame_id,) + tuple(
+            tuple(getattr(msg, name)) for name in self._leading))
         parts = [_STAMP.pack(CDR_LITTLE_ENDIAN, stamp.sec, stamp.nanosec), block]
-        for values in (msg.position, msg.velocity, msg.effort):
+        for name, kind in self._rest:
+            value = getattr(msg, name)
+            if kind == BOOLEAN:
+                parts.append(b'\x01' if value else b'\x00')
+                offset += 1
+                continue
             pad = padding(offset, 4)
-            count = len(values)
+            offset += pad
+            if kind == STRINGS:
+                part = _string_sequence(tuple(value), offset)
+                parts.append(b'\x00' * pad + part)
+                offset += len(part)
+                continue
+            count = len(value)
             parts.append(b'\x00' * pad + _COUNT.pack(count))
-            offset += pad + 4
+            offset += 4
             if count:
                 pad = padding(offset, 8)
                 parts.append(b'\x00' * pad)
-                parts.append(values.tobytes())
+                parts.append(value.tobytes())   # an array('d') in host (little endian) order
                 offset += pad + 8 * count
         return b''.join(parts)
 
@@ -94,12 +123,17 @@ def serialize_clock(msg: Any) -> bytes:
     return _STAMP.pack(CDR_LITTLE_ENDIAN, msg.clock.sec, msg.clock.nanosec)
 
 
-def fast_serializers() -> dict[type, Callable[[Any], bytes]]:
-    """Message class -> serializer for the types written here (none on a big-endian host,
-    where array buffers are not in the byte order written)."""
-    if not _LITTLE_ENDIAN_HOST:
-        return {}
-    from rosgraph_msgs.msg import Clock
-    from sensor_msgs.msg import JointState
-
-    return {JointState: JointStateSerializer(), Clock: serialize_clock}
+def serializer_for(msg_class: Any) -> Callable[[Any], bytes] | None:
+    """A serializer written here for messages of this rosidl class, or None when its fields
+    are not all of the kinds above (or the host is big endian: array buffers are in host
+    order)."""
+    fields = getattr(msg_class, 'get_fields_and_field_types', None)
+    if not _LITTLE_ENDIAN_HOST or fields is None:
+        return None
+    items = list(fields().items())
+    if items == [('clock', TIME)]:
+        return serialize_clock
+    try:
+        return FlatSerializer(items)
+    except ValueError:
+        return None

@@ -41,7 +41,7 @@ from rclpy.serialization import serialize_message
 from rclpy.subscription import Subscription
 from rclpy.time_source import CLOCK_TOPIC, TimeSource
 
-from kapvik_description.cdr import fast_serializers
+from kapvik_description.cdr import serializer_for
 
 GRAPH_REFRESH = 0.25   # s of wall time between checks for subscribers outside the bus
 ROUND = 32             # messages delivered per executor task at most
@@ -74,7 +74,8 @@ class IntraProcessBus:
         self._time_source = TimeSource()   # no node: it never subscribes to /clock itself
         self._time_source.ros_time_is_active = True
         self._clock_nodes: set[int] = set()
-        self._serializers = fast_serializers()   # the loop's types; rclpy for the others
+        # per message class: cdr.py's serializer where it has one, else rclpy's
+        self._serializers: dict[type, Callable[[Any], bytes]] = {}
         self.delivered = 0                 # messages handed over without DDS
 
     @staticmethod
@@ -131,12 +132,19 @@ class IntraProcessBus:
         for endpoint in endpoints:
             if endpoint.raw:
                 if data is None:
-                    data = self._serializers.get(type(msg), serialize_message)(msg)
+                    data = self._serializer(type(msg))(msg)
                 self._queue.append((endpoint.callback, data))
             else:
                 self._queue.append((endpoint.callback, msg))
         self.delivered += 1
         self._schedule()
+
+    def _serializer(self, msg_class: type) -> Callable[[Any], bytes]:
+        serializer = self._serializers.get(msg_class)
+        if serializer is None:
+            serializer = self._serializers[msg_class] = \
+                serializer_for(msg_class) or serialize_message
+        return serializer
 
     def _schedule(self) -> None:
         if not self._scheduled:
