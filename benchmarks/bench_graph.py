@@ -113,8 +113,32 @@ def bare_ring_ticks_per_second(ticks: int = RING_TICKS, *, processes: bool = Fal
             child.wait(timeout=10)
 
 
+GRAPH_PROCESS = """
+import sys
+sys.path.insert(0, {root!r})
+from benchmarks.bench_graph import graph_real_time_factor_here
+print(graph_real_time_factor_here(processes={processes!r}, record={record!r},
+                                  intra_process={intra_process!r}))
+"""
+
+
 def graph_real_time_factor(*, processes: bool, record: bool, intra_process: bool = True
                            ) -> float:
+    """The run in a fresh Python process, as `kapvik sim` runs it: no contexts, DDS
+    participants or threads left over from the runs before it."""
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    result = subprocess.run([sys.executable, '-c', GRAPH_PROCESS.format(
+        root=root, processes=processes, record=record, intra_process=intra_process)],
+        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+        text=True, timeout=900, check=False)
+    lines = result.stdout.split()
+    if result.returncode != 0 or not lines:
+        raise RuntimeError(f'benchmark run failed (exit {result.returncode})')
+    return float(lines[-1])
+
+
+def graph_real_time_factor_here(*, processes: bool, record: bool, intra_process: bool = True
+                                ) -> float:
     from kapvik_bringup.sim import SimOptions, run_scenario
     from kapvik_description import load_description
 
