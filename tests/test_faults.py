@@ -150,6 +150,11 @@ class Probe:
     def true_since(self, wall: float) -> np.ndarray:
         return np.array([q for received, _, q in self.true_states if received >= wall])
 
+    def true_stamped_after(self, stamp: int) -> np.ndarray:
+        """By stamp, not receive time: a state published just before an event can still
+        be on its way when the event is seen."""
+        return np.array([q for _, stamped, q in self.true_states if stamped > stamp])
+
 
 @contextlib.contextmanager
 def on_executor(executor: EventsExecutor, node: Any) -> Iterator[Any]:
@@ -224,6 +229,7 @@ class KilledController:
     brake_latency: float       # s of wall time from the SIGKILL to the plant braking
     braked_wall: float         # time.monotonic() when the plant braked
     braked_at: np.ndarray      # rad, true positions then
+    braked_stamp_ns: int       # the plant's clock then (what it stamps its messages with)
 
 
 @contextlib.contextmanager
@@ -262,7 +268,8 @@ def controller_killed_mid_motion(robot: RobotDescription, context: Any, tmp_path
             braked_wall = time.monotonic()
             yield KilledController(executor, nodes, probe, controller_parameters,
                                    start_controller, killed, braked_wall - killed, braked_wall,
-                                   plant.plant.positions.copy())
+                                   plant.plant.positions.copy(),
+                                   plant.get_clock().now().nanoseconds)
     finally:
         for controller in controllers:
             controller.stop()
@@ -279,8 +286,8 @@ def test_killed_controller_brakes_the_arm_and_the_recorder_goes_on(robot, ros_co
         # Wall time is the point here: watch the braked arm for a while.
         spin_until(killed.executor, lambda: time.monotonic() > killed.braked_wall + HOLD_WINDOW,
                    HOLD_WINDOW + 1.0)
-        held = probe.true_since(killed.braked_wall)
-        statuses = [msg for received, msg in probe.statuses if received >= killed.braked_wall]
+        held = probe.true_stamped_after(killed.braked_stamp_ns)
+        statuses = [msg for _, msg in probe.statuses if stamp_ns(msg) > killed.braked_stamp_ns]
         recorded_while_braked = recorded() - recorded_at_brake
         status_latency = min(received for received, msg in probe.statuses
                              if received >= killed.killed_wall and msg.braking) \
