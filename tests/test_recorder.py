@@ -128,9 +128,24 @@ def rotation_z(angle: float) -> Any:
 
 # -- /tf serialized straight to CDR --------------------------------------------------------------
 
+def _assert_same_transforms(ours: dict[str, Any], reference: dict[str, Any]) -> None:
+    """Frames and stamps exactly; poses to rounding, a rotation up to its sign (q ~ -q)."""
+    assert len(ours['transforms']) == len(reference['transforms'])
+    for mine, theirs in zip(ours['transforms'], reference['transforms']):
+        assert mine['header'] == theirs['header']
+        assert mine['child_frame_id'] == theirs['child_frame_id']
+        for key in ('translation', 'rotation'):
+            got = np.array(list(mine['transform'][key].values()))
+            want = np.array(list(theirs['transform'][key].values()))
+            if key == 'rotation' and got @ want < 0.0:
+                got = -got
+            np.testing.assert_allclose(got, want, rtol=0.0, atol=1e-15)
+
+
 def test_tf_bytes_equal_the_generic_encoder_and_decode_everywhere(robot: Any) -> None:
-    """TfSerializer's fixed-layout bytes equal mcap_ros2's schema-driven encoder's, and
-    rosbags and mcap_ros2's decoder read back the reference values (frames, stamp, pose)."""
+    """TfSerializer's fixed-layout bytes are what mcap_ros2's schema-driven encoder makes
+    of their values; rosbags and mcap_ros2's decoder read the same values, which are the
+    matrix route's (frames, stamp, pose)."""
     from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
 
     from kapvik_bringup import mcap_schema
@@ -148,9 +163,12 @@ def test_tf_bytes_equal_the_generic_encoder_and_decode_everywhere(robot: Any) ->
                         (np.array([np.pi, -np.pi / 2, 1.9, -1.5]), largest_stamp)):
         data = serializer.serialize(q, stamp_ns)
         reference = tf_message(serializer.arm.frames, serializer.arm.transforms(q), stamp_ns)
-        assert data == bytes(encode(reference))
-        assert plain(decode(data)) == reference
-        assert plain(store.deserialize_cdr(data, TF_TYPE)) == reference
+        decoded = plain(decode(data))
+        assert data == bytes(encode(decoded))
+        assert plain(store.deserialize_cdr(data, TF_TYPE)) == decoded
+        _assert_same_transforms(decoded, reference)
+        assert all(transform['transform']['rotation']['w'] >= 0.0
+                   for transform in decoded['transforms'])
     with pytest.raises(ValueError, match='does not fit a ROS Time'):
         serializer.serialize(np.zeros(4), largest_stamp + 1)
 

@@ -27,15 +27,12 @@ TICKS = 50          # 0.5 s of a 100 Hz run
 
 
 def source_bag(path: pathlib.Path, robot: Any) -> dict[str, int]:
-    """A recorded-looking bag: latched description, the run's topics and their /tf."""
-    from mcap_ros2._dynamic import serialize_dynamic
-
-    from kapvik_bringup import mcap_schema
-    from kapvik_bringup.tf_cdr import TF_QOS, TF_TYPE, ArmTransforms, tf_message
+    """A recorded-looking bag: latched description, the run's topics and their /tf (as the
+    recorder derives it)."""
+    from kapvik_bringup.tf_cdr import TF_QOS, TF_TYPE, TfSerializer
 
     store = typestore()
-    arm = ArmTransforms(robot)
-    encode = serialize_dynamic(TF_TYPE, mcap_schema.message_definition(TF_TYPE))[TF_TYPE]
+    tf = TfSerializer(robot)
     written: dict[str, int] = {'/robot_description': 1}
     with BagWriter(path) as writer:
         writer.add_topic('/robot_description', 'std_msgs/msg/String', [LATCHED])
@@ -48,8 +45,8 @@ def source_bag(path: pathlib.Path, robot: Any) -> dict[str, int]:
             writer.write(topic, serialize(store, message), log_time, stamp_ns)
             written[topic] = written.get(topic, 0) + 1
             if topic == '/plant/joint_states':
-                data = encode(tf_message(arm.frames, arm.transforms(message.position), stamp_ns))
-                writer.write('/tf', bytes(data), log_time, stamp_ns)
+                writer.write('/tf', tf.serialize(message.position, stamp_ns), log_time,
+                             stamp_ns)
                 written['/tf'] = written.get('/tf', 0) + 1
     return written
 

@@ -159,6 +159,13 @@ class TfSerializer:
     translation, then the rotation x, y, z, w). One struct.pack writes it, in a tenth of
     the time of mcap-ros2-support's schema-driven encoder.
 
+    The poses come in closed form, without matrices: joint i's transform is
+    Rx(alpha) Dx(a) Rz(theta) Dz(d) (eq. 2), so its translation (a, -sin(alpha) d,
+    cos(alpha) d) is constant and its rotation is the quaternion product
+    q_x(alpha) q_z(theta) = (s_a c_t, -s_a s_t, c_a s_t, c_a c_t) of the half-angle sines
+    and cosines (w >= 0). Equal to the matrix route (ArmTransforms, then Shepperd's method)
+    to rounding and up to the sign of the quaternion (tested).
+
     Reading the joint state has a fast path for what the plant publishes (little endian,
     the arm's joint names in description order): the name bytes are compared with the
     expected ones and the positions are read in place. Anything else goes through
@@ -183,6 +190,12 @@ class TfSerializer:
             self._name_parts.append(part)
         self._layout = struct.Struct(''.join(layout))
         self._tool_values = pose_values(self.arm.tool_transform.tolist())
+        # per joint: translation, sin and cos of alpha / 2, theta offset (eq. 2)
+        at_zero = self.arm.kinematics.joint_transforms(np.zeros(robot.dof))
+        self._joint_constants = tuple(
+            (tuple(at_zero[index, :3, 3].tolist()), math.sin(0.5 * joint.mdh.alpha),
+             math.cos(0.5 * joint.mdh.alpha), joint.mdh.offset)
+            for index, joint in enumerate(robot.joints))
         # The name sequence of a JointState in description order, as (offset, bytes) pieces
         # without the padding between them: serializers leave padding bytes uninitialised.
         # It starts 4-aligned, so the offsets do not depend on where it starts.
@@ -226,14 +239,21 @@ class TfSerializer:
 
     def serialize(self, q: FloatArray, stamp_ns: int) -> bytes:
         """The TFMessage of joint vector q, every transform stamped stamp_ns."""
+        thetas = np.asarray(q, dtype=float).tolist()
+        if len(thetas) != len(self._joint_constants) or not all(map(math.isfinite, thetas)):
+            raise ValueError(f'q must be {len(self._joint_constants)} values and must be '
+                             f'finite, got {thetas}')
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)
         values: list[Any] = [CDR_LITTLE_ENDIAN, len(self._name_parts)]
         extend = values.extend
-        # pose_values() inlined: this loop runs for every true state the recorder receives.
-        for part, ((r00, r01, r02, x), (r10, r11, r12, y), (r20, r21, r22, z), _) in zip(
-                self._name_parts, self.arm.kinematics.joint_transforms(q).tolist()):
-            extend((sec, nanosec, part, x, y, z))
-            extend(_quaternion(r00, r01, r02, r10, r11, r12, r20, r21, r22))
+        for part, (translation, sin_alpha, cos_alpha, offset), theta in zip(
+                self._name_parts, self._joint_constants, thetas):
+            half = 0.5 * (theta + offset)
+            sin_theta, cos_theta = math.sin(half), math.cos(half)
+            sign = 1.0 if cos_alpha * cos_theta >= 0.0 else -1.0
+            extend((sec, nanosec, part) + translation)
+            extend((sign * sin_alpha * cos_theta, -sign * sin_alpha * sin_theta,
+                    sign * cos_alpha * sin_theta, sign * cos_alpha * cos_theta))
         extend((sec, nanosec, self._name_parts[-1]))
         extend(self._tool_values)
         try:
