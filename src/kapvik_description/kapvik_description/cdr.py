@@ -5,13 +5,13 @@ option bytes), then the body, whose alignment counts from the end of that header
 (u)int32 and string lengths, 8 for float64.
 
 In a one-process lockstep graph the recorder needs the bytes of every loop message, and
-rclpy's serialize_message (convert to the C struct, then Fast-CDR) costs about 12 us for a
-JointState and 25 us for a ControllerState. FlatSerializer writes the same messages in a
-few microseconds: the names (the same every tick) are encoded once per layout, the float64
-sequences are copied from their array buffers. The bytes deserialize to the same message as rclpy's (tested). They
-differ from rclpy's in bytes no reader looks at: padding is zero here, where Fast-CDR
-leaves whatever was in its buffer, and rclpy's length counts up to 8 such bytes past the
-end of the content.
+rclpy's serialize_message (convert to the C struct, then Fast-CDR) costs about 11 us for a
+JointState and 12 us for a ControllerState. FlatSerializer writes them in 4 and 8.5 us:
+the names (the same every tick) are encoded once per layout, the float64 sequences are
+copied from their array buffers. The bytes deserialize to the same message as rclpy's
+(tested). They differ from rclpy's in bytes no reader looks at: padding is zero here,
+where Fast-CDR leaves whatever was in its buffer, and rclpy's length counts up to 8 such
+bytes past the end of the content.
 """
 
 from __future__ import annotations
@@ -24,7 +24,6 @@ from typing import Any
 CDR_LITTLE_ENDIAN = b'\x00\x01\x00\x00'
 UINT32_LE = struct.Struct('<I')
 _STAMP = struct.Struct('<4siI')        # encapsulation header, then a builtin_interfaces/Time
-_COUNT = struct.Struct('<I')
 _LITTLE_ENDIAN_HOST = sys.byteorder == 'little'   # array buffers are in host order
 _MAX_LAYOUTS = 64                      # cached name blocks (a bad publisher cannot grow it)
 # field types as rosidl spells them (get_fields_and_field_types)
@@ -108,7 +107,7 @@ class FlatSerializer:
                 offset += len(part)
                 continue
             count = len(value)
-            parts.append(b'\x00' * pad + _COUNT.pack(count))
+            parts.append(b'\x00' * pad + UINT32_LE.pack(count))
             offset += 4
             if count:
                 pad = padding(offset, 8)
