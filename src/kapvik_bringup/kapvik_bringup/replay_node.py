@@ -70,7 +70,7 @@ class ReplayNode(Node):
         start_delay = declare('start_delay', 1.0, 'wall s before the first message',
                               **positive(0.0, 60.0))
         tick = declare('tick', 0.002, 'wall s between pacing checks', **positive(1e-4, 1.0))
-        self.wait_for_subscribers = declare(
+        self._awaited_subscribers = declare(   # 0 once they are there
             'wait_for_subscribers', 0, 'matched subscriptions every replayed topic needs '
             'before the first message (0: do not wait)',
             integer_range=[IntegerRange(from_value=0, to_value=1000)])
@@ -126,17 +126,17 @@ class ReplayNode(Node):
     def _subscribers_matched(self, now_ns: int) -> bool:
         """Every replayed topic has wait_for_subscribers matched subscriptions; once they
         do, the replay starts (no earlier than start_delay) and this stays true."""
-        if self.wait_for_subscribers == 0:
+        awaited = self._awaited_subscribers
+        if awaited == 0:
             return True
         missing = [topic for topic, publisher in self.publishers_by_topic.items()
-                   if publisher.get_subscription_count() < self.wait_for_subscribers]
+                   if publisher.get_subscription_count() < awaited]
         if missing:
-            self.get_logger().info(
-                f'waiting for {self.wait_for_subscribers} subscriptions on '
-                f'{", ".join(missing)}', throttle_duration_sec=5.0)
+            self.get_logger().info(f'waiting for {awaited} subscriptions on '
+                                   f'{", ".join(missing)}', throttle_duration_sec=5.0)
             return False
         self._wall_start_ns = max(self._wall_start_ns, now_ns)
-        self.wait_for_subscribers = 0
+        self._awaited_subscribers = 0
         return True
 
     def due_ns(self, log_time_ns: int) -> int:
