@@ -68,14 +68,14 @@ def test_clock_bytes_decode_like_rclpy():
 
 
 def _controller_state(index: int) -> ControllerState:
-    rng_values = [math.sin(index + k) for k in range(4)]
+    values = [math.sin(index + k) for k in range(4)]
     return ControllerState(
         header=Header(stamp=Time(sec=index, nanosec=index * 1000), frame_id='x' * (index % 5)),
         joint_names=['shoulder_joint', 'elbow', 'w'][:1 + index % 3],
-        reference_position=rng_values, reference_velocity=rng_values[:index % 4],
-        reference_acceleration=[], measured_position=rng_values[:1],
-        estimated_position=rng_values, estimated_velocity=rng_values,
-        position_error=rng_values[:2], velocity_error=[math.nan], torque_command=rng_values,
+        reference_position=values, reference_velocity=values[:index % 4],
+        reference_acceleration=[], measured_position=values[:1],
+        estimated_position=values, estimated_velocity=values,
+        position_error=values[:2], velocity_error=[math.nan], torque_command=values,
         tracking=index % 2 == 0, measurement_stale=index % 3 == 0)
 
 

@@ -28,7 +28,8 @@ import numpy.typing as npt
 
 from kapvik_bringup.bag_writer import QosProfile
 from kapvik_description import RobotDescription
-from kapvik_description.cdr import CDR_LITTLE_ENDIAN, UINT32_LE, cdr_string, padding
+from kapvik_description.cdr import (
+    CDR_LITTLE_ENDIAN, UINT32_LE, cdr_string, padding, read_string, read_string_sequence)
 from kapvik_description.joint_state_io import read_joint_vector
 from kapvik_dynamics.kinematics import Kinematics
 
@@ -121,31 +122,15 @@ def read_joint_state_positions(data: bytes) -> JointPositions:
         raise ValueError(f'not a plain CDR message (encapsulation {bytes(data[:4]).hex()})')
     order = '<' if data[1] == 1 else '>'
     uint32 = struct.Struct(f'{order}I')
-
-    def aligned(offset: int, alignment: int) -> int:   # absolute offset; body = offset - 4
-        return offset + padding(offset - 4, alignment)
-
-    def string_at(offset: int) -> tuple[str, int]:
-        offset = aligned(offset, 4)
-        (length,) = uint32.unpack_from(data, offset)
-        end = offset + 4 + length
-        if length == 0 or end > len(data):
-            raise ValueError(f'malformed JointState ({len(data)} bytes): a string of {length} '
-                             f'bytes at offset {offset}')
-        return bytes(data[offset + 4:end - 1]).decode('utf-8'), end
-
     try:
-        offset = string_at(12)[1]   # skip the stamp (8 bytes) and the frame_id
-        (count,) = uint32.unpack_from(data, aligned(offset, 4))
-        offset = aligned(offset, 4) + 4
-        names = []
-        for _ in range(count):
-            name, offset = string_at(offset)
-            names.append(name)
-        (count,) = uint32.unpack_from(data, aligned(offset, 4))
-        offset = aligned(aligned(offset, 4) + 4, 8)
+        offset = read_string(data, 12, uint32)[1]   # skip the stamp (8 bytes) and frame_id
+        names, offset = read_string_sequence(data, offset, uint32)
+        offset += padding(offset - 4, 4)
+        (count,) = uint32.unpack_from(data, offset)
+        offset += 4
+        offset += padding(offset - 4, 8)
         positions = struct.unpack_from(f'{order}{count}d', data, offset)
-    except struct.error as error:
+    except (struct.error, ValueError) as error:
         raise ValueError(f'malformed JointState ({len(data)} bytes): {error}') from None
     return JointPositions(tuple(names), positions)
 

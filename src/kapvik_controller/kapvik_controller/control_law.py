@@ -46,6 +46,7 @@ import numpy.typing as npt
 
 from kapvik_controller.estimator import JointMode, JointStateEstimator
 from kapvik_controller.reference import Reference
+from kapvik_description.joint_state_io import all_finite
 from kapvik_description.model import RobotDescription
 from kapvik_dynamics.dynamics import ArmDynamics
 
@@ -297,7 +298,7 @@ class ComputedTorqueController:
         if reading.shape != self._shape:
             raise ValueError(f'a reading must have {self.dof} positions, got shape '
                              f'{reading.shape}')
-        if not math.isfinite(sum(reading.tolist())) and not np.isfinite(reading).all():
+        if not all_finite(reading):
             raise ValueError(f'a reading must be finite, got {reading.tolist()}')
         return reading
 

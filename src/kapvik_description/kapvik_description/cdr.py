@@ -43,7 +43,34 @@ def cdr_string(text: str) -> bytes:
     return UINT32_LE.pack(len(encoded)) + encoded
 
 
-def _string_sequence(texts: tuple[str, ...], body_offset: int) -> bytes:
+def read_string(data: bytes, offset: int, uint32: struct.Struct = UINT32_LE
+                ) -> tuple[str, int]:
+    """The CDR string at absolute offset `offset` (first 4-aligned in the body) and the
+    offset after it; uint32 gives the byte order. ValueError if malformed."""
+    offset += padding(offset - 4, 4)
+    (length,) = uint32.unpack_from(data, offset)
+    end = offset + 4 + length
+    if length == 0 or end > len(data) or data[end - 1] != 0:
+        raise ValueError(f'a string of {length} bytes at offset {offset} is malformed')
+    return bytes(data[offset + 4:end - 1]).decode('utf-8'), end
+
+
+def read_string_sequence(data: bytes, offset: int, uint32: struct.Struct = UINT32_LE
+                         ) -> tuple[list[str], int]:
+    """The CDR sequence<string> at absolute offset `offset` and the offset after it."""
+    offset += padding(offset - 4, 4)
+    (count,) = uint32.unpack_from(data, offset)
+    offset += 4
+    if count > len(data):   # cannot be: each string takes at least 5 bytes
+        raise ValueError(f'a sequence of {count} strings in {len(data)} bytes')
+    texts = []
+    for _ in range(count):
+        text, offset = read_string(data, offset, uint32)
+        texts.append(text)
+    return texts, offset
+
+
+def string_sequence(texts: tuple[str, ...], body_offset: int) -> bytes:
     """A sequence<string> starting at body_offset (4-aligned strings, no leading padding)."""
     block = bytearray(UINT32_LE.pack(len(texts)))
     for text in texts:
@@ -81,7 +108,7 @@ class FlatSerializer:
             block = cdr_string(key[0])
             for texts in key[1:]:
                 block += b'\x00' * padding(8 + len(block), 4)
-                block += _string_sequence(texts, 8 + len(block))
+                block += string_sequence(texts, 8 + len(block))
             if len(self._layouts) >= _MAX_LAYOUTS:
                 self._layouts.clear()
             layout = self._layouts[key] = (block, 8 + len(block))
@@ -102,7 +129,7 @@ class FlatSerializer:
             pad = padding(offset, 4)
             offset += pad
             if kind == STRINGS:
-                part = _string_sequence(tuple(value), offset)
+                part = string_sequence(tuple(value), offset)
                 parts.append(b'\x00' * pad + part)
                 offset += len(part)
                 continue

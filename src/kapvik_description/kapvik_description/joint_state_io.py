@@ -18,6 +18,13 @@ import numpy.typing as npt
 FloatArray = npt.NDArray[np.float64]
 
 
+def all_finite(vector: FloatArray) -> bool:
+    """No NaN or inf in a float vector. A Python sum of the elements is the cheapest test
+    (0.3 us for a few joints); only when it is not finite (a NaN, an inf, or an overflow
+    of huge finite values) look element by element. Every joint-vector check uses this."""
+    return math.isfinite(sum(vector.tolist())) or bool(np.isfinite(vector).all())
+
+
 def read_joint_vector(msg: Any, field: str, joint_names: Sequence[str]) -> FloatArray:
     """The msg.<field> values reordered to joint_names; ValueError if malformed."""
     names = list(msg.name)
@@ -29,8 +36,7 @@ def read_joint_vector(msg: Any, field: str, joint_names: Sequence[str]) -> Float
     else:
         _check_names(names, joint_names)
         vector = np.array(values, dtype=float)[[names.index(name) for name in joint_names]]
-    # one sum finds any NaN or inf; only a sum that overflowed needs the elementwise check
-    if not math.isfinite(sum(vector.tolist())) and not np.isfinite(vector).all():
+    if not all_finite(vector):
         raise ValueError(f'{field} has non-finite values: {vector.tolist()}')
     return vector
 

@@ -26,11 +26,13 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from kapvik_description.cdr import CDR_LITTLE_ENDIAN, UINT32_LE, cdr_string, padding
+from kapvik_description.cdr import (
+    CDR_LITTLE_ENDIAN, UINT32_LE, cdr_string, padding, read_string, read_string_sequence,
+    string_sequence)
+from kapvik_description.stamps import NANOSECONDS, nanoseconds, time_msg
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
-NANOSECONDS = 1_000_000_000
 FIELDS = ('positions', 'velocities', 'accelerations')
 _STAMP = struct.Struct('<iI')
 
@@ -75,27 +77,25 @@ def trajectory_arrays(msg: Any) -> TrajectoryArrays:
             raise ValueError(f'point {bad} has {len(rows[bad])} {field} for {len(names)} '
                              f'joints')
         columns[field] = np.array(rows, dtype=float).reshape(len(rows), len(names))
-    times = np.array([point.time_from_start.sec * NANOSECONDS + point.time_from_start.nanosec
-                      for point in msg.points], dtype=np.int64)
-    stamp = msg.header.stamp
-    return TrajectoryArrays(stamp.sec * NANOSECONDS + stamp.nanosec, msg.header.frame_id,
+    times = np.array([nanoseconds(point.time_from_start) for point in msg.points],
+                     dtype=np.int64)
+    return TrajectoryArrays(nanoseconds(msg.header.stamp), msg.header.frame_id,
                             names, times, columns['positions'], columns['velocities'],
                             columns['accelerations'])
 
 
 def trajectory_message(arrays: TrajectoryArrays) -> Any:
     """The JointTrajectory message of the arrays (for APIs that return one)."""
-    from builtin_interfaces.msg import Duration, Time
+    from builtin_interfaces.msg import Duration
     from std_msgs.msg import Header
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-    sec, nanosec = divmod(arrays.stamp_ns, NANOSECONDS)
     seconds, nanoseconds = (part.tolist() for part in np.divmod(arrays.times_ns, NANOSECONDS))
     points = [JointTrajectoryPoint(positions=q, velocities=qd, accelerations=qdd,
                                    time_from_start=Duration(sec=s, nanosec=ns))
               for q, qd, qdd, s, ns in zip(arrays.positions.tolist(), arrays.velocities.tolist(),
                                            arrays.accelerations.tolist(), seconds, nanoseconds)]
-    return JointTrajectory(header=Header(stamp=Time(sec=sec, nanosec=nanosec),
+    return JointTrajectory(header=Header(stamp=time_msg(arrays.stamp_ns),
                                          frame_id=arrays.frame_id),
                            joint_names=list(arrays.joint_names), points=points)
 
@@ -145,9 +145,8 @@ def _header_bytes(stamp_ns: int, frame_id: str, joint_names: Sequence[str], coun
     """Encapsulation, header, joint_names and the point count: everything before the points."""
     sec, nanosec = divmod(stamp_ns, NANOSECONDS)
     block = bytearray(CDR_LITTLE_ENDIAN + _STAMP.pack(sec, nanosec) + cdr_string(frame_id))
-    block += b'\x00' * padding(len(block) - 4, 4) + UINT32_LE.pack(len(joint_names))
-    for name in joint_names:
-        block += b'\x00' * padding(len(block) - 4, 4) + cdr_string(name)
+    block += b'\x00' * padding(len(block) - 4, 4)
+    block += string_sequence(tuple(joint_names), len(block) - 4)
     block += b'\x00' * padding(len(block) - 4, 4) + UINT32_LE.pack(count)
     return bytes(block)
 
@@ -175,16 +174,6 @@ def serialize_trajectory(arrays: TrajectoryArrays) -> bytes:
     return b''.join(parts)
 
 
-def _string_at(data: bytes, offset: int) -> tuple[str, int]:
-    """The CDR string at absolute offset (4-aligned in the body) and the offset after it."""
-    offset += padding(offset - 4, 4)
-    (length,) = UINT32_LE.unpack_from(data, offset)
-    end = offset + 4 + length
-    if length == 0 or end > len(data) or data[end - 1] != 0:
-        raise ValueError('malformed string')
-    return data[offset + 4:end - 1].decode('utf-8'), end
-
-
 def parse_trajectory(data: bytes) -> TrajectoryArrays | None:
     """The arrays of JointTrajectory CDR bytes in the regular form; None for any other
     (big endian, effort, missing values, malformed): deserialize those instead."""
@@ -193,16 +182,8 @@ def parse_trajectory(data: bytes) -> TrajectoryArrays | None:
         if data[:2] != CDR_LITTLE_ENDIAN[:2]:
             return None
         sec, nanosec = _STAMP.unpack_from(data, 4)
-        frame_id, offset = _string_at(data, 12)
-        offset += padding(offset - 4, 4)
-        (name_count,) = UINT32_LE.unpack_from(data, offset)
-        offset += 4
-        if name_count > len(data):
-            return None
-        names = []
-        for _ in range(name_count):
-            name, offset = _string_at(data, offset)
-            names.append(name)
+        frame_id, offset = read_string(data, 12)
+        names, offset = read_string_sequence(data, offset)
         offset += padding(offset - 4, 4)
         (count,) = UINT32_LE.unpack_from(data, offset)
         offset += 4

@@ -37,6 +37,7 @@ from typing import Any, cast
 import numpy as np
 import numpy.typing as npt
 
+from kapvik_description.joint_state_io import all_finite
 from kapvik_description.mass_model import link_inertias, next_joint_origin
 from kapvik_description.model import RobotDescription
 
@@ -64,9 +65,7 @@ def as_vector(value: Any, name: str, length: int) -> FloatArray:
         raise ValueError(f'{name} must be {length} numbers, got {value!r}') from None
     if array.shape != (length,):
         raise ValueError(f'{name} must have shape ({length},), got {array.shape}')
-    # a Python sum of the elements is the cheapest test (0.3 us); only when it is not finite
-    # (a NaN, an inf, or an overflow of huge finite values) look element by element
-    if not math.isfinite(sum(array.tolist())) and not np.isfinite(array).all():
+    if not all_finite(array):
         raise ValueError(f'{name} must be finite, got {array.tolist()}')
     return array
 
