@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import os
 import pathlib
 import sys
@@ -9,18 +10,17 @@ from collections.abc import Iterator
 
 import pytest
 
-# Isolation: discovery stays on this host, and this pytest process gets a domain of its
-# own so that parallel runs (two checkouts, CI next to a developer) never cross-talk.
-os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-if 'KAPVIK_TEST_DOMAIN_ID' in os.environ:
-    os.environ['ROS_DOMAIN_ID'] = os.environ['KAPVIK_TEST_DOMAIN_ID']
-else:
-    os.environ['ROS_DOMAIN_ID'] = str(1 + os.getpid() % 100)
 os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
-
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
 
+from kapvik_bringup.domain import claim_domain_id  # noqa: E402
 from kapvik_description import RobotDescription, load_description  # noqa: E402
+
+# Isolation: discovery stays on this host, and this pytest process claims a domain of its
+# own (locked on this host, silent when probed) so that parallel runs never cross-talk.
+# The nodes it spawns as processes inherit it.
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+os.environ['ROS_DOMAIN_ID'] = os.environ.get('KAPVIK_TEST_DOMAIN_ID') or str(claim_domain_id())
 
 
 @pytest.fixture(scope='session')
@@ -28,9 +28,27 @@ def robot() -> RobotDescription:
     return load_description()
 
 
+def destroy_nodes_of(context: object) -> int:
+    """Destroy every node still alive on context; returns how many there were.
+
+    Shutting a context down does not remove its nodes from the DDS graph: the participant
+    lives until its last node is destroyed, and a node kept alive by a reference cycle (its
+    callbacks) or by a failed test's traceback keeps answering discovery and serving its
+    transient-local messages. The next test would then receive the previous test's latched
+    trajectory or count its subscribers, so each test's nodes go with its context."""
+    from rclpy.node import Node
+
+    nodes = [obj for obj in gc.get_objects()
+             if isinstance(obj, Node) and obj.context is context]
+    for node in nodes:
+        node.destroy_node()              # a second destroy_node() is harmless
+    return len(nodes)
+
+
 @pytest.fixture
 def ros_context() -> Iterator[object]:
-    """A private rclpy Context, initialised for one test and shut down after it."""
+    """A private rclpy Context, initialised for one test; its nodes are destroyed and the
+    context shut down after it."""
     import rclpy
     from rclpy.context import Context
 
@@ -39,4 +57,5 @@ def ros_context() -> Iterator[object]:
     try:
         yield context
     finally:
+        destroy_nodes_of(context)
         rclpy.try_shutdown(context=context)

@@ -20,6 +20,7 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from benchmarks.common import Row  # noqa: E402
+from kapvik_bringup.domain import claim_domain_id  # noqa: E402
 
 MODULES = ('bench_kinematics', 'bench_dynamics', 'bench_control', 'bench_recorder',
            'bench_graph')
@@ -55,7 +56,8 @@ def main() -> int:
     parser.add_argument('--json', type=pathlib.Path, default=None, help='also write rows here')
     args = parser.parse_args()
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    os.environ.setdefault('ROS_DOMAIN_ID', str(101 + os.getpid() % 100))
+    if 'ROS_DOMAIN_ID' not in os.environ:
+        os.environ['ROS_DOMAIN_ID'] = str(claim_domain_id())
     print(f'machine: {machine()}')
     print(f'{"quantity":<62}{"ours":>12} {"unit":<12}{"target":<20}'
           f'{"baseline":>12}  {"ratio":>8}  baseline name')
