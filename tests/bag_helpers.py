@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from ros_helpers import spin_until
+from ros_helpers import events_executor, spin_until
 
 from kapvik_bringup import bag_reader
 from kapvik_bringup.bag_writer import BagWriter, QosProfile
@@ -243,13 +243,12 @@ def record_live_graph(context: Any, bag: pathlib.Path, robot: Any, ticks: int = 
     """Record `ticks` ticks of the synthetic graph (and a /robot_description latched before
     the recorder starts) with the recorder node; the graph (what it sent) and the true
     positions. The bag is closed when this returns."""
-    from rclpy.experimental import EventsExecutor
     from std_msgs.msg import String
 
     graph = Graph(context)
     graph.publish(graph.description, String(data='<robot name="kapvik_arm"/>'))
     node = recorder(context, bag, **parameters)
-    executor = EventsExecutor(context=context)
+    executor = events_executor(context)
     executor.add_node(graph.node)
     executor.add_node(node)
     try:
@@ -266,7 +265,7 @@ def record_live_graph(context: Any, bag: pathlib.Path, robot: Any, ticks: int = 
             node.writer.topics[topic].message_count == count
             for topic, count in expected.items()), 10.0), node.writer.topics
     finally:
-        executor.remove_node(node)
+        executor.shutdown()
         node.destroy_node()   # closes the bag
         graph.node.destroy_node()
     return graph, positions

@@ -14,6 +14,7 @@ os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
 
 from kapvik_bringup.domain import claim_domain_id  # noqa: E402
+from ros_helpers import shutdown_executors_of  # noqa: E402
 from kapvik_description import RobotDescription, load_description  # noqa: E402
 
 # Isolation: discovery stays on this host, and this pytest process claims a domain of its
@@ -35,20 +36,23 @@ def destroy_nodes_of(context: object) -> int:
     lives until its last node is destroyed, and a node kept alive by a reference cycle (its
     callbacks) or by a failed test's traceback keeps answering discovery and serving its
     transient-local messages. The next test would then receive the previous test's latched
-    trajectory or count its subscribers, so each test's nodes go with its context."""
+    trajectory or count its subscribers, so each test's nodes go with its context. (Its
+    EventsExecutors must be shut down too: see ros_helpers.events_executor.)"""
     from rclpy.node import Node
 
     nodes = [obj for obj in gc.get_objects()
              if isinstance(obj, Node) and obj.context is context]
     for node in nodes:
-        node.destroy_node()              # a second destroy_node() is harmless
+        for waitable in list(node.waitables):   # action servers and clients, which
+            waitable.destroy()                  # destroy_node leaves standing
+        node.destroy_node()                     # a second destroy_node() is harmless
     return len(nodes)
 
 
 @pytest.fixture
 def ros_context() -> Iterator[object]:
-    """A private rclpy Context, initialised for one test; its nodes are destroyed and the
-    context shut down after it."""
+    """A private rclpy Context, initialised for one test; after it, its executors are shut
+    down, its nodes destroyed and the context shut down."""
     import rclpy
     from rclpy.context import Context
 
@@ -57,5 +61,6 @@ def ros_context() -> Iterator[object]:
     try:
         yield context
     finally:
+        shutdown_executors_of(context)
         destroy_nodes_of(context)
         rclpy.try_shutdown(context=context)

@@ -8,10 +8,9 @@ import numpy as np
 import pytest
 from builtin_interfaces.msg import Duration, Time
 from kapvik_interfaces.msg import ControllerState
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from ros_helpers import spin_until
+from ros_helpers import events_executor, spin_until
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -80,7 +79,7 @@ def make_graph(robot, context, *, start=None, **parameters):
         Parameter(name, value=value) for name, value in parameters.items()]
     node = ControllerNode(context=context, parameter_overrides=overrides)
     arm = FakeArm(robot, context, start)
-    executor = EventsExecutor(context=context)
+    executor = events_executor(context)
     executor.add_node(node)
     executor.add_node(arm)
     assert spin_until(executor, lambda: arm.count_subscribers('joint_states') > 0
@@ -238,7 +237,7 @@ def test_realtime_runs_on_its_timer_and_flags_stale_measurements(robot, ros_cont
     readings = source.create_publisher(JointState, 'joint_states', LOOP_QOS)
     states: list[ControllerState] = []
     source.create_subscription(ControllerState, 'controller/state', states.append, LOOP_QOS)
-    executor = EventsExecutor(context=ros_context)
+    executor = events_executor(ros_context)
     executor.add_node(node)
     executor.add_node(source)
     assert spin_until(executor, lambda: readings.get_subscription_count() > 0, 10.0)

@@ -7,10 +7,9 @@ import math
 import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from ros_helpers import spin_until
+from ros_helpers import events_executor, spin_until
 from sensor_msgs.msg import JointState
 
 from kapvik_description.joint_state_io import joint_state_msg
@@ -140,7 +139,7 @@ class FakePlant(Node):
 def make_encoder(context, overrides=()):
     node = EncoderNode(context=context, parameter_overrides=list(overrides))
     plant = FakePlant(context)
-    executor = EventsExecutor(context=context)
+    executor = events_executor(context)
     executor.add_node(node)
     executor.add_node(plant)
     assert spin_until(executor, lambda: node.count_publishers('plant/joint_states') > 0

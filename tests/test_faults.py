@@ -39,7 +39,7 @@ from rclpy.action import ActionClient
 from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from ros_helpers import spin_until, spin_until_future
+from ros_helpers import events_executor, spin_until, spin_until_future
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -92,7 +92,7 @@ def in_process_graph(context: Any, scenario: Any, options: sim.SimOptions,
                      ) -> Iterator[tuple[EventsExecutor, dict[str, Any]]]:
     """The nodes of `roles` with the parameters `kapvik sim` gives them, on one executor;
     destroyed (the recorder drained and its bag closed) on exit."""
-    executor = EventsExecutor(context=context)
+    executor = events_executor(context)
     nodes: dict[str, Any] = {}
     try:
         for role in roles:
@@ -104,8 +104,8 @@ def in_process_graph(context: Any, scenario: Any, options: sim.SimOptions,
     finally:
         if 'recorder' in nodes:
             drain(executor, nodes['recorder'])
+        executor.shutdown()     # else it keeps the nodes alive underneath (events_executor)
         for node in nodes.values():
-            executor.remove_node(node)
             node.destroy_node()
 
 
@@ -570,7 +570,7 @@ def injecting(context: Any, node: Any, publishes: dict[str, tuple[Any, QoSProfil
     """The node under test and an injector on one executor, every topic connected both ways
     (so that each single message is delivered); both destroyed on exit."""
     injector = Injector(context, publishes, listens or {})
-    executor = EventsExecutor(context=context)
+    executor = events_executor(context)
     executor.add_node(node)
     executor.add_node(injector.node)
     try:
@@ -585,8 +585,7 @@ def injecting(context: Any, node: Any, publishes: dict[str, tuple[Any, QoSProfil
                               and subscription.get_publisher_count() > 0, 10.0), topic
         yield executor, injector
     finally:
-        executor.remove_node(injector.node)
-        executor.remove_node(node)
+        executor.shutdown()
         injector.node.destroy_node()
         node.destroy_node()
 

@@ -78,6 +78,36 @@ def test_measured_encoder_noise_is_the_reports_sigma(runs, robot, name):
     assert math.degrees(np.std(noise)) == pytest.approx(SIGMA_DEG, rel=0.05)
 
 
+GRAPH_NODE_NAMES = {'description_node', 'plant_node', 'encoder_node', 'planner_node',
+                    'controller_node', 'recorder_node', 'kapvik_sim_runner'}
+
+
+def test_a_finished_run_leaves_nothing_in_the_graph(robot, ros_context):
+    """Every node of a run goes from the DDS graph with it. A node left standing (kept by
+    its executor, or by an action server that destroy_node leaves alone) would serve its
+    latched trajectory to the next run, or offer it a phantom action server."""
+    from rclpy.node import Node
+    from ros_helpers import events_executor, spin_until
+
+    observer = Node('graph_observer', context=ros_context)
+    executor = events_executor(ros_context)
+    executor.add_node(observer)
+    seen: set[str] = set()
+
+    def graph_of_the_run() -> set[str]:
+        names = set(observer.get_node_names()) & GRAPH_NODE_NAMES
+        seen.update(names)
+        return names
+
+    result = run_scenario(robot, robot.scenario('stowage_to_sample_retrieval'),
+                          SimOptions(seed=1, progress=lambda text: graph_of_the_run()))
+    assert result.success, result.message
+    assert seen >= {'planner_node', 'controller_node'}    # the observer did see the graph
+    assert spin_until(executor, lambda: not graph_of_the_run(), 5.0), graph_of_the_run()
+    services = [name for name, _ in observer.get_service_names_and_types()]
+    assert not [name for name in services if 'move_to_configuration' in name], services
+
+
 @pytest.mark.parametrize('scale', [0.9, 1.1])
 def test_tracking_holds_with_the_plant_perturbed(robot, scale):
     """Plant masses and friction +-10 % off the controller's model."""

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 from rclpy.action import ActionClient, ActionServer
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from ros_helpers import spin_until, spin_until_future
+from ros_helpers import events_executor, spin_until, spin_until_future
 from std_msgs.msg import String
 
 from kapvik_description.description_node import DescriptionNode
@@ -27,7 +26,7 @@ def test_message_defaults_and_constants():
 def test_service_and_action_round_trip(ros_context):
     server = Node('interface_server', context=ros_context)
     client_node = Node('interface_client', context=ros_context)
-    executor = EventsExecutor(context=ros_context)
+    executor = events_executor(ros_context)
     executor.add_node(server)
     executor.add_node(client_node)
 
@@ -84,7 +83,7 @@ def test_robot_description_is_latched(ros_context):
     """A subscriber that joins after the publication still gets the URDF."""
     publisher = DescriptionNode(context=ros_context)
     listener = Node('late_listener', context=ros_context)
-    executor = EventsExecutor(context=ros_context)
+    executor = events_executor(ros_context)
     executor.add_node(publisher)
     executor.add_node(listener)
     received = []

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import pytest
-from ros_helpers import spin_until
+from ros_helpers import events_executor, spin_until
 
 rclpy = pytest.importorskip('rclpy')
 
 from builtin_interfaces.msg import Time  # noqa: E402
-from rclpy.experimental import EventsExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
@@ -29,7 +28,7 @@ def _state(index: int) -> JointState:
 @pytest.fixture
 def graph(ros_context):
     """An executor and a factory of nodes on the test's context, destroyed after it."""
-    executor = EventsExecutor(context=ros_context)
+    executor = events_executor(ros_context)
     nodes = []
 
     def make(name, context=ros_context, **kwargs):

@@ -18,11 +18,10 @@ from kapvik_interfaces.action import MoveToConfiguration as MoveAction
 from kapvik_interfaces.msg import PlannerStatus
 from kapvik_interfaces.srv import ListConfigurations, MoveToConfiguration
 from rclpy.action import ActionClient
-from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
-from ros_helpers import spin_until, spin_until_future
+from ros_helpers import events_executor, spin_until, spin_until_future
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
@@ -73,7 +72,7 @@ class Rig:
             Parameter('settle_timeout', value=SETTLE_TIMEOUT)])
         self.encoder = FakeEncoder(context, robot)
         self.client_node = rclpy.create_node('planner_test_client', context=context)
-        self.executor = EventsExecutor(context=context)
+        self.executor = events_executor(context)
         for node in (self.planner, self.encoder.node, self.client_node):
             self.executor.add_node(node)
         self.move_client = self.client_node.create_client(MoveToConfiguration,
@@ -118,8 +117,8 @@ class Rig:
 
     def close(self) -> None:
         self.action_client.destroy()
+        self.executor.shutdown()
         for node in (self.client_node, self.encoder.node, self.planner):
-            self.executor.remove_node(node)
             node.destroy_node()
 
 

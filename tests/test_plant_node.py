@@ -6,10 +6,9 @@ import math
 
 import numpy as np
 import pytest
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from ros_helpers import spin_until
+from ros_helpers import events_executor, spin_until
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -60,7 +59,7 @@ def make_graph(robot, ros_context, mode='lockstep', answer=True, **parameters):
         Parameter(name, value=value) for name, value in parameters.items()]
     plant = PlantNode(context=ros_context, parameter_overrides=overrides)
     ring = FakeRing(robot, ros_context, answer=answer)
-    executor = EventsExecutor(context=ros_context)
+    executor = events_executor(ros_context)
     executor.add_node(plant)
     executor.add_node(ring)
     return plant, ring, executor

@@ -21,7 +21,7 @@ import pytest
 from bag_helpers import (
     Graph, counts, joint_state, plain, read_with_mcap_ros2, read_with_rosbags, record_live_graph,
     recorder, serialize, typestore)
-from ros_helpers import spin_until
+from ros_helpers import events_executor, spin_until
 
 from kapvik_bringup import bag_reader
 
@@ -222,11 +222,10 @@ def test_joint_positions_are_read_from_the_cdr_bytes(robot: Any) -> None:
 
 def test_bad_true_state_is_recorded_without_tf(ros_context: Any, tmp_path: pathlib.Path,
                                                robot: Any) -> None:
-    from rclpy.experimental import EventsExecutor
 
     graph = Graph(ros_context)
     node = recorder(ros_context, tmp_path / 'bad.mcap', topics=['/plant/joint_states'])
-    executor = EventsExecutor(context=ros_context)
+    executor = events_executor(ros_context)
     executor.add_node(graph.node)
     executor.add_node(node)
     bad = joint_state(robot, 1, np.zeros(4))
@@ -250,7 +249,6 @@ def test_bad_true_state_is_recorded_without_tf(ros_context: Any, tmp_path: pathl
 def test_log_time_is_sim_time_under_use_sim_time(ros_context: Any, tmp_path: pathlib.Path,
                                                  robot: Any) -> None:
     import rclpy
-    from rclpy.experimental import EventsExecutor
     from rclpy.qos import QoSProfile
     from rosgraph_msgs.msg import Clock
 
@@ -258,7 +256,7 @@ def test_log_time_is_sim_time_under_use_sim_time(ros_context: Any, tmp_path: pat
     clock = graph.node.create_publisher(Clock, '/clock', QoSProfile(depth=10))
     node = recorder(ros_context, tmp_path / 'sim.mcap', topics=['/joint_states'],
                     derive_tf=False, use_sim_time=True)
-    executor = EventsExecutor(context=ros_context)
+    executor = events_executor(ros_context)
     executor.add_node(graph.node)
     executor.add_node(node)
     try:
@@ -280,13 +278,12 @@ def test_log_time_is_sim_time_under_use_sim_time(ros_context: Any, tmp_path: pat
 
 
 def test_topic_list_and_exclude(ros_context: Any, tmp_path: pathlib.Path, robot: Any) -> None:
-    from rclpy.experimental import EventsExecutor
 
     graph = Graph(ros_context)
     node = recorder(ros_context, tmp_path / 'some.mcap',
                     topics=['/joint_states', 'controller/state'], exclude=['/controller/state'],
                     derive_tf=False)
-    executor = EventsExecutor(context=ros_context)
+    executor = events_executor(ros_context)
     executor.add_node(graph.node)
     executor.add_node(node)
     try:
@@ -327,10 +324,9 @@ def publish_to_process(ros_context: Any, robot: Any, process: subprocess.Popen[b
                        count: int) -> Any:
     """Publish count JointStates once the recorder process subscribed; the graph."""
     from rclpy.duration import Duration
-    from rclpy.experimental import EventsExecutor
 
     graph = Graph(ros_context, depth=count)   # a burst: keep all of it until acknowledged
-    executor = EventsExecutor(context=ros_context)
+    executor = events_executor(ros_context)
     executor.add_node(graph.node)
     try:
         assert spin_until(executor, lambda: graph.measured.get_subscription_count() >= 1

@@ -17,7 +17,7 @@ import pytest
 from bag_helpers import (
     LATCHED, VOLATILE, read_with_mcap_ros2, read_with_rosbags, serialize, synthetic_run,
     typestore)
-from ros_helpers import spin_until
+from ros_helpers import events_executor, spin_until
 
 from kapvik_bringup import bag_reader
 from kapvik_bringup.bag_writer import BagWriter
@@ -65,7 +65,6 @@ def replay_node(context: Any, bag: pathlib.Path, **parameters: Any) -> Any:
 def test_replay_into_a_fresh_recorder_reproduces_the_bag(ros_context: Any,
                                                          tmp_path: pathlib.Path,
                                                          robot: Any) -> None:
-    from rclpy.experimental import EventsExecutor
     from rclpy.parameter import Parameter
 
     from kapvik_bringup.recorder_node import RecorderNode
@@ -78,7 +77,7 @@ def test_replay_into_a_fresh_recorder_reproduces_the_bag(ros_context: Any,
         Parameter('exclude', value=['/parameter_events', '/rosout'])])
     replay = replay_node(ros_context, source, rate=4.0, start_delay=1.0)
     assert '/tf' not in replay.publishers_by_topic   # tf2_msgs has no Python package here
-    executor = EventsExecutor(context=ros_context)
+    executor = events_executor(ros_context)
     executor.add_node(recorder)
     executor.add_node(replay)
     try:
@@ -116,7 +115,6 @@ def test_replay_into_a_fresh_recorder_reproduces_the_bag(ros_context: Any,
 def test_clock_drives_a_use_sim_time_node(ros_context: Any, tmp_path: pathlib.Path,
                                           robot: Any) -> None:
     import rclpy
-    from rclpy.experimental import EventsExecutor
     from rclpy.parameter import Parameter
 
     source = tmp_path / 'source'
@@ -126,7 +124,7 @@ def test_clock_drives_a_use_sim_time_node(ros_context: Any, tmp_path: pathlib.Pa
         Parameter('use_sim_time', value=True)])
     replay = replay_node(ros_context, source, rate=10.0, clock=True, start_delay=0.5,
                          topics=['/plant/joint_states'])
-    executor = EventsExecutor(context=ros_context)
+    executor = events_executor(ros_context)
     executor.add_node(listener)
     executor.add_node(replay)
     seen: list[int] = []
@@ -174,7 +172,6 @@ def test_kapvik_replay_command_plays_the_bag(ros_context: Any, tmp_path: pathlib
                                              robot: Any) -> None:
     """`kapvik replay BAG --topics .. --clock` as a process, heard by an in-process node."""
     import rclpy
-    from rclpy.experimental import EventsExecutor
     from rclpy.parameter import Parameter
     from rclpy.qos import QoSProfile
     from sensor_msgs.msg import JointState
@@ -186,7 +183,7 @@ def test_kapvik_replay_command_plays_the_bag(ros_context: Any, tmp_path: pathlib
     received: list[Any] = []
     listener.create_subscription(JointState, '/joint_states', received.append,
                                  QoSProfile(depth=100))
-    executor = EventsExecutor(context=ros_context)
+    executor = events_executor(ros_context)
     executor.add_node(listener)
     # --wait-for-subscribers: the listener is in this process, and discovery across
     # processes can outlast any start delay on a loaded machine
@@ -213,7 +210,6 @@ def test_kapvik_replay_command_plays_the_bag(ros_context: Any, tmp_path: pathlib
 def test_replay_waits_for_its_subscribers(ros_context: Any, tmp_path: pathlib.Path,
                                           robot: Any) -> None:
     import rclpy
-    from rclpy.experimental import EventsExecutor
     from rclpy.qos import QoSProfile
     from sensor_msgs.msg import JointState
 
@@ -222,7 +218,7 @@ def test_replay_waits_for_its_subscribers(ros_context: Any, tmp_path: pathlib.Pa
     replay = replay_node(ros_context, source, rate=10.0, start_delay=0.0,
                          topics=['/joint_states'], wait_for_subscribers=1)
     listener = rclpy.create_node('late_listener', context=ros_context)
-    executor = EventsExecutor(context=ros_context)
+    executor = events_executor(ros_context)
     executor.add_node(replay)
     executor.add_node(listener)
     received: list[Any] = []
@@ -241,13 +237,12 @@ def test_replay_waits_for_its_subscribers(ros_context: Any, tmp_path: pathlib.Pa
 
 
 def test_loop_starts_over(ros_context: Any, tmp_path: pathlib.Path, robot: Any) -> None:
-    from rclpy.experimental import EventsExecutor
 
     source = tmp_path / 'source'
     written = source_bag(source, robot)
     replay = replay_node(ros_context, source, rate=50.0, loop=True, start_delay=0.0,
                          topics=['/joint_states'])
-    executor = EventsExecutor(context=ros_context)
+    executor = events_executor(ros_context)
     executor.add_node(replay)
     try:
         assert spin_until(executor, lambda: replay.loops >= 3, 10.0)

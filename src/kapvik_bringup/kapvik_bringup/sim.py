@@ -276,6 +276,7 @@ def run_scenario(robot: RobotDescription, scenario: Route, options: SimOptions
     rclpy.init(context=context)
     processes: list[subprocess.Popen[bytes]] = []
     nodes: list[Any] = []
+    supervisor: _Supervisor | None = None
     executor = EventsExecutor(context=context)
     if options.intra_process and not options.processes:
         IntraProcessBus(context)
@@ -325,8 +326,13 @@ def run_scenario(robot: RobotDescription, scenario: Route, options: SimOptions
             if type(node).__name__ == 'RecorderNode':
                 from kapvik_bringup.recorder_node import drain
                 drain(executor, node)
+        # An EventsExecutor keeps the nodes it spun alive underneath until it is shut down,
+        # destroyed or not: they would stay in the DDS graph and serve their latched
+        # messages (the old trajectory) to the next scenario's nodes.
+        executor.shutdown()
+        if supervisor is not None:   # destroy_node leaves action clients standing
+            supervisor.action_client.destroy()
         for node in nodes:
-            executor.remove_node(node)
             node.destroy_node()
         rclpy.try_shutdown(context=context)
 

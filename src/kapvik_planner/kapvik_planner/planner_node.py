@@ -132,6 +132,14 @@ class PlannerNode(Node):
             f'planning between {", ".join(self._robot.configuration_names)}; '
             f'joint states from {topic}')
 
+    def destroy_node(self) -> None:
+        # rclpy's destroy_node leaves waitables alone, and an action server left standing
+        # keeps the node in the DDS graph: a phantom server that the next graph's action
+        # client finds ready and sends its goal to, never to be answered.
+        if self._action_server in self.waitables:
+            self._action_server.destroy()
+        super().destroy_node()
+
     # -- parameters ------------------------------------------------------------------------
     def _declare_parameters(self) -> None:
         def number(name: str, default: float, description: str, low: float, high: float,
