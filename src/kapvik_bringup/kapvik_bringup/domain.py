@@ -41,7 +41,8 @@ class DomainBeacon:
 
         self.domain_id = domain_id
         # unique, so that two runs probing one domain at the same moment hear each other
-        self.name = f'kapvik_domain_claim_{os.getpid()}_{random.SystemRandom().getrandbits(32):08x}'
+        token = random.SystemRandom().getrandbits(32)
+        self.name = f'kapvik_domain_claim_{os.getpid()}_{token:08x}'
         self._context = Context()
         rclpy.init(context=self._context, domain_id=domain_id)
         self._node = Node(self.name, context=self._context, start_parameter_services=False,
