@@ -16,6 +16,7 @@ sys.path.insert(0, str(pathlib.Path(__file__).parent))
 from kapvik_bringup.domain import claim_domain_id  # noqa: E402
 from ros_helpers import shutdown_executors_of  # noqa: E402
 from kapvik_description import RobotDescription, load_description  # noqa: E402
+from kapvik_description.node_main import destroy_waitables  # noqa: E402
 
 # Isolation: discovery stays on this host, and this pytest process claims a domain of its
 # own (locked on this host, silent when probed) so that parallel runs never cross-talk.
@@ -43,9 +44,8 @@ def destroy_nodes_of(context: object) -> int:
     nodes = [obj for obj in gc.get_objects()
              if isinstance(obj, Node) and obj.context is context]
     for node in nodes:
-        for waitable in list(node.waitables):   # action servers and clients, which
-            waitable.destroy()                  # destroy_node leaves standing
-        node.destroy_node()                     # a second destroy_node() is harmless
+        destroy_waitables(node)
+        node.destroy_node()              # a second destroy_node() is harmless
     return len(nodes)
 
 

@@ -39,7 +39,6 @@ class DomainBeacon:
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
 
-        self.domain_id = domain_id
         # unique, so that two runs probing one domain at the same moment hear each other
         token = random.SystemRandom().getrandbits(32)
         self.name = f'kapvik_domain_claim_{os.getpid()}_{token:08x}'

@@ -25,6 +25,7 @@ import numpy as np
 
 from kapvik_bringup.tracking_metrics import RunMetrics, tracking_metrics
 from kapvik_description import RobotDescription, Route
+from kapvik_description.node_main import destroy_waitables
 from kapvik_description.stamps import nanoseconds, time_msg
 from kapvik_description.trajectory_io import read_trajectory
 
@@ -276,7 +277,6 @@ def run_scenario(robot: RobotDescription, scenario: Route, options: SimOptions
     rclpy.init(context=context)
     processes: list[subprocess.Popen[bytes]] = []
     nodes: list[Any] = []
-    supervisor: _Supervisor | None = None
     executor = EventsExecutor(context=context)
     if options.intra_process and not options.processes:
         IntraProcessBus(context)
@@ -330,9 +330,8 @@ def run_scenario(robot: RobotDescription, scenario: Route, options: SimOptions
         # destroyed or not: they would stay in the DDS graph and serve their latched
         # messages (the old trajectory) to the next scenario's nodes.
         executor.shutdown()
-        if supervisor is not None:   # destroy_node leaves action clients standing
-            supervisor.action_client.destroy()
         for node in nodes:
+            destroy_waitables(node)   # the runner's action client
             node.destroy_node()
         rclpy.try_shutdown(context=context)
 

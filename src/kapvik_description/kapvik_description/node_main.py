@@ -32,6 +32,17 @@ def spin_nodes(executor: Any, nodes: Sequence[Any], until: Callable[[], bool] | 
         executor.spin_once(timeout_sec=SPIN_TIMEOUT)
 
 
+def destroy_waitables(node: Any) -> None:
+    """Destroy the node's action servers and clients, which its destroy_node() leaves
+    standing: one left keeps the node in the DDS graph after destroy_node(), a phantom
+    action server that the next graph's client finds ready and sends its goal to, never to
+    be answered. Call it before destroy_node(); a second call finds nothing to do."""
+    for waitable in list(node.waitables):
+        destroy = getattr(waitable, 'destroy', None)
+        if destroy is not None:
+            destroy()    # also removes it from node.waitables
+
+
 def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None, *,
              waits_on_tasks: bool = False) -> int:
     """Run one node until SIGINT or an external shutdown; the process exit code.

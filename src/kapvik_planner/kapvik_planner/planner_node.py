@@ -52,7 +52,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from kapvik_description import RobotDescription, intra_process, load_description
 from kapvik_description.joint_state_io import read_joint_vector
-from kapvik_description.node_main import run_node
+from kapvik_description.node_main import destroy_waitables, run_node
 from kapvik_description.qos import LATCHED_QOS, LOOP_QOS, SERVICE_QOS
 from kapvik_description.stamps import NANOSECONDS
 from kapvik_description.trajectory_io import (
@@ -133,11 +133,7 @@ class PlannerNode(Node):
             f'joint states from {topic}')
 
     def destroy_node(self) -> None:
-        # rclpy's destroy_node leaves waitables alone, and an action server left standing
-        # keeps the node in the DDS graph: a phantom server that the next graph's action
-        # client finds ready and sends its goal to, never to be answered.
-        if self._action_server in self.waitables:
-            self._action_server.destroy()
+        destroy_waitables(self)    # the action server, which rclpy's destroy_node leaves
         super().destroy_node()
 
     # -- parameters ------------------------------------------------------------------------
