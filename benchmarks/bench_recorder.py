@@ -35,7 +35,7 @@ def _joint_state_bytes(joint_names: Any) -> bytes:
 def writer_rows(folder: pathlib.Path, data: bytes) -> list[Row]:
     from mcap.writer import Writer
 
-    from kapvik_bringup.bag_writer import COMPRESSIONS, DEFAULT_CHUNK_SIZE, BagWriter
+    from kapvik_recording.bag_writer import COMPRESSIONS, DEFAULT_CHUNK_SIZE, BagWriter
 
     clock = [0]
     with BagWriter(folder / 'writer.mcap') as writer:
@@ -71,9 +71,9 @@ def tf_rows(data: bytes) -> list[Row]:
     from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState
 
-    from kapvik_bringup import mcap_schema
-    from kapvik_bringup.tf_cdr import TF_TYPE, TfSerializer, tf_message
-    from kapvik_description.joint_state_io import read_joint_vector
+    from kapvik_recording import mcap_schema
+    from kapvik_recording.tf_cdr import TF_TYPE, TfSerializer, tf_message
+    from kapvik_common.joint_state_io import read_joint_vector
 
     robot = load_description()
     serializer = TfSerializer(robot)
@@ -99,7 +99,7 @@ def tf_rows(data: bytes) -> list[Row]:
 def _recorder(context: Any, output: pathlib.Path, topic: str, derive_tf: bool) -> Any:
     from rclpy.parameter import Parameter
 
-    from kapvik_bringup.recorder_node import RecorderNode
+    from kapvik_recording.recorder_node import RecorderNode
 
     return RecorderNode(context=context, parameter_overrides=[
         Parameter('output', value=str(output)),

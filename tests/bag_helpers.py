@@ -23,8 +23,8 @@ import pytest
 
 from ros_helpers import events_executor, spin_until
 
-from kapvik_bringup import bag_reader
-from kapvik_bringup.bag_writer import BagWriter, QosProfile
+from kapvik_recording import bag_reader
+from kapvik_recording.bag_writer import BagWriter, QosProfile
 
 REPOSITORY = pathlib.Path(__file__).resolve().parents[1]
 INTERFACES_MSG = REPOSITORY / 'src' / 'kapvik_interfaces' / 'msg'
@@ -229,7 +229,7 @@ class Graph:
 def recorder(context: Any, output: pathlib.Path, **parameters: Any) -> Any:
     from rclpy.parameter import Parameter
 
-    from kapvik_bringup.recorder_node import RecorderNode
+    from kapvik_recording.recorder_node import RecorderNode
 
     overrides = [Parameter('output', value=str(output))]
     for name, value in parameters.items():

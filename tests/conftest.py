@@ -16,7 +16,7 @@ sys.path.insert(0, str(pathlib.Path(__file__).parent))
 from kapvik_bringup.domain import claim_domain_id  # noqa: E402
 from ros_helpers import shutdown_executors_of  # noqa: E402
 from kapvik_description import RobotDescription, load_description  # noqa: E402
-from kapvik_description.node_main import destroy_waitables  # noqa: E402
+from kapvik_common.node_main import destroy_waitables  # noqa: E402
 
 # Isolation: discovery stays on this host, and this pytest process claims a domain of its
 # own (locked on this host, silent when probed) so that parallel runs never cross-talk.

@@ -25,8 +25,8 @@ from bag_helpers import (
     record_live_graph, run_mcap_check, serialize, stamp, synthetic_run, typestore,
     write_synthetic_bag)
 
-from kapvik_bringup import bag_reader, mcap_schema
-from kapvik_bringup.bag_writer import (
+from kapvik_recording import bag_reader, mcap_schema
+from kapvik_recording.bag_writer import (
     BagError, BagWriter, QosProfile, parse_qos_profiles, serialize_qos_profiles)
 
 

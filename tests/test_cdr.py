@@ -1,4 +1,4 @@
-"""kapvik_description.cdr: our CDR bytes deserialize to the message rclpy would have sent."""
+"""kapvik_common.cdr: our CDR bytes deserialize to the message rclpy would have sent."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from std_msgs.msg import Header  # noqa: E402
 
 from kapvik_interfaces.msg import ControllerState, PlannerStatus, PlantStatus  # noqa: E402
 
-from kapvik_description.cdr import FlatSerializer, serialize_clock, serializer_for  # noqa: E402
+from kapvik_common.cdr import FlatSerializer, serialize_clock, serializer_for  # noqa: E402
 
 # frame_id and name lengths that leave every padding case (0-3 bytes before a count,
 # 0-7 before the float64) somewhere in the set

@@ -27,9 +27,9 @@ def colcon_install() -> pathlib.Path:
 
 
 def test_every_package_is_built(colcon_install):
-    for package in ('kapvik_interfaces', 'kapvik_description', 'kapvik_dynamics',
-                    'kapvik_encoder_sim', 'kapvik_planner', 'kapvik_controller',
-                    'kapvik_bringup'):
+    for package in ('kapvik_interfaces', 'kapvik_common', 'kapvik_description',
+                    'kapvik_dynamics', 'kapvik_encoder_sim', 'kapvik_planner',
+                    'kapvik_controller', 'kapvik_recording', 'kapvik_bringup'):
         index = colcon_install / package / 'share' / 'ament_index' / 'resource_index'
         assert (index / 'packages' / package).is_file(), package
         assert (colcon_install / package / 'share' / package / 'package.xml').is_file()

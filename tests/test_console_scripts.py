@@ -48,8 +48,8 @@ PURE_MODULES = (
     'kapvik_planner.lspb', 'kapvik_planner.trajectory', 'kapvik_planner.planning',
     'kapvik_controller.control_law', 'kapvik_controller.estimator',
     'kapvik_controller.reference', 'kapvik_bringup.tracking_metrics',
-    'kapvik_bringup.mcap_schema', 'kapvik_bringup.bag_writer', 'kapvik_bringup.bag_reader',
-    'kapvik_bringup.plot', 'kapvik_bringup.tf_cdr',
+    'kapvik_recording.mcap_schema', 'kapvik_recording.bag_writer', 'kapvik_recording.bag_reader',
+    'kapvik_recording.plot', 'kapvik_recording.tf_cdr',
 )
 
 

@@ -16,7 +16,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from kapvik_controller.controller_node import LATCHED_QOS, LOOP_QOS, ControllerNode
-from kapvik_description.joint_state_io import joint_state_msg
+from kapvik_common.joint_state_io import joint_state_msg
 from kapvik_dynamics.plant import ArmPlant
 from kapvik_encoder_sim.encoder_model import EncoderModel
 from kapvik_planner.trajectory import LspbTrajectory, sample_at_rate

@@ -12,7 +12,7 @@ from rclpy.parameter import Parameter
 from ros_helpers import events_executor, spin_until
 from sensor_msgs.msg import JointState
 
-from kapvik_description.joint_state_io import joint_state_msg
+from kapvik_common.joint_state_io import joint_state_msg
 from kapvik_encoder_sim.encoder_model import EncoderModel
 from kapvik_encoder_sim.encoder_node import LOOP_QOS, EncoderNode
 

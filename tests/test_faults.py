@@ -45,12 +45,12 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from kapvik_bringup import sim
-from kapvik_bringup.bag_reader import iter_decoded_messages
-from kapvik_bringup.recorder_node import drain
+from kapvik_recording.bag_reader import iter_decoded_messages
+from kapvik_recording.recorder_node import drain
 from kapvik_controller.controller_node import ControllerNode
 from kapvik_description import RobotDescription
-from kapvik_description.joint_state_io import joint_state_msg
-from kapvik_description.qos import SERVICE_QOS
+from kapvik_common.joint_state_io import joint_state_msg
+from kapvik_common.qos import SERVICE_QOS
 from kapvik_dynamics.dynamics import ArmDynamics
 from kapvik_dynamics.plant_node import PlantNode
 from kapvik_encoder_sim.encoder_node import EncoderNode

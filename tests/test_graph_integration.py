@@ -13,7 +13,7 @@ import pathlib
 import numpy as np
 import pytest
 
-from kapvik_bringup.bag_reader import bag_info, read_topic_series
+from kapvik_recording.bag_reader import bag_info, read_topic_series
 from kapvik_bringup.sim import SimOptions, run_scenario
 
 SIGMA_DEG = 0.025

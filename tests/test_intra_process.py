@@ -14,8 +14,8 @@ from rclpy.serialization import deserialize_message  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
-from kapvik_description import intra_process  # noqa: E402
-from kapvik_description.intra_process import IntraProcessBus  # noqa: E402
+from kapvik_common import intra_process  # noqa: E402
+from kapvik_common.intra_process import IntraProcessBus  # noqa: E402
 
 # deep enough for a burst of 100 messages over DDS (the loop's depth 10 would drop some)
 LOOP_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)

@@ -13,8 +13,9 @@ import pytest
 
 from bag_helpers import VOLATILE, serialize, stamp, typestore, write_synthetic_bag
 
-from kapvik_bringup import cli, plot
-from kapvik_bringup.bag_writer import BagWriter
+from kapvik_bringup import cli
+from kapvik_recording import plot
+from kapvik_recording.bag_writer import BagWriter
 
 PNG_SIGNATURE = b'\x89PNG\r\n\x1a\n'
 

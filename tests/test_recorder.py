@@ -23,7 +23,7 @@ from bag_helpers import (
     recorder, serialize, typestore)
 from ros_helpers import events_executor, spin_until
 
-from kapvik_bringup import bag_reader
+from kapvik_recording import bag_reader
 
 RECORDER = pathlib.Path(sys.prefix) / 'bin' / 'recorder_node'
 
@@ -89,7 +89,7 @@ def test_tf_frames_match_the_urdf(robot: Any) -> None:
     joint's origin times its rotation about z, for the same link names."""
     import xml.etree.ElementTree as ElementTree
 
-    from kapvik_bringup.tf_cdr import ArmTransforms
+    from kapvik_recording.tf_cdr import ArmTransforms
     from kapvik_description.model import share_directory
 
     urdf = ElementTree.parse(share_directory() / 'urdf' / 'kapvik.urdf').getroot()
@@ -148,8 +148,8 @@ def test_tf_bytes_equal_the_generic_encoder_and_decode_everywhere(robot: Any) ->
     matrix route's (frames, stamp, pose)."""
     from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
 
-    from kapvik_bringup import mcap_schema
-    from kapvik_bringup.tf_cdr import TF_TYPE, TfSerializer, tf_message
+    from kapvik_recording import mcap_schema
+    from kapvik_recording.tf_cdr import TF_TYPE, TfSerializer, tf_message
 
     definition = mcap_schema.message_definition(TF_TYPE)
     encode = serialize_dynamic(TF_TYPE, definition)[TF_TYPE]
@@ -178,7 +178,7 @@ def test_joint_positions_are_read_from_the_cdr_bytes(robot: Any) -> None:
     the description-order vector; malformed data raises naming the problem."""
     from rclpy.serialization import serialize_message
 
-    from kapvik_bringup.tf_cdr import TfSerializer
+    from kapvik_recording.tf_cdr import TfSerializer
 
     serializer = TfSerializer(robot)
     q = [0.1, -0.2, 0.3, 0.4]
@@ -305,7 +305,7 @@ def test_topic_list_and_exclude(ros_context: Any, tmp_path: pathlib.Path, robot:
 
 
 def test_bad_parameters_are_refused(ros_context: Any, tmp_path: pathlib.Path) -> None:
-    from kapvik_bringup.bag_writer import BagError
+    from kapvik_recording.bag_writer import BagError
 
     with pytest.raises(BagError, match='compression'):
         recorder(ros_context, tmp_path / 'x', compression='rar')

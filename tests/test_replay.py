@@ -19,8 +19,8 @@ from bag_helpers import (
     typestore)
 from ros_helpers import events_executor, spin_until
 
-from kapvik_bringup import bag_reader
-from kapvik_bringup.bag_writer import BagWriter
+from kapvik_recording import bag_reader
+from kapvik_recording.bag_writer import BagWriter
 
 KAPVIK = pathlib.Path(sys.prefix) / 'bin' / 'kapvik'
 TICKS = 50          # 0.5 s of a 100 Hz run
@@ -29,7 +29,7 @@ TICKS = 50          # 0.5 s of a 100 Hz run
 def source_bag(path: pathlib.Path, robot: Any) -> dict[str, int]:
     """A recorded-looking bag: latched description, the run's topics and their /tf (as the
     recorder derives it)."""
-    from kapvik_bringup.tf_cdr import TF_QOS, TF_TYPE, TfSerializer
+    from kapvik_recording.tf_cdr import TF_QOS, TF_TYPE, TfSerializer
 
     store = typestore()
     tf = TfSerializer(robot)
@@ -54,7 +54,7 @@ def source_bag(path: pathlib.Path, robot: Any) -> dict[str, int]:
 def replay_node(context: Any, bag: pathlib.Path, **parameters: Any) -> Any:
     from rclpy.parameter import Parameter
 
-    from kapvik_bringup.replay_node import ReplayNode
+    from kapvik_recording.replay_node import ReplayNode
 
     overrides = [Parameter('bag', value=str(bag))]
     overrides += [Parameter(name, Parameter.Type.STRING_ARRAY, value) if isinstance(value, list)
@@ -67,7 +67,7 @@ def test_replay_into_a_fresh_recorder_reproduces_the_bag(ros_context: Any,
                                                          robot: Any) -> None:
     from rclpy.parameter import Parameter
 
-    from kapvik_bringup.recorder_node import RecorderNode
+    from kapvik_recording.recorder_node import RecorderNode
 
     source = tmp_path / 'source'
     written = source_bag(source, robot)
@@ -158,7 +158,7 @@ def test_bad_requests_are_refused(ros_context: Any, tmp_path: pathlib.Path, robo
         replay_node(ros_context, source, topics=['/nope'])
     with pytest.raises(ValueError, match='no bag at'):
         replay_node(ros_context, tmp_path / 'missing')
-    from kapvik_bringup.replay_node import ReplayNode
+    from kapvik_recording.replay_node import ReplayNode
     with pytest.raises(ValueError, match='bag is required'):
         ReplayNode(context=ros_context)
     for flags, message in ((['--rate', '0'], '--rate must be > 0'),

@@ -1,4 +1,4 @@
-"""kapvik_description.trajectory_io: JointTrajectory as arrays, to and from CDR without rclpy."""
+"""kapvik_common.trajectory_io: JointTrajectory as arrays, to and from CDR without rclpy."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from builtin_interfaces.msg import Duration  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
-from kapvik_description.trajectory_io import (  # noqa: E402
+from kapvik_common.trajectory_io import (  # noqa: E402
     TrajectoryArrays, parse_trajectory, read_trajectory, serialize_trajectory, times_ns,
     trajectory_arrays, trajectory_message)
 

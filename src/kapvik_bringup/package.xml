@@ -3,10 +3,12 @@
 <package format="3">
   <name>kapvik_bringup</name>
   <version>0.1.0</version>
-  <description>Bring-up of the Kapvik arm stack: the kapvik CLI, the MCAP recorder and replay, and the simulation runner.</description>
+  <description>Bring-up of the Kapvik arm stack: the kapvik CLI and the scenario runner.</description>
   <maintainer email="maintainers@kapvik-arm.org">Kapvik arm maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>kapvik_recording</exec_depend>
+  <exec_depend>kapvik_common</exec_depend>
   <exec_depend>kapvik_description</exec_depend>
   <exec_depend>kapvik_dynamics</exec_depend>
   <exec_depend>kapvik_encoder_sim</exec_depend>

@@ -15,15 +15,12 @@ setup(
     zip_safe=False,
     maintainer='Kapvik arm maintainers',
     maintainer_email='maintainers@kapvik-arm.org',
-    description=('Bring-up of the Kapvik arm stack: the kapvik CLI, the MCAP recorder and replay, '
-                 'and the simulation runner.'),
+    description='Bring-up of the Kapvik arm stack: the kapvik CLI and the scenario runner.',
     license='Apache-2.0',
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
             'kapvik = kapvik_bringup.cli:main',
-            'recorder_node = kapvik_bringup.recorder_node:main',
-            'replay_node = kapvik_bringup.replay_node:main',
         ],
     },
 )

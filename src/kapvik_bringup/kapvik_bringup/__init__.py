@@ -1,4 +1,1 @@
-"""Bring-up of the Kapvik arm stack.
-
-The kapvik CLI, the MCAP recorder and replay, plots and the simulation runner.
-"""
+"""Bring-up of the Kapvik arm stack: the kapvik CLI and the scenario runner (sim)."""

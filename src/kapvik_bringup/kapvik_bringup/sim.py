@@ -25,9 +25,9 @@ import numpy as np
 
 from kapvik_bringup.tracking_metrics import RunMetrics, tracking_metrics
 from kapvik_description import RobotDescription, Route
-from kapvik_description.node_main import destroy_waitables
-from kapvik_description.stamps import nanoseconds, time_msg
-from kapvik_description.trajectory_io import read_trajectory
+from kapvik_common.node_main import destroy_waitables
+from kapvik_common.stamps import nanoseconds, time_msg
+from kapvik_common.trajectory_io import read_trajectory
 
 # (package, executable, module with the node class, class name)
 NODES = {
@@ -39,7 +39,7 @@ NODES = {
     'controller': ('kapvik_controller', 'controller_node', 'kapvik_controller.controller_node',
                    'ControllerNode'),
     'planner': ('kapvik_planner', 'planner_node', 'kapvik_planner.planner_node', 'PlannerNode'),
-    'recorder': ('kapvik_bringup', 'recorder_node', 'kapvik_bringup.recorder_node',
+    'recorder': ('kapvik_recording', 'recorder_node', 'kapvik_recording.recorder_node',
                  'RecorderNode'),
 }
 MODES = ('lockstep', 'realtime')
@@ -139,8 +139,8 @@ class _Supervisor:
         from sensor_msgs.msg import JointState
         from trajectory_msgs.msg import JointTrajectory
 
-        from kapvik_description.intra_process import create_subscription
-        from kapvik_description.qos import LATCHED_QOS
+        from kapvik_common.intra_process import create_subscription
+        from kapvik_common.qos import LATCHED_QOS
 
         self.node = node
         self.robot = robot
@@ -270,7 +270,7 @@ def run_scenario(robot: RobotDescription, scenario: Route, options: SimOptions
     from rclpy.experimental import EventsExecutor
     from rclpy.parameter import Parameter
 
-    from kapvik_description.intra_process import IntraProcessBus
+    from kapvik_common.intra_process import IntraProcessBus
 
     say = options.progress or (lambda text: None)
     context = Context()
@@ -324,7 +324,7 @@ def run_scenario(robot: RobotDescription, scenario: Route, options: SimOptions
                 process.kill()
         for node in nodes:
             if type(node).__name__ == 'RecorderNode':
-                from kapvik_bringup.recorder_node import drain
+                from kapvik_recording.recorder_node import drain
                 drain(executor, node)
         # An EventsExecutor keeps the nodes it spun alive underneath until it is shut down,
         # destroyed or not: they would stay in the DDS graph and serve their latched

@@ -46,7 +46,7 @@ import numpy.typing as npt
 
 from kapvik_controller.estimator import JointMode, JointStateEstimator
 from kapvik_controller.reference import Reference
-from kapvik_description.joint_state_io import all_finite
+from kapvik_description.arrays import all_finite, read_only_array
 from kapvik_description.model import RobotDescription
 from kapvik_dynamics.dynamics import ArmDynamics
 
@@ -152,7 +152,7 @@ class ComputedTorqueController:
         self._slack_table: tuple[list[float], list[float]] | None = None   # see _slacks
         self._gravity_age = 0
         self._hold_target: list[float] | None = None
-        self._zeros = _frozen([0.0] * dof)
+        self._zeros = read_only_array([0.0] * dof)
         self._shape = (dof,)
         self._inverse_dynamics = self._kernel.inverse_dynamics
         # read-only output arrays of the few patterns of modes and saturation, shared
@@ -309,14 +309,15 @@ class ComputedTorqueController:
         for joint, mode in enumerate(self._modes):
             if mode == _STUCK:
                 target[joint] = q_hat[joint]
-        return Reference(_frozen(target), self._zeros, self._zeros, tracking=False)
+        return Reference(read_only_array(target), self._zeros, self._zeros, tracking=False)
 
     def _saturation_flags(self, clipped: int) -> BoolArray:
         """The saturation flags of a bit mask of clipped joints: one shared read-only array
         per mask (there are 2^dof, and the arm is rarely clipped)."""
         flags = self._saturation_arrays.get(clipped)
         if flags is None:
-            flags = _frozen([bool(clipped >> joint & 1) for joint in range(self.dof)])
+            flags = read_only_array([bool(clipped >> joint & 1) for joint in range(self.dof)],
+                                    dtype=bool)
             self._saturation_arrays[clipped] = flags
         return flags
 
@@ -494,13 +495,6 @@ class ComputedTorqueController:
         self._modes = new_modes
 
 
-def _frozen(values: list[Any]) -> npt.NDArray[Any]:
-    """A read-only array of values: outputs are shared with their readers, never written."""
-    array = np.array(values)
-    array.setflags(write=False)
-    return array
-
-
 def _control_output(fields: dict[str, Any]) -> ControlOutput:
     """ControlOutput(**fields) without the frozen dataclass's __init__, which sets each
     field through object.__setattr__ (about 1 us a tick): the same frozen instance, its
@@ -511,10 +505,10 @@ def _control_output(fields: dict[str, Any]) -> ControlOutput:
 
 
 def _shared(cache: dict[tuple[int, ...], IntArray], values: list[int]) -> IntArray:
-    """_frozen(values), built once per pattern: the modes take only a few (at most 3^dof),
-    and a dict look-up is cheaper than making an array."""
+    """A read-only array of values, built once per pattern: the modes take only a few (at
+    most 3^dof), and a dict look-up is cheaper than making an array."""
     key = tuple(values)
     array = cache.get(key)
     if array is None:
-        array = cache[key] = _frozen(values)
+        array = cache[key] = read_only_array(values, dtype=None)
     return array

@@ -52,12 +52,13 @@ from kapvik_controller.control_law import (
     ControlOutput)
 from kapvik_controller.estimator import JointStateEstimator
 from kapvik_controller.reference import Reference, SampledTrajectory
-from kapvik_description import intra_process, load_description
-from kapvik_description.joint_state_io import joint_state_msg, read_joint_vector
-from kapvik_description.node_main import run_node
-from kapvik_description.qos import LATCHED_QOS, LOOP_QOS
-from kapvik_description.stamps import NANOSECONDS, nanoseconds
-from kapvik_description.trajectory_io import TrajectoryArrays, read_trajectory
+from kapvik_common import intra_process
+from kapvik_description import load_description
+from kapvik_common.joint_state_io import joint_state_msg, read_joint_vector
+from kapvik_common.node_main import run_node
+from kapvik_common.qos import LATCHED_QOS, LOOP_QOS
+from kapvik_common.stamps import NANOSECONDS, nanoseconds
+from kapvik_common.trajectory_io import TrajectoryArrays, read_trajectory
 from kapvik_dynamics.dynamics import ArmDynamics
 
 FloatArray = npt.NDArray[np.float64]

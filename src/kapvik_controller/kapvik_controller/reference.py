@@ -21,6 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from kapvik_description.arrays import read_only_array
+
 FloatArray = npt.NDArray[np.float64]
 
 # A tick this close to a sample time (s) takes the sample itself: the node's clock is in
@@ -38,18 +40,12 @@ class Reference:
     tracking: bool              # a trajectory is running (False: holding a point)
 
 
-def _read_only(values: npt.ArrayLike) -> FloatArray:
-    array = np.array(values, dtype=float)
-    array.flags.writeable = False
-    return array
-
-
 def hold(positions: npt.ArrayLike) -> Reference:
     """Hold positions (rad) at rest."""
-    q = _read_only(positions)
+    q = read_only_array(positions)
     if q.ndim != 1 or q.size == 0 or not np.all(np.isfinite(q)):
         raise ValueError(f'hold positions must be a finite 1-D vector, got {q.tolist()}')
-    zeros = _read_only(np.zeros_like(q))
+    zeros = read_only_array(np.zeros_like(q))
     return Reference(q, zeros, zeros, tracking=False)
 
 
@@ -67,7 +63,7 @@ class SampledTrajectory:
                  accelerations: npt.ArrayLike) -> None:
         if not math.isfinite(start_time):
             raise ValueError(f'trajectory start time must be finite, got {start_time}')
-        times = _read_only(times_from_start)
+        times = read_only_array(times_from_start)
         if times.ndim != 1 or times.size == 0:
             raise ValueError(f'trajectory needs at least one point, got times of shape '
                              f'{times.shape}')
@@ -81,7 +77,7 @@ class SampledTrajectory:
         arrays = []
         for name, values in (('positions', positions), ('velocities', velocities),
                              ('accelerations', accelerations)):
-            array = _read_only(values)
+            array = read_only_array(values)
             if array.ndim != 2 or array.shape[0] != times.size or array.shape[1] == 0:
                 raise ValueError(f'trajectory {name} must have shape ({times.size}, dof), '
                                  f'got {array.shape}')
@@ -98,7 +94,7 @@ class SampledTrajectory:
         self.positions, self.velocities, self.accelerations = arrays
         self._times = times.tolist()   # Python floats: fast scalar comparisons per tick
         self._cursor = 0               # last segment used; ticks mostly move forward
-        self._zeros = _read_only(np.zeros(self.dof))
+        self._zeros = read_only_array(np.zeros(self.dof))
         self._initial = Reference(self.positions[0], self._zeros, self._zeros, tracking=False)
         self._final = Reference(self.positions[-1], self._zeros, self._zeros, tracking=False)
 

@@ -17,8 +17,8 @@ from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.node import Node
 from std_msgs.msg import String
 
-from kapvik_description.node_main import run_node
-from kapvik_description.qos import LATCHED_QOS
+from kapvik_common.node_main import run_node
+from kapvik_common.qos import LATCHED_QOS
 
 
 def default_urdf_path() -> pathlib.Path:

@@ -27,6 +27,8 @@ import numpy as np
 import numpy.typing as npt
 import yaml
 
+from kapvik_description.arrays import read_only_array
+
 FloatArray = npt.NDArray[np.float64]
 
 PACKAGE_NAME = 'kapvik_description'
@@ -218,56 +220,50 @@ class RobotDescription:
     # -- derived joint arrays (read-only numpy, shape (dof,)) ------------------------------
     @functools.cached_property
     def lower_limits(self) -> FloatArray:
-        return _frozen([joint.lower for joint in self.joints])
+        return read_only_array([joint.lower for joint in self.joints])
 
     @functools.cached_property
     def upper_limits(self) -> FloatArray:
-        return _frozen([joint.upper for joint in self.joints])
+        return read_only_array([joint.upper for joint in self.joints])
 
     @functools.cached_property
     def gear_ratios(self) -> FloatArray:
-        return _frozen([joint.gear_ratio for joint in self.joints])
+        return read_only_array([joint.gear_ratio for joint in self.joints])
 
     @functools.cached_property
     def torque_limits(self) -> FloatArray:
         """Joint-side torque limit tau_m * G * efficiency, N m."""
-        return _frozen(self.motor.rated_torque * self.motor.efficiency * self.gear_ratios)
+        return read_only_array(self.motor.rated_torque * self.motor.efficiency * self.gear_ratios)
 
     @functools.cached_property
     def velocity_limits(self) -> FloatArray:
         """Joint speed limit: motor max speed / G, rad/s."""
-        return _frozen(self.motor.max_speed / self.gear_ratios)
+        return read_only_array(self.motor.max_speed / self.gear_ratios)
 
     @functools.cached_property
     def max_accelerations(self) -> FloatArray:
         """Motor-limited joint acceleration tau_m / (Jm G), rad/s^2 (the report's values)."""
-        return _frozen(self.motor.rated_torque / (self.motor.rotor_inertia * self.gear_ratios))
+        return read_only_array(self.motor.rated_torque / (self.motor.rotor_inertia * self.gear_ratios))
 
     @functools.cached_property
     def reflected_inertia(self) -> FloatArray:
         """Rotor inertia seen at the joint, G^2 Jm, kg m^2 (Pinocchio's armature)."""
-        return _frozen(self.gear_ratios ** 2 * self.motor.rotor_inertia)
+        return read_only_array(self.gear_ratios ** 2 * self.motor.rotor_inertia)
 
     @functools.cached_property
     def friction_positive(self) -> FloatArray:
         """Coulomb friction at the joint output while qd > 0: G Tc+, N m."""
-        return _frozen([joint.gear_ratio * joint.friction_positive for joint in self.joints])
+        return read_only_array([joint.gear_ratio * joint.friction_positive for joint in self.joints])
 
     @functools.cached_property
     def friction_negative(self) -> FloatArray:
         """Coulomb friction at the joint output while qd < 0: G Tc-, N m (negative)."""
-        return _frozen([joint.gear_ratio * joint.friction_negative for joint in self.joints])
+        return read_only_array([joint.gear_ratio * joint.friction_negative for joint in self.joints])
 
     def within_limits(self, q: Sequence[float] | FloatArray, tolerance: float = 1e-9) -> bool:
         q_array = np.asarray(q, dtype=float)
         return bool(np.all(q_array >= self.lower_limits - tolerance)
                     and np.all(q_array <= self.upper_limits + tolerance))
-
-
-def _frozen(values: Any) -> FloatArray:
-    array = np.array(values, dtype=float)
-    array.flags.writeable = False
-    return array
 
 
 # -- locating and loading ------------------------------------------------------------------

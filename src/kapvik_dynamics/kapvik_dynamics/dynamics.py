@@ -37,7 +37,7 @@ from typing import Any, cast
 import numpy as np
 import numpy.typing as npt
 
-from kapvik_description.joint_state_io import all_finite
+from kapvik_description.arrays import all_finite
 from kapvik_description.mass_model import link_inertias, next_joint_origin
 from kapvik_description.model import RobotDescription
 

@@ -41,11 +41,12 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from kapvik_description import intra_process, load_description
-from kapvik_description.joint_state_io import joint_state_msg, read_joint_vector
-from kapvik_description.node_main import run_node
-from kapvik_description.qos import LOOP_QOS
-from kapvik_description.stamps import NANOSECONDS, nanoseconds, time_msg
+from kapvik_common import intra_process
+from kapvik_description import load_description
+from kapvik_common.joint_state_io import joint_state_msg, read_joint_vector
+from kapvik_common.node_main import run_node
+from kapvik_common.qos import LOOP_QOS
+from kapvik_common.stamps import NANOSECONDS, nanoseconds, time_msg
 from kapvik_dynamics.dynamics import ArmDynamics
 from kapvik_dynamics.plant import ArmPlant
 

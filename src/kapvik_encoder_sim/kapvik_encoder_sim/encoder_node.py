@@ -32,10 +32,11 @@ from rclpy.node import Node
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
-from kapvik_description import intra_process, load_description
-from kapvik_description.joint_state_io import joint_state_msg, read_joint_vector
-from kapvik_description.node_main import run_node
-from kapvik_description.qos import LOOP_QOS
+from kapvik_common import intra_process
+from kapvik_description import load_description
+from kapvik_common.joint_state_io import joint_state_msg, read_joint_vector
+from kapvik_common.node_main import run_node
+from kapvik_common.qos import LOOP_QOS
 from kapvik_encoder_sim.encoder_model import DEFAULT_TRUNCATE_SIGMA, EncoderModel
 
 MODES = ('lockstep', 'realtime')

@@ -50,12 +50,13 @@ from rclpy.time import Time
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from kapvik_description import RobotDescription, intra_process, load_description
-from kapvik_description.joint_state_io import read_joint_vector
-from kapvik_description.node_main import destroy_waitables, run_node
-from kapvik_description.qos import LATCHED_QOS, LOOP_QOS, SERVICE_QOS
-from kapvik_description.stamps import NANOSECONDS
-from kapvik_description.trajectory_io import (
+from kapvik_common import intra_process
+from kapvik_description import RobotDescription, load_description
+from kapvik_common.joint_state_io import read_joint_vector
+from kapvik_common.node_main import destroy_waitables, run_node
+from kapvik_common.qos import LATCHED_QOS, LOOP_QOS, SERVICE_QOS
+from kapvik_common.stamps import NANOSECONDS
+from kapvik_common.trajectory_io import (
     TrajectoryArrays, serialize_trajectory, times_ns, trajectory_message)
 from kapvik_planner.planning import (
     InfeasibleTrajectory, TorqueModel, dynamics_torque_model, plan_between,

@@ -18,6 +18,7 @@ from typing import Protocol
 import numpy as np
 import numpy.typing as npt
 
+from kapvik_description.arrays import read_only_array
 from kapvik_planner.lspb import ArrayLike, InfeasibleSegment, blend_time, sample_profile
 
 FloatArray = npt.NDArray[np.float64]
@@ -83,12 +84,12 @@ class LspbTrajectory:
     segment_boundaries: FloatArray = field(init=False)     # s, (n_segments + 1,), from 0
 
     def __post_init__(self) -> None:
-        via_points = _frozen(self.via_points)
+        via_points = read_only_array(self.via_points)
         if via_points.ndim != 2 or via_points.shape[0] < 2 or via_points.shape[1] < 1:
             raise ValueError(f'via points must be an (n >= 2, dof) array, got shape '
                              f'{via_points.shape}')
         count, dof = via_points.shape
-        times = _frozen(self.segment_times)
+        times = read_only_array(self.segment_times)
         if times.shape != (count - 1,):
             raise ValueError(f'{count} via points need {count - 1} segment times, got shape '
                              f'{times.shape}')
@@ -124,13 +125,13 @@ class LspbTrajectory:
                     f'{segment + 1} in tf = {times[segment]:.6g} s') from None
         object.__setattr__(self, 'via_points', via_points)
         object.__setattr__(self, 'segment_times', times)
-        object.__setattr__(self, 'accelerations', _frozen(accelerations))
+        object.__setattr__(self, 'accelerations', read_only_array(accelerations))
         object.__setattr__(self, 'joint_names', names)
-        object.__setattr__(self, 'blend_times', _frozen(blends))
+        object.__setattr__(self, 'blend_times', read_only_array(blends))
         object.__setattr__(self, 'signed_accelerations',
-                           _frozen(np.sign(distances) * accelerations))
+                           read_only_array(np.sign(distances) * accelerations))
         object.__setattr__(self, 'segment_boundaries',
-                           _frozen(np.concatenate(([0.0], np.cumsum(times)))))
+                           read_only_array(np.concatenate(([0.0], np.cumsum(times)))))
 
     # -- shape and timing ------------------------------------------------------------------
     @property
@@ -164,17 +165,17 @@ class LspbTrajectory:
     @property
     def segment_peak_velocities(self) -> FloatArray:
         """Cruise speed |a| tc of each joint in each segment, rad/s, (n_segments, dof)."""
-        return _frozen(np.abs(self.signed_accelerations) * self.blend_times)
+        return read_only_array(np.abs(self.signed_accelerations) * self.blend_times)
 
     @property
     def peak_velocities(self) -> FloatArray:
         """Largest speed of each joint over the trajectory, rad/s."""
-        return _frozen(self.segment_peak_velocities.max(axis=0))
+        return read_only_array(self.segment_peak_velocities.max(axis=0))
 
     @property
     def peak_accelerations(self) -> FloatArray:
         """Largest |qdd| of each joint (its blend acceleration, 0 if it never moves), rad/s^2."""
-        return _frozen(np.abs(self.signed_accelerations).max(axis=0))
+        return read_only_array(np.abs(self.signed_accelerations).max(axis=0))
 
     # -- sampling --------------------------------------------------------------------------
     def sample(self, t: ArrayLike) -> Samples:
@@ -252,7 +253,7 @@ class SplicedTrajectory:
         parts = [np.array([0.0]), ahead]
         if self.follow is not None:
             parts.append(self.follow.segment_boundaries[1:] + self.lead_duration)
-        return _frozen(np.unique(np.concatenate(parts)))
+        return read_only_array(np.unique(np.concatenate(parts)))
 
     def sample(self, t: ArrayLike) -> Samples:
         """(q, qd, qdd) at local time(s) t in s; before 0 the state at 0, after the end rest."""
@@ -292,9 +293,3 @@ def _finite_times(t: ArrayLike) -> FloatArray:
     if not np.all(np.isfinite(times)):
         raise ValueError('sample times must be finite')
     return times
-
-
-def _frozen(values: npt.ArrayLike | Sequence[float]) -> FloatArray:
-    array = np.array(values, dtype=float)
-    array.flags.writeable = False
-    return array

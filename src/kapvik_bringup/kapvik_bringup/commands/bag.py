@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 from kapvik_bringup.cli_support import CliError, print_json, robot_from_args
 
 if TYPE_CHECKING:
-    from kapvik_bringup.bag_reader import BagInfo
+    from kapvik_recording.bag_reader import BagInfo
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -93,7 +93,7 @@ def format_info(info: BagInfo) -> str:
 
 
 def run_info(args: argparse.Namespace) -> int:
-    from kapvik_bringup import bag_reader
+    from kapvik_recording import bag_reader
 
     try:
         info = bag_reader.bag_info(args.bag)
@@ -109,9 +109,9 @@ def run_info(args: argparse.Namespace) -> int:
 def run_replay(args: argparse.Namespace) -> int:
     from rclpy.parameter import Parameter
 
-    from kapvik_bringup import bag_reader
-    from kapvik_bringup.bag_writer import BagError
-    from kapvik_bringup.replay_node import run_replay as replay
+    from kapvik_recording import bag_reader
+    from kapvik_recording.bag_writer import BagError
+    from kapvik_recording.replay_node import run_replay as replay
 
     if not args.rate > 0.0:
         raise CliError(f'--rate must be > 0, got {args.rate}')
@@ -138,8 +138,8 @@ def run_replay(args: argparse.Namespace) -> int:
 
 
 def run_plot(args: argparse.Namespace) -> int:
-    from kapvik_bringup import bag_reader
-    from kapvik_bringup.plot import plot_bag
+    from kapvik_recording import bag_reader
+    from kapvik_recording.plot import plot_bag
 
     robot = robot_from_args(args)
     try:

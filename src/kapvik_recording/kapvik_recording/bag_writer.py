@@ -35,11 +35,11 @@ from typing import Any
 import yaml
 from mcap.writer import CompressionType, Writer
 
-from kapvik_bringup import mcap_schema
+from kapvik_recording import mcap_schema
 
 PROFILE = 'ros2'
 MESSAGE_ENCODING = 'cdr'
-LIBRARY = 'kapvik_bringup.bag_writer (mcap-python)'
+LIBRARY = 'kapvik_recording.bag_writer (mcap-python)'
 METADATA_RECORD = 'rosbag2'
 METADATA_KEY = 'serialized_metadata'
 METADATA_FILE = 'metadata.yaml'

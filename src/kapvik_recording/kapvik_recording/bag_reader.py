@@ -27,7 +27,7 @@ from mcap.records import Channel, Chunk, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.summary import Summary
 
-from kapvik_bringup.bag_writer import (
+from kapvik_recording.bag_writer import (
     METADATA_FILE, METADATA_KEY, METADATA_RECORD, BagError, QosProfile, parse_qos_profiles)
 
 FloatArray = npt.NDArray[np.float64]

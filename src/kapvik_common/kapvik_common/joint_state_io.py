@@ -8,7 +8,6 @@ the same way everywhere (a ValueError naming the problem; the node logs and coun
 from __future__ import annotations
 
 import array
-import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -16,13 +15,6 @@ import numpy as np
 import numpy.typing as npt
 
 FloatArray = npt.NDArray[np.float64]
-
-
-def all_finite(vector: FloatArray) -> bool:
-    """No NaN or inf in a float vector. A Python sum of the elements is the cheapest test
-    (0.3 us for a few joints); only when it is not finite (a NaN, an inf, or an overflow
-    of huge finite values) look element by element. Every joint-vector check uses this."""
-    return math.isfinite(sum(vector.tolist())) or bool(np.isfinite(vector).all())
 
 
 def read_joint_vector(msg: Any, field: str, joint_names: Sequence[str]) -> FloatArray:
@@ -36,7 +28,7 @@ def read_joint_vector(msg: Any, field: str, joint_names: Sequence[str]) -> Float
     else:
         _check_names(names, joint_names)
         vector = np.array(values, dtype=float)[[names.index(name) for name in joint_names]]
-    if not all_finite(vector):
+    if not np.isfinite(vector).all():   # NaN or inf: refused at the edge
         raise ValueError(f'{field} has non-finite values: {vector.tolist()}')
     return vector
 

@@ -1,7 +1,7 @@
 """recorder_node: records the graph's topics to an MCAP bag in rosbag2's layout.
 
 Messages are taken as serialized CDR (raw subscriptions: no decode, no re-encode) and
-written by kapvik_bringup.bag_writer. On an intra-process bus (kapvik sim in one process)
+written by kapvik_recording.bag_writer. On an intra-process bus (kapvik sim in one process)
 the bus hands over the same CDR, serialized once per message by rclpy. Every topic is subscribed with the QoS its publishers
 offer, the way `ros2 bag record` adapts: reliable if every publisher is reliable, transient
 local if every publisher is (so the latched /robot_description, /planned_trajectory and
@@ -17,7 +17,7 @@ transform per joint (parent link -> child link, the MDH joint transform of
 kapvik_dynamics.kinematics) plus the fixed tool frame, stamped like the joint state. With
 /robot_description in the same bag, Foxglove's 3D panel animates the arm from the bag alone.
 The joint positions are read from the CDR bytes and the TFMessage is written straight to
-CDR in its fixed layout (kapvik_bringup.tf_cdr.TfSerializer: no rclpy decode, no generic
+CDR in its fixed layout (kapvik_recording.tf_cdr.TfSerializer: no rclpy decode, no generic
 encoder), because in lockstep every microsecond spent here per tick slows the whole graph.
 
 Published topics: none.
@@ -61,11 +61,12 @@ from rclpy.parameter import Parameter
 from rclpy.qos import (
     DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy)
 
-from kapvik_bringup import mcap_schema
-from kapvik_bringup.bag_writer import (
+from kapvik_recording import mcap_schema
+from kapvik_recording.bag_writer import (
     COMPRESSIONS, DEFAULT_CHUNK_SIZE, INFINITE_DURATION_NS, BagError, BagWriter, QosProfile)
-from kapvik_bringup.tf_cdr import TF_QOS, TF_TOPIC, TF_TYPE, TfSerializer
-from kapvik_description import intra_process, load_description
+from kapvik_recording.tf_cdr import TF_QOS, TF_TOPIC, TF_TYPE, TfSerializer
+from kapvik_common import intra_process
+from kapvik_description import load_description
 
 DEFAULT_EXCLUDE = ('/parameter_events',)
 
@@ -349,7 +350,7 @@ def main(args: Sequence[str] | None = None) -> int:
     from rclpy.experimental import EventsExecutor
     from rclpy.signals import SignalHandlerOptions
 
-    from kapvik_description.node_main import spin_nodes
+    from kapvik_common.node_main import spin_nodes
 
     stop = threading.Event()
     for signal_number in (signal.SIGINT, signal.SIGTERM):

@@ -26,10 +26,10 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from kapvik_description.cdr import (
+from kapvik_common.cdr import (
     CDR_LITTLE_ENDIAN, UINT32_LE, cdr_string, padding, read_string, read_string_sequence,
     string_sequence)
-from kapvik_description.stamps import NANOSECONDS, nanoseconds, time_msg
+from kapvik_common.stamps import NANOSECONDS, nanoseconds, time_msg
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]

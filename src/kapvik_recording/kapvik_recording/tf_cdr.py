@@ -26,11 +26,11 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from kapvik_bringup.bag_writer import QosProfile
+from kapvik_recording.bag_writer import QosProfile
 from kapvik_description import RobotDescription
-from kapvik_description.cdr import (
+from kapvik_common.cdr import (
     CDR_LITTLE_ENDIAN, UINT32_LE, cdr_string, padding, read_string, read_string_sequence)
-from kapvik_description.joint_state_io import read_joint_vector
+from kapvik_common.joint_state_io import read_joint_vector
 from kapvik_dynamics.kinematics import Kinematics
 
 FloatArray = npt.NDArray[np.float64]

@@ -42,8 +42,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from kapvik_bringup import bag_reader, mcap_schema
-from kapvik_bringup.recorder_node import declare_read_only, offer_qos
+from kapvik_recording import bag_reader, mcap_schema
+from kapvik_recording.recorder_node import declare_read_only, offer_qos
 
 CLOCK_TOPIC = '/clock'
 CLOCK_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -187,7 +187,7 @@ def run_replay(overrides: Sequence[Parameter] = (), args: Sequence[str] | None =
     from rclpy.executors import ExternalShutdownException
     from rclpy.experimental import EventsExecutor
 
-    from kapvik_description.node_main import spin_nodes
+    from kapvik_common.node_main import spin_nodes
 
     rclpy.init(args=None if args is None else list(args))
     try:

@@ -41,7 +41,7 @@ from rclpy.serialization import serialize_message
 from rclpy.subscription import Subscription
 from rclpy.time_source import CLOCK_TOPIC, TimeSource
 
-from kapvik_description.cdr import serializer_for
+from kapvik_common.cdr import serializer_for
 
 GRAPH_REFRESH = 0.25   # s of wall time between checks for subscribers outside the bus
 ROUND = 32             # messages delivered per executor task at most

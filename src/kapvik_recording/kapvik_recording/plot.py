@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from kapvik_bringup import bag_reader
+from kapvik_recording import bag_reader
 from kapvik_description import RobotDescription, load_description
 
 FloatArray = npt.NDArray[np.float64]
