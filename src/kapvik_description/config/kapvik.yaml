@@ -170,3 +170,21 @@ encoder:
 plant:
   rate: 1000.0                # Hz, integration step of the simulated arm
   source: "assumed: 10 steps per control period"
+
+# The arm's surroundings, in arm_base (m; z up, x forward): what `kapvik animate` draws and
+# what a planner's clearance check tests against (brief sec. 8). Boxes are axis-aligned.
+scene:
+  deck:                       # the rover's top plate, the arm base on it
+    size: [0.85, 0.78]        # m, x by y of the top
+    center: [-0.225, 0.0]     # m, x, y of the top's centre
+    top: -0.04                # m, z of the top
+    thickness: 0.05           # m
+    source: "size: course code (0.85 m x 0.78 m deck); centre assumed so that the deck reaches the navigation pose's locked tip at x = -0.6 and ends at x = 0.2, clear of sample_retrieval's scoop at x = 0.6; top assumed: a link radius (0.02 m) below the stowage plane z = 0 plus 0.02 m for the joint housings; thickness assumed (drawing only)"
+  ground:
+    height: -0.31             # m, z of the terrain
+    source: "course code: arm base 0.31 m above the ground, consistent with sample_retrieval's tool point at z = -0.31 (report Figure 5): the scoop rests on the ground"
+  container:                  # the open sample container
+    center: [0.1, 0.4]        # m, x, y of its opening's centre
+    size: [0.1, 0.1, 0.07]    # m, x, y, depth
+    rim: -0.04                # m, z of its open top
+    source: "size: second implementation (0.1 x 0.1 x 0.07 m, rim flush with the deck top); centre: under sample_transfer's tool point [0.1, 0.4, 0] (report Figure 6), set into the deck's left edge; rim flush with the deck top, so the scoop at z = 0 is 0.04 m above its opening"

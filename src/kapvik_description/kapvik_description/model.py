@@ -143,6 +143,41 @@ class ControlDefaults:
 
 
 @dataclass(frozen=True)
+class Box:
+    """An axis-aligned box in the arm base frame."""
+
+    lower: tuple[float, float, float]   # m, the corner of smallest x, y, z
+    upper: tuple[float, float, float]   # m, the corner of largest x, y, z
+    source: str
+
+    @property
+    def size(self) -> tuple[float, float, float]:
+        """m, extent along x, y, z."""
+        return (self.upper[0] - self.lower[0], self.upper[1] - self.lower[1],
+                self.upper[2] - self.lower[2])
+
+    def contains(self, point: Sequence[float], margin: float = 0.0) -> bool:
+        """True when the point (m) is inside the box grown by margin (m) on every side."""
+        return all(low - margin <= value <= high + margin
+                   for low, value, high in zip(self.lower, point, self.upper))
+
+
+@dataclass(frozen=True)
+class GroundPlane:
+    height: float   # m, z of the terrain in the arm base frame
+    source: str
+
+
+@dataclass(frozen=True)
+class Scene:
+    """The arm's surroundings (brief sec. 8), one record per obstacle."""
+
+    deck: Box             # the rover's top plate; the arm base sits above its top
+    ground: GroundPlane
+    container: Box        # the sample container, open at its top (upper z: the rim)
+
+
+@dataclass(frozen=True)
 class RobotDescription:
     """The whole robot, immutable. Derived arrays are read-only and cached."""
 
@@ -161,6 +196,7 @@ class RobotDescription:
     encoder_noise_stddev: float        # rad
     plant_rate: float                  # Hz
     source_path: str
+    scene: Scene | None = None         # None when the file has no `scene` record
 
     # -- lookups -------------------------------------------------------------------------
     @property
@@ -430,6 +466,7 @@ class _Reader:
                 non_negative=True)),
             plant_rate=self.number(plant, 'rate', 'plant.rate', positive=True),
             source_path=self.source_path,
+            scene=self.scene(),
         )
 
     def joints(self) -> tuple[Joint, ...]:
@@ -520,6 +557,42 @@ class _Reader:
         return Tool(mass=self.number(tool, 'mass', 'tool.mass', non_negative=True),
                     offset=(offset[0], offset[1], offset[2]),
                     source=self.text(tool, 'source', 'tool.source'))
+
+    def scene(self) -> Scene | None:
+        record = self.document.get('scene')
+        if record is None:
+            return None
+        deck = self.get(record, 'deck', 'scene.deck')
+        width, depth = self.vector(self.get(deck, 'size', 'scene.deck.size'), 'scene.deck.size',
+                                   2)
+        deck_x, deck_y = self.vector(self.get(deck, 'center', 'scene.deck.center'),
+                                     'scene.deck.center', 2)
+        top = self.number(deck, 'top', 'scene.deck.top')
+        thickness = self.number(deck, 'thickness', 'scene.deck.thickness', positive=True)
+        ground = self.get(record, 'ground', 'scene.ground')
+        height = self.number(ground, 'height', 'scene.ground.height')
+        container = self.get(record, 'container', 'scene.container')
+        box_x, box_y = self.vector(self.get(container, 'center', 'scene.container.center'),
+                                   'scene.container.center', 2)
+        size = self.vector(self.get(container, 'size', 'scene.container.size'),
+                           'scene.container.size', 3)
+        rim = self.number(container, 'rim', 'scene.container.rim')
+        for field, values in (('scene.deck.size', (width, depth)),
+                              ('scene.container.size', size)):
+            if min(values) <= 0.0:
+                raise self.fail(field, f'must be > 0, got {list(values)}')
+        if not height < top - thickness:
+            raise self.fail('scene.ground.height', f'{height} m must be below the deck '
+                            f'bottom {top - thickness} m')
+        return Scene(
+            deck=Box(lower=(deck_x - width / 2, deck_y - depth / 2, top - thickness),
+                     upper=(deck_x + width / 2, deck_y + depth / 2, top),
+                     source=self.text(deck, 'source', 'scene.deck.source')),
+            ground=GroundPlane(height=height,
+                               source=self.text(ground, 'source', 'scene.ground.source')),
+            container=Box(lower=(box_x - size[0] / 2, box_y - size[1] / 2, rim - size[2]),
+                          upper=(box_x + size[0] / 2, box_y + size[1] / 2, rim),
+                          source=self.text(container, 'source', 'scene.container.source')))
 
     def arm_length_variants(self) -> dict[str, tuple[float, float]]:
         variants = self.get(self.document, 'arm_length_variants', 'arm_length_variants')
