@@ -66,16 +66,35 @@ def rotation_z(angle: float) -> FloatArray:
     return np.array([[cosine, -sine, 0.0], [sine, cosine, 0.0], [0.0, 0.0, 1.0]])
 
 
-def rpy_from_rotation(rotation: FloatArray) -> tuple[float, float, float]:
-    """URDF roll, pitch, yaw of R = Rz(yaw) Ry(pitch) Rx(roll); yaw = 0 at gimbal lock."""
-    pitch = math.atan2(-rotation[2, 0], math.hypot(rotation[0, 0], rotation[1, 0]))
-    if math.hypot(rotation[0, 0], rotation[1, 0]) < 1e-12:  # pitch = +-90 deg
-        return math.atan2(-rotation[1, 2], rotation[1, 1]), pitch, 0.0
-    return (math.atan2(rotation[2, 1], rotation[2, 2]), pitch,
-            math.atan2(rotation[1, 0], rotation[0, 0]))
+def rpy_from_rotation(rotation: npt.ArrayLike) -> FloatArray:
+    """Roll, pitch, yaw (rad) of R = Rz(yaw) Ry(pitch) Rx(roll), the ROS and URDF convention.
+
+    Accepts a 3x3 rotation or a 4x4 homogeneous transform. At pitch = +-90 deg only
+    roll -+ yaw is defined: yaw is set to 0 there.
+    """
+    try:
+        matrix = np.asarray(rotation, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f'rotation must be numeric, got {rotation!r}') from None
+    if matrix.shape == (4, 4):
+        matrix = matrix[:3, :3]
+    if matrix.shape != (3, 3):
+        raise ValueError(f'rotation must have shape (3, 3) or (4, 4), got {matrix.shape}')
+    if not np.isfinite(matrix).all():
+        bad = np.argwhere(~np.isfinite(matrix))[0]
+        raise ValueError(f'rotation[{bad[0]}, {bad[1]}] must be finite, '
+                         f'got {matrix[tuple(bad)]}')
+    if not np.allclose(matrix @ matrix.T, np.eye(3), atol=1e-6) or np.linalg.det(matrix) < 0:
+        raise ValueError('rotation must be a proper orthonormal matrix')
+    cos_pitch = math.hypot(matrix[0, 0], matrix[1, 0])
+    pitch = math.atan2(-matrix[2, 0], cos_pitch)
+    if cos_pitch < 1e-12:  # pitch = +-90 deg
+        return np.array([math.atan2(-matrix[1, 2], matrix[1, 1]), pitch, 0.0])
+    return np.array([math.atan2(matrix[2, 1], matrix[2, 2]), pitch,
+                     math.atan2(matrix[1, 0], matrix[0, 0])])
 
 
-def joint_origin(joint: Joint) -> tuple[FloatArray, tuple[float, float, float]]:
+def joint_origin(joint: Joint) -> tuple[FloatArray, FloatArray]:
     """xyz and rpy of Rx(alpha) Dx(a) Dz(d) Rz(offset): eq. 2 at q = 0."""
     rotation = rotation_x(joint.mdh.alpha) @ rotation_z(joint.mdh.offset)
     return next_joint_origin(joint), rpy_from_rotation(rotation)

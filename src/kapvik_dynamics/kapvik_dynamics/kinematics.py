@@ -31,7 +31,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from kapvik_description import RobotDescription, urdf
+from kapvik_description import RobotDescription
+from kapvik_description.urdf import rpy_from_rotation
 
 FloatArray = npt.NDArray[np.float64]
 ArrayLike = npt.ArrayLike
@@ -131,22 +132,6 @@ def _finite_scalar(value: Any, name: str) -> float:
 def _wrap(angle: float) -> float:
     """Angle in [-pi, pi)."""
     return (angle + math.pi) % TWO_PI - math.pi
-
-
-def rpy_from_rotation(rotation: ArrayLike) -> FloatArray:
-    """Roll, pitch, yaw (rad) of R = Rz(yaw) Ry(pitch) Rx(roll), the ROS and URDF convention.
-
-    Accepts a 3x3 rotation or a 4x4 homogeneous transform. At pitch = +-90 deg only
-    roll -+ yaw is defined: yaw is set to 0 there (as in the URDF we generate).
-    """
-    matrix = _finite_array(rotation, 'rotation')
-    if matrix.shape == (4, 4):
-        matrix = matrix[:3, :3]
-    if matrix.shape != (3, 3):
-        raise ValueError(f'rotation must have shape (3, 3) or (4, 4), got {matrix.shape}')
-    if not np.allclose(matrix @ matrix.T, np.eye(3), atol=1e-6) or np.linalg.det(matrix) < 0:
-        raise ValueError('rotation must be a proper orthonormal matrix')
-    return np.array(urdf.rpy_from_rotation(matrix))
 
 
 # -- the kinematics ------------------------------------------------------------------------
