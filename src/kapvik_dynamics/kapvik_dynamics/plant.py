@@ -89,11 +89,15 @@ class ArmPlant:
     of n steps with one RK4 step of n h (module docstring); with the control period (10 ms)
     a moving arm (every joint sliding, or some held by friction) costs one RK4 step and
     the event tests per tick instead of n steps.
+    torque_gains: per joint, delivered / commanded torque (None: 1): a true gearbox
+    efficiency other than the described one (kapvik_dynamics.mismatch). The command is
+    clipped at the described limit (the motor's rated torque), then scaled.
     """
 
     def __init__(self, robot: RobotDescription, dynamics: ArmDynamics | None = None, *,
                  step: float | None = None, initial_positions: Any = None,
-                 initial_velocities: Any = None, smooth_step: float | None = None) -> None:
+                 initial_velocities: Any = None, smooth_step: float | None = None,
+                 torque_gains: Any = None) -> None:
         self.robot = robot
         self.dof = robot.dof
         self.dynamics = ArmDynamics(robot) if dynamics is None else dynamics
@@ -108,6 +112,10 @@ class ArmPlant:
         self.lower = np.array(robot.lower_limits)
         self.upper = np.array(robot.upper_limits)
         self.torque_limits = np.array(robot.torque_limits)
+        self._torque_gains = None if torque_gains is None else \
+            as_vector(torque_gains, 'torque_gains', self.dof).copy()
+        if self._torque_gains is not None and not np.all(self._torque_gains > 0.0):
+            raise ValueError(f'torque_gains must be > 0, got {self._torque_gains.tolist()}')
         positions = robot.configuration(STOWAGE).positions if initial_positions is None \
             else initial_positions
         self._q = as_vector(positions, 'initial_positions', self.dof).copy()
@@ -168,6 +176,8 @@ class ArmPlant:
         if saturated.any():
             self.saturation_count += 1
         self._tau = np.clip(torque, -self.torque_limits, self.torque_limits)
+        if self._torque_gains is not None:
+            self._tau = self._tau * self._torque_gains
         self._tau_net = self._tau - self._friction
         self._saturated = saturated
         self._braked = False
