@@ -8,7 +8,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
 
-.PHONY: setup demo test bench bags colcon urdf clean distclean
+.PHONY: setup demo test bench bags colcon urdf docs clean distclean
 
 setup:
 	@bash tools/setup.sh
@@ -30,6 +30,10 @@ bags: setup
 
 urdf: setup
 	$(PYTHON) -m kapvik_description.urdf --write
+
+# README parameter tables and config/<node>.params.yaml, from the nodes' parameter tables.
+docs: setup
+	$(PYTHON) tools/node_docs.py
 
 colcon: setup
 	bash tools/colcon_build.sh

@@ -10,7 +10,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', ['config/kapvik.yaml']),
+        ('share/' + package_name + '/config',
+         ['config/kapvik.yaml', 'config/description_node.params.yaml']),
         ('share/' + package_name + '/urdf', ['urdf/kapvik.urdf']),
     ],
     install_requires=['setuptools'],

@@ -3,8 +3,7 @@
 Published topics:
   /robot_description (std_msgs/String): the URDF generated from config/kapvik.yaml;
     reliable, transient local, depth 1, so late joiners (the recorder, Foxglove) get it.
-Parameters:
-  urdf_path (string, read-only): URDF file to publish; default: the installed kapvik.urdf.
+Parameters: kapvik_description.description_parameters, the one table of them.
 """
 
 from __future__ import annotations
@@ -13,27 +12,19 @@ import pathlib
 from collections.abc import Sequence
 from typing import Any
 
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.node import Node
 from std_msgs.msg import String
 
 from kapvik_common.node_main import run_node
+from kapvik_common.parameters import declare_parameters
 from kapvik_common.qos import LATCHED_QOS
-
-
-def default_urdf_path() -> pathlib.Path:
-    from kapvik_description.model import share_directory
-    return share_directory() / 'urdf' / 'kapvik.urdf'
+from kapvik_description.description_parameters import DESCRIPTION_PARAMETERS
 
 
 class DescriptionNode(Node):
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__('description_node', **kwargs)
-        path = self.declare_parameter(
-            'urdf_path', str(default_urdf_path()),
-            ParameterDescriptor(type=ParameterType.PARAMETER_STRING, read_only=True,
-                                description='URDF file published on /robot_description')
-        ).get_parameter_value().string_value
+        super().__init__(DESCRIPTION_PARAMETERS.node, **kwargs)
+        path = declare_parameters(self, DESCRIPTION_PARAMETERS)['urdf_path']
         urdf = pathlib.Path(path).read_text()
         if '<robot' not in urdf:
             raise ValueError(f'{path} is not a URDF (no <robot> element)')

@@ -34,9 +34,7 @@ import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
 from kapvik_interfaces.msg import PlantStatus
 from kapvik_interfaces.srv import RunSimulation
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -45,76 +43,35 @@ from kapvik_common import intra_process
 from kapvik_description import load_description
 from kapvik_common.joint_state_io import joint_state_msg, read_joint_vector
 from kapvik_common.node_main import run_node
+from kapvik_common.parameters import declare_parameters
 from kapvik_common.qos import LOOP_QOS
 from kapvik_common.stamps import NANOSECONDS, nanoseconds, time_msg
 from kapvik_dynamics.dynamics import ArmDynamics
 from kapvik_dynamics.plant import ArmPlant
-
-def _descriptor(description: str, kind: int, *, read_only: bool = False,
-                low: float | None = None, high: float | None = None) -> ParameterDescriptor:
-    descriptor = ParameterDescriptor(type=kind, description=description, read_only=read_only)
-    if low is not None and high is not None:
-        descriptor.floating_point_range = [FloatingPointRange(from_value=low, to_value=high)]
-    return descriptor
+from kapvik_dynamics.plant_parameters import PLANT_PARAMETERS
 
 
 class PlantNode(Node):
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__('plant_node', **kwargs)
+        super().__init__(PLANT_PARAMETERS.node, **kwargs)
         self.robot = load_description()
         robot = self.robot
-        double, string = ParameterType.PARAMETER_DOUBLE, ParameterType.PARAMETER_STRING
-        self.mode = self.declare_parameter(
-            'mode', 'lockstep', _descriptor("'lockstep' (owns /clock) or 'realtime'", string,
-                                            read_only=True)).value
+        values = declare_parameters(self, PLANT_PARAMETERS, robot)
+        self.mode = values['mode']
         if self.mode not in ('lockstep', 'realtime'):
             raise ValueError(f"mode must be 'lockstep' or 'realtime', got {self.mode!r}")
-        initial_name = self.declare_parameter(
-            'initial_configuration', 'stowage',
-            _descriptor('named configuration the arm starts at', string, read_only=True)).value
-        # Parameter.Type.DOUBLE_ARRAY as the default declares the type with no value ([]
-        # alone would be taken for a byte array and refuse four doubles).
-        initial_positions = self.declare_parameter(
-            'initial_positions', Parameter.Type.DOUBLE_ARRAY,
-            _descriptor('start joint positions (rad); unset: use initial_configuration',
-                        ParameterType.PARAMETER_DOUBLE_ARRAY, read_only=True)).value or []
-        step = self.declare_parameter(
-            'step', 1.0 / robot.plant_rate,
-            _descriptor('integration step (s)', double, read_only=True, low=1e-5, high=0.01)).value
-        smooth_step = self.declare_parameter(
-            'smooth_step', 1.0 / robot.control.rate,
-            _descriptor('one RK4 step of this length (s, a multiple of step) where no joint '
-                        'changes friction mode or hits a stop; 0: always `step`', double,
-                        read_only=True, low=0.0, high=0.1)).value
-        self.control_period = self.declare_parameter(
-            'control_period', 1.0 / robot.control.rate,
-            _descriptor('time advanced per command in lockstep, state publication period (s)',
-                        double, read_only=True, low=1e-3, high=1.0)).value
-        self.command_timeout = self.declare_parameter(
-            'command_timeout', 0.05,
-            _descriptor('realtime: brake when no valid command for this long (s)', double,
-                        read_only=True, low=0.0, high=10.0)).value
-        self.lockstep_warn_after = self.declare_parameter(
-            'lockstep_warn_after', 2.0,
-            _descriptor('lockstep: warn who is late after this many wall seconds', double,
-                        read_only=True, low=0.1, high=60.0)).value
-        mass_scale = self.declare_parameter(
-            'mass_scale', 1.0, _descriptor('scale of link masses vs the description', double,
-                                           read_only=True, low=0.5, high=2.0)).value
-        friction_scale = self.declare_parameter(
-            'friction_scale', 1.0, _descriptor('scale of Coulomb friction vs the description',
-                                               double, read_only=True, low=0.0, high=2.0)).value
-        self.start_requested = not self.declare_parameter(
-            'start_on_request', False,
-            _descriptor('lockstep: wait for a /plant/start call before the first tick',
-                        ParameterType.PARAMETER_BOOL, read_only=True)).value
-        self.status_period_ns = round(self.declare_parameter(
-            'status_period', 0.1,
-            _descriptor('longest interval between /plant/status messages (s)', double,
-                        read_only=True, low=0.0, high=10.0)).value * NANOSECONDS)
-        gravity = self.declare_parameter(
-            'gravity', robot.gravity, _descriptor('gravity (m/s^2)', double, read_only=True,
-                                                  low=0.0, high=20.0)).value
+        initial_name = values['initial_configuration']
+        initial_positions = values['initial_positions']
+        step = values['step']
+        smooth_step = values['smooth_step']
+        self.control_period = values['control_period']
+        self.command_timeout = values['command_timeout']
+        self.lockstep_warn_after = values['lockstep_warn_after']
+        mass_scale = values['mass_scale']
+        friction_scale = values['friction_scale']
+        self.start_requested = not values['start_on_request']
+        self.status_period_ns = round(values['status_period'] * NANOSECONDS)
+        gravity = values['gravity']
 
         start_name = initial_name
         if len(initial_positions) == 0:

@@ -26,8 +26,6 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rcl_interfaces.msg import ParameterType
 from rclpy.node import Node
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
@@ -36,8 +34,10 @@ from kapvik_common import intra_process
 from kapvik_description import load_description
 from kapvik_common.joint_state_io import joint_state_msg, read_joint_vector
 from kapvik_common.node_main import run_node
+from kapvik_common.parameters import declare_parameters
 from kapvik_common.qos import LOOP_QOS
-from kapvik_encoder_sim.encoder_model import DEFAULT_TRUNCATE_SIGMA, EncoderModel
+from kapvik_encoder_sim.encoder_model import EncoderModel
+from kapvik_encoder_sim.encoder_parameters import ENCODER_PARAMETERS
 
 MODES = ('lockstep', 'realtime')
 SILENT_PLANT_PERIODS = 3.0     # realtime: no reading from a true state older than this
@@ -48,26 +48,18 @@ class EncoderNode(Node):
     """Noisy, seeded position readings of the plant's true state."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__('encoder_node', **kwargs)
+        super().__init__(ENCODER_PARAMETERS.node, **kwargs)
         self.robot = load_description()
-        self.mode = self._declare('mode', 'lockstep', "'lockstep': one reading per true "
-                                  "state; 'realtime': a timer at `rate` samples the latest")
+        values = declare_parameters(self, ENCODER_PARAMETERS, self.robot)
+        self.mode = values['mode']
         if self.mode not in MODES:
             raise ValueError(f'mode must be one of {MODES}, got {self.mode!r}')
-        seed = self._declare('seed', 0, 'seed of the noise and dropout streams (a run with '
-                             'the same seed reads the same noise)', integer_range=(0, 2 ** 31 - 1))
-        noise_deg = self._declare(
-            'noise_stddev_deg', math.degrees(self.robot.encoder_noise_stddev),
-            'standard deviation of the Gaussian noise of one reading (deg)', (0.0, 1.0))
-        truncate = self._declare(
-            'truncate_sigma', DEFAULT_TRUNCATE_SIGMA,
-            'noise beyond this many sigma is redrawn; 0 keeps the full Gaussian', (0.0, 10.0))
-        quantization_deg = self._declare(
-            'quantization_deg', 0.0, 'encoder resolution (deg per count); 0: off', (0.0, 1.0))
-        dropout = self._declare('dropout_probability', 0.0,
-                                'chance that a reading is lost', (0.0, 0.99))
-        self.rate = self._declare('rate', self.robot.control.rate,
-                                  'realtime: readings per second (Hz)', (1.0, 1000.0))
+        seed = values['seed']
+        noise_deg = values['noise_stddev_deg']
+        truncate = values['truncate_sigma']
+        quantization_deg = values['quantization_deg']
+        dropout = values['dropout_probability']
+        self.rate = values['rate']
         self.model = EncoderModel(
             math.radians(noise_deg), seed=seed,
             truncate_sigma=truncate if truncate > 0.0 else None,
@@ -85,21 +77,6 @@ class EncoderNode(Node):
         self.get_logger().info(
             f'{self.mode} encoder: sigma {noise_deg:g} deg, seed {seed}, truncated at '
             f'{truncate:g} sigma, quantum {quantization_deg:g} deg, dropouts {dropout:g}')
-
-    def _declare(self, name: str, default: Any, description: str,
-                 floating_range: tuple[float, float] | None = None, *,
-                 integer_range: tuple[int, int] | None = None) -> Any:
-        """Declare a read-only parameter (the model is built once) and return its value."""
-        kind = {str: ParameterType.PARAMETER_STRING, int: ParameterType.PARAMETER_INTEGER,
-                float: ParameterType.PARAMETER_DOUBLE}[type(default)]
-        descriptor = ParameterDescriptor(type=kind, description=description, read_only=True)
-        if floating_range is not None:
-            descriptor.floating_point_range = [FloatingPointRange(
-                from_value=floating_range[0], to_value=floating_range[1])]
-        if integer_range is not None:
-            descriptor.integer_range = [IntegerRange(
-                from_value=integer_range[0], to_value=integer_range[1], step=1)]
-        return self.declare_parameter(name, default, descriptor).value
 
     # -- callbacks -------------------------------------------------------------------------
     def on_true_state(self, msg: JointState) -> None:

@@ -23,21 +23,7 @@ encoder), because in lockstep every microsecond spent here per tick slows the wh
 Published topics: none.
 Subscribed topics: every discovered topic (or `topics`), rediscovered every
   `discovery_period`; hidden topics (a name part starting with '_') only when listed.
-Parameters (all read-only):
-  output (string): a folder (rosbag2 style: <name>/<name>_0.mcap + metadata.yaml) or a
-    file ending in .mcap; default: rosbag2_<date>-<time> in the working directory.
-  topics (string[]): topics to record; empty (default): all.
-  exclude (string[]): topics never recorded; default: [/parameter_events].
-  compression (string): zstd (default), lz4 or none (MCAP chunk compression).
-  chunk_size (int): bytes of a chunk before compression; default 262144.
-  flush_period (double): s of wall time after which an open chunk is finished (what a
-    SIGKILL can lose at most); default 1.0.
-  discovery_period (double): s of wall time between topic discoveries; default 0.25.
-  queue_depth (int): subscription history per topic; default 1000 (a lagging recorder
-    must not lose lockstep ticks).
-  derive_tf (bool): write the derived /tf; default true.
-  tf_source (string): the true joint states; default /plant/joint_states.
-  description (string): robot description YAML for the kinematics; default: installed.
+Parameters (all read-only): kapvik_recording.recorder_parameters, the one table of them.
 
 Shutdown: SIGINT and SIGTERM finish the bag (summary, metadata); see main().
 """
@@ -53,22 +39,19 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import (
     DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy)
 
 from kapvik_recording import mcap_schema
-from kapvik_recording.bag_writer import (
-    COMPRESSIONS, DEFAULT_CHUNK_SIZE, INFINITE_DURATION_NS, BagError, BagWriter, QosProfile)
+from kapvik_recording.bag_writer import INFINITE_DURATION_NS, BagError, BagWriter, QosProfile
+from kapvik_recording.recorder_parameters import RECORDER_PARAMETERS
 from kapvik_recording.tf_cdr import TF_QOS, TF_TOPIC, TF_TYPE, TfSerializer
 from kapvik_common import intra_process
+from kapvik_common.parameters import declare_parameters
 from kapvik_description import load_description
-
-DEFAULT_EXCLUDE = ('/parameter_events',)
 
 _HISTORY = {HistoryPolicy.SYSTEM_DEFAULT: 'system_default', HistoryPolicy.KEEP_LAST: 'keep_last',
             HistoryPolicy.KEEP_ALL: 'keep_all', HistoryPolicy.UNKNOWN: 'unknown'}
@@ -139,18 +122,6 @@ def offer_qos(recorded: Sequence[QosProfile], volatile_depth: int = 100) -> QoSP
 
 # -- the node ------------------------------------------------------------------------------------
 
-def declare_read_only(node: Node, name: str, value: Any, description: str, **extra: Any
-                      ) -> Any:
-    """Declare a read-only parameter and return its value ([] declares a string array)."""
-    if isinstance(value, list) and not value:
-        value = Parameter.Type.STRING_ARRAY   # [] alone would read as a byte array
-    descriptor = ParameterDescriptor(description=description, read_only=True, **extra)
-    parameter = node.declare_parameter(name, value, descriptor)
-    if parameter.value is None and value is Parameter.Type.STRING_ARRAY:
-        return []
-    return parameter.value
-
-
 def default_output() -> str:
     """rosbag2's default bag name: rosbag2_YYYY_MM_DD-HH_MM_SS in the working directory."""
     return datetime.datetime.now().strftime('rosbag2_%Y_%m_%d-%H_%M_%S')
@@ -168,36 +139,16 @@ class RecorderNode(Node):
     """Records discovered topics to one bag until destroyed (destroy_node() closes it)."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__('recorder_node', **kwargs)
+        super().__init__(RECORDER_PARAMETERS.node, **kwargs)
 
-        def declare(name: str, value: Any, description: str, **extra: Any) -> Any:
-            return declare_read_only(self, name, value, description, **extra)
-
-        output = declare('output', '', 'bag folder, or file ending in .mcap; '
-                         "'' = rosbag2_<date>-<time> in the working directory")
-        topics = declare('topics', [], 'topics to record; empty = all discovered topics')
-        exclude = declare('exclude', list(DEFAULT_EXCLUDE), 'topics never recorded')
-        compression = declare('compression', 'zstd', 'MCAP chunk compression: '
-                              + ', '.join(COMPRESSIONS))
-        chunk_size = declare('chunk_size', DEFAULT_CHUNK_SIZE,
-                             'bytes of an MCAP chunk before compression',
-                             integer_range=[IntegerRange(from_value=1024,
-                                                         to_value=64 * 1024 * 1024)])
-        flush_period = declare('flush_period', 1.0, 'wall s after which an open chunk is '
-                               'written (what a crash can lose at most)',
-                               floating_point_range=[FloatingPointRange(from_value=0.05,
-                                                                        to_value=60.0)])
-        discovery_period = declare('discovery_period', 0.25, 'wall s between topic discoveries',
-                                   floating_point_range=[FloatingPointRange(from_value=0.01,
-                                                                            to_value=60.0)])
-        self.queue_depth = declare('queue_depth', 1000, 'subscription history per topic',
-                                   integer_range=[IntegerRange(from_value=1,
-                                                               to_value=100000)])
-        self.derive_tf = declare('derive_tf', True,
-                                 'write /tf (tf2_msgs/TFMessage) derived from tf_source')
-        self.tf_source = _absolute(declare('tf_source', '/plant/joint_states',
-                                           'true joint states the /tf channel is derived from'))
-        description = declare('description', '', "robot description YAML; '' = installed")
+        values = declare_parameters(self, RECORDER_PARAMETERS)
+        output, topics, exclude = values['output'], values['topics'], values['exclude']
+        compression, chunk_size = values['compression'], values['chunk_size']
+        flush_period, discovery_period = values['flush_period'], values['discovery_period']
+        self.queue_depth = values['queue_depth']
+        self.derive_tf = values['derive_tf']
+        self.tf_source = _absolute(values['tf_source'])
+        description = values['description']
 
         self.selected = tuple(_absolute(topic) for topic in topics)
         self.excluded = frozenset(_absolute(topic) for topic in exclude)

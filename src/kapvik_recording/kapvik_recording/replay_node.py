@@ -13,20 +13,7 @@ is then not replayed. With `loop`, the bag restarts from its first message when 
 otherwise the node reports `finished` and main() exits.
 
 Published topics: the bag's topics (or `topics`), and /clock with `clock`.
-Parameters (all read-only):
-  bag (string): the bag (folder or .mcap file); required.
-  rate (double): speed factor, > 0; default 1.0.
-  topics (string[]): topics to replay; empty (default): all.
-  clock (bool): publish /clock from logTime; default false.
-  loop (bool): start over at the end; default false.
-  start_delay (double): wall s between creating the publishers and the first message, for
-    subscribers to connect; default 1.0.
-  wait_for_subscribers (int): before the first message, also wait until every replayed
-    topic has at least this many matched subscriptions (like `ros2 topic pub
-    --wait-matching-subscriptions`): discovery across processes can take longer than any
-    fixed delay on a loaded machine, and volatile messages sent before it are lost to the
-    late subscriber; default 0 (no wait).
-  tick (double): wall s between pacing checks (the timing resolution); default 0.002.
+Parameters (all read-only): kapvik_recording.replay_parameters, the one table of them.
 """
 
 from __future__ import annotations
@@ -36,14 +23,16 @@ import time
 from collections.abc import Iterator, Sequence
 from typing import Any
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from kapvik_recording import bag_reader, mcap_schema
-from kapvik_recording.recorder_node import declare_read_only, offer_qos
+from kapvik_common.parameters import declare_parameters
+from kapvik_common.stamps import NANOSECONDS
+from kapvik_recording.recorder_node import offer_qos
+from kapvik_recording.replay_parameters import REPLAY_PARAMETERS
 
 CLOCK_TOPIC = '/clock'
 CLOCK_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -53,27 +42,15 @@ class ReplayNode(Node):
     """Publishes one bag; `finished` turns true after its last message (unless looping)."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__('replay_node', **kwargs)
+        super().__init__(REPLAY_PARAMETERS.node, **kwargs)
 
-        def declare(name: str, value: Any, description: str, **extra: Any) -> Any:
-            return declare_read_only(self, name, value, description, **extra)
-
-        def positive(low: float, high: float) -> dict[str, Any]:
-            return {'floating_point_range': [FloatingPointRange(from_value=low, to_value=high)]}
-
-        bag = declare('bag', '', 'bag to replay (rosbag2 folder or .mcap file)')
-        self.rate = declare('rate', 1.0, 'speed factor (2 = twice as fast)',
-                            **positive(1e-3, 1e3))
-        topics = declare('topics', [], 'topics to replay; empty = all')
-        self.publish_clock = declare('clock', False, 'publish /clock from the logTimes')
-        self.loop = declare('loop', False, 'start over when the bag ends')
-        start_delay = declare('start_delay', 1.0, 'wall s before the first message',
-                              **positive(0.0, 60.0))
-        tick = declare('tick', 0.002, 'wall s between pacing checks', **positive(1e-4, 1.0))
-        self._awaited_subscribers = declare(   # 0 once they are there
-            'wait_for_subscribers', 0, 'matched subscriptions every replayed topic needs '
-            'before the first message (0: do not wait)',
-            integer_range=[IntegerRange(from_value=0, to_value=1000)])
+        values = declare_parameters(self, REPLAY_PARAMETERS)
+        bag, topics = values['bag'], values['topics']
+        self.rate = values['rate']
+        self.publish_clock = values['clock']
+        self.loop = values['loop']
+        start_delay, tick = values['start_delay'], values['tick']
+        self._awaited_subscribers = values['wait_for_subscribers']   # 0 once they are there
         if not bag:
             raise ValueError('parameter bag is required: the bag folder or .mcap file')
         self.bag = bag
@@ -107,7 +84,7 @@ class ReplayNode(Node):
         self.loops = 0
         self.finished = not self.publishers_by_topic
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
-        self._start_delay_ns = int(start_delay * 1e9)
+        self._start_delay_ns = round(start_delay * NANOSECONDS)
         self._restart(self._start_delay_ns)
         self.timer = self.create_timer(tick, self.step, clock=self._wall)
         self.get_logger().info(
@@ -154,7 +131,7 @@ class ReplayNode(Node):
             message = self._pending
             if self.clock_publisher is not None and message.log_time_ns > self._last_clock_ns:
                 clock = self._clock_message()
-                clock.clock.sec, clock.clock.nanosec = divmod(message.log_time_ns, 1_000_000_000)
+                clock.clock.sec, clock.clock.nanosec = divmod(message.log_time_ns, NANOSECONDS)
                 self.clock_publisher.publish(clock)
                 self._last_clock_ns = message.log_time_ns
             self.publishers_by_topic[message.topic].publish(message.data)

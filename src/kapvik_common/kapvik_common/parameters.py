@@ -1,0 +1,351 @@
+"""One table of parameter specs per node drives its declarations, its docs and its params file.
+
+The idea of PickNik's generate_parameter_library (not on PyPI): a node's parameters are
+listed once, as ParameterSpec rows (name, type, default, range, read-only, description), in
+a `<node>_parameters.py` beside the node. From that table
+- declare_parameters() declares them on the node (ParameterDescriptor with type,
+  description, range and read_only) and returns their values;
+- tools/node_docs.py (`make docs`) writes the README's parameter tables and the
+  `config/<node>.params.yaml` defaults that ship with each package.
+
+A default may come from the robot description (kapvik.yaml: gravity, control rate, gains,
+encoder noise): FromDescription resolves it from the node's RobotDescription, and the docs
+say where it comes from. A default that only the running host knows (an installed path) is
+AtStartUp: resolved when the node starts, never written to a params file.
+
+This module imports rclpy only inside the functions that need it, so that the spec tables
+(and the doc generator, and the tests that read them) load without ROS.
+
+ROS 2 params files (`--params-file`, format `node_name: {ros__parameters: {...}}`, with
+`/**` for every node) are read by rcl when a node runs in a process of its own; for nodes
+sharing one process (`kapvik sim`), params_file_overrides() reads them the same way into
+the nodes' parameter_overrides.
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import re
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+# Parameter types as `ros2 param describe` names them, and the Python type of their values.
+SCALAR_TYPES: dict[str, type] = {'bool': bool, 'integer': int, 'double': float,
+                                 'string': str}
+TYPES = tuple(SCALAR_TYPES) + tuple(f'{name}[]' for name in SCALAR_TYPES)
+ALL_NODES = '/**'   # the params-file key that applies to every node
+
+
+@dataclass(frozen=True)
+class FromDescription:
+    """A default read from the robot description; `source` tells where, for the docs
+    (e.g. '1 / `control.rate`')."""
+
+    resolve: Callable[[Any], Any]   # RobotDescription -> value (kapvik_common does not
+    source: str                     # depend on kapvik_description, hence Any)
+
+
+@dataclass(frozen=True)
+class AtStartUp:
+    """A default only the running host knows (an installed path): resolved when the node
+    starts, described by `text` in the docs and left out of the params files."""
+
+    resolve: Callable[[], Any]
+    text: str
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """One parameter of a node. read_only parameters can only be set at start-up."""
+
+    name: str
+    type: str                    # one of TYPES
+    default: Any                 # a value, FromDescription or AtStartUp
+    description: str
+    range: tuple[float, float] | None = None   # inclusive, integer and double only
+    read_only: bool = True
+
+    def __post_init__(self) -> None:
+        if self.type not in TYPES:
+            raise ValueError(f'{self.name}: type must be one of {TYPES}, got {self.type!r}')
+        if self.range is not None and self.type not in ('integer', 'double'):
+            raise ValueError(f'{self.name}: only integer and double parameters have a range')
+
+    @property
+    def is_array(self) -> bool:
+        return self.type.endswith('[]')
+
+    @property
+    def element_type(self) -> type:
+        return SCALAR_TYPES[self.type.removesuffix('[]')]
+
+    @property
+    def host_dependent(self) -> bool:
+        return isinstance(self.default, AtStartUp)
+
+    def resolve_default(self, robot: Any = None) -> Any:
+        """The default value; robot (a RobotDescription) is needed by FromDescription."""
+        default = self.default
+        if isinstance(default, FromDescription):
+            if robot is None:
+                raise ValueError(f'the default of {self.name} comes from the robot '
+                                 'description: pass robot')
+            default = default.resolve(robot)
+        elif isinstance(default, AtStartUp):
+            default = default.resolve()
+        return self._coerce(default)
+
+    def _coerce(self, value: Any) -> Any:
+        convert = self.element_type
+        if self.is_array:
+            return [convert(item) for item in value]
+        return convert(value)
+
+
+@dataclass(frozen=True)
+class NodeParameters:
+    """The parameter table of one node."""
+
+    node: str                    # node name, the key of its params file
+    package: str                 # the package that installs config/<node>.params.yaml
+    specs: tuple[ParameterSpec, ...]
+
+    def __post_init__(self) -> None:
+        names = [spec.name for spec in self.specs]
+        if len(set(names)) != len(names):
+            raise ValueError(f'{self.node}: a parameter is listed twice in {names}')
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(spec.name for spec in self.specs)
+
+    def __getitem__(self, name: str) -> ParameterSpec:
+        for spec in self.specs:
+            if spec.name == name:
+                return spec
+        raise KeyError(f'{self.node} has no parameter {name!r}')
+
+    def defaults(self, robot: Any = None) -> dict[str, Any]:
+        return {spec.name: spec.resolve_default(robot) for spec in self.specs}
+
+    @property
+    def params_file_name(self) -> str:
+        return f'{self.node}.params.yaml'
+
+
+# -- declaration ---------------------------------------------------------------------------
+
+def descriptor(spec: ParameterSpec) -> Any:
+    """The rcl_interfaces ParameterDescriptor of a spec."""
+    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+
+    result = ParameterDescriptor(type=_parameter_type(spec).value,
+                                 description=spec.description, read_only=spec.read_only)
+    if spec.range is not None:
+        low, high = spec.range
+        if spec.type == 'double':
+            result.floating_point_range = [FloatingPointRange(
+                from_value=float(low), to_value=float(high), step=0.0)]
+        else:
+            result.integer_range = [IntegerRange(from_value=int(low), to_value=int(high),
+                                                 step=0)]
+    return result
+
+
+def declare_parameters(node: Any, parameters: NodeParameters, robot: Any = None
+                       ) -> dict[str, Any]:
+    """Declare every parameter of the table on node; their values (overrides applied)."""
+    values: dict[str, Any] = {}
+    for spec in parameters.specs:
+        default = spec.resolve_default(robot)
+        # An empty array alone would be declared a byte array: declare the type instead.
+        declared = _parameter_type(spec) if spec.is_array and not default else default
+        value = node.declare_parameter(spec.name, declared, descriptor(spec)).value
+        if spec.is_array:
+            value = [] if value is None else list(value)   # rclpy gives array.array too
+        values[spec.name] = value
+    return values
+
+
+def _parameter_type(spec: ParameterSpec) -> Any:
+    from rclpy.parameter import Parameter
+
+    scalar = {'bool': 'BOOL', 'integer': 'INTEGER', 'double': 'DOUBLE', 'string': 'STRING'}
+    name = scalar[spec.type.removesuffix('[]')] + ('_ARRAY' if spec.is_array else '')
+    return Parameter.Type[name]
+
+
+# -- docs and params files -------------------------------------------------------------------
+
+def format_value(value: Any) -> str:
+    """A value as the docs and the params files write it (YAML flow style)."""
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        text = f'{value:.12g}'   # 0.003, not math.degrees(math.radians(0.003))'s tail
+        if not any(character in text for character in '.en'):   # n: nan, inf
+            text += '.0'
+        elif 'e' in text and '.' not in text:
+            text = text.replace('e', '.0e')   # YAML 1.1 (PyYAML) reads 1e-05 as a string
+        return text
+    if isinstance(value, str):
+        return "'" + value.replace("'", "''") + "'"
+    if isinstance(value, (list, tuple)):
+        return '[' + ', '.join(format_value(item) for item in value) + ']'
+    raise TypeError(f'no parameter value: {value!r}')
+
+
+def describe_range(spec: ParameterSpec) -> str:
+    if spec.range is None:
+        return ''
+    low, high = spec.range
+    if spec.type == 'double':
+        return f'[{float(low):g}, {float(high):g}]'
+    return f'[{int(low)}, {int(high)}]'
+
+
+def describe_default(spec: ParameterSpec, robot: Any) -> str:
+    """The default column of the docs: the value, and where it comes from."""
+    default = spec.default
+    if isinstance(default, AtStartUp):
+        return default.text
+    text = f'`{format_value(spec.resolve_default(robot))}`'
+    if isinstance(default, FromDescription):
+        text += f' (the description: {default.source})'
+    return text
+
+
+def markdown_table(parameters: NodeParameters, robot: Any) -> str:
+    """The README table of a node's parameters."""
+    rows = ['| parameter | type | meaning | default |', '|---|---|---|---|']
+    for spec in parameters.specs:
+        kind = spec.type + (', ro' if spec.read_only else '')
+        meaning = spec.description + (f', {describe_range(spec)}' if spec.range else '')
+        meaning = meaning.replace('|', r'\|')   # a table cell
+        rows.append(f'| `{spec.name}` | {kind} | {meaning} | {describe_default(spec, robot)} |')
+    return '\n'.join(rows) + '\n'
+
+
+def params_file_text(parameters: NodeParameters, robot: Any, generator: str) -> str:
+    """The node's defaults as a ROS 2 params file; defaults from the description are
+    written resolved, host-dependent ones as comments."""
+    import textwrap
+
+    def comment(text: str, indent: str) -> list[str]:
+        return textwrap.wrap(text, 99, initial_indent=f'{indent}# ',
+                             subsequent_indent=f'{indent}#   ', break_on_hyphens=False)
+
+    lines = comment(f'Defaults of {parameters.node} (package {parameters.package}), generated '
+                    f'by {generator} from its parameter table: do not edit. Pass a copy to '
+                    '`--ros-args --params-file FILE` or `kapvik sim --params-file FILE`.', '')
+    lines.append(f'{parameters.node}:')
+    body: list[str] = []
+    for spec in parameters.specs:
+        notes = [spec.type, *([describe_range(spec)] if spec.range else []),
+                 *(['read-only'] if spec.read_only else [])]
+        if isinstance(spec.default, FromDescription):
+            notes.append(f'from the description: {spec.default.source}')
+        body += comment(f'{spec.description} ({", ".join(notes)})', '    ')
+        if isinstance(spec.default, AtStartUp):
+            body += comment(f'{spec.name}: {spec.default.text}', '    ')
+        else:
+            body.append(f'    {spec.name}: {format_value(spec.resolve_default(robot))}')
+    if any(not line.lstrip().startswith('#') for line in body):
+        lines += ['  ros__parameters:', *body]
+    else:   # rcl refuses a ros__parameters key without a value
+        lines += ['  ros__parameters: {}', *body]
+    return '\n'.join(lines) + '\n'
+
+
+# -- reading params files --------------------------------------------------------------------
+
+def _yaml_loader() -> Any:
+    """PyYAML's safe loader, reading numbers as rcl does (1e-5 is a double, not a string)."""
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        pass
+
+    Loader.add_implicit_resolver(
+        'tag:yaml.org,2002:float',
+        re.compile(r'''^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$''', re.X),
+        list('-+0123456789'))
+    return Loader
+
+
+def read_params_file(path: str | os.PathLike[str]) -> dict[str, dict[str, Any]]:
+    """The parameters of each node key (a node name, `/name` or `/**`) of a params file;
+    nested parameter maps are flattened with '.' as ROS does (`a: {b: 1}` is `a.b`)."""
+    import yaml
+
+    text = pathlib.Path(path).read_text()
+    try:
+        document = yaml.load(text, Loader=_yaml_loader())  # noqa: S506 (a safe loader)
+    except yaml.YAMLError as error:
+        raise ValueError(f'{path}: not YAML: {error}') from None
+    if document is None:
+        return {}
+    if not isinstance(document, dict):
+        raise ValueError(f'{path}: expected node names at the top level')
+    result: dict[str, dict[str, Any]] = {}
+    for node, entry in document.items():
+        if not isinstance(entry, dict) or not isinstance(entry.get('ros__parameters'), dict):
+            raise ValueError(f'{path}: {node}: expected a map with ros__parameters')
+        result[str(node)] = _flatten(entry['ros__parameters'], '', f'{path}: {node}')
+    return result
+
+
+def _flatten(values: Mapping[Any, Any], prefix: str, where: str) -> dict[str, Any]:
+    flat: dict[str, Any] = {}
+    for key, value in values.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, dict):
+            flat.update(_flatten(value, name + '.', where))
+        elif isinstance(value, list) and any(isinstance(item, (dict, list)) for item in value):
+            raise ValueError(f'{where}: {name}: arrays hold scalars only')
+        elif value is None:
+            raise ValueError(f'{where}: {name} has no value')
+        else:
+            flat[name] = value
+    return flat
+
+
+def _matches(key: str, node_name: str, namespace: str) -> bool:
+    if key in (ALL_NODES, '**'):
+        return True
+    full_name = namespace.rstrip('/') + '/' + node_name
+    return key.lstrip('/') == full_name.lstrip('/')
+
+
+def params_file_values(paths: Iterable[str | os.PathLike[str]], node_name: str,
+                       namespace: str = '/') -> dict[str, Any]:
+    """What the params files set for one node, as rcl applies them: file after file, in
+    each `/**` first and the node's own name after it (the later wins)."""
+    values: dict[str, Any] = {}
+    for path in paths:
+        entries = read_params_file(path)
+        for wildcard in (True, False):
+            for key, parameters in entries.items():
+                if (key in (ALL_NODES, '**')) == wildcard and _matches(key, node_name,
+                                                                       namespace):
+                    values.update(parameters)
+    return values
+
+
+def params_file_overrides(paths: Sequence[str | os.PathLike[str]], node_name: str,
+                          namespace: str = '/') -> list[Any]:
+    """The params files' values for one node as rclpy parameter_overrides. An empty array
+    is an unset override, as rcl reads it (the node's typed declaration makes it [])."""
+    from rclpy.parameter import Parameter
+
+    overrides = []
+    for name, value in params_file_values(paths, node_name, namespace).items():
+        if isinstance(value, list) and not value:
+            overrides.append(Parameter(name, Parameter.Type.NOT_SET))
+        else:
+            overrides.append(Parameter(name, value=value))
+    return overrides

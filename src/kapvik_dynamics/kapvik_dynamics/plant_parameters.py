@@ -1,0 +1,43 @@
+"""The parameters of plant_node: the one table its declarations, docs and params file come
+from (kapvik_common.parameters). No rclpy here, so the table loads without ROS."""
+
+from __future__ import annotations
+
+from kapvik_common.parameters import FromDescription, NodeParameters, ParameterSpec
+
+PLANT_PARAMETERS = NodeParameters('plant_node', 'kapvik_dynamics', (
+    ParameterSpec('mode', 'string', 'lockstep',
+                  "'lockstep' (the plant owns /clock) or 'realtime'"),
+    ParameterSpec('initial_configuration', 'string', 'stowage',
+                  'named configuration the arm starts at'),
+    ParameterSpec('initial_positions', 'double[]', [],
+                  'start joint positions (rad); empty: use initial_configuration'),
+    ParameterSpec('step', 'double', FromDescription(lambda robot: 1.0 / robot.plant_rate,
+                                                    '1 / `plant.rate`'),
+                  'integration step (s)', (1e-5, 0.01)),
+    ParameterSpec('smooth_step', 'double',
+                  FromDescription(lambda robot: 1.0 / robot.control.rate, '1 / `control.rate`'),
+                  'one RK4 step of this length (s, a multiple of step) over a block in which '
+                  'no joint changes friction mode or hits a stop, else steps of `step` '
+                  '(docs/dynamics.md); 0: always `step`', (0.0, 0.1)),
+    ParameterSpec('control_period', 'double',
+                  FromDescription(lambda robot: 1.0 / robot.control.rate, '1 / `control.rate`'),
+                  'time advanced per command in lockstep, state publication period (s)',
+                  (1e-3, 1.0)),
+    ParameterSpec('command_timeout', 'double', 0.05,
+                  'realtime: brake when no valid command arrived for this long (s); 0: never',
+                  (0.0, 10.0)),
+    ParameterSpec('lockstep_warn_after', 'double', 2.0,
+                  'lockstep: warn which node is late after this many wall seconds', (0.1, 60.0)),
+    ParameterSpec('mass_scale', 'double', 1.0, 'scale of the link masses vs the description',
+                  (0.5, 2.0)),
+    ParameterSpec('friction_scale', 'double', 1.0,
+                  'scale of the Coulomb friction vs the description', (0.0, 2.0)),
+    ParameterSpec('start_on_request', 'bool', False,
+                  'lockstep: wait for a /plant/start call before the first tick'),
+    ParameterSpec('status_period', 'double', 0.1,
+                  'longest interval between /plant/status messages (s)', (0.0, 10.0)),
+    ParameterSpec('gravity', 'double',
+                  FromDescription(lambda robot: robot.gravity, '`gravity.acceleration`'),
+                  'gravity (m/s^2)', (0.0, 20.0)),
+))

@@ -1,0 +1,31 @@
+"""The parameters of planner_node: the one table its declarations, docs and params file
+come from (kapvik_common.parameters). No rclpy here, so the table loads without ROS.
+The tolerances and timings may change while the node runs."""
+
+from __future__ import annotations
+
+from kapvik_common.parameters import FromDescription, NodeParameters, ParameterSpec
+
+PLANNER_PARAMETERS = NodeParameters('planner_node', 'kapvik_planner', (
+    ParameterSpec('configurations', 'string[]',
+                  FromDescription(lambda robot: list(robot.configuration_names),
+                                  'the names of `configurations`'),
+                  'names of the configurations the planner moves between (informational)'),
+    ParameterSpec('joint_state_topic', 'string', 'joint_states',
+                  'measured joint positions (sensor_msgs/JointState, encoder)'),
+    ParameterSpec('at_rest_tolerance', 'double', 0.01,
+                  'rad: a new motion starts only when every reading of the last rest_window s '
+                  'is this close to a named configuration', (1e-6, 0.5), read_only=False),
+    ParameterSpec('rest_window', 'double', 0.25, 's of readings that must all be at rest '
+                  '(also averaged to check settling)', (0.0, 10.0), read_only=False),
+    ParameterSpec('goal_tolerance', 'double', 0.0005,
+                  'rad: the arm has settled when the mean reading of the last rest_window s is '
+                  'this close to the goal on every joint', (1e-6, 0.5), read_only=False),
+    ParameterSpec('settle_timeout', 'double', 10.0,
+                  's after the planned end before an unsettled motion is aborted',
+                  (0.0, 3600.0), read_only=False),
+    ParameterSpec('start_delay', 'double', 0.2,
+                  's between planning and the trajectory start stamp, so that the controller '
+                  'has it before it starts (`kapvik sim` lockstep: 2.0)', (0.0, 60.0),
+                  read_only=False),
+))

@@ -1,0 +1,262 @@
+"""One source per parameter: each node declares exactly its spec table, and the README's
+parameter tables and the shipped config/<node>.params.yaml files are generated from it.
+
+The nodes are created in this process on a private Context whose arguments load the shipped
+params file (`--ros-args --params-file`), so rcl's reading of the generated files is tested
+along the way.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib
+import math
+import pathlib
+import sys
+from collections.abc import Iterator
+from typing import Any
+
+import pytest
+
+from conftest import destroy_nodes_of
+from ros_helpers import shutdown_executors_of
+
+from kapvik_common.parameters import (
+    AtStartUp, FromDescription, NodeParameters, ParameterSpec, declare_parameters,
+    format_value, params_file_overrides, params_file_values, read_params_file)
+
+REPOSITORY = pathlib.Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPOSITORY / 'tools'))
+import node_docs  # noqa: E402
+
+NODE_CLASSES = {
+    'description_node': 'kapvik_description.description_node:DescriptionNode',
+    'plant_node': 'kapvik_dynamics.plant_node:PlantNode',
+    'encoder_node': 'kapvik_encoder_sim.encoder_node:EncoderNode',
+    'controller_node': 'kapvik_controller.controller_node:ControllerNode',
+    'planner_node': 'kapvik_planner.planner_node:PlannerNode',
+    'recorder_node': 'kapvik_recording.recorder_node:RecorderNode',
+    'replay_node': 'kapvik_recording.replay_node:ReplayNode',
+}
+TABLES = {table.node: table for table in node_docs.node_tables()}
+TYPE_NAMES = {1: 'bool', 2: 'integer', 3: 'double', 4: 'string', 6: 'bool[]',
+              7: 'integer[]', 8: 'double[]', 9: 'string[]'}   # rcl_interfaces ParameterType
+
+
+def node_class(node: str) -> Any:
+    module, name = NODE_CLASSES[node].split(':')
+    return getattr(importlib.import_module(module), name)
+
+
+@contextlib.contextmanager
+def context_with_args(*args: str) -> Iterator[Any]:
+    """A private rclpy Context initialised with command-line arguments (the ros_context
+    fixture takes none), cleaned up as that fixture does."""
+    import rclpy
+    from rclpy.context import Context
+
+    context = Context()
+    rclpy.init(context=context, args=['test', *args])
+    try:
+        yield context
+    finally:
+        shutdown_executors_of(context)
+        destroy_nodes_of(context)
+        rclpy.try_shutdown(context=context)
+
+
+def write_bag(path: pathlib.Path) -> pathlib.Path:
+    """A one-message bag, for the replay node's required `bag`."""
+    from bag_helpers import VOLATILE
+
+    from kapvik_recording.bag_writer import BagWriter
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import String
+
+    writer = BagWriter(path)
+    writer.add_topic('/chatter', 'std_msgs/msg/String', [VOLATILE])
+    writer.write('/chatter', serialize_message(String(data='hello')), 1, 1)
+    writer.close()
+    return path
+
+
+# -- generated files -----------------------------------------------------------------------
+
+def test_readme_tables_and_params_files_are_generated_from_the_specs() -> None:
+    stale = node_docs.out_of_date(node_docs.generated_files())
+    assert not stale, f'out of date (run `make docs`): {[str(path) for path in stale]}'
+
+
+def test_every_node_has_a_table_and_readme_markers() -> None:
+    assert set(TABLES) == set(NODE_CLASSES)
+    readme = node_docs.README.read_text()
+    for node in TABLES:
+        assert f'<!-- parameters: {node} -->' in readme
+
+
+def test_readme_table_is_regenerated_from_a_stale_one(robot: Any) -> None:
+    stale = ('intro\n<!-- parameters: encoder_node -->\n| parameter | type |\n| `seed` | '
+             'int | old |\n<!-- end parameters -->\nafter\n')
+    table = NodeParameters('encoder_node', 'kapvik_encoder_sim',
+                           (ParameterSpec('seed', 'integer', 7, 'the seed', (0, 9)),))
+    text = node_docs.readme_text(stale, [table], robot)
+    assert text == ('intro\n<!-- parameters: encoder_node -->\n'
+                    '| parameter | type | meaning | default |\n|---|---|---|---|\n'
+                    '| `seed` | integer, ro | the seed, [0, 9] | `7` |\n'
+                    '<!-- end parameters -->\nafter\n')
+    with pytest.raises(ValueError, match='no .* markers for plant_node'):
+        node_docs.readme_text(stale, [table, NodeParameters('plant_node', 'x', ())], robot)
+
+
+def test_defaults_from_the_description_are_resolved_and_say_so(robot: Any) -> None:
+    controller = TABLES['controller_node']
+    assert controller['kp'].resolve_default(robot) == robot.control.kp
+    line = next(line for line in node_docs.README.read_text().splitlines()
+                if line.startswith('| `kp` |'))
+    assert f'`{format_value(robot.control.kp)}` (the description: `control.kp`)' in line
+    shipped = read_params_file(node_docs.params_file_path(controller))
+    assert shipped['controller_node']['kp'] == robot.control.kp
+
+
+@pytest.mark.parametrize('node', sorted(TABLES))
+def test_shipped_params_file_holds_every_default(node: str, robot: Any) -> None:
+    table = TABLES[node]
+    shipped = read_params_file(node_docs.params_file_path(table))
+    expected = {spec.name: spec.resolve_default(robot) for spec in table.specs
+                if not spec.host_dependent}
+    assert shipped.keys() == {node}
+    assert shipped[node].keys() == expected.keys()
+    for name, value in expected.items():
+        if isinstance(value, float):
+            assert math.isclose(shipped[node][name], value, rel_tol=1e-11), name
+        else:
+            assert shipped[node][name] == value, name
+
+
+# -- each node declares exactly its table ---------------------------------------------------
+
+@pytest.mark.parametrize('node', sorted(TABLES))
+def test_node_declares_its_spec_table(node: str, robot: Any, tmp_path: pathlib.Path,
+                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    from rclpy.parameter import Parameter
+
+    monkeypatch.chdir(tmp_path)   # the recorder's default bag goes to the working directory
+    table = TABLES[node]
+    overrides = {'bag': str(write_bag(tmp_path / 'input'))} if node == 'replay_node' else {}
+    with context_with_args('--ros-args', '--params-file',
+                           str(node_docs.params_file_path(table))) as context:
+        import rclpy
+
+        instance = node_class(node)(context=context, parameter_overrides=[
+            Parameter(name, value=value) for name, value in overrides.items()])
+        built_in = set(rclpy.create_node('bare', context=context).list_parameters(
+            [], 0).names)
+        declared = [name for name in instance.list_parameters([], 0).names
+                    if name not in built_in]
+        assert sorted(declared) == sorted(table.names)
+        descriptors = instance.describe_parameters(list(table.names))
+        parameters = instance.get_parameters_by_prefix('')   # with the unset empty arrays
+        for spec, descriptor in zip(table.specs, descriptors):
+            assert TYPE_NAMES[descriptor.type] == spec.type, spec.name
+            assert descriptor.read_only == spec.read_only, spec.name
+            assert descriptor.description == spec.description, spec.name
+            ranges = ([(item.from_value, item.to_value) for item in
+                       descriptor.floating_point_range or descriptor.integer_range])
+            assert ranges == ([] if spec.range is None else [spec.range]), spec.name
+            value = parameters[spec.name].value
+            expected = overrides.get(spec.name, spec.resolve_default(robot))
+            if spec.is_array:
+                value = [] if value is None else list(value)
+            if isinstance(expected, float):
+                assert math.isclose(value, expected, rel_tol=1e-11), spec.name
+            else:
+                assert value == expected, spec.name
+
+
+# -- the mechanism ---------------------------------------------------------------------------
+
+def test_declare_parameters_applies_types_ranges_and_read_only(ros_context: Any,
+                                                               robot: Any) -> None:
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    table = NodeParameters('spec_node', 'none', (
+        ParameterSpec('gain', 'double', FromDescription(lambda robot: robot.control.kp, 'kp'),
+                      'a gain', (0.0, 1e4), read_only=False),
+        ParameterSpec('names', 'string[]', [], 'some names'),
+        ParameterSpec('count', 'integer', 3, 'a count', (1, 5)),
+        ParameterSpec('where', 'string', AtStartUp(lambda: '/tmp', 'the host'), 'a path'),
+    ))
+    node = rclpy.create_node('spec_node', context=ros_context, parameter_overrides=[
+        Parameter('count', value=4)])
+    values = declare_parameters(node, table, robot)
+    assert values == {'gain': robot.control.kp, 'names': [], 'count': 4, 'where': '/tmp'}
+    assert node.set_parameters([Parameter('gain', value=2.0)])[0].successful
+    assert not node.set_parameters([Parameter('gain', value=-1.0)])[0].successful  # range
+    assert not node.set_parameters([Parameter('count', value=2)])[0].successful  # read-only
+    assert not node.set_parameters([Parameter('gain', value='high')])[0].successful  # type
+    with pytest.raises(ValueError, match='description'):
+        table['gain'].resolve_default(None)
+
+
+def test_spec_tables_load_without_rclpy() -> None:
+    import subprocess
+
+    code = ('import sys, importlib\n'
+            f'for reference in {node_docs.TABLES!r}:\n'
+            "    importlib.import_module(reference.split(':')[0])\n"
+            "assert 'rclpy' not in sys.modules, 'a spec table imports rclpy'\n")
+    subprocess.run([sys.executable, '-c', code], check=True)
+
+
+PARAMS_FILE = """\
+/**:
+  ros__parameters:
+    seed: 5
+    rate: 50.0
+encoder_node:
+  ros__parameters:
+    seed: 7
+    noise_stddev_deg: 1e-3
+    nested:
+      flag: true
+/plant_node:
+  ros__parameters:
+    topics: []
+other_node:
+  ros__parameters:
+    seed: 9
+"""
+
+
+def test_params_files_are_read_as_rcl_reads_them(tmp_path: pathlib.Path) -> None:
+    """Wildcard first and the node's own entry over it; 1e-3 a double; nested names
+    dotted; an empty array unset; a later file wins over an earlier one."""
+    from rcl_interfaces.msg import ParameterDescriptor
+
+    first = tmp_path / 'first.yaml'
+    first.write_text(PARAMS_FILE)
+    later = tmp_path / 'later.yaml'
+    later.write_text('encoder_node:\n  ros__parameters:\n    rate: 20.0\n')
+    ours = params_file_values([first, later], 'encoder_node')
+    assert ours == {'seed': 7, 'rate': 20.0, 'noise_stddev_deg': 1e-3, 'nested.flag': True}
+    assert params_file_values([first], 'plant_node') == {'seed': 5, 'rate': 50.0,
+                                                        'topics': []}
+    with context_with_args('--ros-args', '--params-file', str(first), '--params-file',
+                           str(later)) as context:
+        import rclpy
+
+        node = rclpy.create_node('encoder_node', context=context)
+        dynamic = ParameterDescriptor(dynamic_typing=True)
+        theirs = {name: node.declare_parameter(name, None, dynamic).value for name in ours}
+        assert theirs == ours
+    overrides = params_file_overrides([first], 'plant_node')
+    assert [(item.name, item.value) for item in overrides] == [
+        ('seed', 5), ('rate', 50.0), ('topics', None)]
+
+
+def test_a_malformed_params_file_is_refused(tmp_path: pathlib.Path) -> None:
+    path = tmp_path / 'bad.yaml'
+    path.write_text('encoder_node:\n  seed: 3\n')
+    with pytest.raises(ValueError, match='ros__parameters'):
+        read_params_file(path)
