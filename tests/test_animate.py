@@ -44,7 +44,7 @@ def test_animate_writes_a_file_with_one_frame_per_step_of_simulated_time(
         frames = iio.imread(out, index=None)
         assert frames.shape[:3] == (count, 128, 160)
     else:
-        import imageio_ffmpeg
+        import imageio_ffmpeg  # type: ignore[import-untyped]
         frames_read, _ = imageio_ffmpeg.count_frames_and_secs(str(out))
         assert frames_read == count
 
@@ -78,7 +78,7 @@ def test_a_frame_draws_the_arm_where_forward_kinematics_puts_it(
     tubes = [(index, joint.tube.outer_radius) for index, joint in enumerate(robot.joints)
              if joint.tube is not None]
     assert len(figure.tubes) == len(tubes) == 2
-    for collection, (index, radius) in zip(figure.tubes, tubes):
+    for collection, (index, radius) in zip(figure.tubes, tubes, strict=True):
         start, end = poses[index, :3, 3], poses[index + 1, :3, 3]
         axis = (end - start) / np.linalg.norm(end - start)
         vertices = np.asarray(collection._faces).reshape(-1, 3)   # what the artist projects

@@ -23,11 +23,11 @@ What is drawn, in arm_base (m):
 
 from __future__ import annotations
 
-import math
-import pathlib
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+import math
+import pathlib
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -36,6 +36,10 @@ from kapvik_description.model import Box, RobotDescription, Scene
 from kapvik_description.urdf import HOUSING_LENGTH, HOUSING_RADIUS, MATERIALS, TOOL_VISUAL_RADIUS
 from kapvik_dynamics.kinematics import Kinematics
 from kapvik_recording import bag_reader
+
+if TYPE_CHECKING:
+    from mpl_toolkits.mplot3d.art3d import Line3D
+    from mpl_toolkits.mplot3d.axes3d import Axes3D
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -182,7 +186,7 @@ def frame_times(start: float, end: float, fps: float, speed: float) -> FloatArra
         raise AnimationError(f'speed must be a positive number, got {speed}')
     step = speed / fps
     count = int(math.floor((end - start) / step + 1e-9)) + 1
-    return start + step * np.arange(count)
+    return start + step * np.arange(count, dtype=np.float64)
 
 
 # -- geometry --------------------------------------------------------------------------------
@@ -313,8 +317,8 @@ class ArmFigure:
         self.canvas = FigureCanvasAgg(self.figure)
         # drawn in a fixed order (ground, deck, container, arm): the camera looks down on
         # the deck, and matplotlib's per-polygon depth sort would mix the large faces
-        self.axes = self.figure.add_axes((0.0, 0.0, 1.0, 0.88), projection='3d',
-                                         computed_zorder=False)
+        self.axes = cast('Axes3D', self.figure.add_axes(
+            (0.0, 0.0, 1.0, 0.88), projection='3d', computed_zorder=False))
         self.axes.view_init(elev=view[1], azim=view[0])
         self.caption = self.figure.text(0.02, 0.985, '', va='top', ha='left', fontsize=8,
                                         family='monospace')
@@ -334,10 +338,11 @@ class ArmFigure:
         self.housings = [polygons('housing') for _ in range(robot.dof)]
         self.scoop = polygons('scoop')
         self.payload = polygons('payload')
-        (self.skeleton,) = self.axes.plot([], [], [], color=_rgba(COLORS['skeleton']), lw=0.8,
-                                          marker='o', ms=2.0, zorder=next(order))
-        (self.trail,) = self.axes.plot([], [], [], color=_rgba(COLORS['trail']), lw=1.0,
-                                       zorder=next(order))
+        self.skeleton = cast('Line3D', self.axes.plot(
+            [], [], [], color=_rgba(COLORS['skeleton']), lw=0.8, marker='o', ms=2.0,
+            zorder=next(order))[0])
+        self.trail = cast('Line3D', self.axes.plot(
+            [], [], [], color=_rgba(COLORS['trail']), lw=1.0, zorder=next(order))[0])
         self._set_limits()
 
     def _draw_scene(self, polygons: Callable[..., Any]) -> None:
@@ -374,16 +379,17 @@ class ArmFigure:
         self.axes.set_ylim(low[1], high[1])
         self.axes.set_zlim(low[2], high[2])
         self.axes.set_box_aspect(tuple(high - low), zoom=1.3)
-        for label, name in zip(('x', 'y', 'z'), ('set_xlabel', 'set_ylabel', 'set_zlabel')):
-            getattr(self.axes, name)(f'{label} (m)', fontsize=7, labelpad=-8)
+        for set_label, label in ((self.axes.set_xlabel, 'x'), (self.axes.set_ylabel, 'y'),
+                                 (self.axes.set_zlabel, 'z')):
+            set_label(f'{label} (m)', fontsize=7, labelpad=-8)
         self.axes.tick_params(labelsize=6, pad=-2)
 
     def show(self, moment: float, q: FloatArray, frame_index: int | None = None) -> ArmGeometry:
         """Put the arm at q (rad), caption it with the time (s); the geometry drawn."""
         geometry = self.model.geometry(q)
-        for collection, faces in zip(self.tubes, geometry.tubes):
+        for collection, faces in zip(self.tubes, geometry.tubes, strict=True):
             collection.set_verts(faces)
-        for collection, faces in zip(self.housings, geometry.housings):
+        for collection, faces in zip(self.housings, geometry.housings, strict=True):
             collection.set_verts(faces)
         self.scoop.set_verts(geometry.scoop)
         self.payload.set_verts(geometry.payload)
@@ -440,7 +446,7 @@ def animate_bag(bag: str | pathlib.Path, out: str | pathlib.Path, robot: RobotDe
     out.parent.mkdir(parents=True, exist_ok=True)
     writer = _writer(out, fps)
     try:
-        for index, (moment, q) in enumerate(zip(times, positions)):
+        for index, (moment, q) in enumerate(zip(times, positions, strict=True)):
             figure.show(float(moment), q, index)
             writer.append_data(figure.render())
             if progress is not None:

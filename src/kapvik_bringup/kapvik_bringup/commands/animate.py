@@ -12,9 +12,9 @@ from kapvik_bringup.cli_support import CliError, robot_from_args
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         'animate', help='an animation (GIF or MP4) of a recorded run',
-        description='Draw the arm from the bag\'s true joint states (forward kinematics) on '
+        description="Draw the arm from the bag's true joint states (forward kinematics) on "
                     'the deck, the ground and the sample container, one frame every '
-                    'SPEED / FPS s of simulated time; GIF or MP4 by the file\'s extension.')
+                    "SPEED / FPS s of simulated time; GIF or MP4 by the file's extension.")
     parser.add_argument('bag', metavar='BAG', help='bag folder, .mcap file, or folder of bags')
     parser.add_argument('--out', type=pathlib.Path, default=None, metavar='FILE',
                         help='a .gif or .mp4 file, or a folder for <bag>.gif '
