@@ -1,28 +1,71 @@
-"""Shared fixtures: the robot description and an isolated ROS 2 context per test."""
+"""Shared fixtures: the robot description and an isolated ROS 2 context per test; the run's
+own ROS domain; no ROS context in the tests of the pure cores."""
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import os
 import pathlib
 import sys
 from collections.abc import Iterator
 
+import domain_coordinator
 import pytest
 
 os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
 
-from kapvik_bringup.domain import claim_domain_id  # noqa: E402
-from ros_helpers import shutdown_executors_of  # noqa: E402
+from ros_helpers import (  # noqa: E402
+    PURE_TEST_MODULES, install_context_guard, no_ros_context, shutdown_executors_of)
 from kapvik_description import RobotDescription, load_description  # noqa: E402
 from kapvik_common.node_main import destroy_waitables  # noqa: E402
 
-# Isolation: discovery stays on this host, and this pytest process claims a domain of its
-# own (locked on this host, silent when probed) so that parallel runs never cross-talk.
-# The nodes it spawns as processes inherit it.
+# Held until the session ends: domain_coordinator (what ament's isolated test runner uses)
+# reserves a domain host-wide by keeping the local port 32768 + id bound.
+_domain_reservation = contextlib.ExitStack()
+
+
+def claim_test_domain_id() -> str:
+    """KAPVIK_TEST_DOMAIN_ID if set, else a domain no other run on this host holds."""
+    forced = os.environ.get('KAPVIK_TEST_DOMAIN_ID')
+    if forced:
+        return forced
+    return str(_domain_reservation.enter_context(domain_coordinator.domain_id()))
+
+
+# Isolation: discovery stays on this host, and this pytest process holds a domain of its own,
+# so that parallel runs never cross-talk. The nodes it spawns as processes inherit it.
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-os.environ['ROS_DOMAIN_ID'] = os.environ.get('KAPVIK_TEST_DOMAIN_ID') or str(claim_domain_id())
+os.environ['ROS_DOMAIN_ID'] = claim_test_domain_id()
+install_context_guard()
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    _domain_reservation.close()
+
+
+def is_pure(item_or_module: pytest.Item | pytest.Collector) -> bool:
+    return item_or_module.path.stem in PURE_TEST_MODULES
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_make_collect_report(collector: pytest.Collector) -> object:
+    """Importing a pure test module creates no rclpy Context either."""
+    if not (isinstance(collector, pytest.Module) and is_pure(collector)):
+        return (yield)
+    with no_ros_context(f'importing {collector.path.name}'):
+        return (yield)
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> object:
+    """A test of a pure module, with its fixtures (autouse ones too), creates no rclpy
+    Context, unless it is a node test that asks for ros_context."""
+    if not is_pure(item) or 'ros_context' in getattr(item, 'fixturenames', ()):
+        return (yield)
+    with no_ros_context(item.nodeid):
+        return (yield)
 
 
 @pytest.fixture(scope='session')

@@ -1,11 +1,70 @@
 """Helpers for in-process rclpy tests: executors that end with their test, spinning until
-something holds."""
+something holds; and the guard that keeps the tests of the pure cores free of ROS contexts."""
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
+
+# Test modules of the pure cores (and of the bag format): their tests, except those that ask
+# for the ros_context fixture (test_encoder's node tests, say), must run without any rclpy
+# Context, so that they stay what they claim to be. conftest enforces it.
+PURE_TEST_MODULES: frozenset[str] = frozenset({
+    'test_kinematics', 'test_dynamics', 'test_plant', 'test_lspb', 'test_planning',
+    'test_control_law', 'test_estimator', 'test_encoder', 'test_description',
+    'test_mass_model_urdf', 'test_bag_writer', 'test_cdr', 'test_trajectory_io', 'test_plot',
+    'test_package_layout', 'test_domain',
+})
+
+
+class RosContextInPureTest(AssertionError):
+    """A test of a pure module created or initialised an rclpy Context."""
+
+
+_forbidding: list[str] = []      # what forbids contexts now (a test id), innermost last
+
+
+def ros_contexts_forbidden() -> bool:
+    return bool(_forbidding)
+
+
+@contextlib.contextmanager
+def no_ros_context(reason: str) -> Iterator[None]:
+    """Inside the block, creating or initialising an rclpy Context raises
+    RosContextInPureTest (once install_context_guard has run)."""
+    _forbidding.append(reason)
+    try:
+        yield
+    finally:
+        _forbidding.pop()
+
+
+def install_context_guard() -> None:
+    """Make rclpy's Context refuse to be created or initialised inside no_ros_context.
+
+    Both are guarded: rclpy.init() without a context initialises the default one, which a
+    node test may have created already."""
+    from rclpy.context import Context
+
+    if getattr(Context, '_kapvik_guarded', False):
+        return
+
+    def refusing(method: Callable[..., Any], verb: str) -> Callable[..., Any]:
+        @functools.wraps(method)
+        def guarded(self: Any, *args: Any, **kwargs: Any) -> Any:
+            if _forbidding:
+                raise RosContextInPureTest(
+                    f'{_forbidding[-1]} {verb} an rclpy Context: tests of pure modules run '
+                    'without ROS (ask for the ros_context fixture in a node test)')
+            return method(self, *args, **kwargs)
+        return guarded
+
+    Context.__init__ = refusing(Context.__init__, 'created')   # type: ignore[method-assign]
+    Context.init = refusing(Context.init, 'initialised')       # type: ignore[method-assign]
+    Context._kapvik_guarded = True                             # type: ignore[attr-defined]
 
 # The EventsExecutors of each context (by id), shut down when the ros_context fixture ends.
 _executors: dict[int, list[Any]] = {}

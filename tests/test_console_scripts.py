@@ -42,7 +42,8 @@ def test_packages_import_in_a_fresh_interpreter():
 
 
 PURE_MODULES = (
-    'kapvik_description.model', 'kapvik_description.mass_model', 'kapvik_description.urdf',
+    'kapvik_description.model', 'kapvik_description.arrays', 'kapvik_description.mass_model',
+    'kapvik_description.urdf',
     'kapvik_dynamics.kinematics', 'kapvik_dynamics.dynamics', 'kapvik_dynamics.plant',
     'kapvik_dynamics.pinocchio_model', 'kapvik_encoder_sim.encoder_model',
     'kapvik_planner.lspb', 'kapvik_planner.trajectory', 'kapvik_planner.planning',

@@ -8,6 +8,7 @@ Toolbox, a bare rclpy ring), and the verdict on a target is information, not a f
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import json
 import os
@@ -16,11 +17,12 @@ import platform
 import sys
 import time
 
+import domain_coordinator
+
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from benchmarks.common import Row  # noqa: E402
-from kapvik_bringup.domain import claim_domain_id  # noqa: E402
 
 MODULES = ('bench_kinematics', 'bench_dynamics', 'bench_control', 'bench_recorder',
            'bench_graph')
@@ -56,8 +58,20 @@ def main() -> int:
     parser.add_argument('--json', type=pathlib.Path, default=None, help='also write rows here')
     args = parser.parse_args()
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    if 'ROS_DOMAIN_ID' not in os.environ:
-        os.environ['ROS_DOMAIN_ID'] = str(claim_domain_id())
+    # Closed, not left by an exception: domain_coordinator's context manager takes an OSError
+    # thrown into it for a busy port and would hide a benchmark's.
+    domain_reservation = contextlib.ExitStack()
+    try:
+        if 'ROS_DOMAIN_ID' not in os.environ:
+            # a domain no other run on this host holds (domain_coordinator, as the tests)
+            os.environ['ROS_DOMAIN_ID'] = str(
+                domain_reservation.enter_context(domain_coordinator.domain_id()))
+        return run_benchmarks(args)
+    finally:
+        domain_reservation.close()
+
+
+def run_benchmarks(args: argparse.Namespace) -> int:
     print(f'machine: {machine()}')
     print(f'{"quantity":<62}{"ours":>12} {"unit":<12}{"target":<20}'
           f'{"baseline":>12}  {"ratio":>8}  baseline name')

@@ -8,7 +8,6 @@
   <license>Apache-2.0</license>
 
   <exec_depend>builtin_interfaces</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>kapvik_common</exec_depend>
   <exec_depend>kapvik_description</exec_depend>
   <exec_depend>rclpy</exec_depend>
@@ -17,7 +16,6 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>kapvik_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
   <exec_depend>pinocchio</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

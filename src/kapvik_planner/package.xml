@@ -17,8 +17,6 @@
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>kapvik_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>pinocchio</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -11,13 +11,13 @@
   <exec_depend>kapvik_description</exec_depend>
   <exec_depend>kapvik_dynamics</exec_depend>
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-mcap</exec_depend>
   <exec_depend>python3-mcap-ros2-support</exec_depend>
+  <exec_depend>python3-imageio</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 
