@@ -8,7 +8,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
 
-.PHONY: setup demo test bench bags colcon urdf docs clean distclean
+.PHONY: setup demo test lint bench bags colcon urdf docs clean distclean
 
 setup:
 	@bash tools/setup.sh
@@ -20,6 +20,12 @@ demo: setup
 
 test: setup
 	$(PYTHON) -m pytest tests
+
+# Static checks (config in pyproject.toml): ruff on every Python file, mypy on the packages
+# (strict on the pure cores), benchmarks/ and tools/.
+lint: setup
+	$(VENV)/bin/ruff check src tests benchmarks tools
+	$(VENV)/bin/mypy
 
 bench:
 	@bash tools/setup.sh --bench

@@ -17,9 +17,9 @@ inside a tick, the floor no computed-torque law in Python goes below.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 import itertools
 import math
-from collections.abc import Callable
 
 import numpy as np
 

@@ -177,7 +177,7 @@ def _toolbox_rows(robot: RobotDescription, numpy_dynamics: ArmDynamics,
                     'in a separate venv to compare)', math.nan, 'note')]
     from kapvik_description.mass_model import link_inertias
     links = []
-    for joint, inertia in zip(robot.joints, link_inertias(robot)):
+    for joint, inertia in zip(robot.joints, link_inertias(robot), strict=True):
         links.append(roboticstoolbox.RevoluteMDH(
             a=joint.mdh.a, alpha=joint.mdh.alpha, d=joint.mdh.d, offset=joint.mdh.offset,
             m=inertia.mass, r=inertia.com, I=inertia.inertia, Jm=robot.motor.rotor_inertia,

@@ -7,9 +7,9 @@ ratio is meaningful on a shared, noisy machine even when the absolute numbers ar
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from dataclasses import dataclass
+import time
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,7 @@ def test_fk_json_gives_the_navigation_target_and_every_frame(capsys, robot):
     assert [frame['name'] for frame in result['frames']] == [
         'azimuth_link', 'upper_arm_link', 'forearm_link', 'scoop_link', 'tool0']
     poses = Kinematics(robot).frame_poses(np.radians([float(value) for value in NAVIGATION_DEG]))
-    for frame, pose in zip(result['frames'], poses):
+    for frame, pose in zip(result['frames'], poses, strict=True):
         np.testing.assert_allclose(frame['matrix'], pose, atol=1e-12)
         assert frame['position'] == pytest.approx(pose[:3, 3].tolist(), abs=1e-12)
     assert result['rpy'] == result['frames'][-1]['rpy']

@@ -49,7 +49,7 @@ def test_equals_pinocchio_at_random_states(robot: RobotDescription, backend: str
     dynamics = ArmDynamics(robot, backend=backend)
     model = build_pinocchio_model(robot)   # an independent model: raw Pinocchio calls
     data = model.createData()
-    for q, qd, qdd in zip(*random_states(robot, STATES, seed=1)):
+    for q, qd, qdd in zip(*random_states(robot, STATES, seed=1), strict=True):
         mass = dynamics.mass_matrix(q)
         assert_relative(mass, pinocchio.crba(model, data, q), 'M')
         gravity = pinocchio.computeGeneralizedGravity(model, data, q)
@@ -67,7 +67,7 @@ def test_coriolis_matrix_is_pinocchios_factorisation(robot: RobotDescription,
                                                      numpy_dynamics: ArmDynamics) -> None:
     model = build_pinocchio_model(robot)
     data = model.createData()
-    for q, qd, _ in zip(*random_states(robot, 200, seed=2)):
+    for q, qd, _ in zip(*random_states(robot, 200, seed=2), strict=True):
         assert_relative(numpy_dynamics.coriolis_matrix(q, qd),
                         pinocchio.computeCoriolisMatrix(model, data, q, qd), 'C')
 
@@ -75,7 +75,7 @@ def test_coriolis_matrix_is_pinocchios_factorisation(robot: RobotDescription,
 def test_mass_matrix_is_symmetric_positive_definite(robot: RobotDescription,
                                                     numpy_dynamics: ArmDynamics,
                                                     pinocchio_dynamics: ArmDynamics) -> None:
-    for q, _, _ in zip(*random_states(robot, 200, seed=3)):
+    for q, _, _ in zip(*random_states(robot, 200, seed=3), strict=True):
         for dynamics in (numpy_dynamics, pinocchio_dynamics):
             mass = dynamics.mass_matrix(q)
             np.testing.assert_array_equal(mass, mass.T)
@@ -103,7 +103,7 @@ def test_mass_matrix_derivative_minus_2c_is_skew(robot: RobotDescription,
                                                  pinocchio_dynamics: ArmDynamics) -> None:
     epsilon = 1e-3
     mass = numpy_dynamics.mass_matrix
-    for q, qd, _ in zip(*random_states(robot, 50, seed=5)):
+    for q, qd, _ in zip(*random_states(robot, 50, seed=5), strict=True):
         # dM/dt along the motion: 5-point central difference of M(q + t qd), O(t^4)
         mass_rate = (8.0 * (mass(q + epsilon * qd) - mass(q - epsilon * qd))
                      - (mass(q + 2.0 * epsilon * qd) - mass(q - 2.0 * epsilon * qd))) \
@@ -130,7 +130,7 @@ def test_coriolis_is_quadratic_and_vanishes_at_rest(numpy_dynamics: ArmDynamics)
 def test_gravity_is_the_gradient_of_the_potential_energy(robot: RobotDescription,
                                                          numpy_dynamics: ArmDynamics) -> None:
     epsilon = 1e-6
-    for q, _, _ in zip(*random_states(robot, 20, seed=6)):
+    for q, _, _ in zip(*random_states(robot, 20, seed=6), strict=True):
         gradient = [(numpy_dynamics.potential_energy(q + epsilon * unit)
                      - numpy_dynamics.potential_energy(q - epsilon * unit)) / (2.0 * epsilon)
                     for unit in np.eye(robot.dof)]
@@ -141,7 +141,7 @@ def test_potential_and_kinetic_energy_equal_pinocchios(robot: RobotDescription,
                                                        numpy_dynamics: ArmDynamics) -> None:
     model = build_pinocchio_model(robot)
     data = model.createData()
-    for q, qd, _ in zip(*random_states(robot, 20, seed=7)):
+    for q, qd, _ in zip(*random_states(robot, 20, seed=7), strict=True):
         assert numpy_dynamics.potential_energy(q) == pytest.approx(
             pinocchio.computePotentialEnergy(model, data, q), rel=1e-12, abs=1e-14)
         mass = pinocchio.crba(model, data, q)
@@ -167,7 +167,7 @@ def test_external_wrench_at_the_tool(robot: RobotDescription, numpy_dynamics: Ar
     model = build_pinocchio_model(robot)
     data = model.createData()
     frame = tool_frame_id(model)
-    for q, qd, qdd in zip(*random_states(robot, 50, seed=8)):
+    for q, qd, qdd in zip(*random_states(robot, 50, seed=8), strict=True):
         wrench = np.random.default_rng(9).normal(size=6)
         jacobian = pinocchio.computeFrameJacobian(model, data, q, frame,
                                                   pinocchio.LOCAL_WORLD_ALIGNED)
@@ -221,7 +221,7 @@ def test_smoothed_friction_is_continuous_and_zero_at_rest(robot: RobotDescriptio
 def test_inverse_dynamics_is_the_sum_of_its_terms(robot: RobotDescription,
                                                   numpy_dynamics: ArmDynamics,
                                                   pinocchio_dynamics: ArmDynamics) -> None:
-    for q, qd, qdd in zip(*random_states(robot, 50, seed=10)):
+    for q, qd, qdd in zip(*random_states(robot, 50, seed=10), strict=True):
         for dynamics in (numpy_dynamics, pinocchio_dynamics):
             total = dynamics.mass_matrix(q) @ qdd + dynamics.coriolis_matrix(q, qd) @ qd \
                 + dynamics.gravity_torque(q) + dynamics.friction_torque(qd)
@@ -242,7 +242,7 @@ def test_rows_of_states_are_each_states_inverse_dynamics(robot: RobotDescription
     for dynamics in (numpy_dynamics, pinocchio_dynamics):
         rows = dynamics.inverse_dynamics_rows(q, qd, qdd)
         assert rows.shape == (200, robot.dof)
-        for row, state in zip(rows, zip(q, qd, qdd)):
+        for row, state in zip(rows, zip(q, qd, qdd, strict=True), strict=True):
             assert_relative(row, pinocchio_dynamics.inverse_dynamics(*state), 'rows')
     # one state as the only row: the single-state NE up to rounding
     np.testing.assert_allclose(numpy_dynamics.inverse_dynamics_rows(q[:1], qd[:1], qdd[:1])[0],
@@ -258,7 +258,7 @@ def test_rows_of_states_are_each_states_inverse_dynamics(robot: RobotDescription
 def test_forward_dynamics_inverts_inverse_dynamics(robot: RobotDescription,
                                                    numpy_dynamics: ArmDynamics,
                                                    pinocchio_dynamics: ArmDynamics) -> None:
-    for q, qd, qdd in zip(*random_states(robot, 100, seed=11)):
+    for q, qd, qdd in zip(*random_states(robot, 100, seed=11), strict=True):
         for dynamics in (numpy_dynamics, pinocchio_dynamics):
             tau = dynamics.inverse_dynamics(q, qd, qdd)
             np.testing.assert_allclose(dynamics.forward_dynamics(q, qd, tau), qdd,
@@ -270,7 +270,7 @@ def test_locked_joints_match_the_reduced_solve(robot: RobotDescription,
                                                pinocchio_dynamics: ArmDynamics) -> None:
     """The plant's stiction model: the big-armature ABA equals solving M_ff qdd_f = tau_f - h_f."""
     rng = np.random.default_rng(12)
-    for q, qd, _ in zip(*random_states(robot, 50, seed=12)):
+    for q, qd, _ in zip(*random_states(robot, 50, seed=12), strict=True):
         locked = tuple(bool(flag) for flag in rng.integers(0, 2, robot.dof))
         rates = np.where(locked, 0.0, qd)
         tau = rng.uniform(-10.0, 10.0, robot.dof)

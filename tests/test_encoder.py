@@ -4,17 +4,17 @@ from __future__ import annotations
 
 import math
 
+from builtin_interfaces.msg import Time
 import numpy as np
 import pytest
-from builtin_interfaces.msg import Time
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from ros_helpers import events_executor, spin_until
 from sensor_msgs.msg import JointState
 
 from kapvik_common.joint_state_io import joint_state_msg
 from kapvik_encoder_sim.encoder_model import EncoderModel
 from kapvik_encoder_sim.encoder_node import LOOP_QOS, EncoderNode
+from ros_helpers import events_executor, spin_until
 
 TRUE_POSITIONS = np.array([0.1, -0.2, 0.3, -0.4])
 
@@ -80,7 +80,7 @@ def test_dropouts_happen_at_their_rate_and_do_not_shift_the_noise(robot):
     assert 0.17 < np.mean(lost) < 0.23
     assert lossy.dropouts == sum(lost) and lossy.readings == 2000 - sum(lost)
     # the readings that get through carry the same noise as without dropouts
-    for kept, reference in zip(lossy_readings, clean_readings):
+    for kept, reference in zip(lossy_readings, clean_readings, strict=True):
         if kept is not None:
             assert np.array_equal(kept, reference)
 
@@ -154,10 +154,12 @@ def feed(robot, node, plant, executor, ticks, *, bad_every=0):
         rejected = node.rejected_states
         if bad_every and tick % bad_every == 1:
             plant.publish(robot.joint_names, [0.1, math.nan, 0.0, 0.0], tick)
-            assert spin_until(executor, lambda: node.rejected_states > rejected, 5.0)
+            assert spin_until(
+                executor, lambda rejected=rejected: node.rejected_states > rejected, 5.0)
             continue
         plant.publish(robot.joint_names, TRUE_POSITIONS.tolist(), tick)
-        assert spin_until(executor, lambda: len(plant.readings) >= expected_readings, 5.0)
+        assert spin_until(
+            executor, lambda expected=expected_readings: len(plant.readings) >= expected, 5.0)
 
 
 def test_node_reads_each_true_state_once_with_noise_and_its_stamp(robot, ros_context):

@@ -7,8 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from kapvik_controller.estimator import (
-    JointMode, JointStateEstimator, steady_state_covariance)
+from kapvik_controller.estimator import JointMode, JointStateEstimator, steady_state_covariance
 
 DT = 0.01
 SIGMA = math.radians(0.025)

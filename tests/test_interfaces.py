@@ -5,13 +5,13 @@ from __future__ import annotations
 from rclpy.action import ActionClient, ActionServer
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from ros_helpers import events_executor, spin_until, spin_until_future
 from std_msgs.msg import String
 
 from kapvik_description.description_node import DescriptionNode
 from kapvik_interfaces.action import MoveToConfiguration as MoveAction
 from kapvik_interfaces.msg import ControllerState, NamedConfiguration, PlannerStatus, PlantStatus
 from kapvik_interfaces.srv import ListConfigurations, MoveToConfiguration
+from ros_helpers import events_executor, spin_until, spin_until_future
 
 
 def test_message_defaults_and_constants():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pytest
+
 from ros_helpers import events_executor, spin_until
 
 rclpy = pytest.importorskip('rclpy')
@@ -73,8 +74,8 @@ def test_same_process_subscribers_get_the_message_object_in_publish_order(ros_co
     for msg in sent:
         publisher.publish(msg)
     assert spin_until(executor, lambda: len(got_first) == len(got_second) == 100)
-    assert all(a is b for a, b in zip(got_first, sent))     # no copy, no DDS
-    assert all(a is b for a, b in zip(got_second, sent))
+    assert all(a is b for a, b in zip(got_first, sent, strict=True))     # no copy, no DDS
+    assert all(a is b for a, b in zip(got_second, sent, strict=True))
     assert bus.delivered == 100
     spin_until(executor, lambda: False, timeout=0.2)
     assert len(got_first) == 100                           # and nothing twice

@@ -10,9 +10,19 @@ import pytest
 
 from kapvik_description import RobotDescription
 from kapvik_dynamics.kinematics import (
-    ELBOW_FOLDED, ELBOW_STRETCHED, INSIDE_INNER_BOUNDARY, INVALID_INPUT, NOT_CONVERGED,
-    ON_AZIMUTH_AXIS, OUT_OF_REACH, OUTSIDE_JOINT_LIMITS, TOOL_ON_AZIMUTH_AXIS, Kinematics,
-    UnreachableError, rpy_from_rotation)
+    ELBOW_FOLDED,
+    ELBOW_STRETCHED,
+    INSIDE_INNER_BOUNDARY,
+    INVALID_INPUT,
+    NOT_CONVERGED,
+    ON_AZIMUTH_AXIS,
+    OUT_OF_REACH,
+    OUTSIDE_JOINT_LIMITS,
+    TOOL_ON_AZIMUTH_AXIS,
+    Kinematics,
+    UnreachableError,
+    rpy_from_rotation,
+)
 
 # The branch the report uses for each of its configurations (Figures 4-6).
 REPORT_BRANCHES = {
@@ -198,7 +208,7 @@ def test_fk_of_ik_is_the_target_for_10000_random_targets(kinematics):
     targets = kinematics.tool_position(rng.uniform(-math.pi, math.pi, (10_000, 4)))
     pitches = rng.uniform(-math.pi, math.pi, 10_000)
     solutions, expected, expected_pitch = [], [], []
-    for target, pitch in zip(targets, pitches):
+    for target, pitch in zip(targets, pitches, strict=True):
         for solution in kinematics.inverse(target, pitch, include_invalid=True):
             solutions.append(solution.q)
             expected.append(target)

@@ -8,8 +8,13 @@ import numpy as np
 import pytest
 
 from kapvik_planner.lspb import (
-    InfeasibleSegment, LspbSegment, blend_time, duration_for_peak_velocity,
-    minimum_acceleration, minimum_duration)
+    InfeasibleSegment,
+    LspbSegment,
+    blend_time,
+    duration_for_peak_velocity,
+    minimum_acceleration,
+    minimum_duration,
+)
 
 ACCELERATION = 5e-3 * 0.7168         # rad/s^2, the report's scaled shoulder acceleration
 ELBOW_ACCELERATION = 5e-3 * 1.1360   # rad/s^2, and elbow

@@ -18,7 +18,7 @@ from kapvik_dynamics.pinocchio_model import build_pinocchio_model, tool_frame_id
 def mdh_chain(robot: RobotDescription, q: np.ndarray) -> np.ndarray:
     """Report eq. 2 multiplied out: T = prod Rx(alpha) Dx(a) Rz(q + offset) Dz(d)."""
     transform = np.eye(4)
-    for joint, value in zip(robot.joints, q):
+    for joint, value in zip(robot.joints, q, strict=True):
         step = np.eye(4)
         step[:3, :3] = urdf.rotation_x(joint.mdh.alpha)
         transform = transform @ step

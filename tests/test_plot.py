@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 
 from bag_helpers import VOLATILE, serialize, stamp, typestore, write_synthetic_bag
-
 from kapvik_bringup import cli
 from kapvik_recording import plot
 from kapvik_recording.bag_writer import BagWriter

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
 import json
 import math
 import sys
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np

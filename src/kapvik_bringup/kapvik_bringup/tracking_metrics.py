@@ -7,9 +7,9 @@ arm really does, not what the noisy encoder says.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+import math
 
 import numpy as np
 import numpy.typing as npt

@@ -37,8 +37,8 @@ Typical use::
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import Any
 
 import numpy as np
@@ -246,7 +246,7 @@ class ComputedTorqueController:
         commanded: list[float] = []    # tau' - d_hat
         direction: list[int] = []
         for goal, estimate, velocity, rate, acceleration, disturbance, kp, kv in zip(
-                q_d, q_hat, qd_d, qd_hat, qdd_d, d_hat, self._kp, self._kv):
+                q_d, q_hat, qd_d, qd_hat, qdd_d, d_hat, self._kp, self._kv, strict=True):
             error, rate_error = goal - estimate, velocity - rate
             servo = acceleration + kv * rate_error + kp * error
             position_error.append(error)
@@ -257,7 +257,8 @@ class ComputedTorqueController:
                              else (acceleration > 0.0) - (acceleration < 0.0))
         if direction != self._direction:   # a joint starts, stops or reverses: rare
             d_hat = self._recall_disturbance(direction, d_hat)
-            commanded = [servo - disturbance for servo, disturbance in zip(tau_prime, d_hat)]
+            commanded = [servo - disturbance
+                         for servo, disturbance in zip(tau_prime, d_hat, strict=True)]
         if not self.disturbance_compensation:
             commanded = tau_prime
         # M u + C qd + G in one Newton-Euler pass (the kernel: the inputs are valid here)
@@ -265,7 +266,8 @@ class ComputedTorqueController:
                                         np.array(commanded)).tolist()
         friction = self._friction(qd_d, direction, position_error)
         # torque keeps what the law wants, command what is sent (clipped at tau_m G)
-        torque = [rigid + compensation for rigid, compensation in zip(torque, friction)]
+        torque = [rigid + compensation
+                  for rigid, compensation in zip(torque, friction, strict=True)]
         command = torque     # a copy once a joint is clipped
         clipped = 0          # bit j set: joint j clipped
         for j, limit in enumerate(self._limits):
@@ -386,9 +388,9 @@ class ComputedTorqueController:
             gravity = self._kernel.gravity_torque(self.estimator.positions).tolist()
             self._slack_table = (
                 [FRICTION_UNCERTAINTY * level + MASS_UNCERTAINTY * abs(load)
-                 for level, load in zip(self._positive, gravity)],
+                 for level, load in zip(self._positive, gravity, strict=True)],
                 [FRICTION_UNCERTAINTY * -level + MASS_UNCERTAINTY * abs(load)
-                 for level, load in zip(self._negative, gravity)])
+                 for level, load in zip(self._negative, gravity, strict=True)])
             self._gravity_age = 0
         return self._slack_table
 
@@ -422,7 +424,7 @@ class ComputedTorqueController:
             if clipped:
                 inertia = self._inertia()
                 acceleration = [u + (sent - wanted) / mass for u, sent, wanted, mass in zip(
-                    acceleration, command, torque, inertia)]
+                    acceleration, command, torque, inertia, strict=True)]
             self._expected = acceleration
             self._modes = [_MOVING] * dof
             self._held_ticks = [0] * dof

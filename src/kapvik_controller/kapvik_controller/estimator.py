@@ -47,10 +47,10 @@ Typical use::
 
 from __future__ import annotations
 
-import enum
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+import enum
+import math
 
 import numpy as np
 import numpy.typing as npt
@@ -454,8 +454,8 @@ class JointStateEstimator:
         if isinstance(modes, list) and len(modes) == self.dof and all(
                 isinstance(mode, int) and 0 <= mode <= 2 for mode in modes):
             # the usual case, checked without numpy calls (a mode change is a worst case)
-            changed = [joint for joint, (new, old) in enumerate(zip(modes, self._mode_list))
-                       if new != old]
+            changed = [joint for joint, (new, old)
+                       in enumerate(zip(modes, self._mode_list, strict=True)) if new != old]
         else:
             array = np.asarray(modes)
             if array.shape != (self.dof,) or not np.all((array >= 0) & (array <= 2)):
@@ -514,12 +514,17 @@ class _Workspace:
     """Rows q, qd, d of every joint, then u, then z; and the views of them the steps use."""
 
     def __init__(self, dof: int) -> None:
-        self.rows = np.zeros((5, dof))
+        self.rows: FloatArray = np.zeros((5, dof))
+        self.positions: FloatArray
+        self.velocities: FloatArray
+        self.disturbance: FloatArray
         self.positions, self.velocities, self.disturbance = self.rows[:3]
-        self.inputs, self.readings = self.rows[3], self.rows[4]
-        self.state_rows = self.rows[:3]
-        self.state_columns = self.rows[:3].T[:, :, None]   # (dof, 3, 1): x of each joint
-        self.columns = self.rows.T[:, :, None]             # (dof, 5, 1): (x, u, z) per joint
+        self.inputs: FloatArray = self.rows[3]
+        self.readings: FloatArray = self.rows[4]
+        self.state_rows: FloatArray = self.rows[:3]
+        # (dof, 3, 1): x of each joint; (dof, 5, 1): (x, u, z) per joint
+        self.state_columns: FloatArray = self.rows[:3].T[:, :, None]
+        self.columns: FloatArray = self.rows.T[:, :, None]
 
 
 @dataclass(frozen=True)

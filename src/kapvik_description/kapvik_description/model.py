@@ -14,13 +14,13 @@ Typical use::
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 import dataclasses
+from dataclasses import dataclass
 import functools
 import math
 import os
 import pathlib
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -159,7 +159,7 @@ class Box:
     def contains(self, point: Sequence[float], margin: float = 0.0) -> bool:
         """True when the point (m) is inside the box grown by margin (m) on every side."""
         return all(low - margin <= value <= high + margin
-                   for low, value, high in zip(self.lower, point, self.upper))
+                   for low, value, high in zip(self.lower, point, self.upper, strict=True))
 
 
 @dataclass(frozen=True)
@@ -279,7 +279,8 @@ class RobotDescription:
     @functools.cached_property
     def max_accelerations(self) -> FloatArray:
         """Motor-limited joint acceleration tau_m / (Jm G), rad/s^2 (the report's values)."""
-        return read_only_array(self.motor.rated_torque / (self.motor.rotor_inertia * self.gear_ratios))
+        return read_only_array(
+            self.motor.rated_torque / (self.motor.rotor_inertia * self.gear_ratios))
 
     @functools.cached_property
     def reflected_inertia(self) -> FloatArray:
@@ -289,12 +290,14 @@ class RobotDescription:
     @functools.cached_property
     def friction_positive(self) -> FloatArray:
         """Coulomb friction at the joint output while qd > 0: G Tc+, N m."""
-        return read_only_array([joint.gear_ratio * joint.friction_positive for joint in self.joints])
+        return read_only_array(
+            [joint.gear_ratio * joint.friction_positive for joint in self.joints])
 
     @functools.cached_property
     def friction_negative(self) -> FloatArray:
         """Coulomb friction at the joint output while qd < 0: G Tc-, N m (negative)."""
-        return read_only_array([joint.gear_ratio * joint.friction_negative for joint in self.joints])
+        return read_only_array(
+            [joint.gear_ratio * joint.friction_negative for joint in self.joints])
 
     def within_limits(self, q: Sequence[float] | FloatArray, tolerance: float = 1e-9) -> bool:
         q_array = np.asarray(q, dtype=float)

@@ -41,7 +41,7 @@ def tool_frame_id(model: pinocchio.Model, tool_frame: str | None = None) -> int:
         if not model.existFrame(tool_frame):
             raise ValueError(f'the model has no frame {tool_frame!r}')
         return int(model.getFrameId(tool_frame))
-    frame_id = model.nframes - 1
+    frame_id: int = model.nframes - 1
     if model.frames[frame_id].type != pinocchio.FrameType.BODY:
         raise ValueError(f'the last frame {model.frames[frame_id].name!r} is not a body frame; '
                          'name the tool frame explicitly')

@@ -55,8 +55,8 @@ Two shortcuts in advance(), both within one held command:
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import Any
 
 import numpy as np
@@ -172,7 +172,7 @@ class ArmPlant:
     def set_command(self, torque: Any) -> BoolArray:
         """Hold this joint torque (N m) from now on; returns which joints were saturated."""
         torque = as_vector(torque, 'torque', self.dof)
-        saturated = np.abs(torque) > self.torque_limits
+        saturated: BoolArray = np.abs(torque) > self.torque_limits
         if saturated.any():
             self.saturation_count += 1
         self._tau = np.clip(torque, -self.torque_limits, self.torque_limits)
@@ -246,7 +246,8 @@ class ArmPlant:
     def _lock(self, joints: BoolArray) -> None:
         friction = self._friction.copy()
         friction[joints] = 0.0
-        self._set_mode([old or bool(new) for old, new in zip(self._locked, joints)], friction)
+        self._set_mode([old or bool(new)
+                        for old, new in zip(self._locked, joints, strict=True)], friction)
 
     def _rk4_constants(self, h: float) -> tuple[FloatArray, ...]:
         """The RK4 step constants h, h/2, h^2/4, h/6, h^2/6 as (dof,) arrays (array * array
@@ -309,8 +310,8 @@ class ArmPlant:
         # no sliding joint with friction passed through rest (friction * qd < 0, the test
         # of _integrate_step) and no joint crossed a stop
         if (self._friction * qd_next).min() < 0.0 or not all(
-                low <= value <= high
-                for low, value, high in zip(self._lower, q_next.tolist(), self._upper)):
+                low <= value <= high for low, value, high
+                in zip(self._lower, q_next.tolist(), self._upper, strict=True)):
             return False
         # and friction still holds every locked joint at the block's end (their q and qd
         # = 0 are unchanged, bit for bit: qdd = 0 exactly): no breakaway, the mode holds
@@ -334,8 +335,8 @@ class ArmPlant:
             qd_next[stopped] = 0.0
             self._lock(stopped)
         # hard stops
-        if all(low <= value <= high
-               for low, value, high in zip(self._lower, q_next.tolist(), self._upper)):
+        if all(low <= value <= high for low, value, high
+               in zip(self._lower, q_next.tolist(), self._upper, strict=True)):
             return None
         outside = (q_next < self.lower) | (q_next > self.upper)
         np.clip(q_next, self.lower, self.upper, out=q_next)

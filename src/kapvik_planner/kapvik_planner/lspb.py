@@ -25,8 +25,8 @@ Pure Python and numpy; SI units and radians.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 
 import numpy as np
 import numpy.typing as npt

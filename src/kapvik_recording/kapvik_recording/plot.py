@@ -22,16 +22,16 @@ Topics read: /controller/state (reference, estimate, command) or else /planned_t
 
 from __future__ import annotations
 
-import math
-import pathlib
 from collections.abc import Sequence
 from dataclasses import dataclass
+import math
+import pathlib
 
 import numpy as np
 import numpy.typing as npt
 
-from kapvik_recording import bag_reader
 from kapvik_description import RobotDescription, load_description
+from kapvik_recording import bag_reader
 
 FloatArray = npt.NDArray[np.float64]
 MOVING_THRESHOLD = 1e-4       # rad of reference travel below which a joint "holds"
@@ -177,7 +177,7 @@ def plot_tracking_error(run: RunData, robot: RobotDescription, out_dir: pathlib.
     reference = run.reference_position
     three_sigma = math.degrees(3.0 * robot.encoder_noise_stddev)
     figure, axes = _figure(len(run.joint_names), f'{run.name}: tracking error per joint')
-    for joint, (axis, name) in enumerate(zip(axes, run.joint_names)):
+    for joint, (axis, name) in enumerate(zip(axes, run.joint_names, strict=True)):
         if run.measured_position is not None:
             error = reference.values[:, joint] - _at(run.measured_position, reference.time,
                                                      joint)
@@ -264,7 +264,7 @@ def plot_torque(run: RunData, robot: RobotDescription, out_dir: pathlib.Path
     if run.torque_command is None and run.true_effort is None:
         return None
     figure, axes = _figure(len(run.joint_names), f'{run.name}: joint torques')
-    for joint, (axis, name) in enumerate(zip(axes, run.joint_names)):
+    for joint, (axis, name) in enumerate(zip(axes, run.joint_names, strict=True)):
         limit = float(robot.torque_limits[joint])
         if run.torque_command is not None:
             axis.plot(run.torque_command.time, run.torque_command.values[:, joint],

@@ -9,7 +9,12 @@ from typing import Any
 import numpy as np
 
 from kapvik_bringup.cli_support import (
-    add_common_flags, angle_out, format_vector, print_json, robot_from_args)
+    add_common_flags,
+    angle_out,
+    format_vector,
+    print_json,
+    robot_from_args,
+)
 from kapvik_description import RobotDescription
 
 

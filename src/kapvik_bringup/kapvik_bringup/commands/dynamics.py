@@ -12,8 +12,14 @@ from typing import Any
 import numpy as np
 
 from kapvik_bringup.cli_support import (
-    CliError, add_common_flags, angle_out, format_vector, parse_vector, print_json,
-    robot_from_args)
+    CliError,
+    add_common_flags,
+    angle_out,
+    format_vector,
+    parse_vector,
+    print_json,
+    robot_from_args,
+)
 from kapvik_dynamics.dynamics import ArmDynamics
 
 JOINT_METAVAR = ('Q1', 'Q2', 'Q3', 'Q4')

@@ -16,7 +16,13 @@ from typing import Any
 import numpy as np
 
 from kapvik_bringup.cli_support import (
-    CliError, add_common_flags, angle_out, format_vector, print_json, robot_from_args)
+    CliError,
+    add_common_flags,
+    angle_out,
+    format_vector,
+    print_json,
+    robot_from_args,
+)
 from kapvik_description import RobotDescription
 from kapvik_planner.planning import InfeasibleTrajectory, Plan, plan_between, plan_route
 
@@ -160,7 +166,7 @@ def run(args: argparse.Namespace) -> int:
              for quantity, peaks_of, limits_of in (
                  ('speed', plan.peak_velocities, robot.velocity_limits),
                  ('torque', plan.peak_torques, robot.torque_limits))
-             for joint, peak, limit in zip(names, peaks_of, limits_of)}
+             for joint, peak, limit in zip(names, peaks_of, limits_of, strict=True)}
     (quantity, joint), highest = max(usage.items(), key=lambda item: item[1])
     print(f'feasible: eq. 18, joint limits along the path, speed and torque limits hold '
           f'(highest use: {100.0 * highest:.3g} % of the {joint} {quantity} limit)')
