@@ -23,6 +23,7 @@ COMMAND_MODULES = (
     'kapvik_bringup.commands.plan',
     'kapvik_bringup.commands.sim',
     'kapvik_bringup.commands.bag',
+    'kapvik_bringup.commands.sweep',
 )
 
 

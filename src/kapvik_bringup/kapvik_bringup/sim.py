@@ -25,6 +25,7 @@ import numpy as np
 
 from kapvik_bringup.tracking_metrics import RunMetrics, tracking_metrics
 from kapvik_description import RobotDescription, Route
+from kapvik_dynamics.mismatch import ModelMismatch
 from kapvik_common.node_main import destroy_waitables
 from kapvik_common.stamps import nanoseconds, time_msg
 from kapvik_common.trajectory_io import read_trajectory
@@ -56,6 +57,9 @@ LOCKSTEP_START_DELAY = 2.0   # s of simulated time between planning and the traj
 GOAL_TIME_NS = 500_000_000
 HOLD_AFTER_TRAJECTORY = 4.0  # s
 # Topics the recorder must be connected to before the first tick, so the bag has them all.
+# The run's parameters, latched: in every bag it records (the recorder has no metadata
+# input of its own, so they travel as a message).
+RUN_PARAMETERS_TOPIC = '/sim/run_parameters'
 RECORDED_LOOP_TOPICS = ('/plant/joint_states', '/joint_states', '/effort_command',
                         '/controller/state', '/plant/status')
 
@@ -73,6 +77,10 @@ class SimOptions:
     bag: pathlib.Path | None = None      # record the run to this MCAP bag
     mass_scale: float = 1.0              # plant vs the controller's model (robustness runs)
     friction_scale: float = 1.0
+    mismatch: ModelMismatch | None = None   # per-joint plant factors (None: as described)
+    kp: float | None = None                 # controller gains (None: the description's)
+    kv: float | None = None
+    encoder_noise_deg: float | None = None  # sigma of one reading (None: the description's)
     lean_bag: bool = False               # leave derivable topics out of the bag (reference bags)
     timeout: float = 900.0               # wall s for one scenario
     progress: Callable[[str], None] | None = None
@@ -105,10 +113,17 @@ def node_parameters(role: str, scenario: Route, options: SimOptions) -> dict[str
         parameters.update(mode=options.mode, initial_configuration=scenario.start,
                           start_on_request=lockstep,
                           mass_scale=options.mass_scale, friction_scale=options.friction_scale)
+        if options.mismatch is not None:
+            parameters.update(options.mismatch.parameters())
     elif role == 'encoder':
         parameters.update(mode=options.mode, seed=options.seed)
+        if options.encoder_noise_deg is not None:
+            parameters.update(noise_stddev_deg=options.encoder_noise_deg)
     elif role == 'controller':
         parameters.update(mode=options.mode)
+        parameters.update({name: value for name, value in (('kp', options.kp),
+                                                           ('kv', options.kv))
+                           if value is not None})
     elif role == 'planner' and lockstep:
         # The trajectory (a point per tick) must reach the controller before it starts, or
         # the reference jumps; simulated time runs at tens of times real time, so the lead
@@ -119,6 +134,19 @@ def node_parameters(role: str, scenario: Route, options: SimOptions) -> dict[str
         if options.lean_bag:
             parameters.update(derive_tf=False, exclude=list(LEAN_BAG_EXCLUDE))
     return parameters
+
+
+def run_parameters(robot: RobotDescription, options: SimOptions) -> dict[str, Any]:
+    """What a run was made with (`kapvik sim --json`, the bag's /sim/run_parameters):
+    the described values where the options leave them."""
+    mismatch = options.mismatch or ModelMismatch.nominal(robot.dof)
+    return {'mode': options.mode, 'seed': options.seed, 'mass_scale': options.mass_scale,
+            'friction_scale': options.friction_scale,
+            'kp': robot.control.kp if options.kp is None else options.kp,
+            'kv': robot.control.kv if options.kv is None else options.kv,
+            'encoder_noise_deg': math.degrees(robot.encoder_noise_stddev)
+            if options.encoder_noise_deg is None else options.encoder_noise_deg,
+            'mismatch': mismatch.as_dict(robot.joint_names)}
 
 
 def roles(options: SimOptions) -> list[str]:
@@ -228,7 +256,19 @@ def _recorder_connected(runner: Any) -> bool:
     """The recorder (in this process or another) subscribes to every loop topic."""
     return all(any(info.node_name == 'recorder_node'
                    for info in runner.get_subscriptions_info_by_topic(topic))
-               for topic in RECORDED_LOOP_TOPICS)
+               for topic in RECORDED_LOOP_TOPICS + (RUN_PARAMETERS_TOPIC,))
+
+
+def _publish_run_parameters(runner: Any, parameters: dict[str, Any]) -> None:
+    """The run's parameters (model mismatch, gains, seed) as YAML on a latched topic, so
+    that the bag holds what the run was made with."""
+    import yaml
+    from std_msgs.msg import String
+
+    from kapvik_common.qos import LATCHED_QOS
+
+    publisher = runner.create_publisher(String, RUN_PARAMETERS_TOPIC, LATCHED_QOS)
+    publisher.publish(String(data=yaml.safe_dump(parameters, sort_keys=False)))
 
 
 def _start_clock(executor: Any, runner: Any) -> None:
@@ -296,6 +336,8 @@ def run_scenario(robot: RobotDescription, scenario: Route, options: SimOptions
         for node in nodes:
             executor.add_node(node)
         supervisor = _Supervisor(runner, robot)
+        if options.bag is not None:
+            _publish_run_parameters(runner, run_parameters(robot, options))
 
         say(f'{scenario.name}: waiting for the graph')
         _spin_until(executor, supervisor.action_client.server_is_ready, 60.0,

@@ -28,6 +28,20 @@ plant_node:
     mass_scale: 1.0
     # scale of the Coulomb friction vs the description (double, [0, 2], read-only)
     friction_scale: 1.0
+    # true / described mass of the link each joint moves (tube and next actuator) (double[],
+    #   read-only)
+    link_mass_factors: []
+    # true / described Coulomb friction while qd > 0, per joint (double[], read-only)
+    friction_positive_factors: []
+    # true / described Coulomb friction while qd < 0, per joint (double[], read-only)
+    friction_negative_factors: []
+    # true / described gearbox efficiency: delivered / commanded torque, per joint (double[],
+    #   read-only)
+    efficiency_factors: []
+    # true / described tool mass (double, [0.1, 10], read-only)
+    tool_mass_factor: 1.0
+    # true / described rotor inertia Jm (double, [0.1, 10], read-only)
+    rotor_inertia_factor: 1.0
     # lockstep: wait for a /plant/start call before the first tick (bool, read-only)
     start_on_request: false
     # longest interval between /plant/status messages (s) (double, [0, 10], read-only)

@@ -47,6 +47,7 @@ from kapvik_common.parameters import declare_parameters
 from kapvik_common.qos import LOOP_QOS
 from kapvik_common.stamps import NANOSECONDS, nanoseconds, time_msg
 from kapvik_dynamics.dynamics import ArmDynamics
+from kapvik_dynamics.mismatch import ModelMismatch
 from kapvik_dynamics.plant import ArmPlant
 from kapvik_dynamics.plant_parameters import PLANT_PARAMETERS
 
@@ -81,10 +82,14 @@ class PlantNode(Node):
                              f'limits, got {list(initial_positions)}')
         else:
             start_name = 'initial_positions'
-        dynamics = ArmDynamics(robot, gravity=gravity, mass_scale=mass_scale,
+        # the true arm: the description with the per-joint mismatch applied
+        mismatch = ModelMismatch.from_parameters(robot.dof, values)
+        dynamics = ArmDynamics(mismatch.apply(robot), gravity=gravity, mass_scale=mass_scale,
                                friction_scale=friction_scale)
         self.plant = ArmPlant(robot, dynamics, step=step, smooth_step=smooth_step or None,
-                              initial_positions=np.asarray(initial_positions, dtype=float))
+                              initial_positions=np.asarray(initial_positions, dtype=float),
+                              torque_gains=None if mismatch.is_nominal
+                              else mismatch.torque_gains)
         self.period_ns = round(self.control_period * NANOSECONDS)
         self.tick_ns = 0                 # simulated time of the current tick
         self.rejected_commands = 0
@@ -121,7 +126,8 @@ class PlantNode(Node):
         self.get_logger().info(
             f'{self.mode} plant at {start_name}, '
             f'step {step * 1e3:g} ms (smooth {smooth_step * 1e3:g} ms), masses '
-            f'x{mass_scale:g}, friction x{friction_scale:g}')
+            f'x{mass_scale:g}, friction x{friction_scale:g}'
+            + ('' if mismatch.is_nominal else ', per-joint model mismatch'))
 
     # -- commands --------------------------------------------------------------------------
     def on_command(self, msg: JointState) -> None:

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import pathlib
 import sys
+from typing import Any
 
 from kapvik_bringup.cli_support import CliError, add_common_flags, print_json, robot_from_args
 
@@ -33,16 +36,47 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="plant masses vs the controller's model (default 1)")
     parser.add_argument('--friction-scale', type=float, default=1.0,
                         help="plant friction vs the controller's model (default 1)")
+    mismatch = parser.add_mutually_exclusive_group()
+    mismatch.add_argument('--mismatch', type=pathlib.Path, default=None, metavar='YAML',
+                          help='per-joint plant factors: link_mass, friction_positive, '
+                               'friction_negative, efficiency per joint, tool_mass, '
+                               'rotor_inertia (kapvik_dynamics.mismatch)')
+    mismatch.add_argument('--mismatch-seed', type=int, default=None, metavar='N',
+                          help='draw every plant factor uniformly within '
+                               '+-(--mismatch-spread) from this seed')
+    parser.add_argument('--mismatch-spread', type=float, default=0.1, metavar='X',
+                        help='half-width of the drawn factors (default 0.1: +-10 %%)')
+    parser.add_argument('--kp', type=float, default=None,
+                        help="controller position gain (1/s^2; default: the description's)")
+    parser.add_argument('--kv', type=float, default=None,
+                        help="controller velocity gain (1/s; default: the description's)")
+    parser.add_argument('--encoder-noise-deg', type=float, default=None, metavar='SIGMA',
+                        help="encoder noise per reading (deg; default: the description's)")
     parser.add_argument('--lean', action='store_true',
                         help='leave derivable topics (/tf, /clock, /rosout) out of the bags')
+    parser.add_argument('--params-file', dest='params_files', action='append', default=[],
+                        type=pathlib.Path, metavar='FILE',
+                        help='ROS 2 params file for the nodes (keys: node names or /**; '
+                             'e.g. a copy of share/<package>/config/<node>.params.yaml); '
+                             'repeatable, the later wins; the run\'s own settings (mode, '
+                             'seed, start configuration, the flags given) win over it')
     add_common_flags(parser, deg=False)
     parser.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from kapvik_bringup.sim import SimError, SimOptions, isolate_ros_environment, run_scenarios
+    from kapvik_bringup.sim import (SimError, SimOptions, isolate_ros_environment,
+                                    run_parameters, run_scenarios)
 
     robot = robot_from_args(args)
+    if args.description is not None:   # the nodes load the description too
+        os.environ['KAPVIK_DESCRIPTION'] = str(pathlib.Path(args.description).resolve())
+    mismatch = _mismatch(args, robot)
+    for flag in ('kp', 'kv', 'encoder_noise_deg'):
+        value = getattr(args, flag)
+        if value is not None and not (math.isfinite(value) and value >= 0.0):
+            raise CliError(f'--{flag.replace("_", "-")} must be a finite number >= 0, '
+                           f'got {value}')
     names = list(robot.scenario_names) if args.scenario == 'all' else [args.scenario]
     for name in names:
         if name not in robot.scenario_names:
@@ -66,18 +100,51 @@ def run(args: argparse.Namespace) -> int:
                          intra_process=args.intra_process,
                          bag=args.bag, mass_scale=args.mass_scale,
                          friction_scale=args.friction_scale, lean_bag=args.lean,
+                         mismatch=mismatch, kp=args.kp, kv=args.kv,
+                         encoder_noise_deg=args.encoder_noise_deg,
+                         params_files=_params_files(args.params_files),
                          progress=None if args.json else _progress)
     try:
         results = run_scenarios(robot, names, options, out_dir=args.out)
     except SimError as error:
         raise CliError(str(error)) from None
     if args.json:
-        print_json([result.as_dict() for result in results] if len(results) > 1
-                   else results[0].as_dict())
+        parameters = run_parameters(robot, options)
+        rows = [result.as_dict() | {'parameters': parameters} for result in results]
+        print_json(rows if len(rows) > 1 else rows[0])
     else:
         for result in results:
             _print_result(result)
     return 0 if all(result.success for result in results) else 1
+
+
+def _mismatch(args: argparse.Namespace, robot: Any) -> Any:
+    """The plant's ModelMismatch of --mismatch or --mismatch-seed, or None."""
+    import yaml
+
+    from kapvik_dynamics.mismatch import ModelMismatch
+
+    try:
+        if args.mismatch is not None:
+            document = yaml.safe_load(args.mismatch.read_text())
+            return ModelMismatch.from_mapping(document, robot.joint_names)
+        if args.mismatch_seed is not None:
+            return ModelMismatch.uniform(robot.dof, args.mismatch_spread, args.mismatch_seed)
+    except (OSError, ValueError, yaml.YAMLError) as error:
+        raise CliError(f'--mismatch: {error}') from None
+    return None
+
+
+def _params_files(paths: list[pathlib.Path]) -> tuple[pathlib.Path, ...]:
+    """The --params-file paths, each read once here so that a bad file fails before the run."""
+    from kapvik_common.parameters import read_params_file
+
+    for path in paths:
+        try:
+            read_params_file(path)
+        except (OSError, ValueError) as error:
+            raise CliError(f'--params-file: {error}') from None
+    return tuple(path.resolve() for path in paths)
 
 
 def _progress(text: str) -> None:

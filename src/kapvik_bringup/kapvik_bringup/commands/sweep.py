@@ -1,0 +1,84 @@
+"""`kapvik sweep SPEC.yaml`: many `kapvik sim` runs on Dask; `kapvik sweep --report DIR`."""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import sys
+
+from kapvik_bringup.cli_support import CliError, print_json
+
+DEFAULT_OUT = pathlib.Path('output') / 'sweeps'
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        'sweep', help='run a sweep of simulations on Dask, or report on one',
+        description='Expand a sweep spec (scenarios x seeds, scales, per-joint mismatch, '
+                    'gains, encoder noise) into runs of `kapvik sim`, each in its own '
+                    'process on its own ROS domain, as Dask tasks; rows go to '
+                    'OUT/results.csv and results.jsonl as runs finish, and runs already '
+                    'there are skipped.')
+    parser.add_argument('spec', nargs='?', type=pathlib.Path, default=None,
+                        help='the sweep spec (YAML; see kapvik_bringup.sweep)')
+    parser.add_argument('--workers', type=int, default=None,
+                        help='LocalCluster workers (default: one per core)')
+    parser.add_argument('--scheduler', default=None, metavar='ADDRESS',
+                        help='an existing Dask scheduler, e.g. tcp://host:8786, instead of '
+                             'a LocalCluster')
+    parser.add_argument('--out', type=pathlib.Path, default=None,
+                        help=f'results folder (default: {DEFAULT_OUT}/<spec name>)')
+    parser.add_argument('--timeout', type=float, default=900.0,
+                        help='wall s one run may take (default 900)')
+    parser.add_argument('--report', type=pathlib.Path, default=None, metavar='DIR',
+                        help='write DIR/summary.md and DIR/max_error.png from its results')
+    parser.add_argument('--dry-run', action='store_true',
+                        help='list the runs the spec expands to, and run nothing')
+    parser.add_argument('--json', action='store_true', help='machine-readable output')
+    parser.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from kapvik_bringup import sweep
+
+    if args.report is not None:
+        if args.spec is not None:
+            raise CliError('give a spec to run or --report DIR, not both')
+        try:
+            text = sweep.write_report(args.report)
+        except sweep.SpecError as error:
+            raise CliError(str(error)) from None
+        print(text, end='')
+        print(f'written: {args.report / "summary.md"}, {args.report / "max_error.png"}')
+        return 0
+    if args.spec is None:
+        raise CliError('give a sweep spec (or --report DIR)')
+    if args.workers is not None and args.workers < 1:
+        raise CliError(f'--workers must be >= 1, got {args.workers}')
+    if args.workers is not None and args.scheduler is not None:
+        raise CliError('--workers sizes a LocalCluster; an existing --scheduler has its own')
+    from kapvik_description import DescriptionError, load_description
+
+    try:
+        spec = sweep.load_spec(args.spec)
+        robot = load_description(spec.description)
+    except (sweep.SpecError, DescriptionError) as error:
+        raise CliError(f'{args.spec}: {error}') from None
+    if args.dry_run:
+        if args.json:
+            print_json([run.as_dict() for run in spec.runs])
+        else:
+            for index, planned in enumerate(spec.runs):
+                print(f'{index:4d} {" ".join([planned.scenario, *planned.sim_arguments()])}')
+        return 0
+    out = args.out or DEFAULT_OUT / spec.name
+    print(f'sweep {spec.name}: {len(spec.runs)} runs into {out}', file=sys.stderr)
+    outcome = sweep.run_sweep(spec, out, robot.joint_names, workers=args.workers,
+                              scheduler=args.scheduler, timeout=args.timeout,
+                              progress=sys.stderr)
+    if args.json:
+        print_json(outcome.__dict__)
+    else:
+        print(f'{outcome.total} runs: {outcome.skipped} done before, {outcome.succeeded} '
+              f'succeeded, {outcome.failed} failed; results in {out}')
+    return 0 if outcome.failed == 0 else 1
