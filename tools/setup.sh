@@ -23,6 +23,12 @@ python_bin=${PYTHON:-$(command -v python3.11 || command -v python3)}
 
 log() { printf '[setup] %s\n' "$*"; }
 
+# One set-up at a time per venv: two at once (two `make test` of one clone) raced on the
+# interfaces build folder and the editable installs.
+lock_file=${TMPDIR:-/tmp}/kapvik-setup-$(printf '%s' "$venv" | sha256sum | cut -c1-16).lock
+exec 9>"$lock_file"
+flock 9
+
 hash_of() {  # hash of the contents of the given files and folders (sorted, stable)
   (cd "$root" && find "$@" -type f ! -name '*.pyc' ! -path '*/__pycache__/*' -print0 \
     | sort -z | xargs -0 sha256sum) | sha256sum | cut -d' ' -f1
