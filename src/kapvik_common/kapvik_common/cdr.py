@@ -22,6 +22,9 @@ from collections.abc import Callable
 from typing import Any
 
 CDR_LITTLE_ENDIAN = b'\x00\x01\x00\x00'
+# per second: a builtin_interfaces Time or Duration is int32 sec, uint32 nanosec < this.
+# Defined here, not in stamps, so that pure modules share it without importing ROS messages.
+NANOSECONDS = 1_000_000_000
 UINT32_LE = struct.Struct('<I')
 _STAMP = struct.Struct('<4siI')        # encapsulation header, then a builtin_interfaces/Time
 _LITTLE_ENDIAN_HOST = sys.byteorder == 'little'   # array buffers are in host order

@@ -10,7 +10,9 @@ from typing import Any
 
 from builtin_interfaces.msg import Time
 
-NANOSECONDS = 1_000_000_000   # per second
+from kapvik_common.cdr import NANOSECONDS
+
+__all__ = ['NANOSECONDS', 'nanoseconds', 'time_msg']
 
 
 def nanoseconds(stamp: Any) -> int:

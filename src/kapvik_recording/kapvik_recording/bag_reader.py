@@ -27,11 +27,11 @@ from mcap.records import Channel, Chunk, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.summary import Summary
 
+from kapvik_common.cdr import NANOSECONDS
 from kapvik_recording.bag_writer import (
     METADATA_FILE, METADATA_KEY, METADATA_RECORD, BagError, QosProfile, parse_qos_profiles)
 
 FloatArray = npt.NDArray[np.float64]
-NS_PER_S = 1e9
 # What a cut-off file raises inside its last record.
 _TRUNCATION_ERRORS = (McapError, EOFError, struct.error, ValueError, IndexError)
 
@@ -230,7 +230,7 @@ class BagInfo:
     @property
     def duration(self) -> float:
         """s between the first and the last message."""
-        return (self.end_ns - self.start_ns) / NS_PER_S
+        return (self.end_ns - self.start_ns) / NANOSECONDS
 
     def topic(self, name: str) -> TopicInfo:
         for topic in self.topics:
@@ -389,25 +389,26 @@ class DecodedMessage:
 def iter_decoded_messages(path: str | pathlib.Path, topics: Sequence[str] | None = None
                           ) -> Iterator[DecodedMessage]:
     """iter_raw_messages(), decoded with the schemas stored in the bag."""
-    from mcap_ros2._dynamic import generate_dynamic
+    selected = list(topics) if topics else None
+    yield from heapq.merge(*(_decoded_file_messages(file_path, selected)
+                             for file_path in mcap_files(path)),
+                           key=lambda item: item.log_time_ns)
 
-    decoders: dict[str, Any] = {}
-    schema_texts: dict[str, str] = {}
-    for file_path in mcap_files(path):
-        with open(file_path, 'rb') as stream:
-            summary = _summary(stream)
-            schemas = summary.schemas if summary is not None else _scan(stream).schemas
-        for schema in schemas.values():
-            schema_texts.setdefault(schema.name, schema.data.decode())
-    for raw in iter_raw_messages(path, topics):
-        decoder = decoders.get(raw.type)
-        if decoder is None:
-            if raw.type not in schema_texts:
-                raise BagReadError(f'{path}: no schema for {raw.type} on {raw.topic}')
-            decoder = generate_dynamic(raw.type, schema_texts[raw.type])[raw.type]
-            decoders[raw.type] = decoder
-        yield DecodedMessage(raw.topic, raw.type, raw.log_time_ns, raw.publish_time_ns,
-                             decoder(raw.data))
+
+def _decoded_file_messages(path: pathlib.Path, topics: Sequence[str] | None
+                           ) -> Iterator[DecodedMessage]:
+    # imported here: 45 ms that `bag info` and replay, which never decode, do not pay
+    from mcap_ros2.decoder import DecoderFactory
+
+    factory = DecoderFactory()   # one per file: it keys its decoders by schema id
+    for schema, channel, message in _file_messages(path, topics):
+        decoder = factory.decoder_for(channel.message_encoding, schema)
+        if schema is None or decoder is None:
+            raise BagReadError(
+                f'{path}: no ros2msg schema to decode {channel.topic} '
+                f'({channel.message_encoding}) with')
+        yield DecodedMessage(channel.topic, schema.name, message.log_time,
+                             message.publish_time, decoder(message.data))
 
 
 # -- arrays for plots and checks -----------------------------------------------------------------
@@ -447,7 +448,7 @@ def _stamp_seconds(message: Any) -> float | None:
     stamp = getattr(header, 'stamp', None)
     if stamp is None:
         return None
-    return stamp.sec + stamp.nanosec / NS_PER_S
+    return stamp.sec + stamp.nanosec / NANOSECONDS
 
 
 def read_topic_series(path: str | pathlib.Path, topic: str, fields: Sequence[str],
@@ -466,9 +467,9 @@ def read_topic_series(path: str | pathlib.Path, topic: str, fields: Sequence[str
                               if hasattr(message, attribute)), None)
         if names is None:
             names = message_names or ()
-        log_times.append(decoded.log_time_ns / NS_PER_S)
+        log_times.append(decoded.log_time_ns / NANOSECONDS)
         stamp = _stamp_seconds(message)
-        stamps.append(decoded.log_time_ns / NS_PER_S if stamp is None else stamp)
+        stamps.append(decoded.log_time_ns / NANOSECONDS if stamp is None else stamp)
         for name in fields:
             if not hasattr(message, name):
                 raise BagReadError(f'{topic} ({decoded.type}) has no field {name!r}')
@@ -524,19 +525,20 @@ def read_trajectories(path: str | pathlib.Path, topic: str = '/planned_trajector
         message = decoded.message
         start = _stamp_seconds(message) or 0.0
         names = tuple(message.joint_names)
-        dof = len(names)
         points = list(message.points)
-
-        def column(attribute: str) -> FloatArray:
-            table = np.full((len(points), dof), np.nan)
-            for index, point in enumerate(points):
-                values = list(getattr(point, attribute))
-                if len(values) == dof:
-                    table[index] = values
-            return table
-
         times = np.array([start + point.time_from_start.sec
-                          + point.time_from_start.nanosec / NS_PER_S for point in points])
-        result.append(TrajectorySample(names, times, column('positions'),
-                                       column('velocities'), column('accelerations')))
+                          + point.time_from_start.nanosec / NANOSECONDS for point in points])
+        result.append(TrajectorySample(
+            names, times, *(_point_column(points, attribute, len(names))
+                            for attribute in ('positions', 'velocities', 'accelerations'))))
     return tuple(result)
+
+
+def _point_column(points: Sequence[Any], attribute: str, dof: int) -> FloatArray:
+    """(N, dof) of one field of the trajectory points; NaN rows where a point has none."""
+    table = np.full((len(points), dof), np.nan)
+    for index, point in enumerate(points):
+        values = list(getattr(point, attribute))
+        if len(values) == dof:
+            table[index] = values
+    return table

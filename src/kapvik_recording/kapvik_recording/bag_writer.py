@@ -35,6 +35,7 @@ from typing import Any
 import yaml
 from mcap.writer import CompressionType, Writer
 
+from kapvik_common.cdr import NANOSECONDS
 from kapvik_recording import mcap_schema
 
 PROFILE = 'ros2'
@@ -154,11 +155,12 @@ def _policy_name(value: Any, allowed: Sequence[str], numbers: Mapping[int, str])
 
 
 def _duration_yaml(nanoseconds: int) -> dict[str, int]:
-    return {'sec': nanoseconds // 1_000_000_000, 'nsec': nanoseconds % 1_000_000_000}
+    sec, nsec = divmod(nanoseconds, NANOSECONDS)
+    return {'sec': sec, 'nsec': nsec}
 
 
 def _duration_ns(mapping: Mapping[str, Any]) -> int:
-    return min(int(mapping['sec']) * 1_000_000_000 + int(mapping['nsec']), INFINITE_DURATION_NS)
+    return min(int(mapping['sec']) * NANOSECONDS + int(mapping['nsec']), INFINITE_DURATION_NS)
 
 
 def serialize_qos_profiles(profiles: Iterable[QosProfile]) -> str:

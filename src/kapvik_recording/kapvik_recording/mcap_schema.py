@@ -36,6 +36,8 @@ import sys
 from collections.abc import Mapping, Sequence
 from typing import Any, Literal
 
+from kapvik_common.cdr import NANOSECONDS
+
 SCHEMA_ENCODING = 'ros2msg'
 DELIMITER = '=' * 80
 
@@ -186,9 +188,9 @@ def header_stamp_ns(data: bytes | memoryview) -> int | None:
     byteorder: Literal['little', 'big'] = 'little' if data[1] == 1 else 'big'
     sec = int.from_bytes(data[4:8], byteorder, signed=True)
     nanosec = int.from_bytes(data[8:12], byteorder, signed=False)
-    if sec < 0 or nanosec >= 1_000_000_000:
+    if sec < 0 or nanosec >= NANOSECONDS:
         return None
-    return sec * 1_000_000_000 + nanosec
+    return sec * NANOSECONDS + nanosec
 
 
 def import_message_class(type_name: str) -> Any:

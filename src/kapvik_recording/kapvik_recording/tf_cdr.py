@@ -26,12 +26,13 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from kapvik_recording.bag_writer import QosProfile
-from kapvik_description import RobotDescription
 from kapvik_common.cdr import (
-    CDR_LITTLE_ENDIAN, UINT32_LE, cdr_string, padding, read_string, read_string_sequence)
+    CDR_LITTLE_ENDIAN, NANOSECONDS, UINT32_LE, cdr_string, padding, read_string,
+    read_string_sequence)
 from kapvik_common.joint_state_io import read_joint_vector
+from kapvik_description import RobotDescription
 from kapvik_dynamics.kinematics import Kinematics
+from kapvik_recording.bag_writer import QosProfile
 
 FloatArray = npt.NDArray[np.float64]
 TF_TOPIC = '/tf'
@@ -77,7 +78,8 @@ def tf_message(frames: Sequence[tuple[str, str]], transforms: FloatArray, stamp_
     The recorder writes TfSerializer's bytes instead; this form is the reference they are
     tested against.
     """
-    stamp = {'sec': stamp_ns // 1_000_000_000, 'nanosec': stamp_ns % 1_000_000_000}
+    sec, nanosec = divmod(stamp_ns, NANOSECONDS)
+    stamp = {'sec': sec, 'nanosec': nanosec}
     result = []
     for (parent, child), transform in zip(frames, np.asarray(transforms).tolist()):
         x, y, z, qx, qy, qz, qw = pose_values(transform)
@@ -228,7 +230,7 @@ class TfSerializer:
         if len(thetas) != len(self._joint_constants) or not all(map(math.isfinite, thetas)):
             raise ValueError(f'q must be {len(self._joint_constants)} values and must be '
                              f'finite, got {thetas}')
-        sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+        sec, nanosec = divmod(stamp_ns, NANOSECONDS)
         values: list[Any] = [CDR_LITTLE_ENDIAN, len(self._name_parts)]
         extend = values.extend
         for part, (translation, sin_alpha, cos_alpha, offset), theta in zip(

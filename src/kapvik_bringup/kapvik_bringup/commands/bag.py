@@ -8,6 +8,7 @@ import pathlib
 from typing import TYPE_CHECKING
 
 from kapvik_bringup.cli_support import CliError, print_json, robot_from_args
+from kapvik_common.cdr import NANOSECONDS
 
 if TYPE_CHECKING:
     from kapvik_recording.bag_reader import BagInfo
@@ -50,18 +51,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _format_time(nanoseconds: int) -> str:
-    moment = datetime.datetime.fromtimestamp(nanoseconds / 1e9, tz=datetime.timezone.utc)
-    return f'{moment:%b %d %Y %H:%M:%S}.{nanoseconds % 1_000_000_000:09d} ' \
-           f'({nanoseconds // 1_000_000_000}.{nanoseconds % 1_000_000_000:09d})'
+    sec, nanosec = divmod(nanoseconds, NANOSECONDS)
+    moment = datetime.datetime.fromtimestamp(sec, tz=datetime.UTC)
+    return f'{moment:%b %d %Y %H:%M:%S}.{nanosec:09d} ({sec}.{nanosec:09d})'
 
 
 def _size(size: int) -> str:
-    value = float(size)
-    for unit in ('B', 'KiB', 'MiB', 'GiB'):
-        if value < 1024.0 or unit == 'GiB':
-            return f'{value:.1f} {unit}' if unit != 'B' else f'{size} B'
+    if size < 1024:
+        return f'{size} B'
+    value = size / 1024.0
+    for unit in ('KiB', 'MiB'):
+        if value < 1024.0:
+            return f'{value:.1f} {unit}'
         value /= 1024.0
-    return f'{size} B'
+    return f'{value:.1f} GiB'
 
 
 def format_info(info: BagInfo) -> str:
