@@ -10,21 +10,20 @@ stand-in for `mcap doctor`) is built here with Go.
 from __future__ import annotations
 
 import array
+from collections.abc import Iterable
 import dataclasses
 import os
 import pathlib
 import shutil
 import subprocess
-from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
 import pytest
 
-from ros_helpers import events_executor, spin_until
-
 from kapvik_recording import bag_reader
 from kapvik_recording.bag_writer import BagWriter, QosProfile
+from ros_helpers import events_executor, spin_until
 
 REPOSITORY = pathlib.Path(__file__).resolve().parents[1]
 INTERFACES_MSG = REPOSITORY / 'src' / 'kapvik_interfaces' / 'msg'
@@ -201,10 +200,11 @@ class Graph:
 
     def __init__(self, context: Any, depth: int = 10) -> None:
         import rclpy
-        from kapvik_interfaces.msg import ControllerState
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import JointState
         from std_msgs.msg import String
+
+        from kapvik_interfaces.msg import ControllerState
 
         self.node = rclpy.create_node('synthetic_graph', context=context)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,

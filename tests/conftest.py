@@ -3,12 +3,12 @@ own ROS domain; no ROS context in the tests of the pure cores."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 import contextlib
 import gc
 import os
 import pathlib
 import sys
-from collections.abc import Iterator
 
 import domain_coordinator
 import pytest
@@ -16,10 +16,14 @@ import pytest
 os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
 
-from ros_helpers import (  # noqa: E402
-    PURE_TEST_MODULES, install_context_guard, no_ros_context, shutdown_executors_of)
-from kapvik_description import RobotDescription, load_description  # noqa: E402
 from kapvik_common.node_main import destroy_waitables  # noqa: E402
+from kapvik_description import RobotDescription, load_description  # noqa: E402
+from ros_helpers import (  # noqa: E402
+    PURE_TEST_MODULES,
+    install_context_guard,
+    no_ros_context,
+    shutdown_executors_of,
+)
 
 # Held until the session ends: domain_coordinator (what ament's isolated test runner uses)
 # reserves a domain host-wide by keeping the local port 32768 + id bound.

@@ -3,10 +3,10 @@ something holds; and the guard that keeps the tests of the pure cores free of RO
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
 import contextlib
 import functools
 import time
-from collections.abc import Callable, Iterator
 from typing import Any
 
 # Test modules of the pure cores (and of the bag format): their tests, except those that ask

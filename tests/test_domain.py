@@ -3,6 +3,7 @@ test runner does); conftest claims the test run's, tools/bench.py the benchmark'
 
 from __future__ import annotations
 
+import contextlib
 import os
 import subprocess
 import sys
@@ -11,7 +12,7 @@ import domain_coordinator
 import pytest
 
 
-def claim_exactly(domain_id: int) -> domain_coordinator.impl.domain_id:
+def claim_exactly(domain_id: int) -> contextlib.AbstractContextManager[int]:
     """A claim of this one domain (RuntimeError if it is held)."""
     return domain_coordinator.domain_id(selector=lambda: domain_id)
 
@@ -35,9 +36,10 @@ def test_a_held_domain_is_refused_and_a_released_one_can_be_claimed_again():
 def test_the_test_run_holds_its_domain_for_other_processes_too():
     if os.environ.get('KAPVIK_TEST_DOMAIN_ID'):
         pytest.skip('KAPVIK_TEST_DOMAIN_ID forces the domain: nothing is claimed')
-    code = ('import domain_coordinator, sys\n'
+    domain_id = os.environ['ROS_DOMAIN_ID']
+    code = ('import domain_coordinator\n'
             'try:\n'
-            f'    with domain_coordinator.domain_id(selector=lambda: {os.environ["ROS_DOMAIN_ID"]}):\n'
+            f'    with domain_coordinator.domain_id(selector=lambda: {domain_id}):\n'
             "        print('claimed')\n"
             'except RuntimeError as error:\n'
             '    print(error)\n')

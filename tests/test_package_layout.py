@@ -50,6 +50,7 @@ PYTHON_DEPENDENCY_KEYS = {
     'imageio': 'python3-imageio',
     'dask': 'python3-dask',
     'distributed': 'python3-distributed',     # dask's scheduler and workers
+    'foxglove': 'python3-foxglove-sdk-pip',   # foxglove-sdk: PyPI only, a pip rosdep key
     'mcap': 'python3-mcap',
     'mcap_ros2': 'python3-mcap-ros2-support',
 }

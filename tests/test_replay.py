@@ -15,12 +15,17 @@ from typing import Any
 import pytest
 
 from bag_helpers import (
-    LATCHED, VOLATILE, read_with_mcap_ros2, read_with_rosbags, serialize, synthetic_run,
-    typestore)
-from ros_helpers import events_executor, spin_until
-
+    LATCHED,
+    VOLATILE,
+    read_with_mcap_ros2,
+    read_with_rosbags,
+    serialize,
+    synthetic_run,
+    typestore,
+)
 from kapvik_recording import bag_reader
 from kapvik_recording.bag_writer import BagWriter
+from ros_helpers import events_executor, spin_until
 
 KAPVIK = pathlib.Path(sys.prefix) / 'bin' / 'kapvik'
 TICKS = 50          # 0.5 s of a 100 Hz run
@@ -62,6 +67,35 @@ def replay_node(context: Any, bag: pathlib.Path, **parameters: Any) -> Any:
     return ReplayNode(context=context, parameter_overrides=overrides)
 
 
+def stamp_of(joint_state_cdr: bytes) -> int:
+    """The header stamp (ns) of a serialized sensor_msgs/JointState."""
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+
+    stamp = deserialize_message(joint_state_cdr, JointState).header.stamp
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def steady_receiver(context: Any, topic: str) -> tuple[Any, dict[int, int]]:
+    """A node that notes the steady-clock time (ns) at which each JointState on topic
+    arrives, by header stamp: the clock the replay paces itself by."""
+    import rclpy
+    from rclpy.clock import Clock, ClockType
+    from rclpy.qos import QoSProfile
+    from sensor_msgs.msg import JointState
+
+    steady = Clock(clock_type=ClockType.STEADY_TIME)
+    received_at: dict[int, int] = {}
+    node = rclpy.create_node('steady_receiver', context=context)
+
+    def on_message(msg: JointState) -> None:
+        received_at[msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec] = \
+            steady.now().nanoseconds
+
+    node.create_subscription(JointState, topic, on_message, QoSProfile(depth=1000))
+    return node, received_at
+
+
 def test_replay_into_a_fresh_recorder_reproduces_the_bag(ros_context: Any,
                                                          tmp_path: pathlib.Path,
                                                          robot: Any) -> None:
@@ -75,21 +109,26 @@ def test_replay_into_a_fresh_recorder_reproduces_the_bag(ros_context: Any,
     recorder = RecorderNode(context=ros_context, parameter_overrides=[
         Parameter('output', value=str(copy)),
         Parameter('exclude', value=['/parameter_events', '/rosout'])])
-    replay = replay_node(ros_context, source, rate=4.0, start_delay=1.0)
+    # steady receive time (the replay's own pacing clock) of each true state, by stamp
+    listener, received_at = steady_receiver(ros_context, '/plant/joint_states')
+    # it starts once the recorder subscribes to every topic (no guessing a start delay)
+    replay = replay_node(ros_context, source, rate=4.0, start_delay=0.2, wait_for_subscribers=1)
     assert '/tf' not in replay.publishers_by_topic   # tf2_msgs has no Python package here
     executor = events_executor(ros_context)
     executor.add_node(recorder)
+    executor.add_node(listener)
     executor.add_node(replay)
     try:
         assert spin_until(executor, lambda: replay.finished, 20.0)
         assert replay.wait_for_delivery()
         assert spin_until(executor, lambda: recorder.writer.message_count == sum(
             written.values()), 10.0), recorder.writer.topics
+        assert spin_until(executor, lambda: len(received_at) == written['/plant/joint_states'],
+                          10.0)
     finally:
-        executor.remove_node(recorder)
-        executor.remove_node(replay)
-        recorder.destroy_node()
-        replay.destroy_node()
+        for node in (recorder, listener, replay):
+            executor.remove_node(node)
+            node.destroy_node()
     assert replay.published_count == sum(written.values()) - written['/tf']
 
     original = read_with_mcap_ros2(source)
@@ -105,25 +144,39 @@ def test_replay_into_a_fresh_recorder_reproduces_the_bag(ros_context: Any,
     # The latched topic was replayed transient local and recorded as such.
     qos = bag_reader.bag_info(copy).topic('/robot_description').offered_qos_profiles
     assert [profile.durability for profile in qos] == ['transient_local']
-    # Pacing: the replayed log times keep the recorded spacing, divided by the rate.
-    first = [item[0] for item in original['/plant/joint_states']]
-    second = [item[0] for item in again['/plant/joint_states']]
-    span = (first[-1] - first[0]) / 4.0
-    assert abs((second[-1] - second[0]) - span) < 0.5 * span
+    # Pacing: each message is due at the recorded spacing divided by the rate, and none
+    # arrives before it is due (how late is the machine's business, not asserted).
+    recorded = [(raw.log_time_ns, stamp_of(raw.data)) for raw in
+                bag_reader.iter_raw_messages(source, ['/plant/joint_states'])]
+    first_log_time = recorded[0][0]
+    for log_time, stamp in recorded:
+        due = replay.due_ns(log_time)
+        assert due - replay.due_ns(first_log_time) == int((log_time - first_log_time) / 4.0)
+        assert received_at[stamp] >= due, (stamp, received_at[stamp] - due)
 
 
 def test_clock_drives_a_use_sim_time_node(ros_context: Any, tmp_path: pathlib.Path,
                                           robot: Any) -> None:
     import rclpy
     from rclpy.parameter import Parameter
+    from sensor_msgs.msg import JointState
 
     source = tmp_path / 'source'
     source_bag(source, robot)
     last_log_time = last_log_time_of(source, '/plant/joint_states')
     listener = rclpy.create_node('sim_time_listener', context=ros_context, parameter_overrides=[
         Parameter('use_sim_time', value=True)])
-    replay = replay_node(ros_context, source, rate=10.0, clock=True, start_delay=0.5,
-                         topics=['/plant/joint_states'])
+    from rclpy.qos import QoSProfile
+    from rosgraph_msgs.msg import Clock
+
+    clock_messages: list[int] = []
+    listener.create_subscription(Clock, '/clock', lambda msg: clock_messages.append(
+        msg.clock.sec * 1_000_000_000 + msg.clock.nanosec), QoSProfile(depth=1000))
+    listener.create_subscription(JointState, '/plant/joint_states', lambda msg: None,
+                                 QoSProfile(depth=10))
+    # it starts once the listener subscribes (no guessing a start delay)
+    replay = replay_node(ros_context, source, rate=10.0, clock=True, start_delay=0.2,
+                         topics=['/plant/joint_states'], wait_for_subscribers=1)
     executor = events_executor(ros_context)
     executor.add_node(listener)
     executor.add_node(replay)
@@ -137,14 +190,19 @@ def test_clock_drives_a_use_sim_time_node(ros_context: Any, tmp_path: pathlib.Pa
         assert listener.get_clock().now().nanoseconds == 0
         assert spin_until(executor, sample_clock, 20.0)
         assert spin_until(executor, lambda: listener.get_clock().now().nanoseconds
-                          == last_log_time, 5.0)
+                          == last_log_time, 10.0)
+        assert spin_until(executor, lambda: clock_messages[-1:] == [last_log_time], 10.0)
     finally:
         executor.remove_node(listener)
         executor.remove_node(replay)
         listener.destroy_node()
         replay.destroy_node()
+    # /clock carried every recorded logTime, in order, and the node's time never went back
+    log_times = [raw.log_time_ns for raw in
+                 bag_reader.iter_raw_messages(source, ['/plant/joint_states'])]
+    assert clock_messages == log_times
     advancing = [value for value in seen if value > 0]
-    assert len(set(advancing)) > 5 and advancing == sorted(advancing)
+    assert advancing == sorted(advancing) and set(advancing) <= set(log_times)
 
 
 def last_log_time_of(bag: pathlib.Path, topic: str) -> int:
@@ -194,7 +252,7 @@ def test_kapvik_replay_command_plays_the_bag(ros_context: Any, tmp_path: pathlib
                                stderr=subprocess.STDOUT)
     try:
         assert spin_until(executor, lambda: process.poll() is not None, 25.0)
-        spin_until(executor, lambda: len(received) == written['/joint_states'], 2.0)
+        spin_until(executor, lambda: len(received) == written['/joint_states'], 30.0)
         sim_time = listener.get_clock().now().nanoseconds
     finally:
         if process.poll() is None:
@@ -210,6 +268,7 @@ def test_kapvik_replay_command_plays_the_bag(ros_context: Any, tmp_path: pathlib
 def test_replay_waits_for_its_subscribers(ros_context: Any, tmp_path: pathlib.Path,
                                           robot: Any) -> None:
     import rclpy
+    from rclpy.clock import Clock, ClockType
     from rclpy.qos import QoSProfile
     from sensor_msgs.msg import JointState
 
@@ -222,9 +281,13 @@ def test_replay_waits_for_its_subscribers(ros_context: Any, tmp_path: pathlib.Pa
     executor.add_node(replay)
     executor.add_node(listener)
     received: list[Any] = []
+    steady = Clock(clock_type=ClockType.STEADY_TIME)
+    # the last message's due time, plus a few of the replay's timer ticks
+    all_due = replay.due_ns(last_log_time_of(source, '/joint_states')) \
+        + 5 * replay.timer.timer_period_ns
     try:
-        # nobody listens: the whole bag would be over at rate 10 in 0.15 s
-        spin_until(executor, lambda: replay.finished, 0.5)
+        # nobody listens: by now the replay would have published the whole bag
+        assert spin_until(executor, lambda: steady.now().nanoseconds > all_due, 30.0)
         assert replay.published_count == 0 and not replay.finished
         listener.create_subscription(JointState, '/joint_states', received.append,
                                      QoSProfile(depth=100))

@@ -21,6 +21,7 @@
   <exec_depend>kapvik_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-distributed</exec_depend>
   <exec_depend>domain_coordinator</exec_depend>
 
