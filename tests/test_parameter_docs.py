@@ -8,22 +8,29 @@ along the way.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 import contextlib
 import importlib
 import math
 import pathlib
 import sys
-from collections.abc import Iterator
 from typing import Any
 
 import pytest
 
 from conftest import destroy_nodes_of
-from ros_helpers import shutdown_executors_of
-
 from kapvik_common.parameters import (
-    AtStartUp, FromDescription, NodeParameters, ParameterSpec, declare_parameters,
-    format_value, params_file_overrides, params_file_values, read_params_file)
+    AtStartUp,
+    FromDescription,
+    NodeParameters,
+    ParameterSpec,
+    declare_parameters,
+    format_value,
+    params_file_overrides,
+    params_file_values,
+    read_params_file,
+)
+from ros_helpers import shutdown_executors_of
 
 REPOSITORY = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPOSITORY / 'tools'))
@@ -67,11 +74,11 @@ def context_with_args(*args: str) -> Iterator[Any]:
 
 def write_bag(path: pathlib.Path) -> pathlib.Path:
     """A one-message bag, for the replay node's required `bag`."""
-    from bag_helpers import VOLATILE
-
-    from kapvik_recording.bag_writer import BagWriter
     from rclpy.serialization import serialize_message
     from std_msgs.msg import String
+
+    from bag_helpers import VOLATILE
+    from kapvik_recording.bag_writer import BagWriter
 
     writer = BagWriter(path)
     writer.add_topic('/chatter', 'std_msgs/msg/String', [VOLATILE])
@@ -156,7 +163,7 @@ def test_node_declares_its_spec_table(node: str, robot: Any, tmp_path: pathlib.P
         assert sorted(declared) == sorted(table.names)
         descriptors = instance.describe_parameters(list(table.names))
         parameters = instance.get_parameters_by_prefix('')   # with the unset empty arrays
-        for spec, descriptor in zip(table.specs, descriptors):
+        for spec, descriptor in zip(table.specs, descriptors, strict=True):
             assert TYPE_NAMES[descriptor.type] == spec.type, spec.name
             assert descriptor.read_only == spec.read_only, spec.name
             assert descriptor.description == spec.description, spec.name
@@ -260,3 +267,75 @@ def test_a_malformed_params_file_is_refused(tmp_path: pathlib.Path) -> None:
     path.write_text('encoder_node:\n  seed: 3\n')
     with pytest.raises(ValueError, match='ros__parameters'):
         read_params_file(path)
+
+
+# -- kapvik sim --params-file ------------------------------------------------------------------
+
+SIM_PARAMS_FILE = """\
+/**:
+  ros__parameters:
+    dropout_probability: 0.1
+encoder_node:
+  ros__parameters:
+    quantization_deg: 0.01
+    seed: 42
+    mode: realtime
+"""
+
+
+def sim_params_file(tmp_path: pathlib.Path) -> pathlib.Path:
+    path = tmp_path / 'sim.params.yaml'
+    path.write_text(SIM_PARAMS_FILE)
+    return path
+
+
+def test_sim_params_file_reaches_a_node_in_this_process(ros_context: Any, robot: Any,
+                                                        tmp_path: pathlib.Path) -> None:
+    """The file's values reach the node; the run's own parameters (mode, seed) win."""
+    from kapvik_bringup import sim
+    from kapvik_encoder_sim.encoder_node import EncoderNode
+
+    options = sim.SimOptions(seed=3, params_files=(sim_params_file(tmp_path),))
+    scenario = robot.scenario(robot.scenario_names[0])
+    parameters = sim.node_parameters('encoder', scenario, options)
+    node = EncoderNode(context=ros_context, parameter_overrides=sim.node_overrides(
+        'encoder', parameters, options.params_files))
+    values = {name: node.get_parameter(name).value
+              for name in ('quantization_deg', 'dropout_probability', 'seed', 'mode')}
+    assert values == {'quantization_deg': 0.01, 'dropout_probability': 0.1, 'seed': 3,
+                      'mode': 'lockstep'}
+    assert node.model.dropout_probability == 0.1
+
+
+def test_sim_params_file_reaches_a_node_process(ros_context: Any, tmp_path: pathlib.Path
+                                                ) -> None:
+    """--processes: the file goes to the node's command line ahead of the run's -p."""
+    import subprocess
+
+    import rclpy
+    from rclpy.parameter_client import AsyncParameterClient
+
+    from kapvik_bringup import sim
+    from ros_helpers import events_executor, spin_until_future
+
+    path = sim_params_file(tmp_path)
+    command = sim.node_command('encoder', {'mode': 'lockstep', 'seed': 3}, [path])
+    assert command.index('--params-file') < command.index('-p')
+    assert command[command.index('--params-file') + 1] == str(path)
+    process = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                               stderr=subprocess.DEVNULL)
+    try:
+        probe = rclpy.create_node('params_probe', context=ros_context)
+        executor = events_executor(ros_context)
+        executor.add_node(probe)
+        client = AsyncParameterClient(probe, 'encoder_node')
+        assert client.wait_for_services(timeout_sec=30.0), 'no encoder_node process'
+        response = spin_until_future(executor, client.get_parameters(
+            ['quantization_deg', 'dropout_probability', 'seed', 'mode']), 30.0)
+        values = [value.double_value for value in response.values[:2]]
+        assert values == [0.01, 0.1]
+        assert response.values[2].integer_value == 3
+        assert response.values[3].string_value == 'lockstep'
+    finally:
+        process.kill()
+        process.wait(timeout=10)

@@ -82,6 +82,9 @@ class SimOptions:
     kv: float | None = None
     encoder_noise_deg: float | None = None  # sigma of one reading (None: the description's)
     lean_bag: bool = False               # leave derivable topics out of the bag (reference bags)
+    # ROS 2 params files for the nodes (`/**` or node-name keys); the run's own parameters
+    # (mode, seed, start configuration, the flags given) win over them.
+    params_files: tuple[pathlib.Path, ...] = ()
     timeout: float = 900.0               # wall s for one scenario
     progress: Callable[[str], None] | None = None
 
@@ -288,16 +291,34 @@ def _run_plant(executor: Any, runner: Any, pause_at_ns: int) -> None:
     runner.destroy_client(client)
 
 
-def _node_command(role: str, parameters: dict[str, Any]) -> list[str]:
-    """The command line `ros2 run <pkg> <exe> --ros-args -p ...` would execute."""
+def _node_command(role: str, parameters: dict[str, Any],
+                  params_files: Sequence[pathlib.Path] = ()) -> list[str]:
+    """The command line `ros2 run <pkg> <exe> --ros-args -p ...` would execute.
+    params_files come first and parameters win over them: a plain `-p` is a `/**` value,
+    which a file's entry for the node would beat, so with files it names the node."""
     package, executable, module, _ = NODES[role]
     installed = pathlib.Path(sys.prefix) / 'lib' / package / executable
     command = [str(installed)] if installed.is_file() else [sys.executable, '-m', module]
     command.append('--ros-args')
+    for path in params_files:
+        command += ['--params-file', str(path)]
+    node = f'{executable}:' if params_files else ''   # the executable's node name
     for name, value in parameters.items():
         text = str(value).lower() if isinstance(value, bool) else str(value)
-        command += ['-p', f'{name}:={text}']
+        command += ['-p', f'{node}{name}:={text}']
     return command
+
+
+def node_overrides(role: str, parameters: dict[str, Any],
+                   params_files: Sequence[pathlib.Path] = ()) -> list[Any]:
+    """node_command's parameters as parameter_overrides, for a node in this process: the
+    params files' values for the node (its executable is its name), then parameters."""
+    from rclpy.parameter import Parameter
+
+    from kapvik_common.parameters import params_file_overrides
+
+    overrides = params_file_overrides(params_files, NODES[role][1])
+    return overrides + [Parameter(name, value=value) for name, value in parameters.items()]
 
 
 def run_scenario(robot: RobotDescription, scenario: Route, options: SimOptions
@@ -308,7 +329,6 @@ def run_scenario(robot: RobotDescription, scenario: Route, options: SimOptions
     import rclpy
     from rclpy.context import Context
     from rclpy.experimental import EventsExecutor
-    from rclpy.parameter import Parameter
 
     from kapvik_common.intra_process import IntraProcessBus
 
@@ -324,12 +344,13 @@ def run_scenario(robot: RobotDescription, scenario: Route, options: SimOptions
         for role in roles(options):
             parameters = node_parameters(role, scenario, options)
             if options.processes:
-                processes.append(subprocess.Popen(_node_command(role, parameters),
-                                                  stdin=subprocess.DEVNULL))
+                processes.append(subprocess.Popen(
+                    _node_command(role, parameters, options.params_files),
+                    stdin=subprocess.DEVNULL))
                 continue
             _, _, module, class_name = NODES[role]
             node_class = getattr(importlib.import_module(module), class_name)
-            overrides = [Parameter(name, value=value) for name, value in parameters.items()]
+            overrides = node_overrides(role, parameters, options.params_files)
             nodes.append(node_class(context=context, parameter_overrides=overrides))
         runner = rclpy.create_node('kapvik_sim_runner', context=context)
         nodes.append(runner)

@@ -24,11 +24,11 @@ the nodes' parameter_overrides.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
 import os
 import pathlib
 import re
-from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 # Parameter types as `ros2 param describe` names them, and the Python type of their values.
@@ -78,7 +78,8 @@ class ParameterSpec:
         return self.type.endswith('[]')
 
     @property
-    def element_type(self) -> type:
+    def element_type(self) -> Callable[[Any], Any]:
+        """The Python type of the value (of each element of an array)."""
         return SCALAR_TYPES[self.type.removesuffix('[]')]
 
     @property
@@ -272,7 +273,7 @@ def _yaml_loader() -> Any:
 
     Loader.add_implicit_resolver(
         'tag:yaml.org,2002:float',
-        re.compile(r'''^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$''', re.X),
+        re.compile(r'^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$'),
         list('-+0123456789'))
     return Loader
 

@@ -39,23 +39,21 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 from kapvik_interfaces.msg import ControllerState
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from kapvik_controller import estimator as estimator_defaults
-from kapvik_controller.control_law import (
-    DEFAULT_FRICTION_SMOOTHING_VELOCITY, DEFAULT_HOLD_DEADBAND, ComputedTorqueController,
-    ControlOutput)
+from kapvik_controller.control_law import ComputedTorqueController, ControlOutput
+from kapvik_controller.controller_parameters import CONTROLLER_PARAMETERS, ESTIMATOR_TUNING
 from kapvik_controller.estimator import JointStateEstimator
 from kapvik_controller.reference import Reference, SampledTrajectory
 from kapvik_common import intra_process
 from kapvik_description import load_description
 from kapvik_common.joint_state_io import joint_state_msg, read_joint_vector
 from kapvik_common.node_main import run_node
+from kapvik_common.parameters import declare_parameters
 from kapvik_common.qos import LATCHED_QOS, LOOP_QOS
 from kapvik_common.stamps import NANOSECONDS, nanoseconds
 from kapvik_common.trajectory_io import TrajectoryArrays, read_trajectory
@@ -75,63 +73,22 @@ class ControllerNode(Node):
     """Computed-torque controller: a reading in, a torque command out."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__('controller_node', **kwargs)
+        super().__init__(CONTROLLER_PARAMETERS.node, **kwargs)
         self.robot = robot = load_description()
-        self.mode = self._declare('mode', 'lockstep', "'lockstep': a command per reading; "
-                                  "'realtime': a timer at `rate` on the latest reading",
-                                  read_only=True)
+        values = declare_parameters(self, CONTROLLER_PARAMETERS, robot)
+        self.mode = values['mode']
         if self.mode not in MODES:
             raise ValueError(f'mode must be one of {MODES}, got {self.mode!r}')
-        self.rate = self._declare('rate', robot.control.rate, 'control rate (Hz); also the '
-                                  'period the estimator assumes between readings',
-                                  (1.0, 1000.0), read_only=True)
-        kp = self._declare('kp', robot.control.kp, 'position gain (1/s^2)', (0.0, 1e4))
-        kv = self._declare('kv', robot.control.kv, 'velocity gain (1/s)', (0.0, 1e3))
-        friction = self._declare('friction_compensation', True,
-                                 'add Coulomb friction at the sign of the reference velocity')
-        disturbance = self._declare('disturbance_compensation', True,
-                                    'cancel the estimated model error (disturbance)')
-        mass_scale = self._declare('mass_scale', 1.0, "link masses of the controller's model "
-                                   'vs the description', (0.5, 2.0), read_only=True)
-        self.future_tolerance = self._declare(
-            'future_tolerance', 0.5, 'readings stamped further ahead of the clock (s) are '
-            'rejected', (0.0, 10.0), read_only=True)
-        self.late_trajectory_tolerance = self._declare(
-            'late_trajectory_tolerance', 0.5, 'trajectories that started longer ago than this '
-            '(s) are refused: the reference of now would be a jump away from the arm (e.g. the '
-            'latched trajectory a restarted controller receives)', (0.0, 3600.0),
-            read_only=True)
-        tuning = {
-            'acceleration_noise_stddev': self._declare(
-                'acceleration_noise', estimator_defaults.DEFAULT_ACCELERATION_NOISE,
-                'estimator: unmodelled acceleration per period in motion (rad/s^2)',
-                (1e-6, 10.0), read_only=True),
-            'disturbance_drift': self._declare(
-                'disturbance_drift', estimator_defaults.DEFAULT_DISTURBANCE_DRIFT,
-                'estimator: random walk of the disturbance (rad/s^2 per sqrt(s))',
-                (1e-7, 10.0), read_only=True),
-            'held_acceleration_noise_stddev': self._declare(
-                'held_acceleration_noise', estimator_defaults.DEFAULT_HELD_ACCELERATION_NOISE,
-                'estimator: unmodelled acceleration of a joint held at rest (rad/s^2)',
-                (1e-6, 10.0), read_only=True),
-            'breakaway_disturbance_stddev': self._declare(
-                'breakaway_disturbance_stddev',
-                estimator_defaults.DEFAULT_BREAKAWAY_DISTURBANCE_STDDEV,
-                'estimator: disturbance uncertainty when a joint starts moving (rad/s^2)',
-                (0.0, 10.0), read_only=True),
-            'rest_drift': self._declare(
-                'rest_drift', estimator_defaults.DEFAULT_REST_DRIFT,
-                'estimator: creep of a joint friction holds (rad per sqrt(s))',
-                (1e-9, 1.0), read_only=True),
-        }
-        smoothing = self._declare(
-            'friction_smoothing_velocity', DEFAULT_FRICTION_SMOOTHING_VELOCITY,
-            'v_s of the friction compensation level * tanh(qd_d / v_s) (rad/s)',
-            (1e-7, 1.0), read_only=True)
-        hold_deadband_deg = self._declare(
-            'hold_deadband_deg', math.degrees(DEFAULT_HOLD_DEADBAND),
-            'at rest, errors below this get no friction assist (deg)', (0.0, 1.0),
-            read_only=True)
+        self.rate = values['rate']
+        kp, kv = values['kp'], values['kv']
+        friction = values['friction_compensation']
+        disturbance = values['disturbance_compensation']
+        mass_scale = values['mass_scale']
+        self.future_tolerance = values['future_tolerance']
+        self.late_trajectory_tolerance = values['late_trajectory_tolerance']
+        tuning = {keyword: values[name] for name, keyword in ESTIMATOR_TUNING.items()}
+        smoothing = values['friction_smoothing_velocity']
+        hold_deadband_deg = values['hold_deadband_deg']
         self.add_on_set_parameters_callback(self._check_parameters)
 
         estimator = JointStateEstimator(robot.dof, 1.0 / self.rate, robot.encoder_noise_stddev,
@@ -169,18 +126,6 @@ class ControllerNode(Node):
             f'x{mass_scale:g}')
 
     # -- parameters ------------------------------------------------------------------------
-    def _declare(self, name: str, default: Any, description: str,
-                 floating_range: tuple[float, float] | None = None, *,
-                 read_only: bool = False) -> Any:
-        kind = {str: ParameterType.PARAMETER_STRING, bool: ParameterType.PARAMETER_BOOL,
-                float: ParameterType.PARAMETER_DOUBLE}[type(default)]
-        descriptor = ParameterDescriptor(type=kind, description=description,
-                                         read_only=read_only)
-        if floating_range is not None:
-            descriptor.floating_point_range = [FloatingPointRange(
-                from_value=floating_range[0], to_value=floating_range[1])]
-        return self.declare_parameter(name, default, descriptor).value
-
     def _check_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """kp, kv and the compensation switches may change while running."""
         for parameter in parameters:

@@ -9,7 +9,9 @@ import math
 from kapvik_common.parameters import FromDescription, NodeParameters, ParameterSpec
 from kapvik_controller import estimator
 from kapvik_controller.control_law import (
-    DEFAULT_FRICTION_SMOOTHING_VELOCITY, DEFAULT_HOLD_DEADBAND)
+    DEFAULT_FRICTION_SMOOTHING_VELOCITY,
+    DEFAULT_HOLD_DEADBAND,
+)
 
 CONTROLLER_PARAMETERS = NodeParameters('controller_node', 'kapvik_controller', (
     ParameterSpec('mode', 'string', 'lockstep',

@@ -8,8 +8,8 @@ Parameters: kapvik_description.description_parameters, the one table of them.
 
 from __future__ import annotations
 
-import pathlib
 from collections.abc import Sequence
+import pathlib
 from typing import Any
 
 from rclpy.node import Node

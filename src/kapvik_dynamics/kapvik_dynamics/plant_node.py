@@ -26,30 +26,30 @@ Modes (parameter `mode`):
 
 from __future__ import annotations
 
-import time
 from collections.abc import Sequence
+import time
 from typing import Any
 
-import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
-from kapvik_interfaces.msg import PlantStatus
-from kapvik_interfaces.srv import RunSimulation
+import numpy as np
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from kapvik_common import intra_process
-from kapvik_description import load_description
 from kapvik_common.joint_state_io import joint_state_msg, read_joint_vector
 from kapvik_common.node_main import run_node
 from kapvik_common.parameters import declare_parameters
 from kapvik_common.qos import LOOP_QOS
 from kapvik_common.stamps import NANOSECONDS, nanoseconds, time_msg
+from kapvik_description import load_description
 from kapvik_dynamics.dynamics import ArmDynamics
 from kapvik_dynamics.mismatch import ModelMismatch
 from kapvik_dynamics.plant import ArmPlant
 from kapvik_dynamics.plant_parameters import PLANT_PARAMETERS
+from kapvik_interfaces.msg import PlantStatus
+from kapvik_interfaces.srv import RunSimulation
 
 
 class PlantNode(Node):

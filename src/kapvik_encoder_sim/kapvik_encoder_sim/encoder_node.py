@@ -22,8 +22,8 @@ rejected, counted in `rejected_states` and logged with a throttle; the node keep
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
+import math
 from typing import Any
 
 from rclpy.node import Node
@@ -31,11 +31,11 @@ from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
 from kapvik_common import intra_process
-from kapvik_description import load_description
 from kapvik_common.joint_state_io import joint_state_msg, read_joint_vector
 from kapvik_common.node_main import run_node
 from kapvik_common.parameters import declare_parameters
 from kapvik_common.qos import LOOP_QOS
+from kapvik_description import load_description
 from kapvik_encoder_sim.encoder_model import EncoderModel
 from kapvik_encoder_sim.encoder_parameters import ENCODER_PARAMETERS
 

@@ -30,28 +30,33 @@ Shutdown: SIGINT and SIGTERM finish the bag (summary, metadata); see main().
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 import datetime
 import functools
 import signal
 import sys
 import threading
 import time
-from collections.abc import Sequence
 from typing import Any
 
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import (
-    DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy)
+    DurabilityPolicy,
+    HistoryPolicy,
+    LivelinessPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
 
+from kapvik_common import intra_process
+from kapvik_common.parameters import declare_parameters
+from kapvik_description import load_description
 from kapvik_recording import mcap_schema
 from kapvik_recording.bag_writer import INFINITE_DURATION_NS, BagError, BagWriter, QosProfile
 from kapvik_recording.recorder_parameters import RECORDER_PARAMETERS
 from kapvik_recording.tf_cdr import TF_QOS, TF_TOPIC, TF_TYPE, TfSerializer
-from kapvik_common import intra_process
-from kapvik_common.parameters import declare_parameters
-from kapvik_description import load_description
 
 _HISTORY = {HistoryPolicy.SYSTEM_DEFAULT: 'system_default', HistoryPolicy.KEEP_LAST: 'keep_last',
             HistoryPolicy.KEEP_ALL: 'keep_all', HistoryPolicy.UNKNOWN: 'unknown'}

@@ -18,9 +18,9 @@ Parameters (all read-only): kapvik_recording.replay_parameters, the one table of
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Sequence
 import sys
 import time
-from collections.abc import Iterator, Sequence
 from typing import Any
 
 from rclpy.clock import Clock, ClockType
@@ -28,9 +28,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from kapvik_recording import bag_reader, mcap_schema
 from kapvik_common.parameters import declare_parameters
 from kapvik_common.stamps import NANOSECONDS
+from kapvik_recording import bag_reader, mcap_schema
 from kapvik_recording.recorder_node import offer_qos
 from kapvik_recording.replay_parameters import REPLAY_PARAMETERS
 
