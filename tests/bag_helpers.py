@@ -16,7 +16,7 @@ import os
 import pathlib
 import shutil
 import subprocess
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 import pytest
@@ -284,22 +284,38 @@ def go_environment() -> dict[str, str]:
                 GOFLAGS='-modcacherw -buildvcs=false', GOTOOLCHAIN='local')
 
 
+def in_ci() -> bool:
+    """CI set (as GitHub Actions, GitLab CI and most others set it), and not to false."""
+    return os.environ.get('CI', '').strip().lower() not in ('', '0', 'false', 'no')
+
+
+def skip_outside_ci(reason: str) -> NoReturn:
+    """Skip the calling test on a developer's machine; fail it in CI, where the bag
+    validator must run, not vanish into a skip."""
+    if in_ci():
+        pytest.fail(f'{reason}; CI is set, so tools/mcap_check must run: put a Go toolchain '
+                    'on PATH (the version in tools/mcap_check/go.mod) and let it reach '
+                    'the module proxy', pytrace=False)
+    pytest.skip(reason)
+
+
 def build_mcap_check(directory: pathlib.Path) -> pathlib.Path:
-    """Build tools/mcap_check into directory; skips the calling test when there is no `go`
-    on PATH or its modules cannot be downloaded (a build error fails it)."""
+    """Build tools/mcap_check into directory. Without `go` on PATH, or when its modules
+    cannot be downloaded, the calling test skips, or fails when CI is set; a build error
+    fails it."""
     go = shutil.which('go')
     if go is None:
-        pytest.skip('no `go` on PATH: tools/mcap_check (the mcap doctor stand-in) needs Go')
+        skip_outside_ci('no `go` on PATH: tools/mcap_check (the mcap doctor stand-in) needs Go')
     environment = go_environment()
     try:
         download = subprocess.run([go, '-C', str(MCAP_CHECK_SOURCE), 'mod', 'download'],
                                   capture_output=True, text=True, timeout=300,
                                   env=environment, stdin=subprocess.DEVNULL)
     except subprocess.TimeoutExpired:
-        pytest.skip('downloading the Go modules of tools/mcap_check timed out')
+        skip_outside_ci('downloading the Go modules of tools/mcap_check timed out')
     if download.returncode != 0:
         last = (download.stderr.strip().splitlines() or ['no message'])[-1]
-        pytest.skip(f'cannot download the Go modules of tools/mcap_check: {last}')
+        skip_outside_ci(f'cannot download the Go modules of tools/mcap_check: {last}')
     binary = directory / 'mcap_check'
     build = subprocess.run([go, 'build', '-C', str(MCAP_CHECK_SOURCE), '-o', str(binary), '.'],
                            capture_output=True, text=True, timeout=600, env=environment,
