@@ -316,7 +316,7 @@ def test_sim_params_file_reaches_a_node_process(ros_context: Any, tmp_path: path
     from rclpy.parameter_client import AsyncParameterClient
 
     from kapvik_bringup import sim
-    from ros_helpers import events_executor, spin_until_future
+    from ros_helpers import events_executor, spin_until
 
     path = sim_params_file(tmp_path)
     command = sim.node_command('encoder', {'mode': 'lockstep', 'seed': 3}, [path])
@@ -330,8 +330,15 @@ def test_sim_params_file_reaches_a_node_process(ros_context: Any, tmp_path: path
         executor.add_node(probe)
         client = AsyncParameterClient(probe, 'encoder_node')
         assert client.wait_for_services(timeout_sec=30.0), 'no encoder_node process'
-        response = spin_until_future(executor, client.get_parameters(
-            ['quantization_deg', 'dropout_probability', 'seed', 'mode']), 30.0)
+        names = ['quantization_deg', 'dropout_probability', 'seed', 'mode']
+        # A request sent before the server has matched the client's response reader gets
+        # no answer (a known DDS service race): ask again.
+        for _ in range(5):
+            request = client.get_parameters(names)
+            if spin_until(executor, request.done, 6.0):
+                break
+        response = request.result()
+        assert response is not None, 'encoder_node never answered get_parameters'
         values = [value.double_value for value in response.values[:2]]
         assert values == [0.01, 0.1]
         assert response.values[2].integer_value == 3
