@@ -92,7 +92,7 @@ fi
 
 # Editable installs: code changes need no reinstall; only packaging files do.
 packages=(kapvik_common kapvik_description kapvik_dynamics kapvik_encoder_sim kapvik_planner
-          kapvik_controller kapvik_recording kapvik_bringup)
+          kapvik_controller kapvik_recording kapvik_foxglove_bridge kapvik_bringup)
 packaging_files=()
 for package in "${packages[@]}"; do
   packaging_files+=("src/$package/setup.py" "src/$package/setup.cfg" "src/$package/package.xml")

@@ -1,0 +1,257 @@
+"""foxglove_bridge: the ROS 2 graph, live in Foxglove, the way foxglove_bridge (C++) serves it.
+
+A WebSocket server of the foxglove-sdk package (Foxglove's protocol, subprotocol
+`foxglove.sdk.v1`) advertises every topic of the graph, rediscovered every
+`discovery_period`, as a channel with its ROS 2 message definition (`ros2msg` schema: the
+text a bag stores, kapvik_recording.mcap_schema) and `cdr` messages. The CDR bytes of each
+message are passed through as they arrive (raw subscriptions: no decode, no re-encode).
+Two channels are the bridge's own: /tf, derived from the true joint states like the
+recorder's (kapvik_recording.tf_cdr), and /robot_description (the URDF generated from the
+description) while no node of the graph publishes one.
+
+Nothing is subscribed in ROS until a client subscribes: the ROS subscription of a channel is
+created when its first client subscribes and destroyed when its last one leaves, so a
+bridge without clients costs the graph only its periodic discovery. The server calls its
+listener from its own threads; the listener only queues the request, and a wall-clock timer
+of the node applies it (rclpy endpoints belong to the executor's thread; the EventsExecutor
+has no guard conditions to wake it sooner). A late client of a latched channel
+(/robot_description, /planner/status) gets the channel's last message again.
+
+Log times: a message's header stamp when its type starts with one, else the node clock's
+time (simulated time under use_sim_time), so Foxglove's timeline is the graph's clock.
+
+Published topics: none. Subscribed topics: those a client watches (and tf_source for /tf).
+Parameters (all read-only): kapvik_foxglove_bridge.bridge_parameters, the one table of them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+import functools
+import queue
+from typing import Any
+
+import foxglove
+from foxglove.websocket import ServerListener
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from kapvik_common import intra_process
+from kapvik_common.node_main import run_node
+from kapvik_common.parameters import declare_parameters
+from kapvik_description import load_description
+from kapvik_description.urdf import generate_urdf
+from kapvik_foxglove_bridge.bridge_parameters import BRIDGE_PARAMETERS
+from kapvik_foxglove_bridge.channels import (
+    MESSAGE_ENCODING,
+    SCHEMA_ENCODING,
+    ChannelSpec,
+    ChannelTable,
+    Source,
+    Subscribers,
+)
+from kapvik_recording import mcap_schema
+from kapvik_recording.tf_cdr import TfSerializer
+
+REQUEST_PERIOD = 0.02   # wall s: how soon a client's (un)subscription reaches ROS
+
+
+def _absolute(topic: str) -> str:
+    return topic if topic.startswith('/') else '/' + topic
+
+
+class _Listener(ServerListener):
+    """The server's callbacks (its threads): queue each request for the node's thread."""
+
+    def __init__(self, requests: queue.SimpleQueue[tuple[bool, int, str]]) -> None:
+        self.requests = requests
+
+    def on_subscribe(self, client: Any, channel: Any) -> None:
+        self.requests.put((True, int(client.id), str(channel.topic)))
+
+    def on_unsubscribe(self, client: Any, channel: Any) -> None:
+        self.requests.put((False, int(client.id), str(channel.topic)))
+
+
+class FoxgloveBridgeNode(Node):
+    """Serves the graph to Foxglove clients until destroyed (destroy_node stops the server)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(BRIDGE_PARAMETERS.node, **kwargs)
+        values = declare_parameters(self, BRIDGE_PARAMETERS)
+        robot = load_description(values['description'] or None)
+        self.queue_depth = int(values['queue_depth'])
+        self.table = ChannelTable(
+            selected=frozenset(_absolute(topic) for topic in values['topics']),
+            excluded=frozenset(_absolute(topic) for topic in values['exclude']),
+            tf_source=_absolute(values['tf_source']) if values['derive_tf'] else None,
+            urdf=generate_urdf(robot))
+        self.subscribers = Subscribers()
+        self._tf = TfSerializer(robot)
+        self._now = self.get_clock().now
+        self._requests: queue.SimpleQueue[tuple[bool, int, str]] = queue.SimpleQueue()
+        # a private context: the channels of this bridge reach this server only
+        self._sdk_context = foxglove.Context()
+        self._channels: dict[str, Any] = {}            # topic -> foxglove.Channel
+        self._ros: dict[str, tuple[Any, Callable[[bytes], None]]] = {}   # topic -> sub
+        self._last_latched: dict[str, bytes] = {}
+        self.forwarded = 0                             # messages handed to the server
+        self.server = foxglove.start_server(
+            name='kapvik_foxglove_bridge', host=values['host'], port=values['port'],
+            context=self._sdk_context, server_listener=_Listener(self._requests),
+            supported_encodings=[MESSAGE_ENCODING])
+        self.port = int(self.server.port)
+        wall_clock = Clock(clock_type=ClockType.STEADY_TIME)
+        self.discovery_timer = self.create_timer(values['discovery_period'], self.discover,
+                                                 clock=wall_clock)
+        self.request_timer = self.create_timer(REQUEST_PERIOD, self.apply_requests,
+                                               clock=wall_clock)
+        self.get_logger().info(f'Foxglove WebSocket server on ws://{values["host"]}:'
+                               f'{self.port} (open it in Foxglove: Open connection, '
+                               'Foxglove WebSocket)')
+        self.discover()
+
+    # -- channels ----------------------------------------------------------------------------
+    def discover(self) -> None:
+        """Advertise new topics of the graph, unadvertise the ones gone."""
+        graph = []
+        latched = []
+        for topic, types in self.get_topic_names_and_types():
+            publishers = self.get_publishers_info_by_topic(topic)
+            if not publishers:
+                continue   # only subscribers: nothing to show (yet)
+            graph.append((topic, types))
+            if all(info.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                   for info in publishers):
+                latched.append(topic)
+        changes = self.table.update(graph, latched)
+        for spec in changes.removed:
+            self._unadvertise(spec)
+        for spec in changes.added:
+            self._advertise(spec)
+        for topic, reason in list(self.table.skipped.items()):
+            self.get_logger().warning(f'not advertising {topic}: {reason}')
+            self.table.skipped.pop(topic)
+            self.table.excluded = self.table.excluded | {topic}   # said once
+
+    def _advertise(self, spec: ChannelSpec) -> None:
+        schema = foxglove.Schema(name=spec.type_name, encoding=SCHEMA_ENCODING,
+                                 data=spec.schema.encode())
+        self._channels[spec.topic] = foxglove.Channel(
+            spec.topic, schema=schema, message_encoding=MESSAGE_ENCODING,
+            context=self._sdk_context)
+
+    def _unadvertise(self, spec: ChannelSpec) -> None:
+        self._stop_ros(spec.topic)
+        self.subscribers.drop(spec.topic)
+        self._last_latched.pop(spec.topic, None)
+        channel = self._channels.pop(spec.topic, None)
+        if channel is not None:
+            channel.close()   # the server unadvertises it (and reports unsubscriptions)
+
+    # -- subscriptions -----------------------------------------------------------------------
+    def apply_requests(self) -> None:
+        """Apply the (un)subscriptions the server queued: ROS follows the first and last."""
+        while True:
+            try:
+                subscribe, client, topic = self._requests.get_nowait()
+            except queue.Empty:
+                return
+            spec = self.table.channels.get(topic)
+            if spec is None or topic not in self._channels:
+                continue   # a channel removed meanwhile
+            if subscribe:
+                if self.subscribers.subscribe(topic, client):
+                    self._start_ros(spec)
+                else:
+                    self._resend_latched(spec)
+            elif self.subscribers.unsubscribe(topic, client):
+                self._stop_ros(topic)
+
+    def _resend_latched(self, spec: ChannelSpec) -> None:
+        """A late client of a latched channel: the last message again (to every client of
+        it; a repeated description or status is harmless)."""
+        data = spec.static_data if spec.source is Source.STATIC \
+            else self._last_latched.get(spec.topic)
+        if data:
+            self._channels[spec.topic].log(data, log_time=self._now().nanoseconds)
+
+    def _start_ros(self, spec: ChannelSpec) -> None:
+        if spec.source is Source.STATIC:
+            self._resend_latched(spec)
+            return
+        channel = self._channels[spec.topic]
+        try:
+            message_class = mcap_schema.import_message_class(spec.ros_type)
+        except mcap_schema.SchemaError as error:
+            self.get_logger().warning(f'cannot subscribe to {spec.ros_topic}: {error}')
+            return
+        if spec.source is Source.DERIVED_TF:
+            callback: Callable[[bytes], None] = functools.partial(self._forward_tf, channel)
+        else:
+            callback = functools.partial(self._forward, channel, spec.has_header,
+                                         spec.topic if spec.latched else None)
+        qos = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=1 if spec.latched else self.queue_depth,
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if spec.latched
+            else DurabilityPolicy.VOLATILE)
+        if not spec.latched:   # a best-effort publisher must match too
+            offers = self.get_publishers_info_by_topic(spec.ros_topic)
+            if any(info.qos_profile.reliability != ReliabilityPolicy.RELIABLE
+                   for info in offers):
+                qos.reliability = ReliabilityPolicy.BEST_EFFORT
+        subscription = intra_process.create_subscription(
+            self, message_class, spec.ros_topic, callback, qos, raw=True)
+        self._ros[spec.topic] = (subscription, callback)
+
+    def _stop_ros(self, topic: str) -> None:
+        entry = self._ros.pop(topic, None)
+        if entry is not None:
+            intra_process.destroy_subscription(self, *entry)
+
+    @property
+    def ros_subscriptions(self) -> tuple[str, ...]:
+        """The channels that have a ROS subscription now (a client watches them)."""
+        return tuple(sorted(self._ros))
+
+    # -- messages ----------------------------------------------------------------------------
+    def _forward(self, channel: Any, has_header: bool, latched_topic: str | None,
+                 data: bytes) -> None:
+        stamp = mcap_schema.header_stamp_ns(data) if has_header else None
+        channel.log(data, log_time=self._now().nanoseconds if stamp is None else stamp)
+        if latched_topic is not None:
+            self._last_latched[latched_topic] = data
+        self.forwarded += 1
+
+    def _forward_tf(self, channel: Any, joint_state: bytes) -> None:
+        stamp = mcap_schema.header_stamp_ns(joint_state)
+        if stamp is None:
+            stamp = self._now().nanoseconds
+        try:
+            data = self._tf.from_joint_state(joint_state, stamp)
+        except ValueError as error:
+            self.get_logger().warning(f'no /tf for a {self.table.tf_source} message: {error}',
+                                      throttle_duration_sec=1.0)
+            return
+        channel.log(data, log_time=stamp)
+        self.forwarded += 1
+
+    # -- shutdown ----------------------------------------------------------------------------
+    def destroy_node(self) -> None:
+        self.server.stop()
+        for topic in list(self._ros):
+            self._stop_ros(topic)
+        for channel in self._channels.values():
+            channel.close()
+        self._channels.clear()
+        super().destroy_node()
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    return run_node(FoxgloveBridgeNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
