@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import os
 import pathlib
+import re
 import signal
 import subprocess
 import sys
-import time
+import threading
 
 import pytest
 
@@ -15,6 +16,46 @@ from kapvik_bringup.sim import NODES
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 INSTALL = ROOT / 'install'
+# What each node logs once its constructor is through: it has started.
+STARTED = {
+    'description': re.compile(r'publishing .* on /robot_description'),
+    'plant': re.compile(r'\w+ plant at '),
+    'encoder': re.compile(r'\w+ encoder: sigma '),
+    'controller': re.compile(r'\w+ computed torque at '),
+    'planner': re.compile(r'planning between '),
+    'recorder': re.compile(r'recording to '),
+}
+START_TIMEOUT = 120.0    # s: generous, the machines are shared
+
+
+class OutputWatcher:
+    """Collects a process's output lines on a thread; tells when one matches."""
+
+    def __init__(self, process: subprocess.Popen[str], pattern: re.Pattern[str]) -> None:
+        self.lines: list[str] = []
+        self.matched = False
+        self._settled = threading.Event()     # a line matched, or the output ended
+        self._thread = threading.Thread(target=self._read, args=(process, pattern),
+                                        daemon=True)
+        self._thread.start()
+
+    def _read(self, process: subprocess.Popen[str], pattern: re.Pattern[str]) -> None:
+        assert process.stdout is not None
+        for line in process.stdout:
+            self.lines.append(line)
+            if not self.matched and pattern.search(line):
+                self.matched = True
+                self._settled.set()
+        self._settled.set()
+
+    def wait(self, timeout: float) -> bool:
+        """True once a line matched; False if the output ended first or timeout s passed."""
+        self._settled.wait(timeout)
+        return self.matched
+
+    def output(self, timeout: float = 20.0) -> str:
+        self._thread.join(timeout)
+        return ''.join(self.lines)
 
 
 @pytest.fixture(scope='module')
@@ -42,6 +83,7 @@ def test_every_package_is_built(colcon_install):
 def test_node_starts_from_the_install_layout(colcon_install, role, tmp_path):
     """What `ros2 run <pkg> <exe>` executes: install/<pkg>/lib/<pkg>/<exe>."""
     package, executable, _, _ = NODES[role]
+    assert role in STARTED, f'no start-up line known for {role}: add it to STARTED'
     path = colcon_install / package / 'lib' / package / executable
     assert path.is_file() and os.access(path, os.X_OK), path
     arguments = ''
@@ -54,15 +96,18 @@ def test_node_starts_from_the_install_layout(colcon_install, role, tmp_path):
     process = subprocess.Popen(['bash', '-c', script], stdout=subprocess.PIPE,
                                stderr=subprocess.STDOUT, text=True, env=environment,
                                start_new_session=True)
+    watcher = OutputWatcher(process, STARTED[role])
     try:
-        time.sleep(3.0)
-        assert process.poll() is None, f'{executable} exited early:\n{process.stdout.read()}'
+        started = watcher.wait(START_TIMEOUT)
+        assert process.poll() is None, f'{executable} exited early:\n{watcher.output()}'
+        assert started, f'{executable} logged no start-up line:\n{"".join(watcher.lines)}'
         os.killpg(process.pid, signal.SIGINT)
-        output, _ = process.communicate(timeout=20)
+        process.wait(timeout=60)
     finally:
         if process.poll() is None:
             os.killpg(process.pid, signal.SIGKILL)
             process.wait()
+    output = watcher.output()
     assert process.returncode == 0, output
     assert 'Traceback' not in output, output
 
