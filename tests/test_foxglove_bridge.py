@@ -225,6 +225,7 @@ def test_a_client_sees_the_graph_and_gets_what_it_published(
         graph: dict[str, Any], robot: RobotDescription) -> None:
     from rosbags.typesys import Stores, get_typestore
     import websockets
+    from websockets.typing import Subprotocol
 
     bridge = graph['bridge']
     typestore = get_typestore(Stores.ROS2_JAZZY)
