@@ -60,7 +60,7 @@ def test_tube_masses_from_course_density(robot):
 
 def test_named_configurations_and_scenarios(robot):
     assert robot.configuration_names == (
-        'stowage', 'navigation', 'sample_retrieval', 'sample_transfer')
+        'stowage', 'navigation', 'sample_retrieval', 'sample_transfer', 'scoop', 'dump')
     assert robot.scenario_names == (
         'stowage_to_navigation', 'stowage_to_sample_retrieval',
         'sample_retrieval_to_sample_transfer')

@@ -107,6 +107,14 @@ configurations:
     positions_deg: [75.96, -24.76, 54.47, 0.0]
     cartesian_target: [0.1, 0.4, 0.0]
     source: "report Figure 6 (captioned 'Navigation' and x_sto by mistake)"
+  - name: scoop
+    description: "sample_retrieval with the wrist turned: the scoop's opening (+y of the wrist frame) faces the terrain, 23 deg below horizontal; turning back to sample_retrieval lifts the sample"
+    positions_deg: [0.0, -74.81, 97.22, -45.0]
+    source: "assumed (the report gives no scoop angle, brief sec. 8): wrist -45 deg, half of its [-90, 5] deg range, turns the opening from 22 deg above to 23 deg below horizontal, enough to bite into loose soil; the tool point (the wrist axis) stays on the ground"
+  - name: dump
+    description: "sample_transfer with the wrist turned fully: the scoop's opening faces down into the container"
+    positions_deg: [75.96, -24.76, 54.47, -90.0]
+    source: "assumed (the report gives no dump angle, brief sec. 8): the wrist's lower limit -90 deg turns the opening to 60 deg below horizontal, past the angle of repose of loose sand (about 30-40 deg), so the sample slides out"
 
 # Routes between named configurations through joint via points (deg). The first via point
 # is the start configuration and the last the goal; each segment takes its time in
@@ -150,12 +158,70 @@ scenarios:
     acceleration_scale: 6.0e-3
     source: "report sec. 6.1.3 and 7.5 (task 5b, second leg); its first q2 via point -70.2 is a slip for the start pose -74.81 (brief sec. 2)"
 
+# Described routes that are not report scenarios (the sortie's wrist legs): the same
+# fields; robot.route() finds them after the scenarios.
+routes:
+  - name: sample_retrieval_to_scoop
+    start: sample_retrieval
+    goal: scoop
+    via_points_deg:
+      - [0.0, -74.81, 97.22, 0.0]
+      - [0.0, -74.81, 97.22, -45.0]
+    segment_times: [35.0]
+    acceleration_scale: 5.0e-3
+    source: "assumed: the wrist alone, in place (the default route would fold the arm up to the transit pose and back); 35 s = 1.25 x the eq. 18 minimum 26.4 s at the default acceleration scale, rounded up"
+  - name: sample_transfer_to_dump
+    start: sample_transfer
+    goal: dump
+    via_points_deg:
+      - [75.96, -24.76, 54.47, 0.0]
+      - [75.96, -24.76, 54.47, -90.0]
+    segment_times: [47.0]
+    acceleration_scale: 5.0e-3
+    source: "assumed: the wrist alone, over the container; 47 s = 1.25 x the eq. 18 minimum 37.4 s at the default acceleration scale, rounded up"
+
+# Missions: a start configuration and legs run one after another, each on the route of
+# its (start, goal) pair (a described scenario or its reverse, else the planner's default
+# route). `payload` on a leg: attach the sample when the leg ends, or release it.
+missions:
+  - name: sample_return
+    description: "the sortie of report sec. 6.1.3: scoop a sample at sample_retrieval, carry it to the container, tip it out, stow the arm"
+    start: stowage
+    legs:
+      - {goal: sample_retrieval}
+      - {goal: scoop, payload: attach}
+      - {goal: sample_retrieval}
+      - {goal: sample_transfer}
+      - {goal: dump, payload: release}
+      - {goal: sample_transfer}
+      - {goal: stowage}
+    source: "sequence: report sec. 6.1.3 and brief sec. 8 (scoop at sample_retrieval, tool locked while carried, tipped out at the container); the scoop and dump legs and the stowing leg assumed"
+
+# The sample the scoop carries (brief sec. 8). mass = bulk_density x scoop_volume x
+# fill_fraction; centre of mass and inertia in the wrist frame (frame 4, the tool frame).
+payload:
+  name: regolith_sample
+  bulk_density: 1300.0        # kg/m^3
+  scoop_volume: 1.340e-4      # m^3
+  fill_fraction: 0.8
+  center_of_mass: [0.0, -0.015, 0.0]              # m, in the tool frame
+  inertia_diagonal: [5.8e-5, 8.9e-5, 5.8e-5]      # kg m^2, about the centre of mass, tool axes
+  source: "bulk density: Martian near-surface soil, ~1300-1500 kg/m^3 (Morgan et al., A Pre-Landing Assessment of Regolith Properties at the InSight Landing Site, Space Science Reviews 214:104, 2018, sec. on density); the low end for the loose top layer a scoop takes (NOT Mars' mean density 3,934 kg/m^3, which a student implementation used with a full 5 cm sphere for 2.06 kg). scoop_volume: a hemispherical bowl of radius 0.04 m (2/3 pi r^3 = 1.340e-4 m^3; the bowl the URDF and kapvik animate draw, the brief's 5 cm scale). fill_fraction assumed: a scoop dragged through loose sand comes up mostly full, 0.8 leaves the heap off. centre of mass: the centroid of a solid hemisphere, 3 r / 8 = 0.015 m from the opening towards the bowl's bottom (-y of the wrist frame; the opening faces +y). inertia: that hemisphere of the sample's mass 0.139 kg, 83/320 m r^2 across its axis and 2/5 m r^2 about it (y); negligible beside G^2 Jm, kept for the payload's correctness"
+
+# Clearance of the arm against the scene (kapvik_planner.clearance).
+clearance:
+  scoop_radius: 0.04          # m, the scoop as a ball about the tool point
+  sample_spacing: 0.005       # m, points checked along each link's tube
+  scoop_on_ground: [sample_retrieval, scoop]   # on legs from or to these the scoop may touch the ground
+  source: "scoop radius: the bowl of the URDF visual (0.04 m); spacing assumed: an eighth of a tube diameter, so that the tube surface between two checked points sags by under 0.2 mm; scoop on the ground: sample_retrieval's tool point is on the terrain (report Figure 5), scoop turns the wrist there; no link may touch the ground on any leg, nor the scoop on the others"
+
 # Defaults of the planner, used where no route is given for a pair.
 planning:
   default_acceleration_scale: 5.0e-3
   transit_configuration_deg: [null, 0.0, 0.0, null]   # null: keep the joint where it is
   segment_time_margin: 1.25   # default routes: times = margin x the eq. 18 minimum, rounded up to 1 s
-  source: "transit pose q2 = q3 = 0: the via point of the report's routes 5a and 5b (arm upright and folded, clear of the deck); margin assumed"
+  manipulability_warning: 0.01   # m^3, |det J_reduced| below this along a plan is warned about
+  source: "transit pose q2 = q3 = 0: the via point of the report's routes 5a and 5b (arm upright and folded, clear of the deck); margin assumed; manipulability warning assumed: about 5 % of the best |det J_reduced| = L1 L2 (L1 + L2) = 0.18 m^3 (sample_retrieval 0.12, sample_transfer 0.068; stowage and the transit pose, folded, are singular: 0)"
 
 control:
   rate: 100.0                 # Hz

@@ -91,6 +91,11 @@ class Motor:
     efficiency: float        # 0 < efficiency <= 1
     source: str
 
+    @property
+    def torque_constant(self) -> float:
+        """k_t = rated torque / rated current, N m/A (brief sec. 8)."""
+        return self.rated_torque / self.rated_current
+
 
 @dataclass(frozen=True)
 class Tool:
@@ -133,6 +138,7 @@ class PlanningDefaults:
     default_acceleration_scale: float
     transit_configuration: tuple[float | None, ...]   # rad; None keeps the joint where it is
     segment_time_margin: float
+    manipulability_warning: float = 0.0   # m^3, |det J_reduced| below this is warned about
 
 
 @dataclass(frozen=True)
@@ -178,6 +184,72 @@ class Scene:
 
 
 @dataclass(frozen=True)
+class Payload:
+    """A rigid body carried by the tool (the sample in the scoop), in the tool frame."""
+
+    name: str
+    mass: float                                   # kg
+    center_of_mass: tuple[float, float, float]    # m, in the tool frame
+    inertia_diagonal: tuple[float, float, float]  # kg m^2, about the CoM, tool-frame axes
+    source: str
+
+
+@dataclass(frozen=True)
+class SamplePayload:
+    """The described sample: its mass is bulk density x scoop volume x fill fraction."""
+
+    name: str
+    bulk_density: float                           # kg/m^3
+    scoop_volume: float                           # m^3
+    fill_fraction: float                          # 0 < fill <= 1
+    center_of_mass: tuple[float, float, float]    # m, in the tool frame
+    inertia_diagonal: tuple[float, float, float]  # kg m^2
+    source: str
+
+    @property
+    def mass(self) -> float:
+        """kg."""
+        return self.bulk_density * self.scoop_volume * self.fill_fraction
+
+    def payload(self) -> Payload:
+        return Payload(name=self.name, mass=self.mass, center_of_mass=self.center_of_mass,
+                       inertia_diagonal=self.inertia_diagonal, source=self.source)
+
+
+PAYLOAD_EVENTS = ('attach', 'release')
+
+
+@dataclass(frozen=True)
+class MissionLeg:
+    """One motion of a mission: to `goal` from where the previous leg ended."""
+
+    start: str
+    goal: str
+    payload_event: str | None   # 'attach' or 'release' when the leg ends, else None
+
+    @property
+    def name(self) -> str:
+        return f'{self.start}_to_{self.goal}'
+
+
+@dataclass(frozen=True)
+class Mission:
+    name: str
+    description: str
+    start: str
+    legs: tuple[MissionLeg, ...]
+    source: str
+
+
+@dataclass(frozen=True)
+class ClearanceSettings:
+    scoop_radius: float     # m, the scoop as a ball about the tool point
+    sample_spacing: float   # m, between checked points along a tube
+    scoop_on_ground: tuple[str, ...]   # configurations with the scoop resting on the ground
+    source: str
+
+
+@dataclass(frozen=True)
 class RobotDescription:
     """The whole robot, immutable. Derived arrays are read-only and cached."""
 
@@ -197,6 +269,10 @@ class RobotDescription:
     plant_rate: float                  # Hz
     source_path: str
     scene: Scene | None = None         # None when the file has no `scene` record
+    sample: SamplePayload | None = None   # None when the file has no `payload` record
+    missions: tuple[Mission, ...] = ()
+    routes: tuple[Route, ...] = ()     # described routes that are not report scenarios
+    clearance: ClearanceSettings | None = None
 
     # -- lookups -------------------------------------------------------------------------
     @property
@@ -216,6 +292,17 @@ class RobotDescription:
     def scenario_names(self) -> tuple[str, ...]:
         return tuple(scenario.name for scenario in self.scenarios)
 
+    @property
+    def mission_names(self) -> tuple[str, ...]:
+        return tuple(mission.name for mission in self.missions)
+
+    def mission(self, name: str) -> Mission:
+        for mission in self.missions:
+            if mission.name == name:
+                return mission
+        known = ', '.join(self.mission_names) or 'none'
+        raise KeyError(f'unknown mission {name!r}; known: {known}')
+
     def configuration(self, name: str) -> NamedConfiguration:
         for config in self.configurations:
             if config.name == name:
@@ -230,11 +317,13 @@ class RobotDescription:
         raise KeyError(f'unknown scenario {name!r}; known: {", ".join(self.scenario_names)}')
 
     def route(self, start: str, goal: str) -> Route | None:
-        """The described route from start to goal (or the reverse of goal to start), if any."""
-        for scenario in self.scenarios:
+        """The described route from start to goal (or the reverse of goal to start), if any:
+        a scenario's, else one of `routes`."""
+        described = self.scenarios + self.routes
+        for scenario in described:
             if (scenario.start, scenario.goal) == (start, goal):
                 return scenario
-        for scenario in self.scenarios:
+        for scenario in described:
             if (scenario.start, scenario.goal) == (goal, start):
                 return scenario.reversed()
         return None
@@ -433,6 +522,7 @@ class _Reader:
         configurations = self.configurations(dof, lower, upper)
         names = {config.name: config for config in configurations}
         scenarios = self.scenarios(dof, lower, upper, names)
+        routes = self.scenarios(dof, lower, upper, names, section='routes')
         planning = self.get(doc, 'planning', 'planning')
         control = self.get(doc, 'control', 'control')
         encoder = self.get(doc, 'encoder', 'encoder')
@@ -459,7 +549,10 @@ class _Reader:
                 transit_configuration=tuple(None if value is None else math.radians(value)
                                             for value in transit),
                 segment_time_margin=self.number(planning, 'segment_time_margin',
-                                                'planning.segment_time_margin', positive=True)),
+                                                'planning.segment_time_margin', positive=True),
+                manipulability_warning=self.number(
+                    planning, 'manipulability_warning', 'planning.manipulability_warning',
+                    non_negative=True, default=0.0)),
             control=ControlDefaults(
                 rate=self.number(control, 'rate', 'control.rate', positive=True),
                 kp=self.number(control, 'kp', 'control.kp', positive=True),
@@ -470,6 +563,10 @@ class _Reader:
             plant_rate=self.number(plant, 'rate', 'plant.rate', positive=True),
             source_path=self.source_path,
             scene=self.scene(),
+            sample=self.sample(),
+            missions=self.missions(names),
+            routes=routes,
+            clearance=self.clearance(),
         )
 
     def joints(self) -> tuple[Joint, ...]:
@@ -597,6 +694,84 @@ class _Reader:
                           upper=(box_x + size[0] / 2, box_y + size[1] / 2, rim),
                           source=self.text(container, 'source', 'scene.container.source')))
 
+    def sample(self) -> SamplePayload | None:
+        record = self.document.get('payload')
+        if record is None:
+            return None
+        fill = self.number(record, 'fill_fraction', 'payload.fill_fraction', positive=True)
+        if fill > 1.0:
+            raise self.fail('payload.fill_fraction', f'must be <= 1, got {fill}')
+        com = self.vector(self.get(record, 'center_of_mass', 'payload.center_of_mass'),
+                          'payload.center_of_mass', 3)
+        inertia = self.vector(self.get(record, 'inertia_diagonal', 'payload.inertia_diagonal'),
+                              'payload.inertia_diagonal', 3)
+        if min(inertia) < 0.0:
+            raise self.fail('payload.inertia_diagonal', f'must be >= 0, got {list(inertia)}')
+        return SamplePayload(
+            name=self.text(record, 'name', 'payload.name'),
+            bulk_density=self.number(record, 'bulk_density', 'payload.bulk_density',
+                                     positive=True),
+            scoop_volume=self.number(record, 'scoop_volume', 'payload.scoop_volume',
+                                     positive=True),
+            fill_fraction=fill,
+            center_of_mass=(com[0], com[1], com[2]),
+            inertia_diagonal=(inertia[0], inertia[1], inertia[2]),
+            source=self.text(record, 'source', 'payload.source'))
+
+    def missions(self, configurations: Mapping[str, NamedConfiguration]
+                 ) -> tuple[Mission, ...]:
+        if self.document.get('missions') is None:
+            return ()
+        result: list[Mission] = []
+        for index, record in enumerate(self.records('missions')):
+            name = self.text(record, 'name', f'missions[{index}].name')
+            field = f'missions[{index}] ({name})'
+            if any(mission.name == name for mission in result):
+                raise self.fail(f'{field}.name', f'duplicate mission name {name!r}')
+            start = self.text(record, 'start', f'{field}.start')
+            if start not in configurations:
+                raise self.fail(f'{field}.start', f'unknown configuration {start!r}')
+            raw_legs = self.get(record, 'legs', f'{field}.legs')
+            if not isinstance(raw_legs, list) or not raw_legs:
+                raise self.fail(f'{field}.legs', 'must be a non-empty list')
+            legs = []
+            here = start
+            for leg_index, leg in enumerate(raw_legs):
+                leg_field = f'{field}.legs[{leg_index}]'
+                goal = self.text(leg, 'goal', f'{leg_field}.goal')
+                if goal not in configurations:
+                    raise self.fail(f'{leg_field}.goal', f'unknown configuration {goal!r}')
+                if goal == here:
+                    raise self.fail(f'{leg_field}.goal', f'the leg starts at {goal!r} already')
+                event = leg.get('payload')
+                if event is not None and event not in PAYLOAD_EVENTS:
+                    raise self.fail(f'{leg_field}.payload',
+                                    f'must be one of {PAYLOAD_EVENTS}, got {event!r}')
+                legs.append(MissionLeg(start=here, goal=goal, payload_event=event))
+                here = goal
+            result.append(Mission(
+                name=name, description=self.text(record, 'description', f'{field}.description'),
+                start=start, legs=tuple(legs), source=self.text(record, 'source',
+                                                                f'{field}.source')))
+        return tuple(result)
+
+    def clearance(self) -> ClearanceSettings | None:
+        record = self.document.get('clearance')
+        if record is None:
+            return None
+        on_ground = self.get(record, 'scoop_on_ground', 'clearance.scoop_on_ground', [])
+        known = {config.get('name') for config in self.records('configurations')}
+        if not isinstance(on_ground, list) or any(name not in known for name in on_ground):
+            raise self.fail('clearance.scoop_on_ground',
+                            f'must list named configurations, got {on_ground!r}')
+        return ClearanceSettings(
+            scoop_on_ground=tuple(on_ground),
+            scoop_radius=self.number(record, 'scoop_radius', 'clearance.scoop_radius',
+                                     non_negative=True),
+            sample_spacing=self.number(record, 'sample_spacing', 'clearance.sample_spacing',
+                                       positive=True),
+            source=self.text(record, 'source', 'clearance.source'))
+
     def arm_length_variants(self) -> dict[str, tuple[float, float]]:
         variants = self.get(self.document, 'arm_length_variants', 'arm_length_variants')
         result = {}
@@ -633,11 +808,15 @@ class _Reader:
         return tuple(result)
 
     def scenarios(self, dof: int, lower: FloatArray, upper: FloatArray,
-                  configurations: Mapping[str, NamedConfiguration]) -> tuple[Route, ...]:
+                  configurations: Mapping[str, NamedConfiguration],
+                  section: str = 'scenarios') -> tuple[Route, ...]:
+        """The routes listed under section: `scenarios` (the report's) or `routes` (optional)."""
+        if section != 'scenarios' and self.document.get(section) is None:
+            return ()
         result = []
-        for index, record in enumerate(self.records('scenarios')):
-            name = self.text(record, 'name', f'scenarios[{index}].name')
-            field = f'scenarios[{index}] ({name})'
+        for index, record in enumerate(self.records(section)):
+            name = self.text(record, 'name', f'{section}[{index}].name')
+            field = f'{section}[{index}] ({name})'
             endpoints = {}
             for key in ('start', 'goal'):
                 value = self.text(record, key, f'{field}.{key}')
