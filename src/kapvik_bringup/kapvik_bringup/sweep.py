@@ -547,8 +547,11 @@ def run_sweep(spec: SweepSpec, out: pathlib.Path, joint_names: Sequence[str], *,
 
     cluster = None
     if scheduler is None:
+        # No dashboard; the scheduler's HTTP routes (health, metrics) on a free local port
+        # rather than 8787 (another sweep or test may hold it).
         cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
                                processes=True, dashboard_address=None,
+                               scheduler_kwargs={'dashboard_address': '127.0.0.1:0'},
                                silence_logs=logging.ERROR)
         client = Client(cluster)
     else:
