@@ -262,6 +262,27 @@ def test_params_files_are_read_as_rcl_reads_them(tmp_path: pathlib.Path) -> None
         ('seed', 5), ('rate', 50.0), ('topics', None)]
 
 
+def test_a_wildcard_after_the_node_entry_wins_as_in_rcl(tmp_path: pathlib.Path) -> None:
+    """rcl applies the node keys in the order they first appear across the files."""
+    from rcl_interfaces.msg import ParameterDescriptor
+
+    node_first = tmp_path / 'node.yaml'
+    node_first.write_text('encoder_node:\n  ros__parameters:\n    seed: 1\n    rate: 1.0\n')
+    wildcard = tmp_path / 'wildcard.yaml'
+    wildcard.write_text('/**:\n  ros__parameters:\n    seed: 2\n'
+                        '/encoder_node:\n  ros__parameters:\n    rate: 3.0\n')
+    ours = params_file_values([node_first, wildcard], 'encoder_node')
+    assert ours == {'seed': 2, 'rate': 3.0}
+    with context_with_args('--ros-args', '--params-file', str(node_first), '--params-file',
+                           str(wildcard)) as context:
+        import rclpy
+
+        node = rclpy.create_node('encoder_node', context=context)
+        dynamic = ParameterDescriptor(dynamic_typing=True)
+        assert {name: node.declare_parameter(name, None, dynamic).value
+                for name in ours} == ours
+
+
 def test_a_malformed_params_file_is_refused(tmp_path: pathlib.Path) -> None:
     path = tmp_path / 'bad.yaml'
     path.write_text('encoder_node:\n  seed: 3\n')
@@ -309,7 +330,7 @@ def test_sim_params_file_reaches_a_node_in_this_process(ros_context: Any, robot:
 
 def test_sim_params_file_reaches_a_node_process(ros_context: Any, tmp_path: pathlib.Path
                                                 ) -> None:
-    """--processes: the file goes to the node's command line ahead of the run's -p."""
+    """--processes: the file's values for the node go on its command line, the run's after."""
     import subprocess
 
     import rclpy
@@ -320,8 +341,9 @@ def test_sim_params_file_reaches_a_node_process(ros_context: Any, tmp_path: path
 
     path = sim_params_file(tmp_path)
     command = sim.node_command('encoder', {'mode': 'lockstep', 'seed': 3}, [path])
-    assert command.index('--params-file') < command.index('-p')
-    assert command[command.index('--params-file') + 1] == str(path)
+    assert command[command.index('--ros-args') + 1:] == [
+        '-p', 'dropout_probability:=0.1', '-p', 'quantization_deg:=0.01', '-p', 'seed:=3',
+        '-p', "mode:='lockstep'"]
     process = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                stderr=subprocess.DEVNULL)
     try:

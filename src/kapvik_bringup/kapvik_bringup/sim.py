@@ -293,25 +293,26 @@ def _run_plant(executor: Any, runner: Any, pause_at_ns: int) -> None:
 
 def _node_command(role: str, parameters: dict[str, Any],
                   params_files: Sequence[pathlib.Path] = ()) -> list[str]:
-    """The command line `ros2 run <pkg> <exe> --ros-args -p ...` would execute.
-    params_files come first and parameters win over them: a plain `-p` is a `/**` value,
-    which a file's entry for the node would beat, so with files it names the node."""
+    """The command line `ros2 run <pkg> <exe> --ros-args -p ...` would execute for the node
+    of role (a key of NODES) with parameters: its installed executable, else `python -m`.
+    The params files' values for the node come first as `-p`s of their own, resolved here
+    as for a node in this process (node_overrides): a `--params-file` would not let
+    parameters win, since rcl applies a file's `/**` after a node entry that came first."""
+    from kapvik_common.parameters import format_value, params_file_values
+
     package, executable, module, _ = NODES[role]
     installed = pathlib.Path(sys.prefix) / 'lib' / package / executable
     command = [str(installed)] if installed.is_file() else [sys.executable, '-m', module]
     command.append('--ros-args')
-    for path in params_files:
-        command += ['--params-file', str(path)]
-    node = f'{executable}:' if params_files else ''   # the executable's node name
-    for name, value in parameters.items():
-        text = str(value).lower() if isinstance(value, bool) else str(value)
-        command += ['-p', f'{node}{name}:={text}']
+    values = params_file_values(params_files, executable) | parameters   # executable = node
+    for name, value in values.items():
+        command += ['-p', f'{name}:={format_value(value)}']
     return command
 
 
 def node_overrides(role: str, parameters: dict[str, Any],
                    params_files: Sequence[pathlib.Path] = ()) -> list[Any]:
-    """node_command's parameters as parameter_overrides, for a node in this process: the
+    """_node_command's parameters as parameter_overrides, for a node in this process: the
     params files' values for the node (its executable is its name), then parameters."""
     from rclpy.parameter import Parameter
 

@@ -36,6 +36,7 @@ SCALAR_TYPES: dict[str, type] = {'bool': bool, 'integer': int, 'double': float,
                                  'string': str}
 TYPES = tuple(SCALAR_TYPES) + tuple(f'{name}[]' for name in SCALAR_TYPES)
 ALL_NODES = '/**'   # the params-file key that applies to every node
+DOC_DIGITS = 12     # significant digits of the defaults in the docs and params files
 
 
 @dataclass(frozen=True)
@@ -180,14 +181,18 @@ def _parameter_type(spec: ParameterSpec) -> Any:
 
 # -- docs and params files -------------------------------------------------------------------
 
-def format_value(value: Any) -> str:
-    """A value as the docs and the params files write it (YAML flow style)."""
+def format_value(value: Any, digits: int | None = None) -> str:
+    """A value in YAML flow style, as rcl reads it from a params file or a `-p name:=value`;
+    floats exact, or to `digits` significant digits (the docs: 0.003, not the tail of
+    math.degrees(math.radians(0.003)))."""
+    if hasattr(value, 'tolist'):
+        value = value.tolist()   # numpy scalars and arrays
     if isinstance(value, bool):
         return 'true' if value else 'false'
     if isinstance(value, int):
         return str(value)
     if isinstance(value, float):
-        text = f'{value:.12g}'   # 0.003, not math.degrees(math.radians(0.003))'s tail
+        text = repr(value) if digits is None else f'{value:.{digits}g}'
         if not any(character in text for character in '.en'):   # n: nan, inf
             text += '.0'
         elif 'e' in text and '.' not in text:
@@ -196,7 +201,7 @@ def format_value(value: Any) -> str:
     if isinstance(value, str):
         return "'" + value.replace("'", "''") + "'"
     if isinstance(value, (list, tuple)):
-        return '[' + ', '.join(format_value(item) for item in value) + ']'
+        return '[' + ', '.join(format_value(item, digits) for item in value) + ']'
     raise TypeError(f'no parameter value: {value!r}')
 
 
@@ -214,7 +219,7 @@ def describe_default(spec: ParameterSpec, robot: Any) -> str:
     default = spec.default
     if isinstance(default, AtStartUp):
         return default.text
-    text = f'`{format_value(spec.resolve_default(robot))}`'
+    text = f'`{format_value(spec.resolve_default(robot), DOC_DIGITS)}`'
     if isinstance(default, FromDescription):
         text += f' (the description: {default.source})'
     return text
@@ -254,7 +259,8 @@ def params_file_text(parameters: NodeParameters, robot: Any, generator: str) -> 
         if isinstance(spec.default, AtStartUp):
             body += comment(f'{spec.name}: {spec.default.text}', '    ')
         else:
-            body.append(f'    {spec.name}: {format_value(spec.resolve_default(robot))}')
+            value = format_value(spec.resolve_default(robot), DOC_DIGITS)
+            body.append(f'    {spec.name}: {value}')
     if any(not line.lstrip().startswith('#') for line in body):
         lines += ['  ros__parameters:', *body]
     else:   # rcl refuses a ros__parameters key without a value
@@ -315,25 +321,26 @@ def _flatten(values: Mapping[Any, Any], prefix: str, where: str) -> dict[str, An
     return flat
 
 
-def _matches(key: str, node_name: str, namespace: str) -> bool:
-    if key in (ALL_NODES, '**'):
-        return True
-    full_name = namespace.rstrip('/') + '/' + node_name
-    return key.lstrip('/') == full_name.lstrip('/')
+def _node_key(key: str) -> str:
+    """A params-file node key as rcl stores it: `node`, `/node` and `//node` are one key."""
+    return '/' + key.lstrip('/')
 
 
 def params_file_values(paths: Iterable[str | os.PathLike[str]], node_name: str,
                        namespace: str = '/') -> dict[str, Any]:
-    """What the params files set for one node, as rcl applies them: file after file, in
-    each `/**` first and the node's own name after it (the later wins)."""
-    values: dict[str, Any] = {}
+    """What the params files set for one node, as rcl and rclpy apply them: the node keys
+    (`/**`, the node's full name) in the order they first appear across the files, each
+    key's values merged file after file, a later key winning. (So a `/**` that first
+    appears after the node's own key beats it, even from an earlier file.)"""
+    entries: dict[str, dict[str, Any]] = {}
     for path in paths:
-        entries = read_params_file(path)
-        for wildcard in (True, False):
-            for key, parameters in entries.items():
-                if (key in (ALL_NODES, '**')) == wildcard and _matches(key, node_name,
-                                                                       namespace):
-                    values.update(parameters)
+        for key, parameters in read_params_file(path).items():
+            entries.setdefault(_node_key(key), {}).update(parameters)
+    full_name = _node_key(namespace.rstrip('/') + '/' + node_name)
+    values: dict[str, Any] = {}
+    for key, parameters in entries.items():
+        if key in (ALL_NODES, full_name):
+            values.update(parameters)
     return values
 
 
