@@ -5,7 +5,7 @@ planner_node:
   ros__parameters:
     # names of the configurations the planner moves between (informational) (string[], read-only,
     #   from the description: the names of `configurations`)
-    configurations: ['stowage', 'navigation', 'sample_retrieval', 'sample_transfer']
+    configurations: ['stowage', 'navigation', 'sample_retrieval', 'sample_transfer', 'scoop', 'dump']
     # measured joint positions (sensor_msgs/JointState, encoder) (string, read-only)
     joint_state_topic: 'joint_states'
     # rad: a new motion starts only when every reading of the last rest_window s is this close to a
