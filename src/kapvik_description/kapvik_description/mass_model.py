@@ -10,7 +10,9 @@ Newton-Euler and Pinocchio all see the same bodies. What a link carries (brief s
 - the actuator of the next joint as a point mass at the next joint's frame origin: its
   stator is bolted to the distal end of this link (its rotor inertia is the reflected
   G^2 Jm of the next joint, not part of the link);
-- on the last link, the tool (scoop and camera) as a point mass at the tool point.
+- on the last link, the tool (scoop and camera) as a point mass at the tool point, and the
+  payload the tool carries (robot.payload, the sample in the scoop) with its centre of mass
+  and inertia given in the tool frame (which has the last link frame's axes).
 
 The actuator of the first joint sits on the deck and does not move with the arm, so it
 appears in no link.
@@ -96,5 +98,10 @@ def link_inertias(robot: RobotDescription) -> tuple[LinkInertia, ...]:
             bodies.append(point_body(next_joint.actuator_mass, next_joint_origin(next_joint)))
         else:
             bodies.append(point_body(robot.tool.mass, np.array(robot.tool.offset)))
+            if robot.payload is not None and robot.payload.mass > 0.0:
+                bodies.append(_Body(
+                    mass=robot.payload.mass,
+                    com=np.array(robot.tool.offset) + np.array(robot.payload.center_of_mass),
+                    inertia=np.diag(robot.payload.inertia_diagonal)))
         links.append(combine(joint.child_link, bodies))
     return tuple(links)

@@ -272,6 +272,7 @@ class RobotDescription:
     sample: SamplePayload | None = None   # None when the file has no `payload` record
     missions: tuple[Mission, ...] = ()
     routes: tuple[Route, ...] = ()     # described routes that are not report scenarios
+    payload: Payload | None = None     # carried by the tool now (mass_model adds it); None: empty
     clearance: ClearanceSettings | None = None
 
     # -- lookups -------------------------------------------------------------------------
@@ -327,6 +328,17 @@ class RobotDescription:
             if (scenario.start, scenario.goal) == (goal, start):
                 return scenario.reversed()
         return None
+
+    def with_payload(self, payload: Payload | None) -> RobotDescription:
+        """A copy whose tool carries the payload (None: empty scoop); its mass model, URDF and
+        dynamics include it as part of the last link."""
+        if payload is not None:
+            values = (payload.mass, *payload.center_of_mass, *payload.inertia_diagonal)
+            if not all(math.isfinite(value) for value in values) or payload.mass < 0.0 \
+                    or min(payload.inertia_diagonal) < 0.0:
+                raise ValueError(f'payload {payload.name!r}: mass and inertia must be finite '
+                                 f'and >= 0, the centre of mass finite, got {payload}')
+        return dataclasses.replace(self, payload=payload)
 
     def with_arm_lengths(self, variant: str) -> RobotDescription:
         """A copy with the upper arm and forearm lengths of a named variant."""

@@ -168,6 +168,17 @@ class NewtonEuler:
         tip_force / tip_moment (B, 3): what the tool exerts on its environment at the tool
         point, in the last link frame (Craig's f_{N+1}, n_{N+1}); None for free motion.
         """
+        return self.torques_and_base_load(q, qd, qdd, base_acceleration, tip_force,
+                                          tip_moment)[0]
+
+    def torques_and_base_load(self, q: FloatArray, qd: FloatArray, qdd: FloatArray,
+                              base_acceleration: FloatArray,
+                              tip_force: FloatArray | None = None,
+                              tip_moment: FloatArray | None = None
+                              ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """torques() and the end of the inward recursion: (tau (B, dof), f_1 (B, 3),
+        n_1 (B, 3)), the force and moment the base exerts on link 1 at frame 1's origin, in
+        frame 1 (Craig's f_1, n_1; n_1's z component is tau_1)."""
         rotations = self.rotations(q)
         rows = qd.shape[0]
         omega = np.zeros((rows, 3))
@@ -208,7 +219,7 @@ class NewtonEuler:
                 - force @ child_skew
             force = forces[index] + force
             tau[:, index] = moment[:, 2]
-        return tau
+        return tau, force, moment
 
 
 # -- Pinocchio -----------------------------------------------------------------------------
@@ -609,6 +620,28 @@ class ArmDynamics:
         """qd^T M qd / 2, J (the rotors' kinetic energy included)."""
         qd = as_vector(qd, 'qd', self.dof)
         return 0.5 * float(qd @ self.mass_matrix(q) @ qd)
+
+    def base_wrench(self, q: Any, qd: Any, qdd: Any) -> FloatArray:
+        """(6,) [force (N), moment (N m)] the arm exerts on its base (the rover deck) in the
+        base frame, the moment about the base origin: the base wrench of the Newton-Euler
+        recursion, -(R_1 f_1, R_1 n_1 + P_1 x R_1 f_1), in gravity (payload included).
+
+        At rest it is the moving arm's weight, straight down, and that weight's moment about
+        the base. The azimuth actuator sits on the deck and does not move with the arm (brief
+        sec. 3): its weight is not in it. The rotors' own angular momentum (Jm G qd, about
+        1e-3 N m s) is left out, as in M's rigid-body part.
+        """
+        q = as_vector(q, 'q', self.dof)
+        qd = as_vector(qd, 'qd', self.dof)
+        qdd = as_vector(qdd, 'qdd', self.dof)
+        newton_euler = self.kernel.newton_euler
+        _, force, moment = newton_euler.torques_and_base_load(
+            q, qd[None, :], qdd[None, :], np.array([[0.0, 0.0, self.gravity]]))
+        rotation = newton_euler.rotations(q)[0]
+        origin = newton_euler.origins[0]
+        on_link = rotation @ force[0]
+        about_base = rotation @ moment[0] + np.cross(origin, on_link)
+        return cast(FloatArray, -np.concatenate((on_link, about_base)))
 
     def potential_energy(self, q: Any) -> float:
         """Gravitational energy sum m_i g z_i of the link centres of mass, J (0 at z = 0)."""
