@@ -118,15 +118,22 @@ class SpinningGraph:
             self.executor.add_node(node)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, daemon=True)
+
+        self.error: BaseException | None = None
         self._thread.start()
 
     def _spin(self) -> None:
-        while not self._stop.is_set():
-            self.executor.spin_once(timeout_sec=0.01)
+        try:
+            while not self._stop.is_set():
+                self.executor.spin_once(timeout_sec=0.01)
+        except BaseException as error:   # a callback's: the test reports it
+            self.error = error
 
     def stop(self) -> None:
         self._stop.set()
         self._thread.join(timeout=WAIT)
+        if self.error is not None:
+            raise self.error
 
 
 @pytest.fixture
