@@ -149,7 +149,8 @@ def synthetic_run(store: Any, robot: Any, ticks: int, period_ns: int = 10_000_00
             'kapvik_interfaces/msg/PlantStatus'](
             header=header, joint_names=names, saturated=np.abs(command) > limits,
             at_limit=np.zeros(4, dtype=bool), commanded_effort=command,
-            saturation_count=tick, rejected_commands=0, braking=False), ns
+            saturation_count=tick, rejected_commands=0, braking=False,
+            command_publishers=1, command_conflict=False), ns
 
 
 def write_synthetic_bag(path: pathlib.Path, robot: Any, ticks: int = 60,
