@@ -8,10 +8,10 @@ nothing, under the recorder node receiving the same burst of messages in process
 
 from __future__ import annotations
 
+from collections.abc import Callable
 import pathlib
 import tempfile
 import time
-from collections.abc import Callable
 from typing import Any
 
 from benchmarks.common import Row, time_per_call
@@ -71,9 +71,9 @@ def tf_rows(data: bytes) -> list[Row]:
     from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState
 
+    from kapvik_common.joint_state_io import read_joint_vector
     from kapvik_recording import mcap_schema
     from kapvik_recording.tf_cdr import TF_TYPE, TfSerializer, tf_message
-    from kapvik_common.joint_state_io import read_joint_vector
 
     robot = load_description()
     serializer = TfSerializer(robot)

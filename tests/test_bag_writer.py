@@ -21,14 +21,28 @@ import pytest
 import yaml
 
 from bag_helpers import (
-    LATCHED, build_mcap_check, counts, plain, read_with_mcap_ros2, read_with_rosbags,
-    record_live_graph, run_mcap_check, serialize, stamp, synthetic_run, typestore,
-    write_synthetic_bag)
-
+    LATCHED,
+    build_mcap_check,
+    counts,
+    plain,
+    read_with_mcap_ros2,
+    read_with_rosbags,
+    record_live_graph,
+    run_mcap_check,
+    serialize,
+    stamp,
+    synthetic_run,
+    typestore,
+    write_synthetic_bag,
+)
 from kapvik_recording import bag_reader, mcap_schema
 from kapvik_recording.bag_writer import (
-    BagError, BagWriter, QosProfile, parse_qos_profiles, serialize_qos_profiles)
-
+    BagError,
+    BagWriter,
+    QosProfile,
+    parse_qos_profiles,
+    serialize_qos_profiles,
+)
 
 # -- schema text --------------------------------------------------------------------------------
 

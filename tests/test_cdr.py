@@ -14,9 +14,8 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Header  # noqa: E402
 
-from kapvik_interfaces.msg import ControllerState, PlannerStatus, PlantStatus  # noqa: E402
-
 from kapvik_common.cdr import FlatSerializer, serialize_clock, serializer_for  # noqa: E402
+from kapvik_interfaces.msg import ControllerState, PlannerStatus, PlantStatus  # noqa: E402
 
 # frame_id and name lengths that leave every padding case (0-3 bytes before a count,
 # 0-7 before the float64) somewhere in the set

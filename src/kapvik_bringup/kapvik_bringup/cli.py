@@ -8,27 +8,20 @@ a one-line message on stderr.
 from __future__ import annotations
 
 import argparse
-import importlib
-import sys
 from collections.abc import Sequence
+import sys
+from typing import NoReturn
 
 from kapvik_bringup.cli_support import CliError
+from kapvik_bringup.commands import animate, bag, describe, dynamics, kinematics, plan, sim, sweep
 
 # Each module defines register(subparsers): one or more subcommands whose handler takes
 # the parsed arguments and returns the exit code.
-COMMAND_MODULES = (
-    'kapvik_bringup.commands.describe',
-    'kapvik_bringup.commands.kinematics',
-    'kapvik_bringup.commands.dynamics',
-    'kapvik_bringup.commands.plan',
-    'kapvik_bringup.commands.sim',
-    'kapvik_bringup.commands.bag',
-    'kapvik_bringup.commands.sweep',
-)
+COMMAND_MODULES = (describe, kinematics, dynamics, plan, sim, bag, animate, sweep)
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit code 2 (as argparse does)
+    def error(self, message: str) -> NoReturn:  # one line, exit code 2 (as argparse does)
         self.exit(2, f'{self.prog}: error: {message}\n')
 
 
@@ -36,13 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog='kapvik', description=__doc__.splitlines()[0])
     subparsers = parser.add_subparsers(dest='command', required=True, metavar='COMMAND',
                                        parser_class=_Parser)
-    for module_name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(module_name)
-        except ModuleNotFoundError as error:
-            if error.name == module_name:  # a command not written yet
-                continue
-            raise
+    for module in COMMAND_MODULES:
         module.register(subparsers)
     return parser
 

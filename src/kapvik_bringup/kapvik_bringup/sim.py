@@ -42,6 +42,8 @@ NODES = {
     'planner': ('kapvik_planner', 'planner_node', 'kapvik_planner.planner_node', 'PlannerNode'),
     'recorder': ('kapvik_recording', 'recorder_node', 'kapvik_recording.recorder_node',
                  'RecorderNode'),
+    'foxglove_bridge': ('kapvik_foxglove_bridge', 'foxglove_bridge',
+                        'kapvik_foxglove_bridge.bridge_node', 'FoxgloveBridgeNode'),
 }
 MODES = ('lockstep', 'realtime')
 # Reference bags leave out what can be derived (/tf, /clock) or is only diagnostic.
@@ -85,6 +87,7 @@ class SimOptions:
     # ROS 2 params files for the nodes (`/**` or node-name keys); the run's own parameters
     # (mode, seed, start configuration, the flags given) win over them.
     params_files: tuple[pathlib.Path, ...] = ()
+    foxglove_port: int | None = None     # serve the graph to Foxglove on this port (0: any)
     timeout: float = 900.0               # wall s for one scenario
     progress: Callable[[str], None] | None = None
 
@@ -136,6 +139,8 @@ def node_parameters(role: str, scenario: Route, options: SimOptions) -> dict[str
         parameters.update(output=str(options.bag))
         if options.lean_bag:
             parameters.update(derive_tf=False, exclude=list(LEAN_BAG_EXCLUDE))
+    elif role == 'foxglove_bridge':
+        parameters.update(port=options.foxglove_port)
     return parameters
 
 
@@ -156,6 +161,8 @@ def roles(options: SimOptions) -> list[str]:
     selected = ['description', 'plant', 'encoder', 'controller', 'planner']
     if options.bag is not None:
         selected.append('recorder')
+    if options.foxglove_port is not None:
+        selected.append('foxglove_bridge')
     return selected
 
 

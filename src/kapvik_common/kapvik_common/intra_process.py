@@ -28,12 +28,13 @@ subscribers, who must not change it (nor may the publisher).
 
 from __future__ import annotations
 
-import time
-import weakref
 from collections import deque
 from collections.abc import Callable
-from typing import Any
+import time
+from typing import Any, cast
+import weakref
 
+from rclpy.clock import ROSClock
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.qos import QoSProfile
@@ -90,7 +91,7 @@ class IntraProcessBus:
         if id(node) in self._clock_nodes or not node.get_parameter('use_sim_time').value:
             return
         self._clock_nodes.add(id(node))
-        self._time_source.attach_clock(node.get_clock())
+        self._time_source.attach_clock(cast(ROSClock, node.get_clock()))   # sim time: a ROSClock
         # its own TimeSource's /clock reader counts as a reader on the bus; the bus's one
         # TimeSource sets every member's clock
         self._readers[CLOCK_TOPIC] = self._readers.get(CLOCK_TOPIC, 0) + 1

@@ -16,11 +16,11 @@ Command line (`make urdf` runs the first)::
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
 import math
 import pathlib
 import sys
 import xml.etree.ElementTree as ElementTree
-from collections.abc import Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -105,7 +105,7 @@ def _sub(parent: ElementTree.Element, tag: str, **attributes: str) -> ElementTre
 
 
 def _origin(parent: ElementTree.Element, xyz: Sequence[float] | FloatArray,
-            rpy: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
+            rpy: Sequence[float] | FloatArray = (0.0, 0.0, 0.0)) -> None:
     _sub(parent, 'origin', xyz=vector_text(xyz), rpy=vector_text(rpy))
 
 
@@ -136,7 +136,7 @@ def generate_urdf(robot: RobotDescription) -> str:
         _sub(_sub(root, 'material', name=name), 'color', rgba=rgba)
     _sub(root, 'link', name=robot.base_frame)
     parent = robot.base_frame
-    for index, (joint, inertia) in enumerate(zip(robot.joints, link_inertias(robot))):
+    for index, (joint, inertia) in enumerate(zip(robot.joints, link_inertias(robot), strict=True)):
         link = _sub(root, 'link', name=joint.child_link)
         _inertial(link, inertia)
         _cylinder(link, f'{joint.name}_housing', HOUSING_RADIUS, HOUSING_LENGTH,

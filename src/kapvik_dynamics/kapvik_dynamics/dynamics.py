@@ -28,9 +28,9 @@ An ArmDynamics holds mutable Pinocchio workspaces: one instance per thread.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 import functools
 import math
-from collections.abc import Callable, Mapping
 from types import MappingProxyType
 from typing import Any, cast
 
@@ -89,7 +89,7 @@ def _rotate(rows: FloatArray, rotation: FloatArray) -> FloatArray:
     """rows @ rotation: one rotation (3, 3) for every row, or one per row (B, 3, 3)."""
     if rotation.ndim == 2:
         return rows @ rotation
-    return np.einsum('bi,bij->bj', rows, rotation)
+    return cast(FloatArray, np.einsum('bi,bij->bj', rows, rotation))
 
 
 def _cross(left: FloatArray, right: FloatArray) -> FloatArray:
@@ -243,17 +243,6 @@ class _PinocchioWorkspace:
         self.rigid_data = self.rigid.createData()
         self.rigid_free_data = self.rigid_free.createData()
         self.tool_frame = tool_frame_id(self.full, robot.tool_frame)
-        # older Pinocchio releases fill only the upper triangle of M (4.1 fills both)
-        probe = self.pin.crba(self.full, self.full_data, np.linspace(0.3, 0.9, robot.dof))
-        self.crba_upper_only = not np.array_equal(probe, probe.T)
-
-
-def _pinocchio_available() -> bool:
-    try:
-        import pinocchio  # noqa: F401
-    except ImportError:
-        return False
-    return True
 
 
 # -- the unchecked kernel ------------------------------------------------------------------
@@ -282,16 +271,10 @@ class DynamicsKernel:
         self._no_base_acceleration = np.zeros((1, 3))
         self._identity = np.eye(self.dof)
         self._zeros = np.zeros(self.dof)
-        if backend == 'pinocchio' or (backend == 'auto' and _pinocchio_available()):
-            self.pinocchio: _PinocchioWorkspace | None = _PinocchioWorkspace(
-                robot, gravity, mass_scale)
-        else:
-            self.pinocchio = None
-        if backend == 'auto':
-            choice = dict(AUTO_BACKENDS) if self.pinocchio is not None else \
-                {site: 'numpy' for site in CALL_SITES}
-        else:
-            choice = {site: backend for site in CALL_SITES}
+        choice = dict(AUTO_BACKENDS) if backend == 'auto' else \
+            {site: backend for site in CALL_SITES}
+        self.pinocchio = _PinocchioWorkspace(robot, gravity, mass_scale) \
+            if 'pinocchio' in choice.values() else None
         self.backends: Mapping[str, str] = MappingProxyType(choice)
         # bind each call site to its implementation once, so that calls pay no dispatch
         for site in CALL_SITES:
@@ -370,8 +353,8 @@ class DynamicsKernel:
             ) -> FloatArray:
         """One NE row (dof,)."""
         base = self._base_acceleration if gravity else self._no_base_acceleration
-        return self.newton_euler.torques(q, qd[None, :], qdd[None, :], base,
-                                         tip_force, tip_moment)[0]
+        return cast(FloatArray, self.newton_euler.torques(q, qd[None, :], qdd[None, :], base,
+                                                          tip_force, tip_moment)[0])
 
     def _mass_matrix_and_bias_numpy(self, q: FloatArray, qd: FloatArray
                                     ) -> tuple[FloatArray, FloatArray]:
@@ -446,42 +429,42 @@ class DynamicsKernel:
                 work.rigid, work.rigid_data, q, work.tool_frame,
                 work.pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
             tau = tau - jacobian.T @ wrench
-        return tau
+        return cast(FloatArray, tau)
 
     def _mass_matrix_pinocchio(self, q: FloatArray) -> FloatArray:
         work = self.pinocchio
         assert work is not None
-        matrix = work.pin.crba(work.full, work.full_data, q)
-        if work.crba_upper_only:
-            matrix = np.triu(matrix) + np.triu(matrix, 1).T
-        return matrix
+        return cast(FloatArray, work.pin.crba(work.full, work.full_data, q))   # both triangles
 
     def _coriolis_matrix_pinocchio(self, q: FloatArray, qd: FloatArray) -> FloatArray:
         work = self.pinocchio
         assert work is not None
-        return work.pin.computeCoriolisMatrix(work.rigid_free, work.rigid_free_data, q, qd)
+        return cast(FloatArray, work.pin.computeCoriolisMatrix(
+            work.rigid_free, work.rigid_free_data, q, qd))
 
     def _coriolis_torque_pinocchio(self, q: FloatArray, qd: FloatArray) -> FloatArray:
         work = self.pinocchio
         assert work is not None
-        return work.pin.nonLinearEffects(work.rigid_free, work.rigid_free_data, q, qd)
+        return cast(FloatArray, work.pin.nonLinearEffects(
+            work.rigid_free, work.rigid_free_data, q, qd))
 
     def _gravity_torque_pinocchio(self, q: FloatArray) -> FloatArray:
         work = self.pinocchio
         assert work is not None
-        return work.pin.computeGeneralizedGravity(work.rigid, work.rigid_data, q)
+        return cast(FloatArray, work.pin.computeGeneralizedGravity(work.rigid, work.rigid_data, q))
 
     def _inverse_dynamics_pinocchio(self, q: FloatArray, qd: FloatArray, qdd: FloatArray
                                     ) -> FloatArray:
         work = self.pinocchio
         assert work is not None
-        return work.pin.rnea(work.full, work.full_data, q, qd, qdd)   # includes armature qdd
+        # includes the armature term G^2 Jm qdd
+        return cast(FloatArray, work.pin.rnea(work.full, work.full_data, q, qd, qdd))
 
     def _forward_dynamics_pinocchio(self, q: FloatArray, qd: FloatArray, tau: FloatArray
                                     ) -> FloatArray:
         work = self.pinocchio
         assert work is not None
-        return work.pin.aba(work.full, work.full_data, q, qd, tau)
+        return cast(FloatArray, work.pin.aba(work.full, work.full_data, q, qd, tau))
 
 
 # -- the public model ----------------------------------------------------------------------
@@ -492,9 +475,8 @@ class ArmDynamics:
     gravity: m/s^2 along -z of the base (default robot.gravity). mass_scale multiplies every
     link mass and inertia, friction_scale both Coulomb levels (the plant runs perturbed
     against the controller's nominal model); the rotor inertia G^2 Jm is not scaled.
-    backend: 'numpy' (our NE), 'pinocchio', or 'auto' (AUTO_BACKENDS per call site; numpy
-    everywhere when Pinocchio is not importable). Inputs are validated: a wrong shape, NaN
-    or inf raises ValueError naming the argument.
+    backend: 'numpy' (our NE), 'pinocchio', or 'auto' (AUTO_BACKENDS per call site).
+    Inputs are validated: a wrong shape, NaN or inf raises ValueError naming the argument.
     """
 
     def __init__(self, robot: RobotDescription, *, gravity: float | None = None,
@@ -571,7 +553,7 @@ class ArmDynamics:
         if smoothing > 0.0:
             level = np.where(qd >= 0.0, self.kernel.friction_positive,
                              -self.kernel.friction_negative)
-            return level * np.tanh(qd / smoothing)
+            return cast(FloatArray, level * np.tanh(qd / smoothing))
         return self.kernel.coulomb(qd)
 
     def inverse_dynamics(self, q: Any, qd: Any, qdd: Any, *, friction_velocity: Any = None
@@ -649,4 +631,5 @@ class ArmDynamics:
         rotations, origins = newton_euler.placements(as_vector(q, 'q', self.dof))
         return self.gravity * math.fsum(
             mass * (origins[index, 2] + rotations[index, 2] @ com)
-            for index, (mass, com) in enumerate(zip(newton_euler.masses, newton_euler.coms)))
+            for index, (mass, com) in enumerate(
+                zip(newton_euler.masses, newton_euler.coms, strict=True)))

@@ -23,10 +23,10 @@ in the arm plane, measured from e_r towards e_z. It is the 4th controllable coor
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+import math
+from typing import Any, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -148,7 +148,7 @@ class Kinematics:
             raise ValueError(f'the Kapvik kinematics needs {DOF} joints, '
                              f'the robot has {robot.dof}')
         rows = [joint.mdh for joint in robot.joints]
-        for index, (row, alpha) in enumerate(zip(rows, REQUIRED_ALPHA)):
+        for index, (row, alpha) in enumerate(zip(rows, REQUIRED_ALPHA, strict=True)):
             if abs(row.alpha - alpha) > ALPHA_TOLERANCE:
                 raise ValueError(
                     f'joint {robot.joints[index].name}: alpha = {math.degrees(row.alpha):g} deg, '
@@ -281,7 +281,8 @@ class Kinematics:
         if not batch:
             _, q2, q3, q4 = array.tolist()
             return _wrap(q2 + q3 + q4 + self._pitch_offset)
-        return (array[:, 1:].sum(axis=1) + self._pitch_offset + math.pi) % TWO_PI - math.pi
+        return cast(FloatArray,
+                    (array[:, 1:].sum(axis=1) + self._pitch_offset + math.pi) % TWO_PI - math.pi)
 
     # -- Jacobians ---------------------------------------------------------------------------
 
@@ -324,7 +325,7 @@ class Kinematics:
 
     def manipulability(self, q: ArrayLike) -> float | FloatArray:
         """|det J_reduced| = sqrt(det(J_r J_r^T)) in m^3: zero exactly at the singularities."""
-        return np.abs(np.linalg.det(self.reduced_jacobian(q)))[()]
+        return cast(float | FloatArray, np.abs(np.linalg.det(self.reduced_jacobian(q)))[()])
 
     def singularities(self, q: ArrayLike, tolerance: float = 1e-6) -> tuple[str, ...]:
         """Which factors of det J_reduced = -L1 L2 U sin(theta_3) vanish at q (within tolerance).
@@ -468,7 +469,7 @@ class Kinematics:
         # Plain floats: four numpy reductions here would cost more than the whole solve.
         values, within = [], True
         for angle, offset, lower, upper in zip(theta, self._offset_list, self._lower_list,
-                                               self._upper_list):
+                                               self._upper_list, strict=True):
             value = _wrap(angle - offset)
             for candidate in (value, value + TWO_PI, value - TWO_PI):
                 if lower <= candidate <= upper:   # a turn away, if that lands inside the limits

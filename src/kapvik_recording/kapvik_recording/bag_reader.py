@@ -11,25 +11,31 @@ complete record: every finished chunk is recovered.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
 import heapq
 import pathlib
 import struct
-from collections.abc import Iterable, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
 from typing import IO, Any
 
-import numpy as np
-import numpy.typing as npt
-import yaml
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
 from mcap.records import Channel, Chunk, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.summary import Summary
+import numpy as np
+import numpy.typing as npt
+import yaml
 
 from kapvik_common.cdr import NANOSECONDS
 from kapvik_recording.bag_writer import (
-    METADATA_FILE, METADATA_KEY, METADATA_RECORD, BagError, QosProfile, parse_qos_profiles)
+    METADATA_FILE,
+    METADATA_KEY,
+    METADATA_RECORD,
+    BagError,
+    QosProfile,
+    parse_qos_profiles,
+)
 
 FloatArray = npt.NDArray[np.float64]
 # What a cut-off file raises inside its last record.

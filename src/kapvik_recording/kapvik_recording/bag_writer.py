@@ -24,16 +24,16 @@ Topics without messages still appear in metadata.yaml with a count of 0.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping, Sequence
 import dataclasses
+from dataclasses import dataclass
 import os
 import pathlib
-from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
 from types import TracebackType
 from typing import Any
 
-import yaml
 from mcap.writer import CompressionType, Writer
+import yaml
 
 from kapvik_common.cdr import NANOSECONDS
 from kapvik_recording import mcap_schema

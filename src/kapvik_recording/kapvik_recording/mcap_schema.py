@@ -27,13 +27,13 @@ Types without an installed .msg (tf2_msgs has no wheel here) can be given as tex
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 import functools
 import importlib
 import os
 import pathlib
 import re
 import sys
-from collections.abc import Mapping, Sequence
 from typing import Any, Literal
 
 from kapvik_common.cdr import NANOSECONDS

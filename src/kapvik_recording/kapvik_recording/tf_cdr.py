@@ -17,18 +17,24 @@ joint state's stamp.
 
 from __future__ import annotations
 
-import math
-import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
+import math
+import struct
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 from kapvik_common.cdr import (
-    CDR_LITTLE_ENDIAN, NANOSECONDS, UINT32_LE, cdr_string, padding, read_string,
-    read_string_sequence)
+    CDR_LITTLE_ENDIAN,
+    NANOSECONDS,
+    UINT32_LE,
+    cdr_string,
+    padding,
+    read_string,
+    read_string_sequence,
+)
 from kapvik_common.joint_state_io import read_joint_vector
 from kapvik_description import RobotDescription
 from kapvik_dynamics.kinematics import Kinematics
@@ -81,7 +87,7 @@ def tf_message(frames: Sequence[tuple[str, str]], transforms: FloatArray, stamp_
     sec, nanosec = divmod(stamp_ns, NANOSECONDS)
     stamp = {'sec': sec, 'nanosec': nanosec}
     result = []
-    for (parent, child), transform in zip(frames, np.asarray(transforms).tolist()):
+    for (parent, child), transform in zip(frames, np.asarray(transforms).tolist(), strict=True):
         x, y, z, qx, qy, qz, qw = pose_values(transform)
         result.append({
             'header': {'stamp': stamp, 'frame_id': parent},
@@ -98,8 +104,9 @@ class ArmTransforms:
         self.robot = robot
         self.kinematics = Kinematics(robot)
         parents = (robot.base_frame,) + tuple(joint.child_link for joint in robot.joints[:-1])
-        self.frames = tuple(zip(parents, (joint.child_link for joint in robot.joints))) + (
-            (robot.joints[-1].child_link, robot.tool_frame),)
+        children = tuple(joint.child_link for joint in robot.joints)
+        self.frames = (*zip(parents, children, strict=True),
+                       (robot.joints[-1].child_link, robot.tool_frame))
         tool = np.eye(4)
         tool[:3, 3] = robot.tool.offset   # the tool point shares frame 4's orientation
         self.tool_transform = tool
@@ -233,8 +240,9 @@ class TfSerializer:
         sec, nanosec = divmod(stamp_ns, NANOSECONDS)
         values: list[Any] = [CDR_LITTLE_ENDIAN, len(self._name_parts)]
         extend = values.extend
+        # the joints' parts; the last name part (the fixed tool frame) follows the loop
         for part, (translation, sin_alpha, cos_alpha, offset), theta in zip(
-                self._name_parts, self._joint_constants, thetas):
+                self._name_parts, self._joint_constants, thetas, strict=False):
             half = 0.5 * (theta + offset)
             sin_theta, cos_theta = math.sin(half), math.cos(half)
             sign = 1.0 if cos_alpha * cos_theta >= 0.0 else -1.0

@@ -13,8 +13,14 @@ import numpy as np
 import numpy.typing as npt
 
 from kapvik_bringup.cli_support import (
-    CliError, add_common_flags, angle_out, format_vector, parse_vector, print_json,
-    robot_from_args)
+    CliError,
+    add_common_flags,
+    angle_out,
+    format_vector,
+    parse_vector,
+    print_json,
+    robot_from_args,
+)
 from kapvik_dynamics.kinematics import Kinematics, UnreachableError, rpy_from_rotation
 
 FloatArray = npt.NDArray[np.float64]
@@ -85,7 +91,8 @@ def _pose(name: str, pose: FloatArray, degrees: bool) -> dict[str, Any]:
 
 def forward(kinematics: Kinematics, q: FloatArray, degrees: bool) -> dict[str, Any]:
     poses = kinematics.frame_poses(q)
-    frames = [_pose(name, pose, degrees) for name, pose in zip(kinematics.frame_names, poses)]
+    frames = [_pose(name, pose, degrees)
+              for name, pose in zip(kinematics.frame_names, poses, strict=True)]
     return {
         'angle_unit': 'deg' if degrees else 'rad',
         'q': angle_out(q, degrees),

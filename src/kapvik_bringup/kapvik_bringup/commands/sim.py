@@ -54,6 +54,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="encoder noise per reading (deg; default: the description's)")
     parser.add_argument('--lean', action='store_true',
                         help='leave derivable topics (/tf, /clock, /rosout) out of the bags')
+    parser.add_argument('--foxglove', type=int, nargs='?', const=8765, default=None,
+                        metavar='PORT',
+                        help='serve the graph live to Foxglove on ws://127.0.0.1:PORT '
+                             '(default port 8765; 0: any free port); see --mode realtime')
     parser.add_argument('--params-file', dest='params_files', action='append', default=[],
                         type=pathlib.Path, metavar='FILE',
                         help='ROS 2 params file for the nodes (keys: node names or /**; '
@@ -94,6 +98,8 @@ def run(args: argparse.Namespace) -> int:
                 _remove_bag(args.out / 'bags' / name)
     if args.bag is not None and args.bag.exists():
         raise CliError(f'{args.bag} exists; choose another --bag path')
+    if args.foxglove is not None and not 0 <= args.foxglove <= 65535:
+        raise CliError(f'--foxglove PORT must be in [0, 65535], got {args.foxglove}')
 
     isolate_ros_environment()
     options = SimOptions(seed=args.seed, mode=args.mode, processes=args.processes,
@@ -103,6 +109,7 @@ def run(args: argparse.Namespace) -> int:
                          mismatch=mismatch, kp=args.kp, kv=args.kv,
                          encoder_noise_deg=args.encoder_noise_deg,
                          params_files=_params_files(args.params_files),
+                         foxglove_port=args.foxglove,
                          progress=None if args.json else _progress)
     try:
         results = run_scenarios(robot, names, options, out_dir=args.out)
