@@ -14,6 +14,7 @@
   <exec_depend>kapvik_encoder_sim</exec_depend>
   <exec_depend>kapvik_planner</exec_depend>
   <exec_depend>kapvik_controller</exec_depend>
+  <exec_depend>kapvik_foxglove_bridge</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
