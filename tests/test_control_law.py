@@ -10,11 +10,11 @@ import pytest
 
 from kapvik_controller.control_law import ComputedTorqueController, ControlOutput
 from kapvik_controller.estimator import JointMode, JointStateEstimator
-from kapvik_controller.reference import Reference, SampledTrajectory, hold
+from kapvik_controller.reference import InterpolatedTrajectory, Reference, hold
 from kapvik_dynamics.dynamics import ArmDynamics
 from kapvik_dynamics.plant import ArmPlant
 from kapvik_encoder_sim.encoder_model import EncoderModel
-from kapvik_planner.trajectory import LspbTrajectory, sample_at_rate
+from kapvik_planner.trajectory import LspbTrajectory, knot_points
 
 LEAD = 1.0      # s the arm holds before the trajectory starts (the planner's reaction time)
 TAIL = 3.0      # s after the trajectory's end
@@ -30,13 +30,13 @@ def make_controller(robot, *, mass_scale=1.0, **options):
 
 
 def scenario_trajectory(robot, name):
-    """The scenario's LSPB via-point trajectory, sampled at the control rate like the
-    planner publishes it, starting after LEAD."""
+    """The scenario's LSPB via-point trajectory as the planner publishes it (its knots,
+    positions and velocities), starting after LEAD."""
     route = robot.scenario(name)
     lspb = LspbTrajectory(np.array(route.via_points), np.array(route.segment_times),
                           robot.max_accelerations * route.acceleration_scale)
-    times, (q, qd, qdd) = sample_at_rate(lspb, robot.control.rate)
-    return SampledTrajectory(LEAD, times, q, qd, qdd), np.array(route.via_points[0])
+    times_ns, q, qd = knot_points(lspb)
+    return InterpolatedTrajectory(LEAD, times_ns / 1e9, q, qd), np.array(route.via_points[0])
 
 
 def closed_loop(robot, name, *, seed=1, mass_scale=1.0, friction_scale=1.0):
@@ -227,24 +227,32 @@ def test_bad_settings_are_refused_by_name(robot, arguments, message):
 
 # -- the reference -------------------------------------------------------------------------
 
-def small_trajectory(start_time=2.0):
+def small_trajectory(start_time=2.0, fields=('velocities', 'accelerations')):
     times = np.array([0.0, 0.01, 0.02, 0.03])
     positions = np.array([[0.0, 1.0], [0.1, 1.1], [0.3, 1.2], [0.6, 1.2]])
-    velocities = np.array([[0.0, 0.0], [20.0, 10.0], [25.0, 5.0], [0.0, 0.0]])
-    accelerations = np.array([[2e3, 1e3], [1e3, -5e2], [-2e3, -5e2], [0.0, 0.0]])
-    return SampledTrajectory(start_time, times, positions, velocities, accelerations)
+    optional = {'velocities': np.array([[0.0, 0.0], [20.0, 10.0], [25.0, 5.0], [0.0, 0.0]]),
+                'accelerations': np.array([[2e3, 1e3], [1e3, -5e2], [-2e3, -5e2], [0.0, 0.0]])}
+    return InterpolatedTrajectory(start_time, times, positions,
+                                  *(optional[field] for field in fields))
 
 
-def test_reference_is_exact_at_samples_linear_between_and_at_rest_outside():
+def test_reference_is_exact_at_points_interpolated_between_and_at_rest_outside():
     trajectory = small_trajectory()
+    assert trajectory.interpolation == 'quintic'
     sample = trajectory.sample(2.02)
-    assert sample.positions.tolist() == [0.3, 1.2] and sample.tracking
-    assert sample.velocities.tolist() == [25.0, 5.0]
-    assert trajectory.sample(2.0 + 0.02 + 1e-12).positions.tolist() == [0.3, 1.2]
-    middle = trajectory.sample(2.015)
+    assert sample.positions == pytest.approx([0.3, 1.2], abs=1e-15) and sample.tracking
+    assert sample.velocities == pytest.approx([25.0, 5.0], abs=1e-12)
+    assert sample.accelerations == pytest.approx([-2e3, -5e2], abs=1e-9)
+    # a ulp-level tick just after the point moves on from it at the point's velocity
+    assert trajectory.sample(2.0 + 0.02 + 1e-12).positions == pytest.approx(
+        [0.3 + 25e-12, 1.2 + 5e-12], abs=1e-14)
+    linear = small_trajectory(fields=())
+    assert linear.interpolation == 'linear'
+    middle = linear.sample(2.015)
     assert middle.positions == pytest.approx([0.2, 1.15])
-    assert middle.velocities == pytest.approx([22.5, 7.5])
-    assert middle.accelerations == pytest.approx([-500.0, -500.0])
+    assert middle.velocities == pytest.approx([20.0, 10.0])
+    assert np.all(middle.accelerations == 0.0)
+    trajectory = linear
     before, after = trajectory.sample(1.0), trajectory.sample(5.0)
     assert before.positions.tolist() == [0.0, 1.0] and not before.tracking
     assert after.positions.tolist() == [0.6, 1.2] and not after.tracking
@@ -268,7 +276,8 @@ def test_reference_arrays_are_read_only():
     (lambda a: a.update(times=[-0.01, 0.0, 0.01, 0.02]), '>= 0'),
     (lambda a: a.update(positions=np.zeros((3, 2))), 'positions'),
     (lambda a: a.update(velocities=np.full((4, 2), math.nan)), 'velocities'),
-    (lambda a: a.update(accelerations=np.zeros((4, 3))), 'accelerations'),
+    (lambda a: a.update(accelerations=np.zeros((4, 3))), 'disagree on the joint count'),
+    (lambda a: a.update(velocities=None), 'accelerations need velocities'),
     (lambda a: a.update(start=math.inf), 'start time'),
     (lambda a: a.update(times=[]), 'at least one point'),
 ])
@@ -278,8 +287,9 @@ def test_reference_refuses_malformed_trajectories(change, message):
                  'accelerations': np.zeros((4, 2))}
     change(arguments)
     with pytest.raises(ValueError, match=message):
-        SampledTrajectory(arguments['start'], arguments['times'], arguments['positions'],
-                          arguments['velocities'], arguments['accelerations'])
+        InterpolatedTrajectory(arguments['start'], arguments['times'],
+                               arguments['positions'], arguments['velocities'],
+                               arguments['accelerations'])
 
 
 def test_hold_is_at_rest_and_refuses_non_finite_positions():

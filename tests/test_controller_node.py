@@ -19,7 +19,7 @@ from kapvik_controller.controller_node import LATCHED_QOS, LOOP_QOS, ControllerN
 from kapvik_common.joint_state_io import joint_state_msg
 from kapvik_dynamics.plant import ArmPlant
 from kapvik_encoder_sim.encoder_model import EncoderModel
-from kapvik_planner.trajectory import LspbTrajectory, sample_at_rate
+from kapvik_planner.trajectory import LspbTrajectory, knot_points
 
 PERIOD_NS = 10_000_000
 
@@ -94,15 +94,13 @@ def trajectory_message(robot, start, goal, duration, start_ns):
     acceleration = 4.0 * np.abs(goal - start) / duration ** 2 + 1e-6
     lspb = LspbTrajectory(np.array([start, goal]), np.array([duration]),
                           np.maximum(acceleration, 1e-6))
-    times, (q, qd, qdd) = sample_at_rate(lspb, robot.control.rate)
+    times_ns, q, qd = knot_points(lspb)   # as the planner publishes it: the knots
     msg = JointTrajectory()
     msg.header.stamp = stamp(start_ns)
     msg.joint_names = list(robot.joint_names)
-    for index, time in enumerate(times):
-        whole = int(round(time * 1e9))
+    for index, whole in enumerate(times_ns.tolist()):
         msg.points.append(JointTrajectoryPoint(
             positions=q[index].tolist(), velocities=qd[index].tolist(),
-            accelerations=qdd[index].tolist(),
             time_from_start=Duration(sec=whole // 10 ** 9, nanosec=whole % 10 ** 9)))
     return msg, lspb
 
@@ -119,8 +117,10 @@ def test_lockstep_answers_each_reading_with_its_stamp_and_tracks(robot, ros_cont
     node, arm, executor = make_graph(robot, ros_context, start=start)
     goal = start + np.array([0.0, 0.0, math.radians(0.5), 0.0])
     msg, lspb = trajectory_message(robot, start, goal, 2.0, 50 * PERIOD_NS)
+    assert len(msg.points) == 4               # start, blend end, blend start, goal
     arm.trajectories.publish(msg)
     assert spin_until(executor, lambda: node.trajectory is not None, 5.0)
+    assert node.trajectory.interpolation == 'cubic'
     run_ticks(arm, executor, 320)
     assert spin_until(executor, lambda: len(arm.states) >= 320, 5.0)
     # one command per reading, stamped with the reading's stamp, in order
@@ -132,8 +132,14 @@ def test_lockstep_answers_each_reading_with_its_stamp_and_tracks(robot, ros_cont
     # holding before the start, tracking during, holding the goal after
     assert not states[40 * PERIOD_NS].tracking and states[100 * PERIOD_NS].tracking
     assert not states[300 * PERIOD_NS].tracking
-    reference = lspb.sample(1.0)[0]
-    assert np.array(states[150 * PERIOD_NS].reference_position) == pytest.approx(reference)
+    for tick in (60, 100, 150, 249):   # the cubic through the knots is the LSPB itself
+        q, qd, qdd = lspb.sample((tick - 50) * PERIOD_NS * 1e-9)
+        np.testing.assert_allclose(states[tick * PERIOD_NS].reference_position, q, rtol=0,
+                                   atol=1e-11)
+        np.testing.assert_allclose(states[tick * PERIOD_NS].reference_velocity, qd, rtol=0,
+                                   atol=1e-11)
+        np.testing.assert_allclose(states[tick * PERIOD_NS].reference_acceleration, qdd,
+                                   rtol=0, atol=1e-9)
     assert np.array(states[300 * PERIOD_NS].reference_position) == pytest.approx(goal)
     # the arm went there: true error after the motion far below the encoder noise
     final = arm.truth[319 * PERIOD_NS]
@@ -192,13 +198,19 @@ def test_bad_trajectories_are_rejected_and_the_hold_goes_on(robot, ros_context):
         return msg
 
     def swap_times(msg):
-        msg.points[3].time_from_start, msg.points[4].time_from_start = \
-            msg.points[4].time_from_start, msg.points[3].time_from_start
+        msg.points[1].time_from_start, msg.points[2].time_from_start = \
+            msg.points[2].time_from_start, msg.points[1].time_from_start
+
+    def nan_acceleration(msg):
+        for point in msg.points:
+            point.accelerations = [0.0] * 4
+        msg.points[1].accelerations = [0.0, math.nan, 0.0, 0.0]
     bad = [
         variant(lambda msg: setattr(msg, 'joint_names', ['a', 'b', 'c', 'd'])),
         variant(lambda msg: setattr(msg.points[2], 'positions', [0.0, 0.0, 0.0])),
         variant(lambda msg: setattr(msg.points[2], 'velocities', [])),
-        variant(lambda msg: setattr(msg.points[5], 'accelerations', [0.0, math.nan, 0.0, 0.0])),
+        variant(lambda msg: setattr(msg.points[2], 'accelerations', [0.0] * 4)),  # one only
+        variant(nan_acceleration),
         variant(swap_times),
         variant(lambda msg: setattr(msg, 'points', [])),
     ]
@@ -213,7 +225,7 @@ def test_bad_trajectories_are_rejected_and_the_hold_goes_on(robot, ros_context):
     order = [3, 2, 1, 0]
     reordered.joint_names = [robot.joint_names[index] for index in order]
     for point in reordered.points:
-        for field in ('positions', 'velocities', 'accelerations'):
+        for field in ('positions', 'velocities'):
             values = list(getattr(point, field))
             setattr(point, field, [values[index] for index in order])
     arm.trajectories.publish(reordered)

@@ -186,7 +186,7 @@ class NodeProcess:
     def __init__(self, role: str, parameters: dict[str, Any], log: pathlib.Path) -> None:
         self.log_path = log
         self.log = open(log, 'wb')   # closed in stop()
-        self.process = subprocess.Popen(sim._node_command(role, parameters),
+        self.process = subprocess.Popen(sim.node_command(role, parameters),
                                         stdin=subprocess.DEVNULL, stdout=self.log,
                                         stderr=subprocess.STDOUT)
 
@@ -375,7 +375,7 @@ def test_dropouts_and_bursts_are_predicted_through_and_flagged(robot, ros_contex
                           remap) as (executor, nodes), \
             on_executor(executor, relay.node), \
             probe_on(executor, ros_context, sim_time=True) as probe:
-        sim._start_clock(executor, probe.node)
+        sim.start_clock(executor, probe.node)
         wait_for_move(executor, probe, scenario.goal)
         end_ns = round(DROPOUT_RUN * NANOSECONDS)
         assert spin_until(executor, lambda: bool(probe.clock_ns)
@@ -425,7 +425,7 @@ def test_lockstep_survives_losing_the_very_first_reading(robot, ros_context):
     with in_process_graph(ros_context, scenario, options, ('plant', 'encoder', 'controller'),
                           overrides) as (executor, nodes), \
             probe_on(executor, ros_context, sim_time=True) as probe:
-        sim._start_clock(executor, probe.node)
+        sim.start_clock(executor, probe.node)
         assert spin_until(executor, lambda: len(probe.clock_ns) > 100, 60.0), (
             f'time stopped at {probe.clock_ns[-1:]} ns; controller rejected '
             f'{nodes["controller"].rejected_readings} readings')
@@ -473,7 +473,7 @@ def test_request_flood_is_answered_and_the_motion_finishes_unharmed(robot, ros_c
         action = ActionClient(probe.node, MoveAction, 'move_to_configuration')
         assert spin_until(executor, action.server_is_ready, 30.0)
         assert spin_until(executor, probe.move.service_is_ready, 30.0)
-        sim._start_clock(executor, probe.node)
+        sim.start_clock(executor, probe.node)
         assert spin_until(executor, lambda: len(probe.true_states) >= 50, 30.0)
         goal_future = action.send_goal_async(MoveAction.Goal(configuration=scenario.goal))
         goal_handle = spin_until_future(executor, goal_future, 30.0)

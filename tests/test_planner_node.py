@@ -147,9 +147,9 @@ def test_list_configurations_and_parameters(rig: Rig, robot: RobotDescription) -
     np.testing.assert_allclose(navigation.positions, robot.configuration('navigation').positions)
     assert response.current_configuration == 'stowage'
     assert rig.planner.get_parameter('configurations').value == list(robot.configuration_names)
-    assert rig.planner.get_parameter('rate').value == robot.control.rate
-    refused = rig.planner.set_parameters([Parameter('rate', value=10.0)])[0]
+    refused = rig.planner.set_parameters([Parameter('configurations', value=['stowage'])])[0]
     assert not refused.successful
+    assert not rig.planner.has_parameter('rate')   # the points are the knots, not a rate
 
 
 def test_a_known_configuration_is_accepted_and_the_trajectory_is_published(
@@ -163,19 +163,22 @@ def test_a_known_configuration_is_accepted_and_the_trajectory_is_published(
     trajectory = response.trajectory
     assert seconds(trajectory.header.stamp) == pytest.approx(asked_at + START_DELAY, abs=1e-6)
     assert list(trajectory.joint_names) == list(robot.joint_names)
-    assert len(trajectory.points) == 110 * int(robot.control.rate) + 1
     first, last = trajectory.points[0], trajectory.points[-1]
     np.testing.assert_allclose(first.positions, robot.configuration('stowage').positions)
     np.testing.assert_allclose(last.positions, robot.configuration('navigation').positions)
     assert seconds(last.time_from_start) == 110.0
     assert np.all(np.array(first.velocities) == 0.0) and np.all(np.array(last.velocities) == 0.0)
+    # the knots only: via points and blend ends, positions and velocities (no accelerations)
     reference = plan_between(robot, 'stowage', 'navigation',
                              torque_model=dynamics_torque_model(robot)).trajectory
-    q, qd, qdd = reference.sample(45.5)
-    point = trajectory.points[4550]
-    np.testing.assert_allclose(point.positions, q, atol=1e-12)
-    np.testing.assert_allclose(point.velocities, qd, atol=1e-12)
-    np.testing.assert_allclose(point.accelerations, qdd, atol=1e-12)
+    times = np.array([seconds(point.time_from_start) for point in trajectory.points])
+    np.testing.assert_allclose(times, reference.knot_times, rtol=0, atol=0.5e-9)
+    assert len(trajectory.points) == 10 and 45.0 in times.tolist()
+    for time, point in zip(times, trajectory.points, strict=True):
+        q, qd, _ = reference.sample(time)
+        np.testing.assert_allclose(point.positions, q, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(point.velocities, qd, rtol=0, atol=1e-12)
+        assert len(point.accelerations) == 0
 
     # a late subscriber still gets it (transient local), identical to the answer
     received = rig.latched(JointTrajectory, '/planned_trajectory')

@@ -1,8 +1,6 @@
-"""kapvik_common.trajectory_io: JointTrajectory as arrays, to and from CDR without rclpy."""
+"""kapvik_common.trajectory_io: JointTrajectory messages <-> arrays, optional fields."""
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 import pytest
@@ -14,92 +12,78 @@ from rclpy.serialization import deserialize_message, serialize_message  # noqa: 
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
 from kapvik_common.trajectory_io import (  # noqa: E402
-    TrajectoryArrays, parse_trajectory, read_trajectory, serialize_trajectory, times_ns,
-    trajectory_arrays, trajectory_message)
+    TrajectoryArrays, times_ns, trajectory_arrays, trajectory_message)
 
 NAMES = ('azimuth_joint', 'shoulder_joint', 'elbow_joint', 'wrist_joint')
+FIELDS = ('times_ns', 'positions', 'velocities', 'accelerations')
 
 
-def arrays(count: int, names=NAMES, frame_id: str = '', stamp_ns: int = 12_345_678_901
-           ) -> TrajectoryArrays:
+def arrays(count: int, *, velocities: bool = True, accelerations: bool = True,
+           names: tuple[str, ...] = NAMES) -> TrajectoryArrays:
     rng = np.random.default_rng(count)
-    dof = len(names)
-    return TrajectoryArrays(stamp_ns, frame_id, tuple(names),
-                            times_ns(np.arange(count) * 0.01 + 1e-10), rng.normal(size=(count, dof)),
-                            rng.normal(size=(count, dof)), rng.normal(size=(count, dof)))
+    shape = (count, len(names))
+    return TrajectoryArrays(
+        12_345_678_901, 'base_link', names, times_ns(np.arange(count) * 0.37 + 1e-10),
+        rng.normal(size=shape), rng.normal(size=shape) if velocities else None,
+        rng.normal(size=shape) if accelerations else None)
 
 
 def same(left: TrajectoryArrays, right: TrajectoryArrays) -> bool:
+    def equal(a: np.ndarray | None, b: np.ndarray | None) -> bool:
+        return (a is None) == (b is None) and (a is None or np.array_equal(a, b))
     return (left.stamp_ns == right.stamp_ns and left.frame_id == right.frame_id
             and left.joint_names == right.joint_names
-            and all(np.array_equal(getattr(left, field), getattr(right, field))
-                    for field in ('times_ns', 'positions', 'velocities', 'accelerations')))
+            and all(equal(getattr(left, field), getattr(right, field)) for field in FIELDS))
 
 
-# frame_id lengths 0-3 and 9 and joint counts 1, 3, 4 put the points at either 8-byte phase
-FORMS = [(count, names, frame) for count in (1, 2, 3, 11)
-         for names in (NAMES, NAMES[:3], ('x',)) for frame in ('', 'a', 'ab', 'abc', 'base_link')]
-
-
-@pytest.mark.parametrize('count, names, frame', FORMS)
-def test_our_bytes_are_what_rclpy_reads_and_we_read_rclpys(count, names, frame):
-    expected = arrays(count, names, frame)
-    msg = deserialize_message(serialize_trajectory(expected), JointTrajectory)
-    assert msg == trajectory_message(expected)
-    assert same(trajectory_arrays(msg), expected)
-    parsed = parse_trajectory(bytes(serialize_message(msg)))
-    assert parsed is not None and same(parsed, expected)
+@pytest.mark.parametrize('velocities, accelerations', [(False, False), (True, False),
+                                                       (True, True)])
+@pytest.mark.parametrize('count', [0, 1, 12])
+def test_arrays_survive_the_message_and_its_cdr(count, velocities, accelerations):
+    expected = arrays(count, velocities=velocities, accelerations=accelerations)
+    msg = trajectory_message(expected)
+    assert len(msg.points) == count
+    if count:
+        assert len(msg.points[0].velocities) == (4 if velocities else 0)
+        assert len(msg.points[0].accelerations) == (4 if accelerations else 0)
+    wire = deserialize_message(serialize_message(msg), JointTrajectory)
+    received = trajectory_arrays(wire)
+    if count == 0:   # no point gives a field: every optional field is absent
+        assert received.positions.shape == (0, 4) and received.velocities is None
+        assert received.accelerations is None
+        return
+    assert same(received, expected)
 
 
 def test_times_round_like_the_message_builders_did():
     seconds = np.arange(11001) * 0.01
     assert times_ns(seconds).tolist() == [int(round(value * 1e9)) for value in seconds]
-    received = trajectory_arrays(trajectory_message(arrays(5)))
-    assert received.times.tolist() == [
-        point.time_from_start.sec + point.time_from_start.nanosec * 1e-9
-        for point in trajectory_message(arrays(5)).points]
+    msg = trajectory_message(arrays(5))
+    assert trajectory_arrays(msg).times.tolist() == [
+        point.time_from_start.sec + point.time_from_start.nanosec * 1e-9 for point in msg.points]
 
 
-def _message(points) -> JointTrajectory:
-    return JointTrajectory(joint_names=list(NAMES), points=points)
-
-
-def _point(*, effort=(), velocities=(0.0,) * 4, sec=0):
-    return JointTrajectoryPoint(positions=[0.1] * 4, velocities=list(velocities),
-                                accelerations=[0.0] * 4, effort=list(effort),
+def _point(*, positions=(0.1,) * 4, velocities=(0.0,) * 4, accelerations=(), sec=0):
+    return JointTrajectoryPoint(positions=list(positions), velocities=list(velocities),
+                                accelerations=list(accelerations),
                                 time_from_start=Duration(sec=sec))
 
 
-def test_other_forms_take_the_general_path_with_the_same_result():
-    with_effort = _message([_point(sec=0), _point(effort=[1.0] * 4, sec=1)])
-    data = bytes(serialize_message(with_effort))
-    assert parse_trajectory(data) is None
-    assert same(read_trajectory(data), trajectory_arrays(with_effort))
-    assert parse_trajectory(bytes(serialize_message(_message([])))) is None   # no points
-    assert read_trajectory(bytes(serialize_message(_message([])))).times_ns.size == 0
-
-
-def test_a_point_without_values_is_named():
-    data = bytes(serialize_message(_message([_point(), _point(velocities=[])])))
-    assert parse_trajectory(data) is None
-    with pytest.raises(ValueError, match='point 1 has 0 velocities for 4 joints'):
-        read_trajectory(data)
-
-
-@pytest.mark.parametrize('damage', [
-    lambda data: data[:len(data) // 2],           # truncated
-    lambda data: b'\x00\x01\x00\x00' + b'\xff' * 40,  # counts far beyond the bytes
-    lambda data: b'junk',
+@pytest.mark.parametrize('points, message', [
+    ([_point(), _point(velocities=[], sec=1)], 'point 1 has 0 velocities for 4 joints'),
+    ([_point(velocities=[]), _point(sec=1)], 'point 0 has 0 velocities for 4 joints'),
+    ([_point(), _point(positions=[0.0] * 3, sec=1)], 'point 1 has 3 positions for 4 joints'),
+    ([_point(accelerations=[0.0] * 5)], 'point 0 has 5 accelerations for 4 joints'),
+    ([_point(positions=[])], 'point 0 has 0 positions for 4 joints'),
 ])
-def test_malformed_bytes_are_a_value_error(damage):
-    data = damage(serialize_trajectory(arrays(20)))
-    assert parse_trajectory(data) is None
-    with pytest.raises(ValueError, match='malformed JointTrajectory'):
-        read_trajectory(data)
+def test_a_field_given_in_some_points_only_is_named(points, message):
+    with pytest.raises(ValueError, match=message):
+        trajectory_arrays(JointTrajectory(joint_names=list(NAMES), points=points))
 
 
-def test_non_finite_values_pass_through_for_the_consumer_to_judge():
-    values = arrays(3)
-    values.positions[1, 2] = math.nan
-    parsed = parse_trajectory(serialize_trajectory(values))
-    assert parsed is not None and math.isnan(parsed.positions[1, 2])
+def test_effort_is_ignored_and_non_finite_values_pass_through_for_the_consumer():
+    point = _point()
+    point.effort = [1.0] * 4
+    point.positions[2] = float('nan')
+    received = trajectory_arrays(JointTrajectory(joint_names=list(NAMES), points=[point]))
+    assert np.isnan(received.positions[0, 2]) and received.accelerations is None

@@ -5,6 +5,10 @@ The graph is the real one: description, plant, encoder, controller, planner and
 its own process started from its installed executable (what `ros2 run` would start).
 The runner's own node drives the planner's `move_to_configuration` action, exactly as a
 user would, and collects the true state and the controller's reference per tick.
+
+Public pieces for tests and tools that build graphs of their own: NODES, node_parameters,
+node_command (a node as its own process), start_clock and run_plant (the lockstep plant's
+clock), SimOptions, run_scenario.
 """
 
 from __future__ import annotations
@@ -28,7 +32,6 @@ from kapvik_description import RobotDescription, Route
 from kapvik_dynamics.mismatch import ModelMismatch
 from kapvik_common.node_main import destroy_waitables
 from kapvik_common.stamps import nanoseconds, time_msg
-from kapvik_common.trajectory_io import read_trajectory
 
 # (package, executable, module with the node class, class name)
 NODES = {
@@ -131,9 +134,9 @@ def node_parameters(role: str, scenario: Route, options: SimOptions) -> dict[str
                                                            ('kv', options.kv))
                            if value is not None})
     elif role == 'planner' and lockstep:
-        # The trajectory (a point per tick) must reach the controller before it starts, or
-        # the reference jumps; simulated time runs at tens of times real time, so the lead
-        # is generous in simulated seconds (and keeps lockstep runs reproducible).
+        # The trajectory must reach the controller before it starts, or the reference
+        # jumps; simulated time runs at tens of times real time, so the lead is generous in
+        # simulated seconds (and keeps lockstep runs reproducible).
         parameters.update(start_delay=LOCKSTEP_START_DELAY)
     elif role == 'recorder':
         parameters.update(output=str(options.bag))
@@ -195,7 +198,7 @@ class _Supervisor:
         self.latest_ns = -1              # the newest true state's stamp
         self.latest_reference_ns = -1    # the newest controller state's stamp
         node.create_subscription(JointTrajectory, 'planned_trajectory', self.on_trajectory,
-                                 LATCHED_QOS, raw=True)
+                                 LATCHED_QOS)
         self.action_client = ActionClient(node, MoveToConfiguration, 'move_to_configuration')
         self.goal_type = MoveToConfiguration.Goal
         self.last_feedback: Any = None
@@ -217,13 +220,10 @@ class _Supervisor:
     def on_status(self, msg: Any) -> None:
         self.saturated_by_stamp[self._stamp(msg)] = list(msg.saturated)
 
-    def on_trajectory(self, data: bytes) -> None:
-        try:
-            trajectory = read_trajectory(data)   # arrays: a long motion has 11,001 points
-        except ValueError:
-            return   # the controller rejects it too and reports why
-        if trajectory.times_ns.size:
-            self.trajectory_end_ns = trajectory.stamp_ns + int(trajectory.times_ns[-1])
+    def on_trajectory(self, msg: Any) -> None:
+        if msg.points:
+            self.trajectory_end_ns = (nanoseconds(msg.header.stamp)
+                                      + nanoseconds(msg.points[-1].time_from_start))
 
     def connected(self) -> bool:
         """Each loop topic it listens to has a publisher matched: no tick will be missed
@@ -281,14 +281,15 @@ def _publish_run_parameters(runner: Any, parameters: dict[str, Any]) -> None:
     publisher.publish(String(data=yaml.safe_dump(parameters, sort_keys=False)))
 
 
-def _start_clock(executor: Any, runner: Any) -> None:
-    """Ask the lockstep plant to start its clock (it waits for encoder and controller)."""
-    _run_plant(executor, runner, 0)
+def start_clock(executor: Any, runner: Any) -> None:
+    """Ask the lockstep plant (started with start_on_request) to start its clock, through
+    runner (any node on executor); the plant then waits for the encoder and controller."""
+    run_plant(executor, runner, 0)
 
 
-def _run_plant(executor: Any, runner: Any, pause_at_ns: int) -> None:
-    """Start or resume the lockstep plant; it pauses at pause_at_ns of simulated time
-    (0: never)."""
+def run_plant(executor: Any, runner: Any, pause_at_ns: int) -> None:
+    """Start or resume the lockstep plant through /plant/run, spinning executor until it
+    answers; it pauses at pause_at_ns of simulated time (0: never). SimError on a timeout."""
     from kapvik_interfaces.srv import RunSimulation
 
     client = runner.create_client(RunSimulation, 'plant/run')
@@ -298,8 +299,8 @@ def _run_plant(executor: Any, runner: Any, pause_at_ns: int) -> None:
     runner.destroy_client(client)
 
 
-def _node_command(role: str, parameters: dict[str, Any],
-                  params_files: Sequence[pathlib.Path] = ()) -> list[str]:
+def node_command(role: str, parameters: dict[str, Any],
+                 params_files: Sequence[pathlib.Path] = ()) -> list[str]:
     """The command line `ros2 run <pkg> <exe> --ros-args -p ...` would execute for the node
     of role (a key of NODES) with parameters: its installed executable, else `python -m`.
     The params files' values for the node come first as `-p`s of their own, resolved here
@@ -319,7 +320,7 @@ def _node_command(role: str, parameters: dict[str, Any],
 
 def node_overrides(role: str, parameters: dict[str, Any],
                    params_files: Sequence[pathlib.Path] = ()) -> list[Any]:
-    """_node_command's parameters as parameter_overrides, for a node in this process: the
+    """node_command's parameters as parameter_overrides, for a node in this process: the
     params files' values for the node (its executable is its name), then parameters."""
     from rclpy.parameter import Parameter
 
@@ -353,7 +354,7 @@ def run_scenario(robot: RobotDescription, scenario: Route, options: SimOptions
             parameters = node_parameters(role, scenario, options)
             if options.processes:
                 processes.append(subprocess.Popen(
-                    _node_command(role, parameters, options.params_files),
+                    node_command(role, parameters, options.params_files),
                     stdin=subprocess.DEVNULL))
                 continue
             _, _, module, class_name = NODES[role]
@@ -377,7 +378,7 @@ def run_scenario(robot: RobotDescription, scenario: Route, options: SimOptions
         if options.mode == 'lockstep':
             _spin_until(executor, supervisor.connected, 60.0,
                         'the plant and the controller to connect to the runner')
-            _run_plant(executor, runner, GOAL_TIME_NS)
+            run_plant(executor, runner, GOAL_TIME_NS)
         goal_sent_wall = time.monotonic()
         result = _drive(executor, supervisor, scenario, options, say)
         wall = time.monotonic() - goal_sent_wall
@@ -430,7 +431,7 @@ def _drive(executor: Any, supervisor: _Supervisor, scenario: Route, options: Sim
         _spin_until(executor, lambda: supervisor.trajectory_end_ns is not None, 30.0,
                     'the planned trajectory')
         end_ns = supervisor.trajectory_end_ns + round(HOLD_AFTER_TRAJECTORY * 1e9)
-        _run_plant(executor, supervisor.node, end_ns)
+        run_plant(executor, supervisor.node, end_ns)
     last_report = -1.0
     deadline = time.monotonic() + options.timeout
     while not result_future.done():
@@ -444,7 +445,7 @@ def _drive(executor: Any, supervisor: _Supervisor, scenario: Route, options: Sim
                 f'({feedback.elapsed.sec} s of sim time)')
         if end_ns is not None and supervisor.reached(end_ns) and not result_future.done():
             # paused at the planned end, not yet settled: run on, as in realtime
-            _run_plant(executor, supervisor.node, 0)
+            run_plant(executor, supervisor.node, 0)
             end_ns = None
     if end_ns is not None:   # the usual lockstep end: paused at the planned time
         _spin_until(executor, lambda: supervisor.reached(end_ns), 60.0,

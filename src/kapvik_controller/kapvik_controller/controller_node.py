@@ -9,8 +9,10 @@ Subscribed topics:
     (reliable, volatile, depth 10). A message with the names and no positions is a lost
     reading: the controller answers it from its prediction.
   /planned_trajectory (trajectory_msgs/JointTrajectory): the reference, header stamp = its
-    start on the node clock (0: now), points with positions, velocities, accelerations
-    (reliable, transient local, depth 1). A new trajectory replaces the running one.
+    start on the node clock (0: now), points with positions and optionally velocities and
+    accelerations, interpolated like joint_trajectory_controller does (linear, cubic or
+    quintic; kapvik_controller.reference) (reliable, transient local, depth 1). The planner
+    sends only its knots. A new trajectory replaces the running one.
 Published topics:
   /effort_command (sensor_msgs/JointState): names + effort (N m), header stamp = the stamp
     of the reading it answers (reliable, volatile, depth 10).
@@ -25,9 +27,10 @@ Modes (parameter `mode`):
 Before any trajectory the arm holds where it rests; after one it holds the last goal.
 Malformed readings (NaN, inf, wrong length, unknown or missing names, a stamp older than
 the last or further than `future_tolerance` ahead of the clock) and malformed
-trajectories (wrong joint names, wrong lengths, non-finite values, times not increasing)
-are rejected, counted (`rejected_readings`, `rejected_trajectories`) and logged with a
-throttle; the node keeps running.
+trajectories (wrong joint names, wrong lengths, a field in some points and not in others,
+non-finite values, times not increasing, a start further back than
+`late_trajectory_tolerance`) are rejected, counted (`rejected_readings`,
+`rejected_trajectories`) and logged with a throttle; the node keeps running.
 """
 
 from __future__ import annotations
@@ -48,7 +51,7 @@ from trajectory_msgs.msg import JointTrajectory
 from kapvik_controller.control_law import ComputedTorqueController, ControlOutput
 from kapvik_controller.controller_parameters import CONTROLLER_PARAMETERS, ESTIMATOR_TUNING
 from kapvik_controller.estimator import JointStateEstimator
-from kapvik_controller.reference import Reference, SampledTrajectory
+from kapvik_controller.reference import InterpolatedTrajectory, Reference
 from kapvik_common import intra_process
 from kapvik_description import load_description
 from kapvik_common.joint_state_io import joint_state_msg, read_joint_vector
@@ -56,7 +59,7 @@ from kapvik_common.node_main import run_node
 from kapvik_common.parameters import declare_parameters
 from kapvik_common.qos import LATCHED_QOS, LOOP_QOS
 from kapvik_common.stamps import NANOSECONDS, nanoseconds
-from kapvik_common.trajectory_io import TrajectoryArrays, read_trajectory
+from kapvik_common.trajectory_io import TrajectoryArrays, trajectory_arrays
 from kapvik_dynamics.dynamics import ArmDynamics
 
 FloatArray = npt.NDArray[np.float64]
@@ -98,7 +101,7 @@ class ControllerNode(Node):
             estimator=estimator, friction_compensation=friction,
             disturbance_compensation=disturbance, friction_smoothing_velocity=smoothing,
             hold_deadband=math.radians(hold_deadband_deg))
-        self.trajectory: SampledTrajectory | None = None
+        self.trajectory: InterpolatedTrajectory | None = None
         self.rejected_readings = 0
         self.rejected_trajectories = 0
         self.commands_published = 0
@@ -114,10 +117,8 @@ class ControllerNode(Node):
             self, ControllerState, 'controller/state', LOOP_QOS)
         intra_process.create_subscription(self, JointState, 'joint_states', self.on_reading,
                                           LOOP_QOS)
-        # raw: read straight into arrays (as message objects, the 11,001 points of a long
-        # motion would stall the control loop for a quarter of a second)
         self.create_subscription(JointTrajectory, 'planned_trajectory', self.on_trajectory,
-                                 LATCHED_QOS, raw=True)
+                                 LATCHED_QOS)
         if self.mode == 'realtime':
             self.timer = self.create_timer(1.0 / self.rate, self.on_timer)
         self.get_logger().info(
@@ -146,9 +147,9 @@ class ControllerNode(Node):
         return SetParametersResult(successful=True)
 
     # -- inputs ----------------------------------------------------------------------------
-    def on_trajectory(self, data: bytes) -> None:
+    def on_trajectory(self, msg: JointTrajectory) -> None:
         try:
-            trajectory = self._trajectory_from(read_trajectory(data))
+            trajectory = self._trajectory_from(trajectory_arrays(msg))
             late = self.get_clock().now().nanoseconds * 1e-9 - trajectory.start_time
             if late > self.late_trajectory_tolerance:
                 raise ValueError(f'it started {late:.2f} s ago (> late_trajectory_tolerance '
@@ -161,11 +162,12 @@ class ControllerNode(Node):
                 throttle_duration_sec=LOG_THROTTLE)
             return
         self.get_logger().info(
-            f'tracking a trajectory of {self.trajectory.times_from_start.size} points, '
+            f'tracking a trajectory of {self.trajectory.times_from_start.size} points '
+            f'({self.trajectory.interpolation}), '
             f'{self.trajectory.end_time - self.trajectory.start_time:.2f} s, from '
             f't = {self.trajectory.start_time:.3f} s')
 
-    def _trajectory_from(self, received: TrajectoryArrays) -> SampledTrajectory:
+    def _trajectory_from(self, received: TrajectoryArrays) -> InterpolatedTrajectory:
         names = self.robot.joint_names
         given = list(received.joint_names)
         if sorted(given) != sorted(names) or len(set(given)) != len(names):
@@ -175,9 +177,11 @@ class ControllerNode(Node):
         order = [given.index(name) for name in names]
         start_ns = received.stamp_ns
         start = self.get_clock().now().nanoseconds if start_ns == 0 else start_ns
-        return SampledTrajectory(start * 1e-9, received.times, received.positions[:, order],
-                                 received.velocities[:, order],
-                                 received.accelerations[:, order])
+        velocities, accelerations = (None if values is None else values[:, order]
+                                     for values in (received.velocities,
+                                                    received.accelerations))
+        return InterpolatedTrajectory(start * 1e-9, received.times,
+                                      received.positions[:, order], velocities, accelerations)
 
     def on_reading(self, msg: JointState) -> None:
         stamp_ns = nanoseconds(msg.header.stamp)

@@ -1,20 +1,31 @@
-"""The reference the controller tracks: a sampled joint trajectory, or a hold.
+"""The reference the controller tracks: a joint trajectory's points interpolated, or a hold.
 
 Pure Python (no rclpy): arrays in, the node converts trajectory_msgs/JointTrajectory.
-The planner samples its LSPB trajectories at the control rate, so in lockstep every
-control tick falls on a sample and the reference is that sample exactly; between samples
-(realtime ticks) positions, velocities and accelerations are interpolated linearly.
-Before the start the arm holds the first point, after the end the last one, both at rest.
+Between two points the reference is interpolated the way ros2_controllers'
+joint_trajectory_controller does, from the fields the points give:
+
+    positions only                            linear: constant velocity, no acceleration
+    positions and velocities                  cubic Hermite
+    positions, velocities and accelerations   quintic Hermite
+
+So any valid trajectory is followed, from any publisher. The planner publishes only its
+knots, with positions and velocities (kapvik_planner.trajectory.knot_points): between two
+knots its LSPB moves every joint with a constant acceleration, which the cubic reproduces
+exactly, its second derivative being that acceleration. At a point's time the reference is
+the point itself, with the acceleration of the interval that starts there; at the last
+point its given velocity and acceleration (zero when not given). Before the first point
+the arm holds the first point, after the last the last one, both at rest.
 
 Typical use::
 
-    trajectory = SampledTrajectory(start_time, times, positions, velocities, accelerations)
+    trajectory = InterpolatedTrajectory(start_time, times, positions, velocities)
     reference = trajectory.sample(t)       # Reference at time t (s, node clock)
     reference = hold(measured_positions)   # when no trajectory runs
 """
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -25,9 +36,10 @@ from kapvik_description.arrays import read_only_array
 
 FloatArray = npt.NDArray[np.float64]
 
-# A tick this close to a sample time (s) takes the sample itself: the node's clock is in
-# integer nanoseconds, so a float time difference can miss a sample by a few ulps.
+# A tick this close to a point's time (s) is at the point: the node's clock is in integer
+# nanoseconds, so a float time difference can miss a point's time by a few ulps.
 SAMPLE_TIME_TOLERANCE = 1e-9
+INTERPOLATIONS = ('linear', 'cubic', 'quintic')
 
 
 @dataclass(frozen=True)
@@ -49,18 +61,19 @@ def hold(positions: npt.ArrayLike) -> Reference:
     return Reference(q, zeros, zeros, tracking=False)
 
 
-class SampledTrajectory:
-    """A joint trajectory given by samples, as in trajectory_msgs/JointTrajectory.
+class InterpolatedTrajectory:
+    """A joint trajectory given by points, as in trajectory_msgs/JointTrajectory.
 
     start_time: s on the node clock at which times_from_start are counted.
     times_from_start: (n,) s, strictly increasing, >= 0.
-    positions, velocities, accelerations: (n, dof) in rad, rad/s, rad/s^2.
+    positions: (n, dof) rad; velocities: (n, dof) rad/s or None; accelerations: (n, dof)
+    rad/s^2 or None (only with velocities). Which are given selects the interpolation.
     Raises ValueError naming the problem for non-finite values, wrong shapes or times.
     """
 
     def __init__(self, start_time: float, times_from_start: npt.ArrayLike,
-                 positions: npt.ArrayLike, velocities: npt.ArrayLike,
-                 accelerations: npt.ArrayLike) -> None:
+                 positions: npt.ArrayLike, velocities: npt.ArrayLike | None = None,
+                 accelerations: npt.ArrayLike | None = None) -> None:
         if not math.isfinite(start_time):
             raise ValueError(f'trajectory start time must be finite, got {start_time}')
         times = read_only_array(times_from_start)
@@ -74,9 +87,15 @@ class SampledTrajectory:
             index = int(np.argmax(steps <= 0.0))
             raise ValueError(f'trajectory times must increase strictly: point {index + 1} at '
                              f'{times[index + 1]} s follows {times[index]} s')
-        arrays = []
-        for name, values in (('positions', positions), ('velocities', velocities),
-                             ('accelerations', accelerations)):
+        if accelerations is not None and velocities is None:
+            raise ValueError('trajectory accelerations need velocities too (the quintic '
+                             'interpolation takes both)')
+        fields = {'positions': positions, 'velocities': velocities,
+                  'accelerations': accelerations}
+        arrays: dict[str, FloatArray] = {}
+        for name, values in fields.items():
+            if values is None:
+                continue
             array = read_only_array(values)
             if array.ndim != 2 or array.shape[0] != times.size or array.shape[1] == 0:
                 raise ValueError(f'trajectory {name} must have shape ({times.size}, dof), '
@@ -85,18 +104,24 @@ class SampledTrajectory:
                 row = int(np.argmax(~np.all(np.isfinite(array), axis=1)))
                 raise ValueError(f'trajectory {name} of point {row} are not finite: '
                                  f'{array[row].tolist()}')
-            arrays.append(array)
-        if len({array.shape[1] for array in arrays}) != 1:
-            raise ValueError(f'trajectory positions, velocities and accelerations disagree on '
-                             f'the joint count: {[array.shape[1] for array in arrays]}')
+            arrays[name] = array
+        if len({array.shape[1] for array in arrays.values()}) != 1:
+            raise ValueError(f'trajectory {", ".join(arrays)} disagree on the joint count: '
+                             f'{[array.shape[1] for array in arrays.values()]}')
         self.start_time = float(start_time)
         self.times_from_start = times
-        self.positions, self.velocities, self.accelerations = arrays
-        self._times = times.tolist()   # Python floats: fast scalar comparisons per tick
-        self._cursor = 0               # last segment used; ticks mostly move forward
-        self._zeros = read_only_array(np.zeros(self.dof))
-        self._initial = Reference(self.positions[0], self._zeros, self._zeros, tracking=False)
-        self._final = Reference(self.positions[-1], self._zeros, self._zeros, tracking=False)
+        self.positions = arrays['positions']
+        self.velocities: FloatArray | None = arrays.get('velocities')
+        self.accelerations: FloatArray | None = arrays.get('accelerations')
+        self.interpolation = INTERPOLATIONS[len(arrays) - 1]
+        self._times = times.tolist()   # Python floats: fast scalar look-ups per tick
+        self._coefficients = self._polynomials()
+        zeros = read_only_array(np.zeros(self.dof))
+        self._initial = Reference(self.positions[0], zeros, zeros, tracking=False)
+        self._final = Reference(self.positions[-1], zeros, zeros, tracking=False)
+        self._last_point = Reference(
+            self.positions[-1], zeros if self.velocities is None else self.velocities[-1],
+            zeros if self.accelerations is None else self.accelerations[-1], tracking=True)
 
     @property
     def dof(self) -> int:
@@ -105,7 +130,7 @@ class SampledTrajectory:
     @property
     def end_time(self) -> float:
         """s on the node clock of the last point."""
-        return self.start_time + self._times[-1]
+        return self.start_time + float(self._times[-1])
 
     @property
     def goal(self) -> FloatArray:
@@ -120,30 +145,44 @@ class SampledTrajectory:
             return self._initial
         if tau > times[-1] + SAMPLE_TIME_TOLERANCE:
             return self._final
-        index = self._segment(tau)
-        if abs(tau - times[index]) <= SAMPLE_TIME_TOLERANCE:
-            return self._point(index)
-        if index + 1 < len(times) and abs(tau - times[index + 1]) <= SAMPLE_TIME_TOLERANCE:
-            return self._point(index + 1)
-        weight = (tau - times[index]) / (times[index + 1] - times[index])
+        if tau >= times[-1] - SAMPLE_TIME_TOLERANCE:
+            return self._last_point
+        # the interval that starts at (or within the tolerance after) tau
+        index = min(bisect.bisect_right(times, tau + SAMPLE_TIME_TOLERANCE) - 1,
+                    len(times) - 2)
+        s = max(tau - times[index], 0.0)
+        c = self._coefficients[index]   # (6, dof): q = sum c[k] s^k
+        q = c[0] + s * (c[1] + s * (c[2] + s * (c[3] + s * (c[4] + s * c[5]))))
+        qd = c[1] + s * (2.0 * c[2] + s * (3.0 * c[3] + s * (4.0 * c[4] + s * 5.0 * c[5])))
+        qdd = 2.0 * c[2] + s * (6.0 * c[3] + s * (12.0 * c[4] + s * 20.0 * c[5]))
+        return Reference(read_only_array(q), read_only_array(qd), read_only_array(qdd),
+                         tracking=True)
 
-        def between(values: FloatArray) -> FloatArray:
-            return values[index] + weight * (values[index + 1] - values[index])
-        return Reference(between(self.positions), between(self.velocities),
-                         between(self.accelerations), tracking=True)
-
-    def _point(self, index: int) -> Reference:
-        return Reference(self.positions[index], self.velocities[index],
-                         self.accelerations[index], tracking=True)
-
-    def _segment(self, tau: float) -> int:
-        """Index i with times[i] <= tau < times[i + 1] (the last index at the end)."""
-        times = self._times
-        cursor = self._cursor
-        if not (times[cursor] <= tau and (cursor + 1 == len(times) or tau < times[cursor + 1])):
-            if cursor + 2 < len(times) and times[cursor + 1] <= tau < times[cursor + 2]:
-                cursor += 1   # the usual case: the next tick is in the next segment
+    def _polynomials(self) -> list[FloatArray]:
+        """Per interval, (6, dof) coefficients of the polynomial in the time since its start:
+        the Hermite interpolant of the fields given (linear, cubic or quintic)."""
+        p0, p1 = self.positions[:-1], self.positions[1:]
+        h = np.diff(self.times_from_start)[:, None]
+        delta = p1 - p0
+        zeros = np.zeros_like(p0)
+        c = [p0, delta / h, zeros, zeros, zeros, zeros]
+        if self.velocities is not None:
+            v0, v1 = self.velocities[:-1], self.velocities[1:]
+            if self.accelerations is None:
+                slope = delta / h
+                c[1] = v0
+                c[2] = (3.0 * slope - 2.0 * v0 - v1) / h
+                c[3] = (v0 + v1 - 2.0 * slope) / h ** 2
             else:
-                cursor = max(0, int(np.searchsorted(self.times_from_start, tau, 'right')) - 1)
-            self._cursor = cursor
-        return cursor
+                a0, a1 = self.accelerations[:-1], self.accelerations[1:]
+                c[1] = v0
+                c[2] = 0.5 * a0
+                c[3] = (20.0 * delta - (8.0 * v1 + 12.0 * v0) * h
+                        - (3.0 * a0 - a1) * h ** 2) / (2.0 * h ** 3)
+                c[4] = (-30.0 * delta + (14.0 * v1 + 16.0 * v0) * h
+                        + (3.0 * a0 - 2.0 * a1) * h ** 2) / (2.0 * h ** 4)
+                c[5] = (12.0 * delta - 6.0 * (v1 + v0) * h
+                        - (a0 - a1) * h ** 2) / (2.0 * h ** 5)
+        table = np.stack(c, axis=1)   # (n - 1, 6, dof)
+        table.flags.writeable = False
+        return list(table)

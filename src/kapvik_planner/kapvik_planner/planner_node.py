@@ -14,6 +14,13 @@ Interface (docs/architecture.md, docs/planner.md):
 - topics `/planned_trajectory` (trajectory_msgs/JointTrajectory) and `/planner/status`
   (kapvik_interfaces/msg/PlannerStatus), both reliable + transient local, depth 1.
 
+/planned_trajectory carries only the knots of the motion (kapvik_planner.trajectory:
+every via point and every blend start and end of any joint), with positions and
+velocities and no accelerations: between two knots every joint has a constant acceleration,
+which a cubic Hermite through the two points reproduces exactly, as the controller (and
+ros2_controllers' joint_trajectory_controller) interpolates points with positions and
+velocities. A 110 s motion is 10 points.
+
 A new motion starts only from rest at a named configuration (within at_rest_tolerance
 over the last rest_window seconds of readings); it starts at that configuration's exact
 joint values: the pose the controller was holding, so the reference is continuous (the
@@ -56,12 +63,11 @@ from kapvik_common.joint_state_io import read_joint_vector
 from kapvik_common.node_main import destroy_waitables, run_node
 from kapvik_common.qos import LATCHED_QOS, LOOP_QOS, SERVICE_QOS
 from kapvik_common.stamps import NANOSECONDS
-from kapvik_common.trajectory_io import (
-    TrajectoryArrays, serialize_trajectory, times_ns, trajectory_message)
+from kapvik_common.trajectory_io import TrajectoryArrays, trajectory_message
 from kapvik_planner.planning import (
     InfeasibleTrajectory, TorqueModel, dynamics_torque_model, plan_between,
     plan_to_configuration)
-from kapvik_planner.trajectory import SplicedTrajectory, Trajectory, sample_at_rate
+from kapvik_planner.trajectory import SplicedTrajectory, Trajectory, knot_points
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -163,8 +169,6 @@ class PlannerNode(Node):
                'is aborted', 0.0, 3600.0)
         number('start_delay', 0.2, 's between planning and the trajectory start stamp, so '
                'that the controller has it before it starts', 0.0, 60.0)
-        number('rate', self._robot.control.rate, 'Hz of the published trajectory points '
-               '(the controller rate)', 1.0, 10000.0, read_only=True)
 
     def _check_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         for parameter in parameters:
@@ -233,11 +237,11 @@ class PlannerNode(Node):
         response.message = message
         if motion is not None and trajectory is not None:
             response.planned_duration = motion.reference.duration
-            response.trajectory = trajectory_message(trajectory)
+            response.trajectory = trajectory
         return response
 
     def _request_motion(self, goal: str, duration_scale: float, preempt: bool
-                        ) -> tuple[Motion | None, str, TrajectoryArrays | None]:
+                        ) -> tuple[Motion | None, str, JointTrajectory | None]:
         """Validate, plan and start a motion; (motion, message, trajectory) or (None, why)."""
         try:
             reference, summary, start = self._plan(goal, duration_scale, preempt)
@@ -247,15 +251,13 @@ class PlannerNode(Node):
             self.get_logger().warning(f'rejected move to {goal!r}: {reason}')
             self._publish_status()
             return None, f'rejected: {reason}', None
-        trajectory = self._sampled(reference, start)
+        trajectory = trajectory_message(self._knots(reference, start))
         if self._motion is not None:
             self._finish(False, f'preempted by a request to {goal!r}', publish_status=False)
         motion = Motion(goal=goal, reference=reference, start=start,
                         goal_positions=np.array(self._robot.configuration(goal).positions))
         self._motion = motion
-        # as CDR bytes written from the arrays: as a message object, the 11,001 points of a
-        # long motion take 0.2 s to build and serialize, blocking this node's executor
-        self._trajectory_publisher.publish(serialize_trajectory(trajectory))
+        self._trajectory_publisher.publish(trajectory)
         self._accepted += 1
         message = f'accepted: {summary}, {reference.duration:.6g} s'
         self.get_logger().info(message)
@@ -322,11 +324,11 @@ class PlannerNode(Node):
         return reference, (f'preempting the motion to {running.goal!r} at its via point in '
                            f'{lead_end - lead_start:.3g} s, then to {goal!r}'), start_time
 
-    def _sampled(self, reference: Trajectory, start: Time) -> TrajectoryArrays:
-        """The reference sampled at the control rate, as /planned_trajectory carries it."""
-        times, (q, qd, qdd) = sample_at_rate(reference, self._number('rate'))
-        return TrajectoryArrays(start.nanoseconds, '', self._robot.joint_names,
-                                times_ns(times), q, qd, qdd)
+    def _knots(self, reference: Trajectory, start: Time) -> TrajectoryArrays:
+        """The reference's knots, positions and velocities, as /planned_trajectory carries
+        them."""
+        times, q, qd = knot_points(reference)
+        return TrajectoryArrays(start.nanoseconds, '', self._robot.joint_names, times, q, qd)
 
     def _on_list_request(self, request: ListConfigurations.Request,
                          response: ListConfigurations.Response) -> ListConfigurations.Response:

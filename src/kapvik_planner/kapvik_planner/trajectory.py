@@ -5,6 +5,20 @@ the next in the segment's time; each joint starts and ends every segment at rest
 the report, so the arm stops at every via point and the joints of a segment start and stop
 together. Sampling is exact (closed form) at any time and vectorised over arrays of times.
 
+Knots (the sparse form /planned_trajectory carries): the via points and every blend start
+and blend end of any joint. Between two consecutive knots every joint moves with a constant
+acceleration (a quadratic in time), and a cubic Hermite through the positions and
+velocities at both ends reproduces a quadratic exactly; so knot_points (positions and
+velocities, no accelerations) is the whole trajectory for a follower that interpolates
+cubically, as ros2_controllers' joint_trajectory_controller does when points give positions
+and velocities. Accelerations are left out on purpose: an LSPB's acceleration jumps AT the
+knots, so one acceleration per point cannot describe both sides, and a quintic through
+(q, qd, qdd) would bend away from the LSPB. The follower's acceleration is the cubic's
+second derivative: the interval's constant acceleration; at a knot time, that of the
+interval that starts there (at the end: zero, at rest). sample() agrees at via points (the
+next segment's first blend) and at blend ends (the cruise); at the instant a decelerating
+blend starts, lspb's profile still reports the cruise (0), the follower the blend.
+
 Pure Python and numpy; SI units and radians. Joint vectors are ordered as the joint names.
 """
 
@@ -23,10 +37,16 @@ from kapvik_planner.lspb import ArrayLike, InfeasibleSegment, blend_time, sample
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.intp]
+NanosecondArray = npt.NDArray[np.int64]
 Samples = tuple[FloatArray, FloatArray, FloatArray]
 
 UNITS = {'position': 'rad', 'velocity': 'rad/s', 'acceleration': 'rad/s^2', 'torque': 'N m'}
 CONTINUITY_TOLERANCE = 1e-9   # rad: a splice must join at the same via point
+# Knots closer than this (s) are one: a cubic over a shorter interval has the rounding of its
+# positions divided by the interval squared as acceleration. Dropping a knot moves an
+# acceleration switch by at most this much: an error of about jump * spacing * interval / 7
+# (< 1e-7 rad for the arm's blends of ~0.01 rad/s^2 over tens of seconds).
+MIN_KNOT_SPACING = 1e-6
 
 
 class InfeasibleTrajectory(ValueError):
@@ -62,6 +82,9 @@ class Trajectory(Protocol):
 
     @property
     def segment_boundaries(self) -> FloatArray: ...
+
+    @property
+    def knot_times(self) -> FloatArray: ...
 
     def sample(self, t: ArrayLike) -> Samples: ...
 
@@ -161,6 +184,20 @@ class LspbTrajectory:
                                 side='right') - 1
         return np.clip(index, 0, self.segment_count - 1)
 
+    @property
+    def knot_times(self) -> FloatArray:
+        """s: the via points and every blend start and end of any joint, sorted and unique.
+
+        Between two consecutive knots every joint has a constant acceleration.
+        """
+        starts = self.segment_boundaries[:-1, None]
+        blends = self.blend_times
+        # a joint that holds (tc = 0) adds nothing but the boundaries themselves
+        blend_ends = starts + blends
+        blend_starts = starts + self.segment_times[:, None] - blends
+        return read_only_array(np.unique(np.concatenate(
+            (self.segment_boundaries, blend_ends.ravel(), blend_starts.ravel()))))
+
     # -- peaks -----------------------------------------------------------------------------
     @property
     def segment_peak_velocities(self) -> FloatArray:
@@ -255,6 +292,16 @@ class SplicedTrajectory:
             parts.append(self.follow.segment_boundaries[1:] + self.lead_duration)
         return read_only_array(np.unique(np.concatenate(parts)))
 
+    @property
+    def knot_times(self) -> FloatArray:
+        """0, the lead's knots still ahead, then the follow's (all in local time)."""
+        lead = self.lead.knot_times
+        ahead = lead[(lead > self.lead_start) & (lead <= self.lead_end)] - self.lead_start
+        parts = [np.array([0.0]), ahead, np.array([self.lead_duration])]
+        if self.follow is not None:
+            parts.append(self.follow.knot_times[1:] + self.lead_duration)
+        return read_only_array(np.unique(np.concatenate(parts)))
+
     def sample(self, t: ArrayLike) -> Samples:
         """(q, qd, qdd) at local time(s) t in s; before 0 the state at 0, after the end rest."""
         times = np.maximum(_finite_times(t), 0.0)
@@ -269,6 +316,37 @@ class SplicedTrajectory:
         mask = in_lead[..., None]
         q, qd, qdd = (np.where(mask, before, after) for before, after in zip(lead, rest))
         return q, qd, qdd
+
+
+def knot_points(trajectory: Trajectory
+                ) -> tuple[NanosecondArray, FloatArray, FloatArray]:
+    """The sparse form of a trajectory: (times in ns, q, qd) at its knots.
+
+    Times are whole nanoseconds from the start, as a JointTrajectoryPoint's time_from_start
+    carries them, and q, qd are sampled at exactly those times: the point a follower reads
+    is the trajectory's own state at the time it reads, not at a time up to 0.5 ns away
+    (which would put the velocity times 0.5 ns into every position). A joint at rest at a
+    knot's exact time is published exactly at rest there (its exact position, velocity 0):
+    the control law tells a resting joint by a reference velocity of exactly zero, so a
+    hold must stay exactly still between its knots, not creep at 1e-17 rad/s. Knots closer
+    than MIN_KNOT_SPACING to the one before are left out; the end is always kept.
+    """
+    exact = np.unique(np.asarray(trajectory.knot_times, dtype=float))
+    rounded = np.round(exact * 1e9).astype(np.int64).tolist()
+    spacing = round(MIN_KNOT_SPACING * 1e9)
+    kept = [0]
+    for index in range(1, len(rounded) - 1):
+        if rounded[index] - rounded[kept[-1]] >= spacing:
+            kept.append(index)
+    if len(rounded) > 1:
+        if rounded[-1] - rounded[kept[-1]] < spacing and len(kept) > 1:
+            kept.pop()   # the end replaces a knot just before it
+        kept.append(len(rounded) - 1)
+    times_ns = np.array([rounded[index] for index in kept], dtype=np.int64)
+    q, qd, _ = trajectory.sample(times_ns / 1e9)   # / 1e9: 31e9 ns is 31.0 s exactly
+    q_exact, qd_exact, _ = trajectory.sample(exact[kept])
+    at_rest = qd_exact == 0.0
+    return times_ns, np.where(at_rest, q_exact, q), np.where(at_rest, 0.0, qd)
 
 
 def sample_times(duration: float, rate: float) -> FloatArray:

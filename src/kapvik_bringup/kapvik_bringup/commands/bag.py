@@ -38,6 +38,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     replay.add_argument('--wait-for-subscribers', type=int, default=0, metavar='N',
                         help='before the first message, wait until every replayed topic has '
                         'N matched subscriptions (default 0: do not wait)')
+    replay.add_argument('--foxglove', type=int, nargs='?', const=8765, default=None,
+                        metavar='PORT',
+                        help='also serve the replayed topics live to Foxglove on '
+                             'ws://127.0.0.1:PORT (default port 8765; 0: any free port)')
     replay.set_defaults(handler=run_replay)
 
     plot = subparsers.add_parser('plot', help="PNG figures of a bag (the report's figures "
@@ -137,6 +141,11 @@ def run_replay(args: argparse.Namespace) -> int:
                  Parameter('wait_for_subscribers', value=args.wait_for_subscribers)]
     if args.topics:
         overrides.append(Parameter('topics', value=list(args.topics)))
+    if args.foxglove is not None:
+        if not 0 <= args.foxglove <= 65535:
+            raise CliError(f'--foxglove PORT must be in [0, 65535], got {args.foxglove}')
+        from kapvik_foxglove_bridge.replay import run_replay_with_bridge
+        return run_replay_with_bridge(overrides, args.foxglove)
     return replay(overrides)
 
 
