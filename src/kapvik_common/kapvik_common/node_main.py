@@ -56,15 +56,22 @@ def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None,
     rclpy.init(args=None if args is None else list(args))  # rclpy wants a list
     try:
         node = node_factory()
+    except (KeyboardInterrupt, ExternalShutdownException):   # stopped while starting up
+        rclpy.try_shutdown()
+        return 0
     except (ValueError, RuntimeError, KeyError, OSError) as error:  # a bad parameter or file
         print(f'{getattr(node_factory, "__name__", "node")}: error: {error}', file=sys.stderr)
         rclpy.try_shutdown()
         return 1
+    executor = SingleThreadedExecutor() if waits_on_tasks else EventsExecutor()
     try:
-        spin_nodes(SingleThreadedExecutor() if waits_on_tasks else EventsExecutor(), [node])
+        spin_nodes(executor, [node])
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        # An EventsExecutor left standing aborts the process on exit ("Destroying callback
+        # manager with callbacks remaining") and keeps the node alive in the DDS graph.
+        executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
