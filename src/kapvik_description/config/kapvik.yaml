@@ -213,7 +213,7 @@ clearance:
   scoop_radius: 0.04          # m, the scoop as a ball about the tool point
   sample_spacing: 0.005       # m, points checked along each link's tube
   scoop_on_ground: [sample_retrieval, scoop]   # on legs from or to these the scoop may touch the ground
-  source: "scoop radius: the bowl of the URDF visual (0.04 m); spacing assumed: an eighth of a tube diameter, so that the tube surface between two checked points sags by under 0.2 mm; scoop on the ground: sample_retrieval's tool point is on the terrain (report Figure 5), scoop turns the wrist there; no link may touch the ground on any leg, nor the scoop on the others"
+  source: "scoop radius: the bowl of the URDF visual and kapvik animate (0.04 m), holding the forearm tube's last 0.04 m; spacing assumed: an eighth of a tube diameter, so that the tube surface between two checked points sags by under 0.2 mm; scoop on the ground: sample_retrieval's tool point is on the terrain (report Figure 5), scoop turns the wrist there; no link may touch the ground on any leg, nor the scoop on the others"
 
 # Defaults of the planner, used where no route is given for a pair.
 planning:
@@ -243,14 +243,14 @@ scene:
   deck:                       # the rover's top plate, the arm base on it
     size: [0.85, 0.78]        # m, x by y of the top
     center: [-0.225, 0.0]     # m, x, y of the top's centre
-    top: -0.04                # m, z of the top
+    top: -0.09                # m, z of the top
     thickness: 0.05           # m
-    source: "size: course code (0.85 m x 0.78 m deck); centre assumed so that the deck reaches the navigation pose's locked tip at x = -0.6 and ends at x = 0.2, clear of sample_retrieval's scoop at x = 0.6; top assumed: a link radius (0.02 m) below the stowage plane z = 0 plus 0.02 m for the joint housings; thickness assumed (drawing only)"
+    source: "size: course code (0.85 m x 0.78 m deck); centre assumed so that the deck reaches the navigation pose's locked tip at x = -0.6 and ends at x = 0.2, clear of sample_retrieval's scoop at x = 0.6; top: 0.09 m below the arm base axis, as the second implementation (half its 0.18 m joint housings; the folded arm on a rest support, not modelled). Not 0.04 m (a link radius plus 0.02 m, the first choice): the report's routes 5a and 5b fold the arm with the wrist 0.02 m below the shoulder (transit pose q2 = q3 = 0) and sweep it down past the deck's front edge, and the scoop (a 0.04 m ball, clearance.scoop_radius) would dig into a deck that high; thickness assumed (drawing only)"
   ground:
     height: -0.31             # m, z of the terrain
     source: "course code: arm base 0.31 m above the ground, consistent with sample_retrieval's tool point at z = -0.31 (report Figure 5): the scoop rests on the ground"
   container:                  # the open sample container
     center: [0.1, 0.4]        # m, x, y of its opening's centre
     size: [0.1, 0.1, 0.07]    # m, x, y, depth
-    rim: -0.04                # m, z of its open top
-    source: "size: second implementation (0.1 x 0.1 x 0.07 m, rim flush with the deck top); centre: under sample_transfer's tool point [0.1, 0.4, 0] (report Figure 6), set into the deck's left edge; rim flush with the deck top, so the scoop at z = 0 is 0.04 m above its opening"
+    rim: -0.09                # m, z of its open top
+    source: "size: second implementation (0.1 x 0.1 x 0.07 m, rim flush with the deck top); centre: under sample_transfer's tool point [0.1, 0.4, 0] (report Figure 6), set into the deck's left edge; rim flush with the deck top, so the scoop's tool point at z = 0 is 0.09 m above its opening"
