@@ -45,6 +45,22 @@ def test_grid_expands_every_combination_per_scenario() -> None:
     assert [run.scenario for run in spec.runs].count(SCENARIOS[1]) == 24
 
 
+def test_grid_order_is_the_order_written_with_the_scenario_innermost() -> None:
+    spec = parse_spec({'scenarios': list(SCENARIOS), 'dimensions': {
+        'seed': [1, 2],
+        'node_parameters': [{'controller_node': {'acceleration_noise': 1e-3}},
+                            {'controller_node': {'acceleration_noise': 2e-3,
+                                                 'disturbance_drift': 6e-4}}]}}, SCENARIOS)
+    assert [(run.seed, run.node_parameters[0][2], run.scenario) for run in spec.runs] == [
+        (seed, noise, scenario) for seed in (1, 2) for noise in (1e-3, 2e-3)
+        for scenario in SCENARIOS]
+    assert spec.runs[-1].params_file() == {'controller_node': {'ros__parameters': {
+        'acceleration_noise': 2e-3, 'disturbance_drift': 6e-4}}}
+    assert spec.runs[0].key() != spec.runs[2].key()
+    with pytest.raises(SpecError, match='node_parameters'):
+        parse_spec({'dimensions': {'node_parameters': [{'controller_node': 3}]}}, SCENARIOS)
+
+
 def test_random_draws_are_reproducible_and_within_their_ranges() -> None:
     document = {'scenarios': 'all', 'combine': 'random', 'runs': 50, 'draw_seed': 4,
                 'dimensions': {'seed': {'low': 1, 'high': 5}, 'kv': [18.0, 22.0],
@@ -98,7 +114,9 @@ def test_the_committed_campaign_specs_expand(robot: RobotDescription) -> None:
     robustness = sweep.load_spec(folder / 'robustness.yaml', robot.scenario_names)
     assert len(robustness.runs) == 3 * 100
     assert all(run.mismatch_spread == 0.1 for run in robustness.runs)
-    assert len(sweep.load_spec(folder / 'acceptance.yaml', robot.scenario_names).runs) == 120
+    tuning = sweep.load_spec(folder / 'tuning.yaml', robot.scenario_names)
+    assert len(tuning.runs) == 5 * 120
+    assert {run.seed for run in tuning.runs[:5 * 5 * 3]} == {1}   # the seeds outermost
 
 
 def _row(key: str, attempt: int, success: bool, max_error: float = 0.01,

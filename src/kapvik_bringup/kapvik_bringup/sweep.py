@@ -20,7 +20,12 @@ combination) or as N random draws per scenario:
                                               # draws 1..N, random: a draw per run
       cases:                        # grid: points of several parameters, one dimension
         - {mass_scale: 1.1, friction_scale: 1.1}
+      node_parameters:              # any node parameters, as a params file per run
+        - {controller_node: {acceleration_noise: 2.0e-3, disturbance_drift: 6.0e-4}}
 
+A grid combines the dimensions in the order written, the first outermost, the scenario
+innermost; Dask starts the runs in that order, so a sweep stopped early has covered the
+first values of the first dimension (put the seeds first for a table of fewer seeds).
 There is no payload dimension yet (the arm has no payload model).
 
 Each run is `kapvik sim SCENARIO --json ...` in a process of its own on a ROS domain of its
@@ -46,6 +51,7 @@ import pathlib
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -88,9 +94,24 @@ class RunParameters:
     encoder_noise_deg: float | None = None
     mismatch_spread: float = 0.0
     mismatch_seed: int | None = None   # None: no per-joint mismatch
+    # (node, parameter, value) triples, sorted: a params file for the run's nodes
+    node_parameters: tuple[tuple[str, str, Any], ...] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, 'node_parameters', tuple(sorted(
+            tuple(entry) for entry in self.node_parameters)))
 
     def as_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        values = dataclasses.asdict(self)
+        values['node_parameters'] = [list(entry) for entry in self.node_parameters]
+        return values
+
+    def params_file(self) -> dict[str, Any]:
+        """The ROS 2 params file document of node_parameters."""
+        document: dict[str, Any] = {}
+        for node, name, value in self.node_parameters:
+            document.setdefault(node, {'ros__parameters': {}})['ros__parameters'][name] = value
+        return document
 
     def key(self, salt: str = '') -> str:
         """The run's identity: a hash of its parameters and of salt (the description)."""
@@ -123,7 +144,7 @@ class SweepSpec:
 SCALAR_DIMENSIONS: Mapping[str, type] = {
     'seed': int, 'mass_scale': float, 'friction_scale': float, 'kp': float, 'kv': float,
     'encoder_noise_deg': float}
-DIMENSIONS = tuple(SCALAR_DIMENSIONS) + ('mismatch', 'cases')
+DIMENSIONS = tuple(SCALAR_DIMENSIONS) + ('mismatch', 'cases', 'node_parameters')
 
 
 def load_spec(path: pathlib.Path, scenario_names: Sequence[str] | None = None) -> SweepSpec:
@@ -245,29 +266,56 @@ def _cases(value: Any) -> list[dict[str, Any]]:
 
 
 def _grid(scenarios: Sequence[str], dimensions: Mapping[str, Any]) -> list[RunParameters]:
+    """Every combination, the dimensions in the order written (the first outermost), the
+    scenario innermost."""
     axes: list[list[dict[str, Any]]] = []
-    for name in SCALAR_DIMENSIONS:
-        if name in dimensions:
-            axes.append([{name: value} for value in _values(name, dimensions[name])])
-    if 'cases' in dimensions:
-        cases = _cases(dimensions['cases'])
-        clash = {name for case in cases for name in case} & set(dimensions)
-        if clash:
-            raise SpecError(f'{sorted(clash)} are both a dimension and in cases')
-        axes.append(cases)
-    if 'mismatch' in dimensions:
-        spread, draws = _mismatch(dimensions['mismatch'], random=False)
-        assert draws is not None
-        axes.append([{'mismatch_spread': spread, 'mismatch_seed': draw}
-                     for draw in range(1, draws + 1)])
+    for name, value in dimensions.items():
+        if name in SCALAR_DIMENSIONS:
+            axes.append([{name: item} for item in _values(name, value)])
+        elif name == 'cases':
+            cases = _cases(value)
+            clash = {key for case in cases for key in case} & set(dimensions)
+            if clash:
+                raise SpecError(f'{sorted(clash)} are both a dimension and in cases')
+            axes.append(cases)
+        elif name == 'mismatch':
+            spread, draws = _mismatch(value, random=False)
+            assert draws is not None
+            axes.append([{'mismatch_spread': spread, 'mismatch_seed': draw}
+                         for draw in range(1, draws + 1)])
+        else:
+            axes.append([{'node_parameters': entry} for entry in _node_parameters(value)])
+    axes.append([{'scenario': scenario} for scenario in scenarios])
     runs = []
-    for scenario in scenarios:
-        for combination in itertools.product(*axes):
-            fields: dict[str, Any] = {}
-            for part in combination:
-                fields.update(part)
-            runs.append(RunParameters(scenario=scenario, **fields))
+    for combination in itertools.product(*axes):
+        fields: dict[str, Any] = {}
+        for part in combination:
+            fields.update(part)
+        runs.append(RunParameters(**fields))
     return runs
+
+
+def _node_parameters(value: Any) -> list[tuple[tuple[str, str, Any], ...]]:
+    """Each {node: {parameter: value}} of the list as sorted (node, parameter, value)."""
+    if not isinstance(value, list) or not value:
+        raise SpecError(f'dimensions.node_parameters must be a non-empty list, got {value!r}')
+    result = []
+    for index, entry in enumerate(value):
+        field = f'dimensions.node_parameters[{index}]'
+        if not isinstance(entry, Mapping) or not all(
+                isinstance(node, str) and isinstance(values, Mapping) and values
+                for node, values in entry.items()):
+            raise SpecError(f'{field} must map node names to {{parameter: value}}, '
+                            f'got {entry!r}')
+        triples = []
+        for node, values in entry.items():
+            for name, item in values.items():
+                if not isinstance(name, str) or not isinstance(item, (bool, int, float, str)):
+                    raise SpecError(f'{field}.{node}.{name}: {item!r} is not a parameter '
+                                    f'value (bool, number, string)')
+                triples.append((node, name, item))
+        result.append(tuple(sorted(triples)))
+    return result
 
 
 def _random(scenarios: Sequence[str], dimensions: Mapping[str, Any], count: int,
@@ -287,6 +335,9 @@ def _random(scenarios: Sequence[str], dimensions: Mapping[str, Any], count: int,
             if spread is not None:
                 fields.update(mismatch_spread=spread,
                               mismatch_seed=int(generator.integers(0, 2 ** 31)))
+            if 'node_parameters' in dimensions:
+                choices = _node_parameters(dimensions['node_parameters'])
+                fields['node_parameters'] = choices[int(generator.integers(0, len(choices)))]
             runs.append(RunParameters(scenario=scenario, **fields))
     return runs
 
@@ -309,12 +360,16 @@ def _draw(name: str, value: Any, generator: np.random.Generator) -> Any:
 
 # -- one run (the Dask task) -----------------------------------------------------------------
 
-def sim_command(run: RunParameters, description: pathlib.Path | None) -> list[str]:
-    """The `kapvik sim` command line of a run (the venv's Python, so workers need no PATH)."""
+def sim_command(run: RunParameters, description: pathlib.Path | None,
+                params_file: pathlib.Path | None = None) -> list[str]:
+    """The `kapvik sim` command line of a run (the venv's Python, so workers need no PATH);
+    params_file holds run.params_file() when the run has node parameters."""
     command = [sys.executable, '-m', 'kapvik_bringup.cli', 'sim', run.scenario, '--json',
                *run.sim_arguments()]
     if description is not None:
         command += ['--description', str(description)]
+    if params_file is not None:
+        command += ['--params-file', str(params_file)]
     return command
 
 
@@ -331,13 +386,18 @@ def execute_run(run: RunParameters, description: pathlib.Path | None, key: str,
     row: dict[str, Any] = {'key': key, 'attempt': attempt, 'parameters': run.as_dict(),
                            'success': False, 'error': '', 'result': None,
                            'host': socket.gethostname()}
-    with domain_coordinator.domain_id() as domain:
+    with domain_coordinator.domain_id() as domain, \
+            tempfile.TemporaryDirectory(prefix='kapvik_run_') as folder:
         environment = dict(os.environ, ROS_DOMAIN_ID=str(domain),
                            ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+        params_file = None
+        if run.node_parameters:
+            params_file = pathlib.Path(folder) / 'parameters.yaml'
+            params_file.write_text(yaml.safe_dump(run.params_file()))
         try:
-            completed = subprocess.run(sim_command(run, description), env=environment,
-                                       stdin=subprocess.DEVNULL, capture_output=True,
-                                       text=True, timeout=timeout)
+            completed = subprocess.run(sim_command(run, description, params_file),
+                                       env=environment, stdin=subprocess.DEVNULL,
+                                       capture_output=True, text=True, timeout=timeout)
         except subprocess.TimeoutExpired:
             row.update(error=f'timed out after {timeout:.0f} s',
                        wall_time=time.monotonic() - started)
@@ -372,8 +432,11 @@ def crash_row(run: RunParameters, key: str, attempt: int, error: BaseException,
 
 def flat_row(row: Mapping[str, Any]) -> dict[str, Any]:
     """A row as CSV columns: parameters, outcome, every metric, the drawn factors."""
+    parameters = dict(row['parameters'])
+    for node, name, value in parameters.pop('node_parameters', []):
+        parameters[f'{node}.{name}'] = value
     flat: dict[str, Any] = {'key': row['key'], 'attempt': row['attempt'],
-                            **row['parameters'], 'success': row['success'],
+                            **parameters, 'success': row['success'],
                             'error': row['error'], 'wall_time': row.get('wall_time'),
                             'host': row.get('host', '')}
     result = row.get('result') or {}
@@ -393,10 +456,12 @@ def flat_row(row: Mapping[str, Any]) -> dict[str, Any]:
     return flat
 
 
-def csv_columns(joint_names: Sequence[str]) -> list[str]:
+def csv_columns(joint_names: Sequence[str], node_parameters: Sequence[str] = ()) -> list[str]:
+    """node_parameters: the `node.parameter` columns the runs set."""
     from kapvik_dynamics.mismatch import JOINT_FACTORS
 
-    columns = ['key', 'attempt', *RunParameters.__dataclass_fields__, 'success', 'error',
+    fields = [name for name in RunParameters.__dataclass_fields__ if name != 'node_parameters']
+    columns = ['key', 'attempt', *fields, *node_parameters, 'success', 'error',
                'wall_time', 'host', 'message', *RUN_METRICS]
     columns += [f'{joint}.{name}' for joint in joint_names for name in JOINT_METRICS]
     columns += [f'mismatch.{joint}.{name}' for joint in joint_names for name in JOINT_FACTORS]
@@ -406,7 +471,8 @@ def csv_columns(joint_names: Sequence[str]) -> list[str]:
 class ResultStore:
     """results.jsonl (the rows as they are) and results.csv (flat), appended per row."""
 
-    def __init__(self, folder: pathlib.Path, joint_names: Sequence[str]) -> None:
+    def __init__(self, folder: pathlib.Path, joint_names: Sequence[str],
+                 node_parameters: Sequence[str] = ()) -> None:
         folder.mkdir(parents=True, exist_ok=True)
         self.jsonl_path = folder / RESULTS_JSONL
         self.csv_path = folder / RESULTS_CSV
@@ -415,7 +481,7 @@ class ResultStore:
             with self.csv_path.open(newline='') as stream:
                 self.columns = next(csv.reader(stream))
         else:
-            self.columns = csv_columns(joint_names)
+            self.columns = csv_columns(joint_names, node_parameters)
             with self.csv_path.open('w', newline='') as stream:
                 csv.writer(stream).writerow(self.columns)
 
@@ -530,7 +596,8 @@ def run_sweep(spec: SweepSpec, out: pathlib.Path, joint_names: Sequence[str], *,
     existing Dask scheduler instead (its workers need this package installed).
     """
     salt = description_salt(spec.description)
-    store = ResultStore(out, joint_names)
+    store = ResultStore(out, joint_names, sorted({
+        f'{node}.{name}' for run in spec.runs for node, name, _ in run.node_parameters}))
     (out / 'spec.yaml').write_text(yaml.safe_dump(
         {'name': spec.name, 'scenarios': list(spec.scenarios), 'combine': spec.combine,
          'description': None if spec.description is None else str(spec.description),

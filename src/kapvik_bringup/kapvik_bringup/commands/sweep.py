@@ -69,7 +69,10 @@ def run(args: argparse.Namespace) -> int:
             print_json([run.as_dict() for run in spec.runs])
         else:
             for index, planned in enumerate(spec.runs):
-                print(f'{index:4d} {" ".join([planned.scenario, *planned.sim_arguments()])}')
+                extra = ' '.join(f'{node}.{name}:={value}'
+                                 for node, name, value in planned.node_parameters)
+                print(f'{index:4d} {" ".join([planned.scenario, *planned.sim_arguments()])}'
+                      + (f' (params file: {extra})' if extra else ''))
         return 0
     out = args.out or DEFAULT_OUT / spec.name
     print(f'sweep {spec.name}: {len(spec.runs)} runs into {out}', file=sys.stderr)
