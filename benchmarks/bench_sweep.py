@@ -2,8 +2,9 @@
 
 The same short sweep (a 2 s motion, RUNS encoder seeds; each run is `kapvik sim` in a
 process of its own on a domain of its own) into a fresh folder each time, timed from
-the call to the last row, cluster start-up included. The 1-worker rate is the baseline:
-the ratio says how much of the second core the runs get (2 at best, on an idle machine).
+the call to the last row, cluster start-up included, REPEATS times each, alternating 1
+and 2 workers (the machine is shared), the best of each kept. The 1-worker rate is the
+baseline: the ratio says how much of the second core the runs get (2 at best, idle).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import yaml
 from benchmarks.common import Row
 
 RUNS = 6
+REPEATS = 2
 SCENARIO = 'stowage_to_nudge'
 SCALING_TARGET = 1.5   # 2 workers against 1, on 2 cores
 
@@ -58,9 +60,12 @@ def _runs_per_minute(folder: pathlib.Path, workers: int) -> float:
 
 
 def run() -> list[Row]:
-    with tempfile.TemporaryDirectory() as one, tempfile.TemporaryDirectory() as two:
-        single = _runs_per_minute(pathlib.Path(one), 1)
-        double = _runs_per_minute(pathlib.Path(two), 2)
+    rates: dict[int, list[float]] = {1: [], 2: []}
+    for _ in range(REPEATS):
+        for workers in (1, 2):
+            with tempfile.TemporaryDirectory() as folder:
+                rates[workers].append(_runs_per_minute(pathlib.Path(folder), workers))
+    single, double = max(rates[1]), max(rates[2])
     ratio = double / single
     return [
         Row(f'sweep, 1 worker ({RUNS} short runs, cluster start included)', single,
