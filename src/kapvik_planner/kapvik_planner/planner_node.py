@@ -45,8 +45,7 @@ from kapvik_interfaces.action import MoveToConfiguration as MoveToConfigurationA
 from kapvik_interfaces.msg import NamedConfiguration as NamedConfigurationMsg
 from kapvik_interfaces.msg import PlannerStatus
 from kapvik_interfaces.srv import ListConfigurations, MoveToConfiguration
-from rcl_interfaces.msg import (
-    FloatingPointRange, ParameterDescriptor, ParameterType, SetParametersResult)
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionServer, CancelResponse
 from rclpy.action.server import ServerGoalHandle
 from rclpy.duration import Duration
@@ -61,9 +60,11 @@ from kapvik_common import intra_process
 from kapvik_description import RobotDescription, load_description
 from kapvik_common.joint_state_io import read_joint_vector
 from kapvik_common.node_main import destroy_waitables, run_node
+from kapvik_common.parameters import declare_parameters
 from kapvik_common.qos import LATCHED_QOS, LOOP_QOS, SERVICE_QOS
 from kapvik_common.stamps import NANOSECONDS
 from kapvik_common.trajectory_io import TrajectoryArrays, trajectory_message
+from kapvik_planner.planner_parameters import PLANNER_PARAMETERS
 from kapvik_planner.planning import (
     InfeasibleTrajectory, TorqueModel, dynamics_torque_model, plan_between,
     plan_to_configuration)
@@ -99,7 +100,7 @@ class PlannerNode(Node):
 
     def __init__(self, *, robot: RobotDescription | None = None,
                  torque_model: TorqueModel | None = None, **kwargs: Any) -> None:
-        super().__init__('planner_node', **kwargs)
+        super().__init__(PLANNER_PARAMETERS.node, **kwargs)
         self._robot = robot if robot is not None else load_description()
         self._declare_parameters()
         self.add_on_set_parameters_callback(self._check_parameters)
@@ -145,30 +146,7 @@ class PlannerNode(Node):
 
     # -- parameters ------------------------------------------------------------------------
     def _declare_parameters(self) -> None:
-        def number(name: str, default: float, description: str, low: float, high: float,
-                   read_only: bool = False) -> None:
-            self.declare_parameter(name, default, ParameterDescriptor(
-                type=ParameterType.PARAMETER_DOUBLE, description=description,
-                read_only=read_only,
-                floating_point_range=[FloatingPointRange(from_value=low, to_value=high)]))
-
-        self.declare_parameter('configurations', list(self._robot.configuration_names),
-                               ParameterDescriptor(
-                                   type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
-                                   description='names of the configurations the planner '
-                                               'moves between (from the description)'))
-        self.declare_parameter('joint_state_topic', 'joint_states', ParameterDescriptor(
-            type=ParameterType.PARAMETER_STRING, read_only=True,
-            description='measured joint positions (sensor_msgs/JointState, encoder)'))
-        number('at_rest_tolerance', 0.01, 'rad: a new motion starts only when every reading of '
-               'the last rest_window s is this close to a named configuration', 1e-6, 0.5)
-        number('rest_window', 0.25, 's of readings that must all be at rest', 0.0, 10.0)
-        number('goal_tolerance', 0.0005, 'rad: the arm has settled when the mean reading of '
-               'the last rest_window s is this close to the goal on every joint', 1e-6, 0.5)
-        number('settle_timeout', 10.0, 's after the planned end before an unsettled motion '
-               'is aborted', 0.0, 3600.0)
-        number('start_delay', 0.2, 's between planning and the trajectory start stamp, so '
-               'that the controller has it before it starts', 0.0, 60.0)
+        declare_parameters(self, PLANNER_PARAMETERS, self._robot)
 
     def _check_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         for parameter in parameters:
