@@ -13,8 +13,8 @@ task waits (rclpy issue #1405), taking a core from the rest of the graph.
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Callable, Sequence
+import sys
 from typing import Any
 
 SPIN_TIMEOUT = 0.1  # s: how quickly the loop notices a shutdown
@@ -43,6 +43,34 @@ def destroy_waitables(node: Any) -> None:
             destroy()    # also removes it from node.waitables
 
 
+def start_realtime(node: Any) -> None:
+    """For a node in realtime mode that declares kapvik_common.realtime's parameters: its
+    process's scheduling (SCHED_FIFO, CPUs, locked memory; a warning where refused) and
+    the heap kept out of the loop (frozen, no automatic collection)."""
+    from kapvik_common.realtime import HEAP, REALTIME_PARAMETERS, RealtimeSettings, apply_realtime
+
+    names = [spec.name for spec in REALTIME_PARAMETERS]
+    if not (all(node.has_parameter(name) for name in names) and node.has_parameter('mode')
+            and node.get_parameter('mode').value == 'realtime'):
+        return
+    from rclpy.exceptions import ParameterUninitializedException
+
+    values = {}
+    for spec in REALTIME_PARAMETERS:
+        try:
+            values[spec.name] = node.get_parameter(spec.name).value
+        except ParameterUninitializedException:   # an empty array, declared by its type
+            values[spec.name] = spec.resolve_default()
+    settings = RealtimeSettings.from_values(values)
+    report = apply_realtime(settings)
+    for warning in report.warnings:
+        node.get_logger().warning(warning)
+    if report.fifo_threads:
+        node.get_logger().info(f'SCHED_FIFO priority {settings.priority} on '
+                               f'{report.fifo_threads} threads')
+    HEAP.start()
+
+
 def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None, *,
              waits_on_tasks: bool = False) -> int:
     """Run one node until SIGINT or an external shutdown; the process exit code.
@@ -65,6 +93,7 @@ def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None,
         return 1
     executor = SingleThreadedExecutor() if waits_on_tasks else EventsExecutor()
     try:
+        start_realtime(node)
         spin_nodes(executor, [node])
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -44,3 +44,11 @@ controller_node:
     friction_smoothing_velocity: 3.0e-05
     # at rest, errors below this get no friction assist (deg) (double, [0, 1], read-only)
     hold_deadband_deg: 0.003
+    # realtime: SCHED_FIFO priority of the process threads (ros2_control: 50); where not permitted,
+    #   one warning and the default scheduler; 0: off (integer, [0, 99], read-only)
+    realtime_priority: 0
+    # CPUs the process may run on (realtime mode); empty: any (integer[], read-only)
+    cpu_affinity: []
+    # realtime: lock the process memory (mlockall), as ros2_control does by default; off here
+    #   because tests run many nodes (bool, read-only)
+    lock_memory: false

@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 
 from kapvik_common.parameters import FromDescription, NodeParameters, ParameterSpec
+from kapvik_common.realtime import REALTIME_PARAMETERS
 from kapvik_controller import estimator
 from kapvik_controller.control_law import (
     DEFAULT_FRICTION_SMOOTHING_VELOCITY,
@@ -60,6 +61,7 @@ CONTROLLER_PARAMETERS = NodeParameters('controller_node', 'kapvik_controller', (
                   (1e-7, 1.0)),
     ParameterSpec('hold_deadband_deg', 'double', math.degrees(DEFAULT_HOLD_DEADBAND),
                   'at rest, errors below this get no friction assist (deg)', (0.0, 1.0)),
+    *REALTIME_PARAMETERS,
 ))
 
 # The estimator's keyword for each estimator parameter.

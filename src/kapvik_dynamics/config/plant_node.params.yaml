@@ -48,3 +48,14 @@ plant_node:
     status_period: 0.1
     # gravity (m/s^2) (double, [0, 20], read-only, from the description: `gravity.acceleration`)
     gravity: 3.71
+    # brake (and report command_conflict on /plant/status) while more than one node publishes
+    #   /effort_command: a stray second controller (bool, read-only)
+    exclusive_command: false
+    # realtime: SCHED_FIFO priority of the process threads (ros2_control: 50); where not permitted,
+    #   one warning and the default scheduler; 0: off (integer, [0, 99], read-only)
+    realtime_priority: 0
+    # CPUs the process may run on (realtime mode); empty: any (integer[], read-only)
+    cpu_affinity: []
+    # realtime: lock the process memory (mlockall), as ros2_control does by default; off here
+    #   because tests run many nodes (bool, read-only)
+    lock_memory: false

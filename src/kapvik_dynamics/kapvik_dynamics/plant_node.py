@@ -6,8 +6,8 @@ Published topics:
   /plant/joint_states (sensor_msgs/JointState): true position (rad), velocity (rad/s) and
     effort = the applied (saturated) torque (N m), once per control period.
   /plant/status (kapvik_interfaces/PlantStatus): saturation, hard stops, watchdog,
-    rejected commands: at every step with a saturated joint or a change, else every
-    `status_period`.
+    rejected commands, publishers of /effort_command: at every step with a saturated joint
+    or a change, else every `status_period`.
   /clock (rosgraph_msgs/Clock): simulated time, lockstep mode only.
 Subscribed topics:
   /effort_command (sensor_msgs/JointState): joint torques (N m) in `effort`, with names.
@@ -22,6 +22,11 @@ Modes (parameter `mode`):
     controller's command for the current tick (same stamp as the reading) has arrived.
   realtime: a wall-clock timer advances the plant; a command watchdog brakes the arm
     (holds its position) when no valid command arrived for `command_timeout`.
+Exclusive command (parameter `exclusive_command`): while more than one node publishes
+/effort_command (a stray second controller), the plant brakes, ignores every command and
+reports command_conflict on /plant/status. The check is the graph's publisher count, with
+each publisher's node and gid in the log: rclpy's message info carries no publisher gid
+(and its EventsExecutor cannot deliver message info at all).
 """
 
 from __future__ import annotations
@@ -51,6 +56,8 @@ from kapvik_dynamics.plant_parameters import PLANT_PARAMETERS
 from kapvik_interfaces.msg import PlantStatus
 from kapvik_interfaces.srv import RunSimulation
 
+GRAPH_CHECK_PERIOD = 0.1   # s between counts of the publishers of /effort_command
+
 
 class PlantNode(Node):
     def __init__(self, **kwargs: Any) -> None:
@@ -73,6 +80,7 @@ class PlantNode(Node):
         self.start_requested = not values['start_on_request']
         self.status_period_ns = round(values['status_period'] * NANOSECONDS)
         gravity = values['gravity']
+        self.exclusive_command = values['exclusive_command']
 
         start_name = initial_name
         if len(initial_positions) == 0:
@@ -99,6 +107,8 @@ class PlantNode(Node):
         self.last_status_ns = 0
         self.at_limit = np.zeros(robot.dof, dtype=bool)
         self.commanded_effort = np.zeros(robot.dof)
+        self.command_publishers = 0
+        self.command_conflict = False     # exclusive_command and a second publisher
 
         self.state_publisher = intra_process.create_publisher(
             self, JointState, 'plant/joint_states', LOOP_QOS)
@@ -106,6 +116,7 @@ class PlantNode(Node):
             self, PlantStatus, 'plant/status', LOOP_QOS)
         intra_process.create_subscription(self, JointState, 'effort_command', self.on_command,
                                           LOOP_QOS)
+        self.create_timer(GRAPH_CHECK_PERIOD, self.check_command_publishers)
 
         if self.mode == 'lockstep':
             self.clock_publisher = intra_process.create_publisher(self, Clock, 'clock', LOOP_QOS)
@@ -130,7 +141,37 @@ class PlantNode(Node):
             + ('' if mismatch.is_nominal else ', per-joint model mismatch'))
 
     # -- commands --------------------------------------------------------------------------
+    def check_command_publishers(self) -> None:
+        """Count the publishers of /effort_command; with exclusive_command, more than one
+        is a conflict: brake until only one is left."""
+        self.command_publishers = self.count_publishers('effort_command')
+        conflict = self.exclusive_command and self.command_publishers > 1
+        if conflict == self.command_conflict:
+            return
+        self.command_conflict = conflict
+        if conflict:
+            publishers = ', '.join(
+                f'{info.node_namespace.rstrip("/")}/{info.node_name} '
+                f'(gid {bytes(info.endpoint_gid[:16]).hex()})'
+                for info in self.get_publishers_info_by_topic('effort_command'))
+            self.get_logger().error(
+                f'exclusive_command: {self.command_publishers} publishers of /effort_command '
+                f'({publishers}): braking and ignoring every command until one is left')
+            self.brake()
+        else:
+            self.get_logger().warning('exclusive_command: one publisher of /effort_command '
+                                      'again: the next valid command releases the brakes')
+
+    def brake(self) -> None:
+        self.braking = True
+        self.plant.brake()
+
     def on_command(self, msg: JointState) -> None:
+        if self.command_conflict:
+            if self.mode == 'lockstep' and nanoseconds(msg.header.stamp) == self.tick_ns:
+                self.brake()           # time goes on, the arm held where it is
+                self.advance_and_publish()
+            return
         try:
             torque = read_joint_vector(msg, 'effort', self.robot.joint_names)
         except ValueError as error:
@@ -248,7 +289,7 @@ class PlantNode(Node):
         # information only while something happens.
         now_ns = nanoseconds(stamp)
         summary = (tuple(self.saturated), tuple(self.at_limit), self.rejected_commands,
-                   self.braking)
+                   self.braking, self.command_publishers, self.command_conflict)
         if (not any(self.saturated) and summary == self.last_status
                 and now_ns - self.last_status_ns < self.status_period_ns):
             return
@@ -262,6 +303,8 @@ class PlantNode(Node):
         status.saturation_count = int(self.plant.saturation_count)
         status.rejected_commands = self.rejected_commands
         status.braking = self.braking
+        status.command_publishers = self.command_publishers
+        status.command_conflict = self.command_conflict
         self.status_publisher.publish(status)
 
 

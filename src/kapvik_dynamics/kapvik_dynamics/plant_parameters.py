@@ -4,6 +4,7 @@ from (kapvik_common.parameters). No rclpy here, so the table loads without ROS."
 from __future__ import annotations
 
 from kapvik_common.parameters import FromDescription, NodeParameters, ParameterSpec
+from kapvik_common.realtime import REALTIME_PARAMETERS
 
 PLANT_PARAMETERS = NodeParameters('plant_node', 'kapvik_dynamics', (
     ParameterSpec('mode', 'string', 'lockstep',
@@ -53,4 +54,8 @@ PLANT_PARAMETERS = NodeParameters('plant_node', 'kapvik_dynamics', (
     ParameterSpec('gravity', 'double',
                   FromDescription(lambda robot: robot.gravity, '`gravity.acceleration`'),
                   'gravity (m/s^2)', (0.0, 20.0)),
+    ParameterSpec('exclusive_command', 'bool', False,
+                  'brake (and report command_conflict on /plant/status) while more than one '
+                  'node publishes /effort_command: a stray second controller'),
+    *REALTIME_PARAMETERS,
 ))

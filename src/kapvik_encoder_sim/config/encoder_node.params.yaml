@@ -22,3 +22,11 @@ encoder_node:
     # realtime: readings per second (Hz) (double, [1, 1000], read-only, from the description:
     #   `control.rate`)
     rate: 100.0
+    # realtime: SCHED_FIFO priority of the process threads (ros2_control: 50); where not permitted,
+    #   one warning and the default scheduler; 0: off (integer, [0, 99], read-only)
+    realtime_priority: 0
+    # CPUs the process may run on (realtime mode); empty: any (integer[], read-only)
+    cpu_affinity: []
+    # realtime: lock the process memory (mlockall), as ros2_control does by default; off here
+    #   because tests run many nodes (bool, read-only)
+    lock_memory: false

@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 
 from kapvik_common.parameters import FromDescription, NodeParameters, ParameterSpec
+from kapvik_common.realtime import REALTIME_PARAMETERS
 from kapvik_encoder_sim.encoder_model import DEFAULT_TRUNCATE_SIGMA
 
 ENCODER_PARAMETERS = NodeParameters('encoder_node', 'kapvik_encoder_sim', (
@@ -28,4 +29,5 @@ ENCODER_PARAMETERS = NodeParameters('encoder_node', 'kapvik_encoder_sim', (
     ParameterSpec('rate', 'double', FromDescription(lambda robot: robot.control.rate,
                                                     '`control.rate`'),
                   'realtime: readings per second (Hz)', (1.0, 1000.0)),
+    *REALTIME_PARAMETERS,
 ))

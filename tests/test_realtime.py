@@ -1,0 +1,243 @@
+"""Realtime mode (issue 16): scheduling, the heap kept out of the loop, the phase of the
+loop, the stray-controller guard. Mechanics only: policies, counts, orders and stamps,
+never a timing threshold (those are `make bench`'s)."""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import gc
+import json
+import os
+import pathlib
+import resource
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+
+from kapvik_common.joint_state_io import joint_state_msg
+from kapvik_common.qos import LOOP_QOS
+from kapvik_common.realtime import (
+    HEAP,
+    REALTIME_PARAMETERS,
+    LoopHeap,
+    RealtimeSettings,
+    apply_realtime,
+)
+from kapvik_dynamics.dynamics import ArmDynamics
+from kapvik_dynamics.plant_node import PlantNode
+from kapvik_interfaces.msg import PlantStatus
+from ros_helpers import events_executor, spin_until
+
+BIN = pathlib.Path(sys.prefix) / 'bin'
+PR_CAPBSET_DROP = 24   # <linux/prctl.h>
+CAP_SYS_NICE = 23      # <linux/capability.h>
+
+
+# -- scheduling ---------------------------------------------------------------------------
+
+def test_priority_goes_to_every_thread_and_a_refusal_is_one_warning():
+    calls = []
+    report = apply_realtime(RealtimeSettings(priority=50), threads=lambda: [11, 12, 13],
+                            set_scheduler=lambda tid, policy, param: calls.append(
+                                (tid, policy, param.sched_priority)))
+    assert calls == [(tid, os.SCHED_FIFO, 50) for tid in (11, 12, 13)]
+    assert report.fifo_threads == 3 and report.warnings == []
+
+    def refuse(tid, policy, param):
+        raise PermissionError(1, 'Operation not permitted')
+
+    refused = apply_realtime(RealtimeSettings(priority=50), threads=lambda: [11, 12, 13],
+                             set_scheduler=refuse)
+    assert refused.fifo_threads == 0
+    assert len(refused.warnings) == 1 and 'not permitted' in refused.warnings[0]
+
+
+def test_affinity_and_memory_lock_refusals_are_warnings():
+    def refuse(*args):
+        raise OSError(22, 'Invalid argument')
+
+    pinned = []
+    report = apply_realtime(RealtimeSettings(cpu_affinity=(1,), lock_memory=True),
+                            threads=lambda: [5, 6],
+                            set_affinity=lambda tid, cpus: pinned.append((tid, cpus)),
+                            lock_all=refuse)
+    assert pinned == [(5, {1}), (6, {1})] and report.affinity == (1,)
+    assert not report.memory_locked and len(report.warnings) == 1
+    assert 'lock memory' in report.warnings[0]
+    assert not RealtimeSettings().requested
+    assert RealtimeSettings.from_values({'realtime_priority': 7, 'cpu_affinity': [0],
+                                         'lock_memory': True}) == \
+        RealtimeSettings(7, (0,), True)
+
+
+APPLY = """
+import json, os
+from kapvik_common.realtime import RealtimeSettings, apply_realtime
+report = apply_realtime(RealtimeSettings(priority=20))
+print(json.dumps({'fifo_threads': report.fifo_threads, 'warnings': report.warnings,
+                  'policy': os.sched_getscheduler(0)}))
+"""
+
+
+def _apply_in_subprocess(unprivileged: bool) -> dict:
+    def drop_privileges():
+        # no RT priority allowed, and CAP_SYS_NICE out of the bounding set: the program
+        # exec'd next has it in none of its capability sets, root or not
+        resource.setrlimit(resource.RLIMIT_RTPRIO, (0, 0))
+        libc = ctypes.CDLL(ctypes.util.find_library('c'), use_errno=True)
+        if libc.prctl(PR_CAPBSET_DROP, CAP_SYS_NICE, 0, 0, 0) != 0:
+            raise OSError(ctypes.get_errno(), 'prctl(PR_CAPBSET_DROP, CAP_SYS_NICE)')
+
+    result = subprocess.run([sys.executable, '-c', APPLY], capture_output=True, text=True,
+                            timeout=60, preexec_fn=drop_privileges if unprivileged else None,
+                            check=True)
+    return json.loads(result.stdout)
+
+
+def test_fifo_applied_where_permitted_and_warned_where_not():
+    if os.geteuid() != 0:
+        pytest.skip('needs root: to be permitted, and to drop the permission')
+    permitted = _apply_in_subprocess(unprivileged=False)
+    assert permitted['warnings'] == [] and permitted['fifo_threads'] >= 1
+    assert permitted['policy'] == os.SCHED_FIFO
+    refused = _apply_in_subprocess(unprivileged=True)
+    assert refused['fifo_threads'] == 0 and len(refused['warnings']) == 1
+    assert 'not permitted' in refused['warnings'][0]
+    assert refused['policy'] == os.SCHED_OTHER     # and it ran on
+
+
+def test_a_realtime_node_process_runs_its_threads_on_fifo(tmp_path):
+    """run_node applies the node's realtime_priority to every thread of its process."""
+    if os.geteuid() != 0:
+        pytest.skip('SCHED_FIFO needs root (or CAP_SYS_NICE) here')
+    log = tmp_path / 'plant.log'
+    env = dict(os.environ, RCUTILS_LOGGING_BUFFERED_STREAM='0', ROS_LOG_DIR=str(tmp_path))
+    with log.open('wb') as output:
+        process = subprocess.Popen([str(BIN / 'plant_node'), '--ros-args', '-p',
+                                    'mode:=realtime', '-p', 'realtime_priority:=10'],
+                                   stdout=output, stderr=subprocess.STDOUT, env=env,
+                                   stdin=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 60
+        while 'SCHED_FIFO priority 10 on' not in log.read_text():
+            assert process.poll() is None, log.read_text()
+            assert time.monotonic() < deadline, log.read_text()
+            time.sleep(0.1)
+        tids = [int(name) for name in os.listdir(f'/proc/{process.pid}/task')]
+        policies = {tid: os.sched_getscheduler(tid) for tid in tids}
+        assert policies[process.pid] == os.SCHED_FIFO   # the executor's thread
+        assert all(policy == os.SCHED_FIFO for policy in policies.values()), policies
+        assert os.sched_getparam(process.pid).sched_priority == 10
+    finally:
+        process.send_signal(subprocess.signal.SIGINT)
+        process.wait(timeout=20)
+
+
+def test_realtime_parameters_are_in_the_loop_nodes_tables():
+    from kapvik_controller.controller_parameters import CONTROLLER_PARAMETERS
+    from kapvik_dynamics.plant_parameters import PLANT_PARAMETERS
+    from kapvik_encoder_sim.encoder_parameters import ENCODER_PARAMETERS
+
+    for table in (PLANT_PARAMETERS, ENCODER_PARAMETERS, CONTROLLER_PARAMETERS):
+        for spec in REALTIME_PARAMETERS:
+            assert table[spec.name] == spec
+
+
+# -- the heap -----------------------------------------------------------------------------
+
+def test_loop_heap_freezes_and_collects_only_when_idle():
+    heap = LoopHeap()
+    was_enabled = gc.isenabled()
+    try:
+        heap.start()
+        assert not gc.isenabled() and gc.get_freeze_count() > 0
+        heap.in_motion = True
+        garbage = [[] for _ in range(5000)]
+        for item in garbage:
+            item.append(item)           # cycles only a collection frees
+        del garbage
+        assert not heap.collect_idle()   # in a motion: never
+        assert heap.collections == 0 and heap.busy_collections == 0
+        heap.in_motion = False
+        assert heap.collect_idle()
+        assert heap.idle_collections == 1 and heap.busy_collections == 0
+        assert not heap.collect_idle(minimum=10**9)   # nothing worth a collection
+    finally:
+        heap.stop()
+    assert gc.isenabled() == was_enabled and gc.get_freeze_count() == 0
+
+
+# -- the stray-controller guard -----------------------------------------------------------
+
+class Commander(Node):
+    """A controller stand-in: answers each true state with tau = G(q), stamped alike."""
+
+    def __init__(self, name, robot, context):
+        super().__init__(name, context=context)
+        self.dynamics = ArmDynamics(robot)
+        self.command = self.create_publisher(JointState, 'effort_command', LOOP_QOS)
+        self.create_subscription(JointState, 'plant/joint_states', self.on_state, LOOP_QOS)
+
+    def on_state(self, msg):
+        torque = self.dynamics.gravity_torque(np.array(msg.position))
+        self.command.publish(joint_state_msg(msg.name, msg.header.stamp, effort=torque))
+
+
+def test_a_second_controller_brakes_the_plant_and_is_reported(robot, ros_context):
+    plant = PlantNode(context=ros_context, parameter_overrides=[
+        Parameter('mode', value='realtime'), Parameter('exclusive_command', value=True),
+        Parameter('initial_configuration', value='navigation')])
+    first = Commander('first_controller', robot, ros_context)
+    watcher = Node('status_watcher', context=ros_context)
+    statuses: list[PlantStatus] = []
+    watcher.create_subscription(PlantStatus, 'plant/status', statuses.append, LOOP_QOS)
+    executor = events_executor(ros_context)
+    for node in (plant, first, watcher):
+        executor.add_node(node)
+    # one controller: it commands, nothing is reported
+    assert spin_until(executor, lambda: any(s.command_publishers == 1 and not s.braking
+                                            for s in statuses), 20.0)
+    assert not any(s.command_conflict for s in statuses)
+
+    stray = Commander('stray_controller', robot, ros_context)
+    executor.add_node(stray)
+    assert spin_until(executor, lambda: statuses[-1].command_conflict, 20.0)
+    conflict = statuses[-1]
+    assert conflict.braking and conflict.command_publishers == 2
+    assert plant.plant.braked
+    held = plant.plant.positions.copy()
+    count = len(statuses)
+    assert spin_until(executor, lambda: len(statuses) >= count + 3, 20.0)
+    assert plant.plant.positions == pytest.approx(held, abs=1e-12)  # commands ignored
+
+    executor.remove_node(stray)
+    stray.destroy_node()
+    assert spin_until(executor, lambda: not statuses[-1].command_conflict
+                      and not statuses[-1].braking, 20.0)
+    assert statuses[-1].command_publishers == 1
+
+
+def test_without_exclusive_command_a_second_publisher_is_only_counted(robot, ros_context):
+    plant = PlantNode(context=ros_context, parameter_overrides=[
+        Parameter('mode', value='realtime'),
+        Parameter('initial_configuration', value='navigation')])
+    nodes = [plant, Commander('one', robot, ros_context), Commander('two', robot, ros_context)]
+    statuses: list[PlantStatus] = []
+    nodes[1].create_subscription(PlantStatus, 'plant/status', statuses.append, LOOP_QOS)
+    executor = events_executor(ros_context)
+    for node in nodes:
+        executor.add_node(node)
+    assert spin_until(executor, lambda: any(s.command_publishers == 2 for s in statuses), 20.0)
+    assert not any(s.command_conflict for s in statuses) and not statuses[-1].braking
+
+
+def test_heap_is_inactive_in_a_test_process():
+    """Nodes built in a process that never started the loop heap leave gc alone."""
+    assert not HEAP.active and not HEAP.collect_idle()
