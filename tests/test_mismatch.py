@@ -31,7 +31,8 @@ def test_link_mass_scales_the_link_the_joint_moves(robot: RobotDescription) -> N
     joints[shoulder] = JointMismatch(link_mass=1.2)
     true = ModelMismatch(joints=tuple(joints)).apply(robot)
     nominal_links, true_links = link_inertias(robot), link_inertias(true)
-    for index, (nominal_link, true_link) in enumerate(zip(nominal_links, true_links)):
+    for index, (nominal_link, true_link) in enumerate(zip(nominal_links, true_links,
+                                                          strict=True)):
         factor = 1.2 if index == shoulder else 1.0   # tube and the elbow actuator it carries
         assert true_link.mass == pytest.approx(factor * nominal_link.mass, rel=1e-12)
         np.testing.assert_allclose(true_link.com, nominal_link.com, atol=1e-15)

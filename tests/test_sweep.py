@@ -3,6 +3,7 @@ scheduler and worker, each row checked against `kapvik sim` run by itself."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 import contextlib
 import json
 import os
@@ -11,7 +12,6 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
 from typing import Any
 
 import domain_coordinator
@@ -194,7 +194,7 @@ def without_wall_clock(result: dict[str, Any]) -> dict[str, Any]:
 
 
 def check_rows_equal_kapvik_sim(rows: list[dict[str, Any]], description: pathlib.Path,
-                                arguments: dict[str, list[str]]) -> None:
+                                arguments: dict[int, list[str]]) -> None:
     """Each run's final row has the metrics `kapvik sim` gives alone, bit for bit."""
     by_seed = {row['parameters']['seed']: row for row in sweep.final_rows(rows)}
     for seed, sim_arguments in arguments.items():

@@ -40,8 +40,10 @@ Spec parsing and run expansion are pure (no Dask, no ROS); Dask is imported by r
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable, Mapping, Sequence
 import csv
 import dataclasses
+from dataclasses import dataclass
 import hashlib
 import itertools
 import json
@@ -53,8 +55,6 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass
 from typing import Any, TextIO
 
 import numpy as np
@@ -224,7 +224,8 @@ def _scalar(name: str, value: Any) -> Any:
     kind = SCALAR_DIMENSIONS[name]
     if isinstance(value, bool) or not isinstance(value, (int, float)) \
             or (kind is int and not isinstance(value, int)) or not math.isfinite(value):
-        raise SpecError(f'dimensions.{name}: {value!r} is not {"an integer" if kind is int else "a number"}')
+        what = 'an integer' if kind is int else 'a number'
+        raise SpecError(f'dimensions.{name}: {value!r} is not {what}')
     return kind(value)
 
 
@@ -743,9 +744,10 @@ def swept_parameters(rows: Sequence[Mapping[str, Any]]) -> dict[str, list[float]
                 or name.split('.')[-1] in JOINT_METRICS:
             continue
         values = [flat.get(name) for flat in flats]
-        if all(isinstance(value, (int, float)) and not isinstance(value, bool)
-               for value in values) and len(set(values)) > 1:
-            columns[name] = [float(value) for value in values]
+        numbers = [float(value) for value in values
+                   if isinstance(value, (int, float)) and not isinstance(value, bool)]
+        if len(numbers) == len(values) and len(set(numbers)) > 1:
+            columns[name] = numbers
     return columns
 
 
@@ -777,7 +779,7 @@ def _plot(rows: Sequence[Mapping[str, Any]], parameters: Mapping[str, list[float
     lines = math.ceil(count / columns)
     figure, axes = plt.subplots(lines, columns, figsize=(4.0 * columns, 3.0 * lines),
                                 squeeze=False)
-    for axis, (name, values) in zip(axes.flat, parameters.items()):
+    for axis, (name, values) in zip(list(axes.flat)[:count], parameters.items(), strict=True):
         for joint in joint_names:
             errors = [row['result']['joints'][joint]['max_error_deg'] for row in rows]
             axis.scatter(values, errors, s=8, label=joint.removesuffix('_joint'))

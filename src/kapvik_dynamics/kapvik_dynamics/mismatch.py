@@ -24,10 +24,10 @@ are and compose with this (ArmDynamics takes them; the controller's model has it
 
 from __future__ import annotations
 
-import dataclasses
-import math
 from collections.abc import Mapping, Sequence
+import dataclasses
 from dataclasses import dataclass
+import math
 from typing import Any
 
 import numpy as np
@@ -101,7 +101,8 @@ class ModelMismatch:
                                   size=dof * len(JOINT_FACTORS) + len(ARM_FACTORS)).tolist()
         per_joint = [draws[index * len(JOINT_FACTORS):(index + 1) * len(JOINT_FACTORS)]
                      for index in range(dof)]
-        joints = tuple(JointMismatch(**dict(zip(JOINT_FACTORS, values))) for values in per_joint)
+        joints = tuple(JointMismatch(**dict(zip(JOINT_FACTORS, values, strict=True)))
+                       for values in per_joint)
         tool_mass, rotor_inertia = draws[dof * len(JOINT_FACTORS):]
         return cls(joints=joints, tool_mass=tool_mass, rotor_inertia=rotor_inertia)
 
@@ -167,7 +168,7 @@ class ModelMismatch:
         """The from_mapping document (for YAML, JSON and bag metadata)."""
         self._check_names(joint_names)
         return {'joints': {name: dataclasses.asdict(joint)
-                           for name, joint in zip(joint_names, self.joints)},
+                           for name, joint in zip(joint_names, self.joints, strict=True)},
                 'tool_mass': self.tool_mass, 'rotor_inertia': self.rotor_inertia}
 
     def parameters(self) -> dict[str, Any]:
