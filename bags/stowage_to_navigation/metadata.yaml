@@ -5,7 +5,7 @@ rosbag2_bagfile_information:
     nanoseconds: 116500000000
   starting_time:
     nanoseconds_since_epoch: 0
-  message_count: 47893
+  message_count: 47898
   topics_with_message_count:
   - topic_metadata:
       name: /controller/state
@@ -116,7 +116,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_4aa271443b804a4ccde94096213425278899d366f7d81ef32608aaaf52e19af3
-    message_count: 120
+    message_count: 124
   - topic_metadata:
       name: /plant/joint_states
       type: sensor_msgs/msg/JointState
@@ -159,10 +159,32 @@ rosbag2_bagfile_information:
           sec: 9223372036
           nsec: 854775807
         avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_19065982a296eebaeda31592d09a7bfa7edfd702245d50c1ec22851ad0b10651
+      type_description_hash: RIHS01_44d5077c80ff6ee3a9eed3e0d47abb16b95892f8c89c7620b97013e2b1d60a98
     message_count: 1167
   - topic_metadata:
       name: /robot_description
+      type: std_msgs/msg/String
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: transient_local
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
+    message_count: 1
+  - topic_metadata:
+      name: /sim/run_parameters
       type: std_msgs/msg/String
       serialization_format: cdr
       offered_qos_profiles:
@@ -193,6 +215,6 @@ rosbag2_bagfile_information:
       nanoseconds_since_epoch: 0
     duration:
       nanoseconds: 116500000000
-    message_count: 47893
+    message_count: 47898
   custom_data: null
   ros_distro: jazzy
