@@ -52,6 +52,7 @@ DEFAULT_SPEED = 10.0
 DEFAULT_VIEW = (-55.0, 22.0)          # deg, azimuth and elevation of the camera
 DEFAULT_SIZE = (480, 368)             # px; multiples of 16, as H.264 wants
 SIDES = 14                            # facets of a drawn cylinder
+GIF_COLORS = 48                       # one palette for every frame: flat colours, no dither
 PAYLOAD_RADIUS = 0.55 * TOOL_VISUAL_RADIUS   # m, drawing only
 COLORS = {
     'tube': MATERIALS['tube'], 'housing': MATERIALS['housing'], 'scoop': MATERIALS['scoop'],
@@ -420,6 +421,32 @@ def _writer(path: pathlib.Path, fps: float) -> Any:
                               pixelformat='yuv420p', macro_block_size=16, ffmpeg_log_level='error')
 
 
+def _unchanged(frame: npt.NDArray[np.uint8]) -> npt.NDArray[np.uint8]:
+    return frame
+
+
+class GifPalette:
+    """One fixed palette for all frames of a GIF, without dithering.
+
+    The drawing has a few flat colours and their anti-aliased edges. Quantized frame by frame
+    with dithering (what the writer does by itself) every frame differs from the last in
+    noise, and the file is four times larger; mapped to one palette without dithering, the
+    unchanged parts of consecutive frames are identical and compress well.
+    """
+
+    def __init__(self, samples: list[npt.NDArray[np.uint8]]) -> None:
+        from PIL import Image
+
+        self._image = Image
+        self.palette = Image.fromarray(np.concatenate(samples, axis=0)).quantize(
+            colors=GIF_COLORS, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+
+    def __call__(self, frame: npt.NDArray[np.uint8]) -> npt.NDArray[np.uint8]:
+        mapped = self._image.fromarray(frame).quantize(palette=self.palette,
+                                                       dither=self._image.Dither.NONE)
+        return np.asarray(mapped.convert('RGB'))
+
+
 @dataclass(frozen=True)
 class Animation:
     path: pathlib.Path
@@ -443,12 +470,19 @@ def animate_bag(bag: str | pathlib.Path, out: str | pathlib.Path, robot: RobotDe
     positions = run.positions_at(times)
     trail = ArmModel(robot).kinematics.tool_position(positions)
     figure = ArmFigure(robot, run, size=size, view=view, trail=trail)
+    palette: Callable[[npt.NDArray[np.uint8]], npt.NDArray[np.uint8]] = _unchanged
+    if out.suffix.lower() == '.gif':   # the palette of the first and the last frame
+        samples = []
+        for index in (0, len(times) - 1):
+            figure.show(float(times[index]), positions[index], index)
+            samples.append(figure.render())
+        palette = GifPalette(samples)
     out.parent.mkdir(parents=True, exist_ok=True)
     writer = _writer(out, fps)
     try:
         for index, (moment, q) in enumerate(zip(times, positions, strict=True)):
             figure.show(float(moment), q, index)
-            writer.append_data(figure.render())
+            writer.append_data(palette(figure.render()))
             if progress is not None:
                 progress(index + 1, len(times))
     finally:
