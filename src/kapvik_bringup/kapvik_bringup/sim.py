@@ -115,9 +115,11 @@ class ScenarioResult:
 def node_parameters(role: str, scenario: Route, options: SimOptions) -> dict[str, Any]:
     """The parameters each node gets for a run; the plant owns the clock in lockstep."""
     lockstep = options.mode == 'lockstep'
-    # The plant owns the clock; the description node never reads one.
+    # The plant owns the clock; the description node never reads one, nor does the
+    # Foxglove bridge (it takes the messages' stamps; a /clock reader outside the bus would
+    # send the lockstep /clock over DDS).
     parameters: dict[str, Any] = {
-        'use_sim_time': lockstep and role not in ('plant', 'description')}
+        'use_sim_time': lockstep and role not in ('plant', 'description', 'foxglove_bridge')}
     if role == 'plant':
         parameters.update(mode=options.mode, initial_configuration=scenario.start,
                           start_on_request=lockstep,

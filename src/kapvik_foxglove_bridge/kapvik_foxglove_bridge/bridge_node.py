@@ -17,8 +17,11 @@ of the node applies it (rclpy endpoints belong to the executor's thread; the Eve
 has no guard conditions to wake it sooner). A late client of a latched channel
 (/robot_description, /planner/status) gets the channel's last message again.
 
-Log times: a message's header stamp when its type starts with one, else the node clock's
-time (simulated time under use_sim_time), so Foxglove's timeline is the graph's clock.
+Log times come from the messages, so that Foxglove's timeline is the graph's clock (the
+simulated time of a lockstep run) without the bridge reading /clock: a message's own stamp
+when its type starts with a std_msgs/Header or a builtin_interfaces/Time (/clock, /rosout),
+else the newest stamp forwarded so far, else the node clock. Leave use_sim_time false: its
+/clock subscription would take a lockstep graph's /clock off the intra-process bus.
 
 Published topics: none. Subscribed topics: those a client watches (and tf_source for /tf).
 Parameters (all read-only): kapvik_foxglove_bridge.bridge_parameters, the one table of them.
@@ -96,6 +99,7 @@ class FoxgloveBridgeNode(Node):
         self._channels: dict[str, Any] = {}            # topic -> foxglove.Channel
         self._ros: dict[str, tuple[Any, Callable[[bytes], None]]] = {}   # topic -> sub
         self._last_latched: dict[str, bytes] = {}
+        self._newest_stamp = -1                        # ns, of the messages forwarded
         self.forwarded = 0                             # messages handed to the server
         self.server = foxglove.start_server(
             name='kapvik_foxglove_bridge', host=values['host'], port=values['port'],
@@ -175,7 +179,7 @@ class FoxgloveBridgeNode(Node):
         data = spec.static_data if spec.source is Source.STATIC \
             else self._last_latched.get(spec.topic)
         if data:
-            self._channels[spec.topic].log(data, log_time=self._now().nanoseconds)
+            self._channels[spec.topic].log(data, log_time=self._log_time(None))
 
     def _start_ros(self, spec: ChannelSpec) -> None:
         if spec.source is Source.STATIC:
@@ -190,7 +194,7 @@ class FoxgloveBridgeNode(Node):
         if spec.source is Source.DERIVED_TF:
             callback: Callable[[bytes], None] = functools.partial(self._forward_tf, channel)
         else:
-            callback = functools.partial(self._forward, channel, spec.has_header,
+            callback = functools.partial(self._forward, channel, spec.stamped,
                                          spec.topic if spec.latched else None)
         qos = QoSProfile(
             history=HistoryPolicy.KEEP_LAST, depth=1 if spec.latched else self.queue_depth,
@@ -217,18 +221,24 @@ class FoxgloveBridgeNode(Node):
         return tuple(sorted(self._ros))
 
     # -- messages ----------------------------------------------------------------------------
-    def _forward(self, channel: Any, has_header: bool, latched_topic: str | None,
+    def _log_time(self, stamp: int | None) -> int:
+        """The stamp, or else the newest one seen, or else the node clock (ns)."""
+        if stamp is not None:
+            if stamp > self._newest_stamp:
+                self._newest_stamp = stamp
+            return stamp
+        return self._newest_stamp if self._newest_stamp >= 0 else self._now().nanoseconds
+
+    def _forward(self, channel: Any, stamped: bool, latched_topic: str | None,
                  data: bytes) -> None:
-        stamp = mcap_schema.header_stamp_ns(data) if has_header else None
-        channel.log(data, log_time=self._now().nanoseconds if stamp is None else stamp)
+        channel.log(data, log_time=self._log_time(
+            mcap_schema.header_stamp_ns(data) if stamped else None))
         if latched_topic is not None:
             self._last_latched[latched_topic] = data
         self.forwarded += 1
 
     def _forward_tf(self, channel: Any, joint_state: bytes) -> None:
-        stamp = mcap_schema.header_stamp_ns(joint_state)
-        if stamp is None:
-            stamp = self._now().nanoseconds
+        stamp = self._log_time(mcap_schema.header_stamp_ns(joint_state))
         try:
             data = self._tf.from_joint_state(joint_state, stamp)
         except ValueError as error:

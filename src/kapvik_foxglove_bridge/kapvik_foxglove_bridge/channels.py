@@ -49,16 +49,31 @@ class ChannelSpec:
     static_data: bytes = b''  # the CDR message of a STATIC channel
 
     @property
-    def has_header(self) -> bool:
-        """Its messages start with a std_msgs/Header (the stamp is their log time)."""
-        return self.source is Source.DERIVED_TF or mcap_schema.starts_with_header(
-            self.type_name)
+    def stamped(self) -> bool:
+        """Its messages start with a stamp: a std_msgs/Header, or a builtin_interfaces/Time
+        (rosgraph_msgs/Clock, rcl_interfaces/Log). That stamp is their log time."""
+        return self.source is Source.DERIVED_TF or leads_with_stamp(self.type_name)
 
 
 @dataclass(frozen=True)
 class TableChanges:
     added: tuple[ChannelSpec, ...]
     removed: tuple[ChannelSpec, ...]
+
+
+_TIME_TYPES = frozenset({'builtin_interfaces/Time', 'builtin_interfaces/msg/Time'})
+
+
+def leads_with_stamp(type_name: str) -> bool:
+    """True when the type's first field is a std_msgs/Header or a builtin_interfaces/Time:
+    either way its CDR body starts with int32 sec, uint32 nanosec."""
+    if mcap_schema.starts_with_header(type_name):
+        return True
+    try:
+        text = mcap_schema.definition_text(type_name)
+    except mcap_schema.SchemaError:
+        return False
+    return mcap_schema.first_field_type(text) in _TIME_TYPES
 
 
 def string_message(text: str) -> bytes:
