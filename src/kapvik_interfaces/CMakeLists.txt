@@ -12,10 +12,14 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/PlannerStatus.msg"
   "msg/ControllerState.msg"
   "msg/PlantStatus.msg"
+  "msg/Payload.msg"
+  "msg/JointPower.msg"
   "srv/MoveToConfiguration.srv"
   "srv/ListConfigurations.srv"
   "srv/RunSimulation.srv"
+  "srv/SetPayload.srv"
   "action/MoveToConfiguration.action"
+  "action/RunMission.action"
   DEPENDENCIES builtin_interfaces std_msgs trajectory_msgs
 )
 
