@@ -14,6 +14,7 @@ from kapvik_planner.lspb import (
     duration_for_peak_velocity,
     minimum_acceleration,
     minimum_duration,
+    sample_profile,
 )
 
 ACCELERATION = 5e-3 * 0.7168         # rad/s^2, the report's scaled shoulder acceleration
@@ -127,3 +128,12 @@ def test_bad_numbers_are_refused_by_name(arguments: tuple[float, ...], message: 
 def test_blend_time_refuses_nan_distance() -> None:
     with pytest.raises(ValueError, match='distance'):
         blend_time(math.nan, 1.0, 1.0)
+
+
+def test_acceleration_is_right_continuous_at_every_blend_boundary():
+    """At the instant a blend starts or ends, the acceleration is the one of the interval
+    that starts there: the convention of the published trajectory's knots."""
+    start, goal, duration, blend, acceleration = 0.0, 1.0, 10.0, 2.0, 1.0 / 16.0
+    boundaries = np.array([0.0, blend, duration - blend])
+    _, _, qdd = sample_profile(boundaries, start, goal, duration, blend, acceleration)
+    assert qdd.tolist() == [acceleration, 0.0, -acceleration]

@@ -44,6 +44,7 @@ NODE_CLASSES = {
     'planner_node': 'kapvik_planner.planner_node:PlannerNode',
     'recorder_node': 'kapvik_recording.recorder_node:RecorderNode',
     'replay_node': 'kapvik_recording.replay_node:ReplayNode',
+    'foxglove_bridge': 'kapvik_foxglove_bridge.bridge_node:FoxgloveBridgeNode',
 }
 TABLES = {table.node: table for table in node_docs.node_tables()}
 TYPE_NAMES = {1: 'bool', 2: 'integer', 3: 'double', 4: 'string', 6: 'bool[]',
@@ -149,7 +150,10 @@ def test_node_declares_its_spec_table(node: str, robot: Any, tmp_path: pathlib.P
 
     monkeypatch.chdir(tmp_path)   # the recorder's default bag goes to the working directory
     table = TABLES[node]
-    overrides = {'bag': str(write_bag(tmp_path / 'input'))} if node == 'replay_node' else {}
+    overrides: dict[str, Any] = {'bag': str(write_bag(tmp_path / 'input'))} \
+        if node == 'replay_node' else {}
+    if node == 'foxglove_bridge':
+        overrides['port'] = 0   # a free port: 8765 may be taken on this host
     with context_with_args('--ros-args', '--params-file',
                            str(node_docs.params_file_path(table))) as context:
         import rclpy

@@ -35,6 +35,7 @@ TABLES = (
     'kapvik_planner.planner_parameters:PLANNER_PARAMETERS',
     'kapvik_recording.recorder_parameters:RECORDER_PARAMETERS',
     'kapvik_recording.replay_parameters:REPLAY_PARAMETERS',
+    'kapvik_foxglove_bridge.bridge_parameters:BRIDGE_PARAMETERS',
 )
 _SECTION = re.compile(
     r'(<!-- parameters: (?P<node>\w+) -->\n)(?P<table>.*?)(<!-- end parameters -->)', re.DOTALL)

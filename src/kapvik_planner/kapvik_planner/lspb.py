@@ -112,7 +112,9 @@ def sample_profile(t: ArrayLike, start: ArrayLike, goal: ArrayLike, duration: Ar
     acc = np.asarray(signed_acceleration, dtype=float)
     remaining = tf - local
     accelerating = local < tc
-    decelerating = ~accelerating & (local > tf - tc)
+    # right-continuous: at the start of the deceleration its acceleration holds already, as
+    # for every knot of the published trajectory
+    decelerating = ~accelerating & (local >= tf - tc)
     cruise_velocity = acc * tc
     q = np.where(accelerating, q0 + 0.5 * acc * local ** 2,
                  np.where(decelerating, qf - 0.5 * acc * remaining ** 2,
