@@ -10,7 +10,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', ['config/kapvik.foxglove-layout.json']),
+        ('share/' + package_name + '/config',
+         ['config/foxglove_bridge.params.yaml', 'config/kapvik.foxglove-layout.json']),
     ],
     install_requires=['setuptools'],
     zip_safe=False,
