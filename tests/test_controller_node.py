@@ -244,7 +244,8 @@ def test_gains_change_at_runtime_and_bad_values_are_refused(robot, ros_context):
 
 def test_realtime_runs_on_its_timer_and_flags_stale_measurements(robot, ros_context):
     node = ControllerNode(context=ros_context, parameter_overrides=[
-        Parameter('mode', value='realtime'), Parameter('rate', value=100.0)])
+        Parameter('mode', value='realtime'), Parameter('realtime_trigger', value='timer'),
+        Parameter('rate', value=100.0)])
     source = Node('fake_encoder', context=ros_context)
     readings = source.create_publisher(JointState, 'joint_states', LOOP_QOS)
     states: list[ControllerState] = []

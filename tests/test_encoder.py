@@ -221,7 +221,8 @@ def test_node_lockstep_dropout_is_an_empty_reading(robot, ros_context):
 
 def test_node_realtime_samples_the_latest_state_on_its_timer(robot, ros_context):
     node, plant, executor = make_encoder(ros_context, [
-        Parameter('mode', value='realtime'), Parameter('rate', value=100.0)])
+        Parameter('mode', value='realtime'), Parameter('realtime_trigger', value='timer'),
+        Parameter('rate', value=100.0)])
     spin_until(executor, lambda: False, 0.1)
     assert plant.readings == []                    # nothing to read before the plant talks
     tick = [0]

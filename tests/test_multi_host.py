@@ -37,6 +37,7 @@ BIN = pathlib.Path(sys.prefix) / 'bin'
 WAIT = 40.0              # s: the bound of any one wait (never reached when things work)
 NUDGE = 'azimuth_nudge'  # the test's goal: stowage with the azimuth at 3 deg
 NUDGE_DEG = [3.0, 90.0, 0.0, 0.0]
+PRIORITY = {'realtime_priority': 50}   # ros2_control's; refused without root: a warning
 
 # The driver runs on host B: waits for the planner, asks for the motion until the arm is
 # at rest (the planner refuses a goal before it has rest_window s of readings), and prints
@@ -218,12 +219,14 @@ def test_graph_across_two_hosts_moves_records_and_brakes_when_cut(tmp_path):
             return process
 
         try:
+            # the loop on SCHED_FIFO, as on a robot: this machine is shared and busy
             plant = start('plant', link.host_a, _node(
-                'plant_node', mode='realtime', exclusive_command=True))
-            start('encoder', link.host_a, _node('encoder_node', mode='realtime', seed=3))
+                'plant_node', mode='realtime', exclusive_command=True, **PRIORITY))
+            start('encoder', link.host_a, _node('encoder_node', mode='realtime', seed=3,
+                                                **PRIORITY))
             controller = start('controller', link.host_b,
-                               _node('controller_node', mode='realtime'))
-            start('planner', link.host_b, _node('planner_node'))
+                               _node('controller_node', mode='realtime', **PRIORITY))
+            start('planner', link.host_b, _node('planner_node', settle_timeout=30.0))
             recorder = start('recorder', link.host_b, _node('recorder_node', output=bag))
             # the first command crossed the link: the plant on host A releases its brakes
             plant.wait_for('brakes released')

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import functools
 import gc
 import json
 import os
@@ -15,14 +16,16 @@ import subprocess
 import sys
 import time
 
+from builtin_interfaces.msg import Duration
 import numpy as np
 import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from kapvik_common.joint_state_io import joint_state_msg
-from kapvik_common.qos import LOOP_QOS
+from kapvik_common.qos import LATCHED_QOS, LOOP_QOS
 from kapvik_common.realtime import (
     HEAP,
     REALTIME_PARAMETERS,
@@ -30,9 +33,12 @@ from kapvik_common.realtime import (
     RealtimeSettings,
     apply_realtime,
 )
+from kapvik_common.stamps import nanoseconds, time_msg
+from kapvik_controller.controller_node import ControllerNode
 from kapvik_dynamics.dynamics import ArmDynamics
 from kapvik_dynamics.plant_node import PlantNode
-from kapvik_interfaces.msg import PlantStatus
+from kapvik_encoder_sim.encoder_node import EncoderNode
+from kapvik_interfaces.msg import ControllerState, PlantStatus
 from ros_helpers import events_executor, spin_until
 
 BIN = pathlib.Path(sys.prefix) / 'bin'
@@ -234,10 +240,96 @@ def test_without_exclusive_command_a_second_publisher_is_only_counted(robot, ros
     executor = events_executor(ros_context)
     for node in nodes:
         executor.add_node(node)
-    assert spin_until(executor, lambda: any(s.command_publishers == 2 for s in statuses), 20.0)
-    assert not any(s.command_conflict for s in statuses) and not statuses[-1].braking
+    # two publishers, and the commands still drive the arm
+    assert spin_until(executor, lambda: any(s.command_publishers == 2 and not s.braking
+                                            for s in statuses), 20.0)
+    assert not any(s.command_conflict for s in statuses)
 
 
 def test_heap_is_inactive_in_a_test_process():
     """Nodes built in a process that never started the loop heap leave gc alone."""
     assert not HEAP.active and not HEAP.collect_idle()
+
+
+# -- the loop in phase, the heap in a motion ----------------------------------------------
+
+class LoopWatcher(Node):
+    """Records the loop's messages in arrival order: (topic, stamp ns)."""
+
+    def __init__(self, context):
+        super().__init__('loop_watcher', context=context)
+        self.events: list[tuple[str, int]] = []
+        self.tracking = False            # the controller's last state: in a motion
+        self.collections_in_motion = 0
+        self.trajectory = self.create_publisher(JointTrajectory, 'planned_trajectory',
+                                                LATCHED_QOS)
+        for topic in ('plant/joint_states', 'joint_states', 'effort_command'):
+            self.create_subscription(JointState, topic, functools.partial(self.record, topic),
+                                     LOOP_QOS)
+        self.create_subscription(ControllerState, 'controller/state', self.on_state, LOOP_QOS)
+
+    def record(self, topic, msg):
+        self.events.append((topic, nanoseconds(msg.header.stamp)))
+
+    def on_state(self, msg):
+        self.tracking = msg.tracking
+
+    def on_collection(self, phase, info):
+        if phase == 'start' and self.tracking:
+            self.collections_in_motion += 1
+
+    def stamps(self, topic):
+        return [stamp for name, stamp in self.events if name == topic]
+
+
+def _nudge(robot, start_ns, positions):
+    """A 2 s cubic move of the azimuth by 1 deg, starting at start_ns."""
+    msg = JointTrajectory(joint_names=list(robot.joint_names))
+    msg.header.stamp = time_msg(start_ns)
+    goal = list(positions)
+    goal[0] += np.radians(1.0)
+    for seconds, point in ((0, positions), (2, goal)):
+        msg.points.append(JointTrajectoryPoint(
+            positions=[float(value) for value in point], velocities=[0.0] * robot.dof,
+            time_from_start=Duration(sec=seconds)))
+    return msg
+
+
+def test_realtime_loop_is_in_phase_and_collects_only_between_motions(robot, ros_context):
+    """Each command answers the reading of the plant's state of its own period (stamp for
+    stamp, in the order state, reading, command), and no collection starts while the
+    controller tracks; the holds before and after the motion collect."""
+    realtime = [Parameter('mode', value='realtime')]
+    plant = PlantNode(context=ros_context, parameter_overrides=realtime + [
+        Parameter('initial_configuration', value='navigation')])
+    nodes = [plant, EncoderNode(context=ros_context, parameter_overrides=realtime),
+             ControllerNode(context=ros_context, parameter_overrides=realtime)]
+    watcher = LoopWatcher(ros_context)
+    executor = events_executor(ros_context)
+    for node in [*nodes, watcher]:
+        executor.add_node(node)
+    gc.callbacks.append(watcher.on_collection)
+    HEAP.start()
+    try:
+        assert spin_until(executor, lambda: len(watcher.stamps('effort_command')) >= 50, 20.0)
+        start_ns = watcher.get_clock().now().nanoseconds + 300_000_000
+        watcher.trajectory.publish(_nudge(robot, start_ns, plant.plant.positions.copy()))
+        assert spin_until(executor, lambda: watcher.tracking, 20.0)
+        idle_before = HEAP.idle_collections
+        assert spin_until(executor, lambda: not watcher.tracking, 30.0)   # motion over
+        in_motion = watcher.collections_in_motion
+        assert spin_until(executor, lambda: HEAP.idle_collections > idle_before, 20.0)
+    finally:
+        HEAP.stop()
+        gc.callbacks.remove(watcher.on_collection)
+    assert in_motion == 0 and HEAP.busy_collections == 0
+
+    states, readings = watcher.stamps('plant/joint_states'), watcher.stamps('joint_states')
+    commands = watcher.stamps('effort_command')
+    assert len(set(commands)) == len(commands)            # one command per period
+    assert set(commands) <= set(readings) <= set(states)  # each answers its own period
+    assert len(commands) >= len(states) - 2               # all but those still in flight
+    order = {event: index for index, event in enumerate(watcher.events)}
+    for stamp in commands:
+        assert (order[('plant/joint_states', stamp)] < order[('joint_states', stamp)]
+                < order[('effort_command', stamp)])

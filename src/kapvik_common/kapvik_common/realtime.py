@@ -32,6 +32,7 @@ from typing import Any
 from kapvik_common.parameters import ParameterSpec
 
 ROS2_CONTROL_PRIORITY = 50   # the controller manager's SCHED_FIFO priority
+IDLE_GARBAGE = 1000          # containers allocated since the last collection worth one
 MCL_CURRENT, MCL_FUTURE = 1, 2   # <sys/mman.h> on Linux
 
 REALTIME_PARAMETERS: tuple[ParameterSpec, ...] = (

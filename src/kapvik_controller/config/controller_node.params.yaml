@@ -3,9 +3,12 @@
 #   `kapvik sim --params-file FILE`.
 controller_node:
   ros__parameters:
-    # 'lockstep': a command per reading; 'realtime': a timer at `rate` on the latest reading
+    # 'lockstep': a command per reading; 'realtime': on the wall clock, see `realtime_trigger`
     #   (string, read-only)
     mode: 'lockstep'
+    # realtime: 'arrival': a command per reading as it arrives, in phase with the plant; 'timer': a
+    #   timer at `rate` on the latest reading (string, read-only)
+    realtime_trigger: 'arrival'
     # control rate (Hz); also the period the estimator assumes between readings (double, [1, 1000],
     #   read-only, from the description: `control.rate`)
     rate: 100.0

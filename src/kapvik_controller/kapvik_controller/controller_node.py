@@ -22,8 +22,13 @@ Published topics:
 Modes (parameter `mode`):
   lockstep: one command per reading, computed and published in the subscription callback
     (the plant advances time only once it has it). Readings must have increasing stamps.
-  realtime: a timer at `rate` Hz runs the law on the latest reading; measurement_stale is
-    set when no new reading arrived since the last tick.
+  realtime: with `realtime_trigger` 'arrival' (default) one command per reading as it
+    arrives, as in lockstep: the command of period k answers the plant's state of period
+    k, and the plant's timer is the loop's only clock (no reading, no command: the plant's
+    watchdog brakes). With 'timer', a timer at `rate` Hz runs the law on the latest
+    reading; measurement_stale is set when no new reading arrived since the last tick.
+    Collections of the garbage collector wait for the holds between motions
+    (kapvik_common.realtime.HEAP, started by run_node).
 Before any trajectory the arm holds where it rests; after one it holds the last goal.
 Malformed readings (NaN, inf, wrong length, unknown or missing names, a stamp older than
 the last or further than `future_tolerance` ahead of the clock) and malformed
@@ -58,6 +63,7 @@ from kapvik_common.joint_state_io import joint_state_msg, read_joint_vector
 from kapvik_common.node_main import run_node
 from kapvik_common.parameters import declare_parameters
 from kapvik_common.qos import LATCHED_QOS, LOOP_QOS
+from kapvik_common.realtime import HEAP, IDLE_GARBAGE
 from kapvik_common.stamps import NANOSECONDS, nanoseconds
 from kapvik_common.trajectory_io import TrajectoryArrays, trajectory_arrays
 from kapvik_dynamics.dynamics import ArmDynamics
@@ -65,6 +71,7 @@ from kapvik_dynamics.dynamics import ArmDynamics
 FloatArray = npt.NDArray[np.float64]
 
 MODES = ('lockstep', 'realtime')
+TRIGGERS = ('arrival', 'timer')
 LOG_THROTTLE = 1.0           # s between repeated warnings
 
 
@@ -83,6 +90,10 @@ class ControllerNode(Node):
         if self.mode not in MODES:
             raise ValueError(f'mode must be one of {MODES}, got {self.mode!r}')
         self.rate = values['rate']
+        if values['realtime_trigger'] not in TRIGGERS:
+            raise ValueError(f'realtime_trigger must be one of {TRIGGERS}, got '
+                             f"{values['realtime_trigger']!r}")
+        self.on_arrival = self.mode == 'lockstep' or values['realtime_trigger'] == 'arrival'
         kp, kv = values['kp'], values['kv']
         friction = values['friction_compensation']
         disturbance = values['disturbance_compensation']
@@ -119,7 +130,7 @@ class ControllerNode(Node):
                                           LOOP_QOS)
         self.create_subscription(JointTrajectory, 'planned_trajectory', self.on_trajectory,
                                  LATCHED_QOS)
-        if self.mode == 'realtime':
+        if not self.on_arrival:
             self.timer = self.create_timer(1.0 / self.rate, self.on_timer)
         self.get_logger().info(
             f'{self.mode} computed torque at {self.rate:g} Hz: kp {kp:g}, kv {kv:g}, '
@@ -203,7 +214,7 @@ class ControllerNode(Node):
                 throttle_duration_sec=LOG_THROTTLE)
             return
         self._last_stamp_ns = stamp_ns
-        if self.mode == 'lockstep':
+        if self.on_arrival:
             self.control(msg.header.stamp, stamp_ns * 1e-9, reading)
         else:
             self._latest = (msg.header.stamp, reading)
@@ -212,8 +223,7 @@ class ControllerNode(Node):
     def _reading_from(self, msg: JointState, stamp_ns: int) -> FloatArray | None:
         """The positions in description order, None for a lost reading; ValueError if bad."""
         last = self._last_stamp_ns
-        if last is not None and (stamp_ns < last or (stamp_ns == last
-                                                     and self.mode == 'lockstep')):
+        if last is not None and (stamp_ns < last or (stamp_ns == last and self.on_arrival)):
             raise ValueError(f'stamp {stamp_ns * 1e-9:.3f} s is not after the last reading '
                              f'{last * 1e-9:.3f} s')
         now_ns = self.get_clock().now().nanoseconds
@@ -255,6 +265,9 @@ class ControllerNode(Node):
         self.command_publisher.publish(joint_state_msg(names, stamp, effort=output.torque))
         self.commands_published += 1
         self.state_publisher.publish(self._state_message(stamp, reference, reading, output))
+        if self.mode == 'realtime':   # the command is out: collect only between motions
+            HEAP.in_motion = reference is not None and reference.tracking
+            HEAP.collect_idle(IDLE_GARBAGE)
         if output.saturated.any():
             self.get_logger().warning(
                 f'torque saturated on {", ".join(n for n, s in zip(names, output.saturated) if s)}'

@@ -16,8 +16,11 @@ from kapvik_controller.control_law import (
 
 CONTROLLER_PARAMETERS = NodeParameters('controller_node', 'kapvik_controller', (
     ParameterSpec('mode', 'string', 'lockstep',
-                  "'lockstep': a command per reading; 'realtime': a timer at `rate` on the "
-                  'latest reading'),
+                  "'lockstep': a command per reading; 'realtime': on the wall clock, see "
+                  '`realtime_trigger`'),
+    ParameterSpec('realtime_trigger', 'string', 'arrival',
+                  "realtime: 'arrival': a command per reading as it arrives, in phase with "
+                  "the plant; 'timer': a timer at `rate` on the latest reading"),
     ParameterSpec('rate', 'double', FromDescription(lambda robot: robot.control.rate,
                                                     '`control.rate`'),
                   'control rate (Hz); also the period the estimator assumes between readings',

@@ -3,9 +3,12 @@
 #   `kapvik sim --params-file FILE`.
 encoder_node:
   ros__parameters:
-    # 'lockstep': one reading per true state; 'realtime': a timer at `rate` samples the latest
+    # 'lockstep': one reading per true state; 'realtime': on the wall clock, see `realtime_trigger`
     #   (string, read-only)
     mode: 'lockstep'
+    # realtime: 'arrival': one reading per true state as it arrives, in phase with the plant;
+    #   'timer': a timer at `rate` samples the latest (string, read-only)
+    realtime_trigger: 'arrival'
     # seed of the noise and dropout streams (a run with the same seed reads the same noise)
     #   (integer, [0, 2147483647], read-only)
     seed: 0
@@ -19,8 +22,8 @@ encoder_node:
     quantization_deg: 0.0
     # chance that a reading is lost (double, [0, 0.99], read-only)
     dropout_probability: 0.0
-    # realtime: readings per second (Hz) (double, [1, 1000], read-only, from the description:
-    #   `control.rate`)
+    # realtime, trigger 'timer': readings per second (Hz) (double, [1, 1000], read-only, from the
+    #   description: `control.rate`)
     rate: 100.0
     # realtime: SCHED_FIFO priority of the process threads (ros2_control: 50); where not permitted,
     #   one warning and the default scheduler; 0: off (integer, [0, 99], read-only)

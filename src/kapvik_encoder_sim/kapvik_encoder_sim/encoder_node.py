@@ -8,14 +8,16 @@ Subscribed topics:
 Published topics:
   /joint_states (sensor_msgs/JointState): one noisy reading, names and positions only,
     header stamp = the stamp of the true state it measured. A lost reading (dropout) is a
-    message with the names and an empty position array in lockstep (the ring must go on:
-    the controller answers it with a predicted estimate), and no message in realtime.
+    message with the names and an empty position array (the controller answers it with a
+    predicted estimate), except in realtime on a timer, where it is no message.
 Both reliable, volatile, depth 10 (docs/architecture.md).
 
 Modes (parameter `mode`):
   lockstep: one reading per received true state, published from the subscription callback.
-  realtime: a timer at `rate` Hz samples the latest true state (none if the plant has been
-    silent for more than three periods).
+  realtime: with `realtime_trigger` 'arrival' (default) one reading per true state as it
+    arrives, as in lockstep: the plant's timer is the loop's only clock, and a reading is
+    of the plant's state of that period. With 'timer', a timer at `rate` Hz samples the
+    latest true state (none if the plant has been silent for more than three periods).
 Malformed true states (NaN, inf, wrong length, unknown or missing joint names) are
 rejected, counted in `rejected_states` and logged with a throttle; the node keeps running.
 """
@@ -35,11 +37,13 @@ from kapvik_common.joint_state_io import joint_state_msg, read_joint_vector
 from kapvik_common.node_main import run_node
 from kapvik_common.parameters import declare_parameters
 from kapvik_common.qos import LOOP_QOS
+from kapvik_common.realtime import HEAP, IDLE_GARBAGE
 from kapvik_description import load_description
 from kapvik_encoder_sim.encoder_model import EncoderModel
 from kapvik_encoder_sim.encoder_parameters import ENCODER_PARAMETERS
 
 MODES = ('lockstep', 'realtime')
+TRIGGERS = ('arrival', 'timer')
 SILENT_PLANT_PERIODS = 3.0     # realtime: no reading from a true state older than this
 LOG_THROTTLE = 1.0             # s between repeated warnings
 
@@ -60,6 +64,10 @@ class EncoderNode(Node):
         quantization_deg = values['quantization_deg']
         dropout = values['dropout_probability']
         self.rate = values['rate']
+        self.on_arrival = self.mode == 'lockstep' or values['realtime_trigger'] == 'arrival'
+        if values['realtime_trigger'] not in TRIGGERS:
+            raise ValueError(f'realtime_trigger must be one of {TRIGGERS}, got '
+                             f"{values['realtime_trigger']!r}")
         self.model = EncoderModel(
             math.radians(noise_deg), seed=seed,
             truncate_sigma=truncate if truncate > 0.0 else None,
@@ -72,7 +80,7 @@ class EncoderNode(Node):
         self.publisher = intra_process.create_publisher(self, JointState, 'joint_states', LOOP_QOS)
         intra_process.create_subscription(self, JointState, 'plant/joint_states',
                                           self.on_true_state, LOOP_QOS)
-        if self.mode == 'realtime':
+        if not self.on_arrival:
             self.timer = self.create_timer(1.0 / self.rate, self.on_timer)
         self.get_logger().info(
             f'{self.mode} encoder: sigma {noise_deg:g} deg, seed {seed}, truncated at '
@@ -88,10 +96,13 @@ class EncoderNode(Node):
                 f'rejected /plant/joint_states ({self.rejected_states} so far): {error}',
                 throttle_duration_sec=LOG_THROTTLE)
             return
-        if self.mode == 'lockstep':
-            self.publish_reading(msg.header.stamp, positions)
-        else:
+        if not self.on_arrival:
             self._latest = (msg.header.stamp, positions, self.get_clock().now())
+            return
+        self.publish_reading(msg.header.stamp, positions)
+        if self.mode == 'realtime':   # after the reading: collect only with the arm at rest
+            HEAP.in_motion = any(velocity != 0.0 for velocity in msg.velocity)
+            HEAP.collect_idle(IDLE_GARBAGE)
 
     def on_timer(self) -> None:
         if self._latest is None:
@@ -109,7 +120,7 @@ class EncoderNode(Node):
         reading = self.model.measure(positions)
         if reading is None:
             self.dropouts += 1
-            if self.mode == 'lockstep':   # the ring goes on: "no position known"
+            if self.on_arrival:   # the ring goes on: "no position known"
                 self.publisher.publish(joint_state_msg(self.robot.joint_names, stamp))
             return
         self.publisher.publish(joint_state_msg(self.robot.joint_names, stamp,

@@ -12,7 +12,10 @@ from kapvik_encoder_sim.encoder_model import DEFAULT_TRUNCATE_SIGMA
 
 ENCODER_PARAMETERS = NodeParameters('encoder_node', 'kapvik_encoder_sim', (
     ParameterSpec('mode', 'string', 'lockstep', "'lockstep': one reading per true state; "
-                  "'realtime': a timer at `rate` samples the latest"),
+                  "'realtime': on the wall clock, see `realtime_trigger`"),
+    ParameterSpec('realtime_trigger', 'string', 'arrival',
+                  "realtime: 'arrival': one reading per true state as it arrives, in phase "
+                  "with the plant; 'timer': a timer at `rate` samples the latest"),
     ParameterSpec('seed', 'integer', 0, 'seed of the noise and dropout streams (a run with '
                   'the same seed reads the same noise)', (0, 2 ** 31 - 1)),
     ParameterSpec('noise_stddev_deg', 'double',
@@ -28,6 +31,6 @@ ENCODER_PARAMETERS = NodeParameters('encoder_node', 'kapvik_encoder_sim', (
                   (0.0, 0.99)),
     ParameterSpec('rate', 'double', FromDescription(lambda robot: robot.control.rate,
                                                     '`control.rate`'),
-                  'realtime: readings per second (Hz)', (1.0, 1000.0)),
+                  "realtime, trigger 'timer': readings per second (Hz)", (1.0, 1000.0)),
     *REALTIME_PARAMETERS,
 ))
