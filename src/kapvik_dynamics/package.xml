@@ -11,6 +11,7 @@
   <exec_depend>kapvik_common</exec_depend>
   <exec_depend>kapvik_description</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>

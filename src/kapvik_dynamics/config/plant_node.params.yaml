@@ -51,6 +51,9 @@ plant_node:
     # brake (and report command_conflict on /plant/status) while more than one node publishes
     #   /effort_command: a stray second controller (bool, read-only)
     exclusive_command: false
+    # publish /plant/power (kapvik_interfaces/JointPower) and /arm/base_wrench
+    #   (geometry_msgs/WrenchStamped) every control period (bool, read-only)
+    publish_loads: true
     # realtime: SCHED_FIFO priority of the process threads (ros2_control: 50); where not permitted,
     #   one warning and the default scheduler; 0: off (integer, [0, 99], read-only)
     realtime_priority: 0

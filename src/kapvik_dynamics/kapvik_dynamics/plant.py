@@ -183,6 +183,20 @@ class ArmPlant:
         self._braked = False
         return saturated.copy()
 
+    def set_dynamics(self, dynamics: ArmDynamics) -> None:
+        """Integrate this model from the next step on (the tool picked up or let go of a
+        payload). State, held command and friction mode are kept; the sliding joints'
+        kinetic friction takes the new model's levels."""
+        if dynamics.dof != self.dof:
+            raise ValueError(f'dynamics has {dynamics.dof} joints, the robot {self.dof}')
+        self.dynamics = dynamics
+        self._kernel = dynamics.kernel
+        self._hold_positive = self._kernel.friction_positive.tolist()
+        self._hold_negative = self._kernel.friction_negative.tolist()
+        friction = np.where(self._friction > 0.0, self._kernel.friction_positive,
+                            np.where(self._friction < 0.0, self._kernel.friction_negative, 0.0))
+        self._set_mode(list(self._locked), friction)
+
     def brake(self) -> None:
         """Hold the current position (velocity 0, motors off) until the next set_command."""
         self._braked = True

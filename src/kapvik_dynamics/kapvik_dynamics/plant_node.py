@@ -9,8 +9,18 @@ Published topics:
     rejected commands, publishers of /effort_command: at every step with a saturated joint
     or a change, else every `status_period`.
   /clock (rosgraph_msgs/Clock): simulated time, lockstep mode only.
+  /plant/payload (kapvik_interfaces/Payload, latched): what the tool carries now.
+  /plant/power (kapvik_interfaces/JointPower): per joint, mechanical power tau qd, motor
+    current and positive and net work since the start, every control period
+    (`publish_loads`).
+  /arm/base_wrench (geometry_msgs/WrenchStamped, frame arm_base): the force and moment the
+    arm exerts on the rover deck (Newton-Euler base wrench, payload included, qdd the mean
+    over the period), every control period (`publish_loads`).
 Subscribed topics:
   /effort_command (sensor_msgs/JointState): joint torques (N m) in `effort`, with names.
+Services:
+  /plant/set_payload (kapvik_interfaces/SetPayload): attach a payload to the tool or release
+    it; the dynamics include it from the next step on.
 Services (lockstep only):
   /plant/start (std_srvs/Trigger): with `start_on_request`: start the clock (a runner first
     waits for its recorder to connect so that the bag holds every tick).
@@ -36,6 +46,7 @@ import time
 from typing import Any
 
 from builtin_interfaces.msg import Time as TimeMsg
+from geometry_msgs.msg import WrenchStamped
 import numpy as np
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -46,15 +57,18 @@ from kapvik_common import intra_process
 from kapvik_common.joint_state_io import joint_state_msg, read_joint_vector
 from kapvik_common.node_main import run_node
 from kapvik_common.parameters import declare_parameters
-from kapvik_common.qos import LOOP_QOS
+from kapvik_common.qos import LATCHED_QOS, LOOP_QOS
 from kapvik_common.stamps import NANOSECONDS, nanoseconds, time_msg
 from kapvik_description import load_description
+from kapvik_description.model import Payload
 from kapvik_dynamics.dynamics import ArmDynamics
 from kapvik_dynamics.mismatch import ModelMismatch
 from kapvik_dynamics.plant import ArmPlant
 from kapvik_dynamics.plant_parameters import PLANT_PARAMETERS
-from kapvik_interfaces.msg import PlantStatus
-from kapvik_interfaces.srv import RunSimulation
+from kapvik_dynamics.power import EnergyMeter
+from kapvik_interfaces.msg import JointPower, PlantStatus
+from kapvik_interfaces.msg import Payload as PayloadMsg
+from kapvik_interfaces.srv import RunSimulation, SetPayload
 
 GRAPH_CHECK_PERIOD = 0.1   # s between counts of the publishers of /effort_command
 
@@ -92,8 +106,10 @@ class PlantNode(Node):
             start_name = 'initial_positions'
         # the true arm: the description with the per-joint mismatch applied
         mismatch = ModelMismatch.from_parameters(robot.dof, values)
-        dynamics = ArmDynamics(mismatch.apply(robot), gravity=gravity, mass_scale=mass_scale,
-                               friction_scale=friction_scale)
+        self.true_robot = mismatch.apply(robot)
+        self.model_scales = {'gravity': gravity, 'mass_scale': mass_scale,
+                             'friction_scale': friction_scale}
+        dynamics = ArmDynamics(self.true_robot, **self.model_scales)
         self.plant = ArmPlant(robot, dynamics, step=step, smooth_step=smooth_step or None,
                               initial_positions=np.asarray(initial_positions, dtype=float),
                               torque_gains=None if mismatch.is_nominal
@@ -109,6 +125,12 @@ class PlantNode(Node):
         self.commanded_effort = np.zeros(robot.dof)
         self.command_publishers = 0
         self.command_conflict = False     # exclusive_command and a second publisher
+        self.payload: Payload | None = None
+        self.publish_loads = values['publish_loads']
+        self.energy_meter = EnergyMeter(robot)
+        self.period_start_positions = self.plant.positions
+        self.period_start_velocities = self.plant.velocities
+        self.period_start_ns = 0
 
         self.state_publisher = intra_process.create_publisher(
             self, JointState, 'plant/joint_states', LOOP_QOS)
@@ -117,6 +139,14 @@ class PlantNode(Node):
         intra_process.create_subscription(self, JointState, 'effort_command', self.on_command,
                                           LOOP_QOS)
         self.create_timer(GRAPH_CHECK_PERIOD, self.check_command_publishers)
+        self.payload_publisher = self.create_publisher(PayloadMsg, 'plant/payload', LATCHED_QOS)
+        self.create_service(SetPayload, 'plant/set_payload', self.on_set_payload)
+        if self.publish_loads:
+            self.power_publisher = intra_process.create_publisher(
+                self, JointPower, 'plant/power', LOOP_QOS)
+            self.wrench_publisher = intra_process.create_publisher(
+                self, WrenchStamped, 'arm/base_wrench', LOOP_QOS)
+        self.publish_payload(time_msg(0))
 
         if self.mode == 'lockstep':
             self.clock_publisher = intra_process.create_publisher(self, Clock, 'clock', LOOP_QOS)
@@ -220,6 +250,35 @@ class PlantNode(Node):
         response.now = time_msg(self.tick_ns)
         return response
 
+    def on_set_payload(self, request: SetPayload.Request, response: SetPayload.Response
+                       ) -> SetPayload.Response:
+        message = request.payload
+        payload = None
+        if message.attached:
+            com = [float(value) for value in message.center_of_mass]
+            inertia = [float(value) for value in message.inertia_diagonal]
+            payload = Payload(name=message.name or 'payload', mass=float(message.mass),
+                              center_of_mass=(com[0], com[1], com[2]),
+                              inertia_diagonal=(inertia[0], inertia[1], inertia[2]),
+                              source='/plant/set_payload')
+        try:
+            dynamics = ArmDynamics(self.true_robot.with_payload(payload), **self.model_scales)
+        except ValueError as error:
+            response.success = False
+            response.message = f'payload refused: {error}'
+            self.get_logger().warning(response.message)
+            return response
+        self.plant.set_dynamics(dynamics)
+        self.payload = payload
+        stamp = time_msg(self.tick_ns) if self.mode == 'lockstep' \
+            else self.get_clock().now().to_msg()
+        self.publish_payload(stamp)
+        response.success = True
+        response.message = (f'carrying {payload.name} ({payload.mass:.4g} kg)' if payload
+                            else 'the tool carries nothing')
+        self.get_logger().info(f'payload: {response.message}')
+        return response
+
     # -- lockstep --------------------------------------------------------------------------
     def graph_ready(self) -> bool:
         """Encoder and controller both connected: the first tick will not be lost."""
@@ -251,6 +310,7 @@ class PlantNode(Node):
                 f'{waited:.1f} s; {late} for this tick', throttle_duration_sec=5.0)
 
     def advance_and_publish(self) -> None:
+        self.begin_period()
         report = self.plant.advance(self.control_period)
         self.at_limit = report.at_limit
         self.tick_ns += self.period_ns
@@ -275,16 +335,64 @@ class PlantNode(Node):
             self.plant.brake()
         elapsed = min(now - self.last_advance_wall, 10 * self.control_period)  # no catch-up storm
         self.last_advance_wall = now
+        self.begin_period()
         report = self.plant.advance(elapsed)
         self.at_limit = report.at_limit
         self.publish_state(self.get_clock().now().to_msg())
 
     # -- output ----------------------------------------------------------------------------
+    def begin_period(self) -> None:
+        """Note the state and the torque held over the period about to be integrated."""
+        self.period_start_positions = self.plant.positions
+        self.period_start_velocities = self.plant.velocities
+        self.period_torque = self.plant.applied_torque
+        self.period_start_time = self.plant.time
+
+    def publish_payload(self, stamp: TimeMsg) -> None:
+        message = PayloadMsg(attached=self.payload is not None)
+        message.header.stamp = stamp
+        message.header.frame_id = self.robot.tool_frame
+        if self.payload is not None:
+            message.name = self.payload.name
+            message.mass = self.payload.mass
+            message.center_of_mass = list(self.payload.center_of_mass)
+            message.inertia_diagonal = list(self.payload.inertia_diagonal)
+        self.payload_publisher.publish(message)
+
+    def publish_loads_of_period(self, stamp: TimeMsg) -> None:
+        """Power, current and work of the period just integrated; the base wrench now."""
+        q, qd = self.plant.positions, self.plant.velocities
+        sample = self.energy_meter.add_period(self.period_torque, self.period_start_positions,
+                                              q, qd)
+        names = list(self.robot.joint_names)
+        power = JointPower(joint_names=names, power=sample.power.tolist(),
+                           current=sample.current.tolist(),
+                           positive_work=sample.positive_work.tolist(),
+                           net_work=sample.net_work.tolist(),
+                           total_power=float(sample.power.sum()),
+                           total_positive_work=float(sample.positive_work.sum()),
+                           total_net_work=float(sample.net_work.sum()))
+        power.header.stamp = stamp
+        self.power_publisher.publish(power)
+        elapsed = self.plant.time - self.period_start_time
+        qdd = (qd - self.period_start_velocities) / elapsed if elapsed > 0.0 \
+            else np.zeros(self.robot.dof)
+        wrench = self.plant.dynamics.base_wrench(q, qd, qdd)
+        message = WrenchStamped()
+        message.header.stamp = stamp
+        message.header.frame_id = self.robot.base_frame
+        force, moment = message.wrench.force, message.wrench.torque
+        force.x, force.y, force.z = (float(value) for value in wrench[:3])
+        moment.x, moment.y, moment.z = (float(value) for value in wrench[3:])
+        self.wrench_publisher.publish(message)
+
     def publish_state(self, stamp: TimeMsg) -> None:
         names = self.robot.joint_names
         self.state_publisher.publish(joint_state_msg(
             names, stamp, position=self.plant.positions, velocity=self.plant.velocities,
             effort=self.plant.applied_torque))
+        if self.publish_loads and hasattr(self, 'period_torque'):
+            self.publish_loads_of_period(stamp)
         # Status on every saturated step or change, else at a low rate: it is per-tick
         # information only while something happens.
         now_ns = nanoseconds(stamp)

@@ -57,5 +57,8 @@ PLANT_PARAMETERS = NodeParameters('plant_node', 'kapvik_dynamics', (
     ParameterSpec('exclusive_command', 'bool', False,
                   'brake (and report command_conflict on /plant/status) while more than one '
                   'node publishes /effort_command: a stray second controller'),
+    ParameterSpec('publish_loads', 'bool', True,
+                  'publish /plant/power (kapvik_interfaces/JointPower) and /arm/base_wrench '
+                  '(geometry_msgs/WrenchStamped) every control period'),
     *REALTIME_PARAMETERS,
 ))
