@@ -17,6 +17,7 @@ demo: setup
 	$(VENV)/bin/kapvik describe
 	$(VENV)/bin/kapvik sim all --out $(OUT)
 	$(VENV)/bin/kapvik plot $(OUT)/bags --out $(OUT)/plots
+	$(VENV)/bin/kapvik animate $(OUT)/bags --out $(OUT)/plots
 
 test: setup
 	$(PYTHON) -m pytest tests
