@@ -48,6 +48,7 @@ PYTHON_DEPENDENCY_KEYS = {
     'matplotlib': 'python3-matplotlib',
     'mpl_toolkits': 'python3-matplotlib',     # matplotlib's 3D axes
     'imageio': 'python3-imageio',
+    'PIL': 'python3-pil',                     # Pillow (animate's GIF palette)
     'dask': 'python3-dask',
     'distributed': 'python3-distributed',     # dask's scheduler and workers
     'foxglove': 'python3-foxglove-sdk-pip',   # foxglove-sdk: PyPI only, a pip rosdep key
