@@ -16,9 +16,9 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-imageio</exec_depend>
+  <exec_depend>python3-pil</exec_depend>
   <exec_depend>python3-mcap</exec_depend>
   <exec_depend>python3-mcap-ros2-support</exec_depend>
-  <exec_depend>python3-imageio</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 
