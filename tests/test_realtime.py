@@ -164,14 +164,14 @@ def test_loop_heap_freezes_and_collects_only_when_idle():
     try:
         heap.start()
         assert not gc.isenabled() and gc.get_freeze_count() > 0
-        heap.in_motion = True
+        heap.mark('controller', True)
         garbage = [[] for _ in range(5000)]
         for item in garbage:
             item.append(item)           # cycles only a collection frees
         del garbage
         assert not heap.collect_idle()   # in a motion: never
         assert heap.collections == 0 and heap.busy_collections == 0
-        heap.in_motion = False
+        heap.mark('controller', False)
         assert heap.collect_idle()
         assert heap.idle_collections == 1 and heap.busy_collections == 0
         assert not heap.collect_idle(minimum=10**9)   # nothing worth a collection

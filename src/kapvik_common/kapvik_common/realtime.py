@@ -144,9 +144,10 @@ class LoopHeap:
     """Garbage collection kept out of the loop: one per process (HEAP).
 
     start() collects, freezes the start-up heap and turns automatic collection off; from
-    then on nothing is collected unless a node calls collect_idle() (at rest, between
-    motions), and gc callbacks count every collection, so that a test can check that none
-    happened in a motion. Without start() (a node in a test process) collect_idle() does
+    then on nothing is collected unless a node calls collect_idle() while no node of the
+    process has marked itself moving (mark(): the arm at rest, between motions), and gc
+    callbacks count every collection, so that a test can check that none happened in a
+    motion. Without start() (a node in a test process) collect_idle() does
     nothing: the process's own collector goes on as usual.
     """
 
@@ -154,8 +155,16 @@ class LoopHeap:
         self.active = False
         self.idle_collections = 0     # collections that collect_idle() ran
         self.collections = 0          # every collection seen while active (incl. idle)
-        self.in_motion = False        # set by the node: the collections now count as busy
         self.busy_collections = 0     # collections that started while in_motion
+        self._moving: dict[str, bool] = {}   # per node of the process: in a motion
+
+    @property
+    def in_motion(self) -> bool:
+        return any(self._moving.values())
+
+    def mark(self, owner: str, moving: bool) -> None:
+        """owner (a node's name) is in a motion or idle; in_motion while any one is."""
+        self._moving[owner] = moving
 
     def start(self) -> None:
         if self.active:
@@ -174,6 +183,7 @@ class LoopHeap:
         gc.unfreeze()
         gc.enable()
         self.active = False
+        self._moving.clear()
 
     def collect_idle(self, minimum: int = 1) -> bool:
         """Collect now if the loop allocated at least `minimum` containers since the last

@@ -266,7 +266,7 @@ class ControllerNode(Node):
         self.commands_published += 1
         self.state_publisher.publish(self._state_message(stamp, reference, reading, output))
         if self.mode == 'realtime':   # the command is out: collect only between motions
-            HEAP.in_motion = reference is not None and reference.tracking
+            HEAP.mark('controller', reference is not None and reference.tracking)
             HEAP.collect_idle(IDLE_GARBAGE)
         if output.saturated.any():
             self.get_logger().warning(

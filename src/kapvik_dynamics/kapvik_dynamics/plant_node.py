@@ -58,6 +58,7 @@ from kapvik_common.joint_state_io import joint_state_msg, read_joint_vector
 from kapvik_common.node_main import run_node
 from kapvik_common.parameters import declare_parameters
 from kapvik_common.qos import LATCHED_QOS, LOOP_QOS
+from kapvik_common.realtime import HEAP, IDLE_GARBAGE
 from kapvik_common.stamps import NANOSECONDS, nanoseconds, time_msg
 from kapvik_description import load_description
 from kapvik_description.model import Payload
@@ -339,6 +340,9 @@ class PlantNode(Node):
         report = self.plant.advance(elapsed)
         self.at_limit = report.at_limit
         self.publish_state(self.get_clock().now().to_msg())
+        # the state is out: collect only while the arm rests (kapvik_common.realtime)
+        HEAP.mark('plant', not self.braking and bool(np.any(self.plant.velocities != 0.0)))
+        HEAP.collect_idle(IDLE_GARBAGE)
 
     # -- output ----------------------------------------------------------------------------
     def begin_period(self) -> None:

@@ -101,7 +101,7 @@ class EncoderNode(Node):
             return
         self.publish_reading(msg.header.stamp, positions)
         if self.mode == 'realtime':   # after the reading: collect only with the arm at rest
-            HEAP.in_motion = any(velocity != 0.0 for velocity in msg.velocity)
+            HEAP.mark('encoder', any(velocity != 0.0 for velocity in msg.velocity))
             HEAP.collect_idle(IDLE_GARBAGE)
 
     def on_timer(self) -> None:
