@@ -58,7 +58,9 @@ def test_run_data_from_the_bag(tmp_path: pathlib.Path, robot: Any) -> None:
 
 
 def test_reference_from_the_planned_trajectory(tmp_path: pathlib.Path, robot: Any) -> None:
-    """Without /controller/state the desired curves come from /planned_trajectory."""
+    """Without /controller/state the desired curves come from /planned_trajectory, followed
+    at the control rate as the controller follows it: two knots with positions and
+    velocities give the straight line between them at every tick."""
     store = typestore()
     types = store.types
     bag = tmp_path / 'planned.mcap'
@@ -66,8 +68,8 @@ def test_reference_from_the_planned_trajectory(tmp_path: pathlib.Path, robot: An
     duration = types['builtin_interfaces/msg/Duration']
     points = [types['trajectory_msgs/msg/JointTrajectoryPoint'](
         positions=np.array([0.0, 0.1 * k, 0.0, 0.0]), velocities=np.array([0.0, 10.0, 0, 0]),
-        accelerations=np.zeros(4), effort=np.array([], dtype=float),
-        time_from_start=duration(sec=0, nanosec=k * 10_000_000)) for k in range(20)]
+        accelerations=np.array([], dtype=float), effort=np.array([], dtype=float),
+        time_from_start=duration(sec=0, nanosec=k * 10_000_000)) for k in (0, 19)]
     with BagWriter(bag) as writer:
         writer.add_topic('/planned_trajectory', 'trajectory_msgs/msg/JointTrajectory', [VOLATILE])
         writer.add_topic('/plant/joint_states', 'sensor_msgs/msg/JointState', [VOLATILE])
@@ -82,6 +84,8 @@ def test_reference_from_the_planned_trajectory(tmp_path: pathlib.Path, robot: An
     run = plot.load_run(bag, robot)
     assert run.moving_joints() == [1] and run.torque_command is None
     np.testing.assert_allclose(run.reference_position.values[:, 1], 0.1 * np.arange(20))
+    np.testing.assert_allclose(run.reference_velocity.values[:, 1], 10.0)
+    np.testing.assert_allclose(run.reference_acceleration.values[:, 1], 0.0, atol=1e-9)
     np.testing.assert_allclose(run.reference_position.time, run.true_position.time)
     names = [path.name for path in plot.plot_bag(bag, tmp_path / 'out', robot)]
     assert names == ['planned_tracking_error.png', 'planned_shoulder_joint.png',

@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>kapvik_common</exec_depend>
+  <exec_depend>kapvik_controller</exec_depend>
   <exec_depend>kapvik_description</exec_depend>
   <exec_depend>kapvik_dynamics</exec_depend>
   <exec_depend>rclpy</exec_depend>

@@ -30,6 +30,7 @@ import pathlib
 import numpy as np
 import numpy.typing as npt
 
+from kapvik_controller.reference import InterpolatedTrajectory
 from kapvik_description import RobotDescription, load_description
 from kapvik_recording import bag_reader
 
@@ -99,9 +100,8 @@ def load_run(bag: str | pathlib.Path, robot: RobotDescription) -> RunData:
         for key in reference:
             reference[key] = Curve(controller.stamp, controller[f'reference_{key}'])
     elif '/planned_trajectory' in topics:
-        trajectories = bag_reader.read_trajectories(bag)
-        pieces = [(item.time, item.positions, item.velocities, item.accelerations)
-                  for item in trajectories if tuple(item.joint_names) == names]
+        pieces = [_followed(item, robot.control.rate) for item in
+                  bag_reader.read_trajectories(bag) if tuple(item.joint_names) == names]
         if pieces:
             time = np.concatenate([piece[0] for piece in pieces])
             for offset, key in enumerate(reference, start=1):
@@ -135,6 +135,25 @@ def load_run(bag: str | pathlib.Path, robot: RobotDescription) -> RunData:
         estimated_velocity=curve(controller, 'estimated_velocity'),
         torque_command=curve(controller, 'torque_command'),
         saturated=curve(status, 'saturated'))
+
+
+def _followed(trajectory: bag_reader.TrajectorySample, rate: float
+              ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Time, position, velocity, acceleration of a published trajectory at the control
+    rate, interpolated as the controller follows it (its points are only the knots)."""
+    def given(values: FloatArray) -> FloatArray | None:
+        return None if np.isnan(values).any() else values
+
+    start = float(trajectory.time[0])
+    follower = InterpolatedTrajectory(start, trajectory.time - start, trajectory.positions,
+                                      given(trajectory.velocities),
+                                      given(trajectory.accelerations))
+    ticks = math.floor((trajectory.time[-1] - start) * rate + 1e-6)   # 0.19 * 100 = 18.99...
+    time = start + np.arange(ticks + 1) / rate
+    samples = [follower.sample(float(instant)) for instant in time]
+    return (time, np.array([sample.positions for sample in samples]),
+            np.array([sample.velocities for sample in samples]),
+            np.array([sample.accelerations for sample in samples]))
 
 
 def _at(curve: Curve, time: FloatArray, joint: int) -> FloatArray:
