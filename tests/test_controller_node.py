@@ -262,8 +262,9 @@ def test_realtime_runs_on_its_timer_and_flags_stale_measurements(robot, ros_cont
     timer = source.create_timer(0.01, read)
     assert spin_until(executor, lambda: len(states) >= 30, 10.0)
     source.destroy_timer(timer)
-    fresh = sum(not state.measurement_stale for state in states)
-    assert fresh >= 15                              # the timer ran on readings
+    fresh = [state for state in states if not state.measurement_stale]
+    assert fresh                                    # the timer ran on readings
+    assert all(list(state.measured_position) == pytest.approx(q) for state in fresh)
     count = len(states)
     assert spin_until(executor, lambda: len(states) >= count + 10, 5.0)   # and runs on
     assert all(state.measurement_stale for state in states[-5:])

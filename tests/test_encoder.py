@@ -13,7 +13,7 @@ from sensor_msgs.msg import JointState
 
 from kapvik_common.joint_state_io import joint_state_msg
 from kapvik_encoder_sim.encoder_model import EncoderModel
-from kapvik_encoder_sim.encoder_node import LOOP_QOS, EncoderNode
+from kapvik_encoder_sim.encoder_node import LOOP_QOS, SILENT_PLANT_PERIODS, EncoderNode
 from ros_helpers import events_executor, spin_until
 
 TRUE_POSITIONS = np.array([0.1, -0.2, 0.3, -0.4])
@@ -235,12 +235,14 @@ def test_node_realtime_samples_the_latest_state_on_its_timer(robot, ros_context)
     stamps = [r.header.stamp.sec * 10 ** 9 + r.header.stamp.nanosec for r in plant.readings]
     assert all(stamp % 10_000_000 == 0 and stamp > 0 for stamp in stamps)
     assert stamps == sorted(stamps)
-    # a silent plant: the readings stop within a few periods
+    # a silent plant: the last state is read on at most the ticks of SILENT_PLANT_PERIODS
+    # (a late timer sees a longer silence, so load only makes that fewer), then no more
     plant.destroy_timer(timer)
-    spin_until(executor, lambda: False, 0.1)
-    count = len(plant.readings)
-    spin_until(executor, lambda: False, 0.2)
-    assert len(plant.readings) == count
+    spin_until(executor, lambda: False, 0.3)
+    stamps = [r.header.stamp.sec * 10 ** 9 + r.header.stamp.nanosec for r in plant.readings]
+    last_state = tick[0] * 10_000_000
+    assert max(stamps) <= last_state                  # only states the plant published
+    assert stamps.count(last_state) <= SILENT_PLANT_PERIODS + 1
 
 
 def test_node_refuses_an_unknown_mode(robot, ros_context):

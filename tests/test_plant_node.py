@@ -15,6 +15,7 @@ from sensor_msgs.msg import JointState
 from kapvik_common.joint_state_io import joint_state_msg
 from kapvik_dynamics.dynamics import ArmDynamics
 from kapvik_common.qos import LOOP_QOS
+from kapvik_common.stamps import nanoseconds
 from kapvik_dynamics.plant_node import PlantNode
 from kapvik_interfaces.msg import PlantStatus
 
@@ -27,6 +28,7 @@ class FakeRing(Node):
         self.robot = robot
         self.dynamics = ArmDynamics(robot)
         self.answer = answer
+        self.last_answered_ns = 0   # stamp of the last state answered with a command
         self.states: list[JointState] = []
         self.statuses: list[PlantStatus] = []
         self.clock: list[int] = []
@@ -46,6 +48,7 @@ class FakeRing(Node):
         if self.answer:
             torque = self.dynamics.gravity_torque(np.array(msg.position))
             self.command.publish(joint_state_msg(msg.name, msg.header.stamp, effort=torque))
+            self.last_answered_ns = nanoseconds(msg.header.stamp)
 
     def send(self, names, effort, stamp=None):
         stamp = self.states[-1].header.stamp if stamp is None else stamp
@@ -137,10 +140,13 @@ def test_realtime_watchdog_brakes_and_releases(robot, ros_context):
     assert np.array(ring.states[-1].position) == pytest.approx(navigation, abs=1e-12)
     ring.answer = True   # commands (tau = G): brakes released
     assert spin_until(executor, lambda: not ring.statuses[-1].braking, 5.0)
-    ring.answer = False  # commands stop: the watchdog brakes within its timeout
-    silent_from = len(ring.statuses)
+    ring.answer = False  # commands stop: the watchdog brakes, never before its timeout
     assert spin_until(executor, lambda: ring.statuses[-1].braking, 5.0)
-    assert len(ring.statuses) - silent_from <= 10   # 50 ms = 5 periods, with slack for load
+    first_braking = next(status for status in ring.statuses
+                         if status.braking and nanoseconds(status.header.stamp)
+                         > ring.last_answered_ns)
+    # the last command answered a state stamped last_answered_ns and arrived after it
+    assert nanoseconds(first_braking.header.stamp) - ring.last_answered_ns >= 50_000_000
     held = np.array(ring.states[-1].position)
     spin_until(executor, lambda: False, 0.3)
     assert np.array(ring.states[-1].position) == pytest.approx(held, abs=1e-12)

@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from kapvik_bringup.loop_timing import LoopTiming, loop_timing
 from kapvik_bringup.tracking_metrics import RunMetrics, tracking_metrics
 from kapvik_description import RobotDescription, Route
 from kapvik_dynamics.mismatch import ModelMismatch
@@ -87,6 +88,9 @@ class SimOptions:
     kv: float | None = None
     encoder_noise_deg: float | None = None  # sigma of one reading (None: the description's)
     lean_bag: bool = False               # leave derivable topics out of the bag (reference bags)
+    # realtime: SCHED_FIFO priority of the loop nodes (plant, encoder, controller) and of
+    # the runner that times them (kapvik_common.realtime); 0: the default scheduler
+    realtime_priority: int = 0
     # ROS 2 params files for the nodes (`/**` or node-name keys); the run's own parameters
     # (mode, seed, start configuration, the flags given) win over them.
     params_files: tuple[pathlib.Path, ...] = ()
@@ -106,10 +110,12 @@ class ScenarioResult:
     message: str
     metrics: RunMetrics
     bag: pathlib.Path | None
+    loop: LoopTiming | None = None      # realtime: the loop's timing as the runner saw it
 
     def as_dict(self) -> dict[str, object]:
         return {'scenario': self.scenario, 'success': self.success, 'message': self.message,
-                **self.metrics.as_dict(), 'bag': None if self.bag is None else str(self.bag)}
+                **self.metrics.as_dict(), 'bag': None if self.bag is None else str(self.bag),
+                **({} if self.loop is None else {'loop': self.loop.as_dict()})}
 
 
 def node_parameters(role: str, scenario: Route, options: SimOptions) -> dict[str, Any]:
@@ -146,6 +152,9 @@ def node_parameters(role: str, scenario: Route, options: SimOptions) -> dict[str
             parameters.update(derive_tf=False, exclude=list(LEAN_BAG_EXCLUDE))
     elif role == 'foxglove_bridge':
         parameters.update(port=options.foxglove_port)
+    if role in ('plant', 'encoder', 'controller') and not lockstep \
+            and options.realtime_priority > 0:
+        parameters.update(realtime_priority=options.realtime_priority)
     return parameters
 
 
@@ -196,6 +205,12 @@ class _Supervisor:
             create_subscription(node, ControllerState, 'controller/state', self.on_controller,
                                 qos),
             create_subscription(node, PlantStatus, 'plant/status', self.on_status, qos))
+        # the loop's timing: when each reading and each command reached the runner
+        self.reading_receipts: dict[int, int] = {}
+        self.command_receipts: list[tuple[int, int]] = []
+        self.braking: list[bool] = []
+        create_subscription(node, JointState, 'joint_states', self.on_reading, qos)
+        create_subscription(node, JointState, 'effort_command', self.on_command, qos)
         self.trajectory_end_ns: int | None = None
         self.latest_ns = -1              # the newest true state's stamp
         self.latest_reference_ns = -1    # the newest controller state's stamp
@@ -221,6 +236,20 @@ class _Supervisor:
 
     def on_status(self, msg: Any) -> None:
         self.saturated_by_stamp[self._stamp(msg)] = list(msg.saturated)
+        self.braking.append(bool(msg.braking))
+
+    def on_reading(self, msg: Any) -> None:
+        self.reading_receipts[self._stamp(msg)] = time.monotonic_ns()
+
+    def on_command(self, msg: Any) -> None:
+        self.command_receipts.append((self._stamp(msg), time.monotonic_ns()))
+
+    def loop_timing(self) -> LoopTiming | None:
+        if len(self.command_receipts) < 2:
+            return None
+        period_ns = round(1e9 / self.robot.control.rate)
+        return loop_timing(self.command_receipts, self.reading_receipts, self.braking,
+                           period_ns)
 
     def on_trajectory(self, msg: Any) -> None:
         if msg.points:
@@ -364,6 +393,13 @@ def run_scenario(robot: RobotDescription, scenario: Route, options: SimOptions
             overrides = node_overrides(role, parameters, options.params_files)
             nodes.append(node_class(context=context, parameter_overrides=overrides))
         runner = rclpy.create_node('kapvik_sim_runner', context=context)
+        if options.mode == 'realtime' and options.realtime_priority > 0:
+            # the runner times the loop (and in one process it is the loop)
+            from kapvik_common.realtime import RealtimeSettings, apply_realtime
+
+            settings = RealtimeSettings(options.realtime_priority)
+            for warning in apply_realtime(settings).warnings:
+                print(f'kapvik sim: {warning}', file=sys.stderr)
         nodes.append(runner)
         for node in nodes:
             executor.add_node(node)
@@ -386,7 +422,9 @@ def run_scenario(robot: RobotDescription, scenario: Route, options: SimOptions
         wall = time.monotonic() - goal_sent_wall
         metrics = supervisor.metrics(robot.configuration(scenario.goal).positions, wall)
         return ScenarioResult(scenario=scenario.name, success=bool(result.success),
-                              message=result.message, metrics=metrics, bag=options.bag)
+                              message=result.message, metrics=metrics, bag=options.bag,
+                              loop=None if options.mode == 'lockstep'
+                              else supervisor.loop_timing())
     finally:
         for process in processes:
             if process.poll() is None:

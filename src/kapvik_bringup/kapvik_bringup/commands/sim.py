@@ -24,6 +24,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                              '(default); realtime: wall clock')
     parser.add_argument('--processes', action='store_true',
                         help='run each node in its own process')
+    parser.add_argument('--realtime-priority', type=int, default=0, metavar='N',
+                        help='realtime: SCHED_FIFO priority N (1-99; ros2_control uses 50) '
+                             'for the plant, encoder, controller and the runner where '
+                             'permitted, else a warning (default 0: off)')
     parser.add_argument('--no-intra-process', dest='intra_process', action='store_false',
                         help='one process: pass the loop messages through DDS too, not the '
                              'intra-process bus (slower; for comparison)')
@@ -101,6 +105,8 @@ def run(args: argparse.Namespace) -> int:
     if args.foxglove is not None and not 0 <= args.foxglove <= 65535:
         raise CliError(f'--foxglove PORT must be in [0, 65535], got {args.foxglove}')
 
+    if not 0 <= args.realtime_priority <= 99:
+        raise CliError(f'--realtime-priority must be in [0, 99], got {args.realtime_priority}')
     isolate_ros_environment()
     options = SimOptions(seed=args.seed, mode=args.mode, processes=args.processes,
                          intra_process=args.intra_process,
@@ -109,6 +115,7 @@ def run(args: argparse.Namespace) -> int:
                          mismatch=mismatch, kp=args.kp, kv=args.kv,
                          encoder_noise_deg=args.encoder_noise_deg,
                          params_files=_params_files(args.params_files),
+                         realtime_priority=args.realtime_priority,
                          foxglove_port=args.foxglove,
                          progress=None if args.json else _progress)
     try:
@@ -182,5 +189,12 @@ def _print_result(result: object) -> None:
     for joint in metrics.joints:
         print(f'  {joint.name:<16}{joint.max_error_deg:>10.4f}{joint.rms_error_deg:>10.4f}'
               f'{joint.final_error_deg:>11.4f}{joint.max_torque:>12.3f}{joint.saturations:>11d}')
+    loop = result.loop
+    if loop is not None:
+        print(f'  loop: period p50 {loop.period_p50_ms:.2f} / p99 {loop.period_p99_ms:.2f} / '
+              f'max {loop.period_max_ms:.2f} ms, reading -> command p50 '
+              f'{loop.latency_p50_ms:.2f} / p99 {loop.latency_p99_ms:.2f} ms, '
+              f'{loop.periods_without_command} periods without a command, '
+              f'{loop.watchdog_brakes} watchdog brakes')
     if result.bag is not None:
         print(f'  bag: {result.bag}')
