@@ -21,3 +21,6 @@ planner_node:
     # s between planning and the trajectory start stamp, so that the controller has it before it
     #   starts (`kapvik sim` lockstep: 2.0) (double, [0, 60])
     start_delay: 0.2
+    # check every plan against the scene (links and scoop clear of the ground, the deck and the
+    #   container) and warn near singularities (bool)
+    check_clearance: true

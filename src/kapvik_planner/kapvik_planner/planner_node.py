@@ -8,9 +8,23 @@ Interface (docs/architecture.md, docs/planner.md):
 - action `move_to_configuration` (kapvik_interfaces/action/MoveToConfiguration): the same
   motion with feedback (progress, elapsed, remaining, tracking error from /joint_states) and
   a result once the arm has settled at the goal (abort on timeout, on a rejected request
-  and when a later request preempts it). Cancel requests are refused: the arm stops only at
-  via points, so send a preempting goal instead;
+  and when a later request preempts it). A cancel is accepted: the reference brings every
+  joint to rest from where it is at the plan's (scaled) acceleration
+  (kapvik_planner.stopping), holds it there, and the goal ends CANCELED once the arm has
+  settled, its message saying where it stopped; a refused cancel answers ERROR_REJECTED
+  (kapvik_planner.action_server);
+- action `run_mission` (kapvik_interfaces/action/RunMission): a described mission
+  (robot.missions, e.g. sample_return): every leg planned and checked before anything
+  moves, then run one after another, each from rest at its start; the payload events of
+  a leg (attach / release the described sample) go to the plant's `/plant/set_payload`
+  when it has settled. Feedback: leg index and name, progress of the leg and of the
+  mission. A failing leg ends the mission (aborted) with a message naming it; cancel stops
+  the arm as above and ends it CANCELED;
 - service `list_configurations` (kapvik_interfaces/srv/ListConfigurations);
+- every plan is checked for clearance against the scene (kapvik_planner.clearance: a route
+  into the deck or a link on the ground is rejected, naming the body, the time and the
+  obstacle) and warned about where the moving arm comes near a singularity (manipulability
+  below planning.manipulability_warning), with `check_clearance`;
 - topics `/planned_trajectory` (trajectory_msgs/JointTrajectory) and `/planner/status`
   (kapvik_interfaces/msg/PlannerStatus), both reliable + transient local, depth 1.
 
@@ -34,19 +48,15 @@ published trajectory holds both parts, so the reference stays continuous.
 from __future__ import annotations
 
 import collections
-import math
 from dataclasses import dataclass, field
+import math
 from typing import Any
 
+from builtin_interfaces.msg import Duration as DurationMsg
 import numpy as np
 import numpy.typing as npt
-from builtin_interfaces.msg import Duration as DurationMsg
-from kapvik_interfaces.action import MoveToConfiguration as MoveToConfigurationAction
-from kapvik_interfaces.msg import NamedConfiguration as NamedConfigurationMsg
-from kapvik_interfaces.msg import PlannerStatus
-from kapvik_interfaces.srv import ListConfigurations, MoveToConfiguration
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.action import ActionServer, CancelResponse
+from rclpy.action import CancelResponse
 from rclpy.action.server import ServerGoalHandle
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -57,18 +67,34 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from kapvik_common import intra_process
-from kapvik_description import RobotDescription, load_description
 from kapvik_common.joint_state_io import read_joint_vector
 from kapvik_common.node_main import destroy_waitables, run_node
 from kapvik_common.parameters import declare_parameters
 from kapvik_common.qos import LATCHED_QOS, LOOP_QOS, SERVICE_QOS
 from kapvik_common.stamps import NANOSECONDS
 from kapvik_common.trajectory_io import TrajectoryArrays, trajectory_message
+from kapvik_description import RobotDescription, load_description
+from kapvik_description.model import Mission
+from kapvik_interfaces.action import MoveToConfiguration as MoveToConfigurationAction
+from kapvik_interfaces.action import RunMission
+from kapvik_interfaces.msg import NamedConfiguration as NamedConfigurationMsg
+from kapvik_interfaces.msg import Payload as PayloadMsg
+from kapvik_interfaces.msg import PlannerStatus
+from kapvik_interfaces.srv import ListConfigurations, MoveToConfiguration, SetPayload
+from kapvik_planner.action_server import CancellableActionServer
+from kapvik_planner.clearance import ClearanceChecker
 from kapvik_planner.planner_parameters import PLANNER_PARAMETERS
 from kapvik_planner.planning import (
-    InfeasibleTrajectory, TorqueModel, dynamics_torque_model, plan_between,
-    plan_to_configuration)
-from kapvik_planner.trajectory import SplicedTrajectory, Trajectory, knot_points
+    InfeasibleTrajectory,
+    Plan,
+    TorqueModel,
+    check_surroundings,
+    dynamics_torque_model,
+    plan_between,
+    plan_to_configuration,
+)
+from kapvik_planner.stopping import StoppingTrajectory
+from kapvik_planner.trajectory import LspbTrajectory, SplicedTrajectory, Trajectory, knot_points
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -77,6 +103,29 @@ STATUS_PERIOD = 1.0     # s: status heartbeat
 VIA_POINT_TOLERANCE = 1e-9  # s: a time this close to a via point is at it
 MAX_READINGS = 1000     # readings kept for the rest and settle checks
 STALE_AFTER = 1.0       # s beyond rest_window after which the last reading is too old
+
+
+@dataclass(eq=False)
+class MissionRun:
+    """A running mission: which leg, and the planned durations for its progress."""
+
+    mission: Mission
+    goal_handle: ServerGoalHandle
+    planned: list[float]      # s per leg
+    leg_index: int = 0
+
+    @property
+    def total(self) -> float:
+        return sum(self.planned)
+
+
+@dataclass(eq=False)
+class Waiter:
+    """A condition the monitor checks until it holds (True) or its deadline passes."""
+
+    condition: Any            # () -> bool
+    deadline: Time
+    done: Future = field(default_factory=Future)
 
 
 @dataclass(eq=False)
@@ -90,6 +139,9 @@ class Motion:
     state: int = PlannerStatus.MOVING
     finished: Future = field(default_factory=Future)   # -> (success, message, final error)
     goal_handle: ServerGoalHandle | None = None
+    mission: MissionRun | None = None
+    accelerations: FloatArray | None = None   # rad/s^2 per joint: the plan's, for a stop
+    stopping: bool = False                    # the reference brings a cancelled motion to rest
 
     def elapsed(self, now: Time) -> float:
         return (now - self.start).nanoseconds * 1e-9
@@ -114,6 +166,9 @@ class PlannerNode(Node):
         self._readings: collections.deque[tuple[int, FloatArray]] = collections.deque(
             maxlen=MAX_READINGS)
         self._motion: Motion | None = None
+        self._waiters: list[Waiter] = []
+        self._clearance = ClearanceChecker(self._robot) \
+            if self._robot.scene is not None and self._robot.clearance is not None else None
         self._accepted = 0
         self._rejected = 0
 
@@ -130,9 +185,13 @@ class PlannerNode(Node):
         self._list_service = self.create_service(
             ListConfigurations, 'list_configurations', self._on_list_request,
             qos_profile=SERVICE_QOS)
-        self._action_server = ActionServer(
+        self._action_server = CancellableActionServer(
             self, MoveToConfigurationAction, 'move_to_configuration', self._execute_goal,
             cancel_callback=self._on_cancel)
+        self._mission_server = CancellableActionServer(
+            self, RunMission, 'run_mission', self._execute_mission,
+            cancel_callback=self._on_cancel)
+        self._payload_client = self.create_client(SetPayload, 'plant/set_payload')
         self._monitor_timer = self.create_timer(MONITOR_PERIOD, self._monitor)
         self._status_timer = self.create_timer(STATUS_PERIOD, self._publish_status)
         self._publish_status()
@@ -233,7 +292,8 @@ class PlannerNode(Node):
         if self._motion is not None:
             self._finish(False, f'preempted by a request to {goal!r}', publish_status=False)
         motion = Motion(goal=goal, reference=reference, start=start,
-                        goal_positions=np.array(self._robot.configuration(goal).positions))
+                        goal_positions=np.array(self._robot.configuration(goal).positions),
+                        accelerations=self._plan_accelerations(reference))
         self._motion = motion
         self._trajectory_publisher.publish(trajectory)
         self._accepted += 1
@@ -273,8 +333,16 @@ class PlannerNode(Node):
             raise ValueError(f'the arm is already at {goal!r}')
         plan = plan_between(self._robot, start, goal, duration_scale=duration_scale,
                             torque_model=self._torque_model)
+        self._check_surroundings(plan, start, goal)
         start_time = self.get_clock().now() + _seconds(self._number('start_delay'))
         return plan.trajectory, f'{start} -> {goal} via route {plan.route.name}', start_time
+
+    def _check_surroundings(self, plan: Plan, start: str, goal: str) -> None:
+        """Clearance (raises ClearanceError, a ValueError) and manipulability warnings."""
+        if not self.get_parameter('check_clearance').value or self._clearance is None:
+            return
+        for warning in check_surroundings(self._robot, plan, start, goal, self._clearance):
+            self.get_logger().warning(warning)
 
     def _plan_preemption(self, running: Motion, goal: str, duration_scale: float
                          ) -> tuple[Trajectory, str, Time]:
@@ -331,8 +399,12 @@ class PlannerNode(Node):
             result.message = message
             return result
         motion.goal_handle = goal_handle
+        if goal_handle.is_cancel_requested:   # cancelled before its motion existed
+            self._stop(motion)
         success, message, final_error = await motion.finished
-        if success:
+        if goal_handle.is_cancel_requested:
+            goal_handle.canceled()
+        elif success:
             goal_handle.succeed()
         else:
             goal_handle.abort()
@@ -342,13 +414,179 @@ class PlannerNode(Node):
         return result
 
     def _on_cancel(self, goal_handle: ServerGoalHandle) -> CancelResponse:
-        del goal_handle
-        self.get_logger().warning('cancel refused: the arm stops only at via points; send a '
-                                  'goal with preempt=true instead')
-        return CancelResponse.REJECT
+        """Accept: the running motion of that goal (or mission) is brought to rest."""
+        motion = self._motion
+        if motion is not None and motion.goal_handle is goal_handle:
+            try:
+                self._stop(motion)
+            except ValueError as error:
+                self.get_logger().error(f'cancel refused: cannot stop the motion: {error}')
+                return CancelResponse.REJECT
+        self.get_logger().warning('cancel accepted: bringing the arm to rest')
+        return CancelResponse.ACCEPT
+
+    def _plan_accelerations(self, reference: Trajectory) -> FloatArray:
+        """rad/s^2 per joint the reference's plan allows (its blends): what a stop uses."""
+        while isinstance(reference, SplicedTrajectory):
+            reference = reference.follow if reference.follow is not None else reference.lead
+        if isinstance(reference, LspbTrajectory):
+            return np.asarray(reference.accelerations, dtype=float).max(axis=0)
+        return np.asarray(self._robot.max_accelerations) \
+            * self._robot.planning.default_acceleration_scale
+
+    def _stop(self, motion: Motion) -> None:
+        """Replace the motion's reference by one that brings every joint to rest from its
+        current reference state; the goal ends once the arm has settled there."""
+        if motion.stopping:
+            return
+        now = self.get_clock().now()
+        accelerations = motion.accelerations if motion.accelerations is not None \
+            else self._plan_accelerations(motion.reference)
+        stop = StoppingTrajectory(motion.reference, motion.elapsed(now), accelerations)
+        start = max(now, motion.start)
+        trajectory = trajectory_message(self._knots(stop, start))
+        motion.reference = stop
+        motion.start = start
+        motion.goal_positions = np.array(stop.rest_positions)
+        motion.state = PlannerStatus.MOVING
+        motion.stopping = True
+        self._trajectory_publisher.publish(trajectory)
+        self.get_logger().warning(
+            f'stopping the motion to {motion.goal!r}: at rest in {stop.duration:.3g} s at '
+            f'{np.degrees(stop.rest_positions).round(3).tolist()} deg')
+        self._publish_status()
+
+    # -- missions --------------------------------------------------------------------------
+    async def _execute_mission(self, goal_handle: ServerGoalHandle) -> RunMission.Result:
+        request = goal_handle.request
+        result = RunMission.Result(joint_names=list(self._robot.joint_names))
+
+        def end(success: bool, message: str) -> RunMission.Result:
+            result.success = success
+            result.message = message
+            if goal_handle.is_cancel_requested:
+                goal_handle.canceled()
+            elif success:
+                goal_handle.succeed()
+            else:
+                goal_handle.abort()
+            log = self.get_logger().info if success else self.get_logger().warning
+            log(f'mission {request.mission!r}: {message}')
+            return result
+
+        try:
+            mission, plans = self._plan_mission(request.mission, request.duration_scale)
+        except (InfeasibleTrajectory, ValueError, KeyError) as error:
+            reason = error.args[0] if isinstance(error, KeyError) else str(error)
+            return end(False, f'rejected: {reason}')
+        run = MissionRun(mission=mission, goal_handle=goal_handle,
+                         planned=[plan.duration for plan in plans])
+        count = len(mission.legs)
+        for index, leg in enumerate(mission.legs):
+            run.leg_index = index
+            where = f'leg {index + 1}/{count} ({leg.start} -> {leg.goal})'
+            if goal_handle.is_cancel_requested:
+                return end(False, f'canceled before {where}')
+            if not await self._wait_for(lambda name=leg.start: self._resting_configuration()[0]
+                                        == name, self._number('settle_timeout')):
+                reason = self._resting_configuration()[1] or 'not at rest there'
+                return end(False, f'{where} failed: the arm is not at rest at {leg.start!r} '
+                                  f'({reason})')
+            motion, message, _ = self._request_motion(leg.goal, request.duration_scale, False)
+            if motion is None:
+                return end(False, f'{where} failed: {message}')
+            motion.goal_handle = goal_handle
+            motion.mission = run
+            if goal_handle.is_cancel_requested:
+                self._stop(motion)
+            leg_start = self.get_clock().now()
+            success, message, leg_error = await motion.finished
+            result.leg_names.append(leg.name)
+            result.leg_durations.append((self.get_clock().now() - leg_start).nanoseconds * 1e-9)
+            result.leg_final_errors.append(float(np.abs(leg_error).max()) if leg_error.size
+                                           else math.inf)
+            result.final_error = leg_error.tolist()
+            if goal_handle.is_cancel_requested:
+                return end(False, f'canceled during {where}: {message}')
+            if not success:
+                return end(False, f'{where} failed: {message}')
+            if leg.payload_event is not None:
+                failure = await self._payload_event(leg.payload_event)
+                if failure:
+                    return end(False, f'{where}: payload {leg.payload_event} failed: {failure}')
+        return end(True, f'{count} legs done in {sum(result.leg_durations):.1f} s, largest '
+                         f'final error {max(result.leg_final_errors):.3g} rad')
+
+    def _plan_mission(self, name: str, duration_scale: float) -> tuple[Mission, list[Plan]]:
+        """The mission and every leg's plan, checked (feasibility, clearance) before any
+        motion; the arm must rest at the mission's start."""
+        names = self._robot.mission_names
+        if name not in names:
+            raise ValueError(f'unknown mission {name!r}; known: {", ".join(names) or "none"}')
+        if not (math.isfinite(duration_scale) and duration_scale > 0.0):
+            raise ValueError(f'duration_scale must be a positive finite number, got '
+                             f'{duration_scale}')
+        if self._motion is not None:
+            raise ValueError(f'busy: moving to {self._motion.goal!r}')
+        mission = self._robot.mission(name)
+        at, reason, _ = self._resting_configuration()
+        if at != mission.start:
+            raise ValueError(f'the mission starts at {mission.start!r}; the arm is '
+                             + (f'at {at!r}' if at else f'not at rest there ({reason})'))
+        if any(leg.payload_event for leg in mission.legs):
+            if self._robot.sample is None:
+                raise ValueError('the mission has payload events but the description no '
+                                 '`payload` record')
+            if not self._payload_client.service_is_ready():
+                raise ValueError('no /plant/set_payload service for the payload events')
+        plans = []
+        for index, leg in enumerate(mission.legs):
+            try:
+                plan = plan_between(self._robot, leg.start, leg.goal,
+                                    duration_scale=duration_scale,
+                                    torque_model=self._torque_model)
+                self._check_surroundings(plan, leg.start, leg.goal)
+            except (InfeasibleTrajectory, ValueError) as error:
+                raise ValueError(f'leg {index + 1} ({leg.start} -> {leg.goal}): {error}') \
+                    from None
+            plans.append(plan)
+        return mission, plans
+
+    async def _payload_event(self, event: str) -> str:
+        """Attach or release the described sample at the plant; '' or why it failed."""
+        sample = self._robot.sample
+        assert sample is not None
+        payload = PayloadMsg(attached=event == 'attach')
+        if payload.attached:
+            payload.name = sample.name
+            payload.mass = sample.mass
+            payload.center_of_mass = list(sample.center_of_mass)
+            payload.inertia_diagonal = list(sample.inertia_diagonal)
+        if not self._payload_client.service_is_ready():
+            return 'no /plant/set_payload service'
+        response = await self._payload_client.call_async(SetPayload.Request(payload=payload))
+        if response is None or not response.success:
+            return 'no answer' if response is None else response.message
+        self.get_logger().info(f'payload {event}: {response.message}')
+        return ''
+
+    async def _wait_for(self, condition: Any, timeout: float) -> bool:
+        """True once condition() holds (checked by the monitor), False after timeout s."""
+        if condition():
+            return True
+        waiter = Waiter(condition=condition, deadline=self.get_clock().now() + _seconds(timeout))
+        self._waiters.append(waiter)
+        return bool(await waiter.done)
 
     # -- monitoring ------------------------------------------------------------------------
     def _monitor(self) -> None:
+        if self._waiters:
+            now = self.get_clock().now()
+            for waiter in list(self._waiters):
+                held = bool(waiter.condition())
+                if held or now > waiter.deadline:
+                    self._waiters.remove(waiter)
+                    waiter.done.set_result(held)
         motion = self._motion
         if motion is None:
             return
@@ -356,7 +594,18 @@ class PlannerNode(Node):
         elapsed = motion.elapsed(now)
         duration = motion.reference.duration
         measured = self._readings[-1][1] if self._readings else None
-        if motion.goal_handle is not None and motion.goal_handle.is_active:
+        if motion.mission is not None and motion.goal_handle is not None \
+                and motion.goal_handle.is_active:
+            run = motion.mission
+            leg = run.mission.legs[run.leg_index]
+            planned = run.planned[run.leg_index]
+            leg_progress = min(max(elapsed / planned, 0.0), 1.0) if planned > 0.0 else 1.0
+            done = sum(run.planned[:run.leg_index]) + leg_progress * planned
+            motion.goal_handle.publish_feedback(RunMission.Feedback(
+                leg_index=run.leg_index, leg_count=len(run.mission.legs), leg_name=leg.name,
+                leg_progress=leg_progress,
+                mission_progress=min(done / run.total, 1.0) if run.total > 0.0 else 1.0))
+        elif motion.goal_handle is not None and motion.goal_handle.is_active:
             reference = motion.reference.sample(min(max(elapsed, 0.0), duration))[0]
             feedback = MoveToConfigurationAction.Feedback(
                 progress=min(max(elapsed / duration, 0.0), 1.0) if duration > 0.0 else 1.0,
@@ -376,7 +625,11 @@ class PlannerNode(Node):
             error = motion.goal_positions - mean
         worst = int(np.argmax(np.abs(error)))
         tolerance = self._number('goal_tolerance')
-        if np.all(np.abs(error) <= tolerance):
+        if motion.stopping and np.all(np.abs(error) <= tolerance):
+            stopped = np.degrees(motion.goal_positions).round(3).tolist()
+            self._finish(False, f'canceled: stopped on the way to {motion.goal!r} at '
+                                f'{stopped} deg', error)
+        elif np.all(np.abs(error) <= tolerance):
             self._finish(True, f'settled at {motion.goal!r}: largest error '
                                f'{abs(error[worst]):.3g} rad on '
                                f'{self._robot.joint_names[worst]}', error)

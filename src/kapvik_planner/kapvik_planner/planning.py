@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -45,7 +46,8 @@ FloatArray = npt.NDArray[np.float64]
 TorqueModel = Callable[[FloatArray, FloatArray, FloatArray], npt.ArrayLike]
 
 __all__ = [
-    'InfeasibleTrajectory', 'Plan', 'TorqueModel', 'check_feasibility', 'default_route',
+    'InfeasibleTrajectory', 'Plan', 'TorqueModel', 'check_feasibility', 'check_surroundings',
+    'default_route',
     'dynamics_torque_model', 'plan_between', 'plan_route', 'plan_to_configuration',
 ]
 
@@ -324,6 +326,39 @@ def _torques(torque_model: TorqueModel, times: FloatArray, q: FloatArray, qd: Fl
                              f'got {tau!r} at t = {times[index]:.6g} s')
         torques[index] = tau
     return torques
+
+
+def check_surroundings(robot: RobotDescription, plan: Plan, start: str, goal: str,
+                       checker: Any = None) -> list[str]:
+    """Clearance against the scene along the plan sampled at the control rate (raises
+    kapvik_planner.clearance.ClearanceError naming body, time and obstacle), then the
+    manipulability: the warnings (empty: none) for where the moving arm comes within
+    planning.manipulability_warning of a singularity. checker: a ClearanceChecker to reuse.
+    """
+    from kapvik_dynamics.kinematics import Kinematics
+    from kapvik_planner.clearance import ClearanceChecker
+
+    times, q, qd, _ = plan.sample_at_rate(robot.control.rate)
+    warnings = []
+    if robot.scene is not None and robot.clearance is not None:
+        checker = ClearanceChecker(robot) if checker is None else checker
+        checker.require_clear(times, q,
+                              scoop_may_touch_ground=checker.scoop_may_touch_ground(start, goal),
+                              what=f'{start} -> {goal} via route {plan.route.name}')
+    threshold = robot.planning.manipulability_warning
+    if threshold > 0.0:
+        kinematics = checker.kinematics if checker is not None else Kinematics(robot)
+        measure = np.asarray(kinematics.manipulability(q))
+        moving = np.any(qd != 0.0, axis=1)
+        low = np.flatnonzero(moving & (measure < threshold))
+        if low.size:
+            worst = int(low[np.argmin(measure[low])])
+            warnings.append(
+                f'{start} -> {goal}: manipulability |det J| below {threshold:g} m^3 while '
+                f'moving from t = {times[low[0]]:.1f} s to {times[low[-1]]:.1f} s (least '
+                f'{measure[worst]:.3g} m^3 at t = {times[worst]:.1f} s): joint-space control '
+                'is unaffected, Cartesian motion there is ill-conditioned')
+    return warnings
 
 
 def _joint_vector(robot: RobotDescription, values: Sequence[float] | FloatArray,
