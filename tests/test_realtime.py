@@ -333,3 +333,23 @@ def test_realtime_loop_is_in_phase_and_collects_only_between_motions(robot, ros_
     for stamp in commands:
         assert (order[('plant/joint_states', stamp)] < order[('joint_states', stamp)]
                 < order[('effort_command', stamp)])
+
+
+# -- the loop's figures -------------------------------------------------------------------
+
+def test_loop_timing_counts_gaps_latencies_and_brakes():
+    from kapvik_bringup.loop_timing import loop_timing
+
+    ms = 1_000_000
+    # commands at 0, 10, 20, 50 (two periods missing), 60 ms; readings 1 ms before each
+    receipts = [(stamp * ms, (stamp + 1) * ms) for stamp in (0, 10, 20, 50, 60)]
+    readings = {stamp * ms: stamp * ms for stamp in (0, 10, 20, 50, 60)}
+    timing = loop_timing(receipts, readings, [True, False, False, True, False, True],
+                         10 * ms)
+    assert timing.commands == 5 and timing.period_max_ms == 30.0
+    assert timing.period_p50_ms == 10.0
+    assert timing.periods_without_command == 2
+    assert timing.latency_p50_ms == timing.latency_p99_ms == 1.0
+    assert timing.watchdog_brakes == 2     # the first braking is the start, not a brake
+    with pytest.raises(ValueError):
+        loop_timing(receipts[:1], readings, [], 10 * ms)
