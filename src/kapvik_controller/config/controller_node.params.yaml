@@ -47,6 +47,9 @@ controller_node:
     friction_smoothing_velocity: 3.0e-05
     # at rest, errors below this get no friction assist (deg) (double, [0, 1], read-only)
     hold_deadband_deg: 0.003
+    # the model includes the payload the plant publishes on /plant/payload (false: the controller's
+    #   model is the empty arm; the payload is a disturbance) (bool, read-only)
+    payload_feedforward: false
     # realtime: SCHED_FIFO priority of the process threads (ros2_control: 50); where not permitted,
     #   one warning and the default scheduler; 0: off (integer, [0, 99], read-only)
     realtime_priority: 0

@@ -162,6 +162,18 @@ class ComputedTorqueController:
         self.saturation_count = 0     # ticks with at least one joint clipped
 
     # -- configuration -------------------------------------------------------------------
+    def set_dynamics(self, dynamics: ArmDynamics) -> None:
+        """Use this model from the next tick on (the tool picked up or let go of a payload
+        the controller is told about); the estimator's state is kept."""
+        if dynamics.dof != self.dof:
+            raise ValueError(f'the robot has {self.dof} joints, the dynamics {dynamics.dof}')
+        self.dynamics = dynamics
+        self._kernel = dynamics.kernel
+        self._inverse_dynamics = self._kernel.inverse_dynamics
+        self._positive = dynamics.friction_positive.tolist()
+        self._negative = dynamics.friction_negative.tolist()
+        self._slack_table = None   # its gravity loads change with the model
+
     @property
     def kp(self) -> FloatArray:
         return np.array(self._kp)

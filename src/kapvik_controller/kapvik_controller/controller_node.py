@@ -13,6 +13,9 @@ Subscribed topics:
     accelerations, interpolated like joint_trajectory_controller does (linear, cubic or
     quintic; kapvik_controller.reference) (reliable, transient local, depth 1). The planner
     sends only its knots. A new trajectory replaces the running one.
+  /plant/payload (kapvik_interfaces/Payload, latched), with `payload_feedforward` only: the
+    model includes what the tool carries. Without it the payload is a disturbance the
+    estimator and the feedback absorb.
 Published topics:
   /effort_command (sensor_msgs/JointState): names + effort (N m), header stamp = the stamp
     of the reading it answers (reliable, volatile, depth 10).
@@ -40,25 +43,19 @@ non-finite values, times not increasing, a start further back than
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
+import math
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from kapvik_interfaces.msg import ControllerState
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from kapvik_controller.control_law import ComputedTorqueController, ControlOutput
-from kapvik_controller.controller_parameters import CONTROLLER_PARAMETERS, ESTIMATOR_TUNING
-from kapvik_controller.estimator import JointStateEstimator
-from kapvik_controller.reference import InterpolatedTrajectory, Reference
 from kapvik_common import intra_process
-from kapvik_description import load_description
 from kapvik_common.joint_state_io import joint_state_msg, read_joint_vector
 from kapvik_common.node_main import run_node
 from kapvik_common.parameters import declare_parameters
@@ -66,7 +63,15 @@ from kapvik_common.qos import LATCHED_QOS, LOOP_QOS
 from kapvik_common.realtime import HEAP, IDLE_GARBAGE
 from kapvik_common.stamps import NANOSECONDS, nanoseconds
 from kapvik_common.trajectory_io import TrajectoryArrays, trajectory_arrays
+from kapvik_controller.control_law import ComputedTorqueController, ControlOutput
+from kapvik_controller.controller_parameters import CONTROLLER_PARAMETERS, ESTIMATOR_TUNING
+from kapvik_controller.estimator import JointStateEstimator
+from kapvik_controller.reference import InterpolatedTrajectory, Reference
+from kapvik_description import load_description
+from kapvik_description.model import Payload
 from kapvik_dynamics.dynamics import ArmDynamics
+from kapvik_interfaces.msg import ControllerState
+from kapvik_interfaces.msg import Payload as PayloadMsg
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -107,6 +112,7 @@ class ControllerNode(Node):
 
         estimator = JointStateEstimator(robot.dof, 1.0 / self.rate, robot.encoder_noise_stddev,
                                         **tuning)
+        self.mass_scale = mass_scale
         self.controller = ComputedTorqueController(
             robot, ArmDynamics(robot, mass_scale=mass_scale), kp=kp, kv=kv,
             estimator=estimator, friction_compensation=friction,
@@ -132,10 +138,31 @@ class ControllerNode(Node):
                                  LATCHED_QOS)
         if not self.on_arrival:
             self.timer = self.create_timer(1.0 / self.rate, self.on_timer)
+        if values['payload_feedforward']:
+            self.create_subscription(PayloadMsg, 'plant/payload', self.on_payload, LATCHED_QOS)
         self.get_logger().info(
             f'{self.mode} computed torque at {self.rate:g} Hz: kp {kp:g}, kv {kv:g}, '
             f'friction compensation {"on" if friction else "off"}, model masses '
             f'x{mass_scale:g}')
+
+    def on_payload(self, msg: PayloadMsg) -> None:
+        """payload_feedforward: the model carries what the plant says the tool carries."""
+        payload = None
+        if msg.attached:
+            com = [float(value) for value in msg.center_of_mass]
+            inertia = [float(value) for value in msg.inertia_diagonal]
+            payload = Payload(name=msg.name, mass=float(msg.mass),
+                              center_of_mass=(com[0], com[1], com[2]),
+                              inertia_diagonal=(inertia[0], inertia[1], inertia[2]),
+                              source='/plant/payload')
+        try:
+            dynamics = ArmDynamics(self.robot.with_payload(payload), mass_scale=self.mass_scale)
+        except ValueError as error:
+            self.get_logger().error(f'ignoring /plant/payload: {error}')
+            return
+        self.controller.set_dynamics(dynamics)
+        self.get_logger().info('model payload: ' + (f'{payload.name} ({payload.mass:.4g} kg)'
+                                                    if payload else 'none'))
 
     # -- parameters ------------------------------------------------------------------------
     def _check_parameters(self, parameters: list[Parameter]) -> SetParametersResult:

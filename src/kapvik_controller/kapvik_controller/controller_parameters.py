@@ -64,6 +64,9 @@ CONTROLLER_PARAMETERS = NodeParameters('controller_node', 'kapvik_controller', (
                   (1e-7, 1.0)),
     ParameterSpec('hold_deadband_deg', 'double', math.degrees(DEFAULT_HOLD_DEADBAND),
                   'at rest, errors below this get no friction assist (deg)', (0.0, 1.0)),
+    ParameterSpec('payload_feedforward', 'bool', False,
+                  "the model includes the payload the plant publishes on /plant/payload (false: "
+                  "the controller's model is the empty arm; the payload is a disturbance)"),
     *REALTIME_PARAMETERS,
 ))
 
