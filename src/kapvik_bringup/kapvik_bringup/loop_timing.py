@@ -1,9 +1,12 @@
 """Timing of a realtime control loop from what an observer received (pure numpy).
 
 `kapvik sim --mode realtime` and `make bench` judge the loop by these figures: the control
-period (intervals between successive commands), the reading -> command latency (a
-command and the reading of the same stamp), the control periods without a command, and
-the watchdog brakes of the plant.
+period (intervals between the stamps of successive commands: a command carries the stamp
+of the plant state it answers, the plant's tick on the wall clock, so the figure does not
+depend on when the observer happened to run), the reading -> command latency (receipt of
+a command minus receipt of the reading of the same stamp, the observer's view), the
+control periods without a command (the whole periods missing in those gaps), and the
+watchdog brakes of the plant.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ class LoopTiming:
     period_p99_ms: float
     period_max_ms: float
     latency_p50_ms: float          # reading received -> command of its stamp received
+    # (periods: from the commands' stamps, the plant ticks they answer)
     latency_p99_ms: float
     periods_without_command: int   # whole periods missing in the gaps between commands
     watchdog_brakes: int           # times the plant braked after its first release
@@ -39,8 +43,10 @@ def loop_timing(command_receipts: Sequence[tuple[int, int]],
     status message, in order; period_ns: the nominal control period."""
     if len(command_receipts) < 2:
         raise ValueError('fewer than two commands: no control period to measure')
-    received = np.array([receipt for _, receipt in command_receipts], dtype=np.int64)
-    periods = np.diff(received) / MILLISECONDS
+    stamps = np.unique(np.array([stamp for stamp, _ in command_receipts], dtype=np.int64))
+    if stamps.size < 2:
+        raise ValueError('fewer than two command stamps: no control period to measure')
+    periods = np.diff(stamps) / MILLISECONDS
     latencies = np.array([receipt - reading_receipts[stamp]
                           for stamp, receipt in command_receipts
                           if stamp in reading_receipts], dtype=float) / MILLISECONDS

@@ -380,6 +380,10 @@ def run_scenario(robot: RobotDescription, scenario: Route, options: SimOptions
     executor = EventsExecutor(context=context)
     if options.intra_process and not options.processes:
         IntraProcessBus(context)
+    if options.mode == 'realtime':
+        # no collector pauses in the runner that times the loop (and in one process is it)
+        from kapvik_common.realtime import HEAP
+        HEAP.start()
     try:
         for role in roles(options):
             parameters = node_parameters(role, scenario, options)
@@ -446,6 +450,8 @@ def run_scenario(robot: RobotDescription, scenario: Route, options: SimOptions
             destroy_waitables(node)   # the runner's action client
             node.destroy_node()
         rclpy.try_shutdown(context=context)
+        if options.mode == 'realtime':
+            HEAP.stop()
 
 
 def _drive(executor: Any, supervisor: _Supervisor, scenario: Route, options: SimOptions,
