@@ -154,7 +154,8 @@ def node_parameters(role: str, scenario: Route, options: SimOptions) -> dict[str
         parameters.update(port=options.foxglove_port)
     if role in ('plant', 'encoder', 'controller') and not lockstep \
             and options.realtime_priority > 0:
-        parameters.update(realtime_priority=options.realtime_priority)
+        # and locked memory, as ros2_control's controller manager does by default
+        parameters.update(realtime_priority=options.realtime_priority, lock_memory=True)
     return parameters
 
 
@@ -398,10 +399,12 @@ def run_scenario(robot: RobotDescription, scenario: Route, options: SimOptions
             nodes.append(node_class(context=context, parameter_overrides=overrides))
         runner = rclpy.create_node('kapvik_sim_runner', context=context)
         if options.mode == 'realtime' and options.realtime_priority > 0:
-            # the runner times the loop (and in one process it is the loop)
+            # the runner times the loop, one priority below it: an observer must not hold
+            # up the loop (in one process it is the loop: the same priority)
             from kapvik_common.realtime import RealtimeSettings, apply_realtime
 
-            settings = RealtimeSettings(options.realtime_priority)
+            settings = RealtimeSettings(options.realtime_priority if not options.processes
+                                        else max(options.realtime_priority - 1, 1))
             for warning in apply_realtime(settings).warnings:
                 print(f'kapvik sim: {warning}', file=sys.stderr)
         nodes.append(runner)
