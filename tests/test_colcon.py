@@ -24,6 +24,7 @@ STARTED = {
     'controller': re.compile(r'\w+ computed torque at '),
     'planner': re.compile(r'planning between '),
     'recorder': re.compile(r'recording to '),
+    'foxglove_bridge': re.compile(r'Foxglove WebSocket server on ws://'),
 }
 START_TIMEOUT = 120.0    # s: generous, the machines are shared
 
@@ -70,7 +71,8 @@ def colcon_install() -> pathlib.Path:
 def test_every_package_is_built(colcon_install):
     for package in ('kapvik_interfaces', 'kapvik_common', 'kapvik_description',
                     'kapvik_dynamics', 'kapvik_encoder_sim', 'kapvik_planner',
-                    'kapvik_controller', 'kapvik_recording', 'kapvik_bringup'):
+                    'kapvik_controller', 'kapvik_recording', 'kapvik_foxglove_bridge',
+                    'kapvik_bringup'):
         index = colcon_install / package / 'share' / 'ament_index' / 'resource_index'
         assert (index / 'packages' / package).is_file(), package
         assert (colcon_install / package / 'share' / package / 'package.xml').is_file()
@@ -89,6 +91,8 @@ def test_node_starts_from_the_install_layout(colcon_install, role, tmp_path):
     arguments = ''
     if role == 'recorder':
         arguments = f' --ros-args -p output:={tmp_path / "bag"}'
+    elif role == 'foxglove_bridge':
+        arguments = ' --ros-args -p port:=0'   # a free port: 8765 may be taken here
     # The user's shell: source the workspace, then run the executable.
     script = f'source {colcon_install / "setup.bash"} && exec {path}{arguments}'
     environment = dict(os.environ, PYTHONUNBUFFERED='1',

@@ -101,16 +101,17 @@ class FoxgloveBridgeNode(Node):
         self._last_latched: dict[str, bytes] = {}
         self._newest_stamp = -1                        # ns, of the messages forwarded
         self.forwarded = 0                             # messages handed to the server
-        self.server = foxglove.start_server(
-            name='kapvik_foxglove_bridge', host=values['host'], port=values['port'],
-            context=self._sdk_context, server_listener=_Listener(self._requests),
-            supported_encodings=[MESSAGE_ENCODING])
-        self.port = int(self.server.port)
         wall_clock = Clock(clock_type=ClockType.STEADY_TIME)
         self.discovery_timer = self.create_timer(values['discovery_period'], self.discover,
                                                  clock=wall_clock)
         self.request_timer = self.create_timer(REQUEST_PERIOD, self.apply_requests,
                                                clock=wall_clock)
+        # last: nothing after it can fail and leave a server running (a busy port raises)
+        self.server = foxglove.start_server(
+            name='kapvik_foxglove_bridge', host=values['host'], port=values['port'],
+            context=self._sdk_context, server_listener=_Listener(self._requests),
+            supported_encodings=[MESSAGE_ENCODING])
+        self.port = int(self.server.port)
         self.get_logger().info(f'Foxglove WebSocket server on ws://{values["host"]}:'
                                f'{self.port} (open it in Foxglove: Open connection, '
                                'Foxglove WebSocket)')
