@@ -365,6 +365,30 @@ def node_overrides(role: str, parameters: dict[str, Any],
 def run_scenario(robot: RobotDescription, scenario: Route, options: SimOptions
                  ) -> ScenarioResult:
     """Run one scenario from its start configuration to its goal; metrics of the run."""
+    def drive(executor: Any, supervisor: Any, say: Callable[[str], None]) -> Any:
+        say(f'{scenario.name}: waiting for the graph')
+        _spin_until(executor, supervisor.action_client.server_is_ready, 60.0,
+                    'the planner action server')
+        if options.mode == 'lockstep':
+            run_plant(executor, supervisor.node, GOAL_TIME_NS)
+        goal_sent_wall = time.monotonic()
+        result = _drive(executor, supervisor, scenario, options, say)
+        metrics = supervisor.metrics(robot.configuration(scenario.goal).positions,
+                                     time.monotonic() - goal_sent_wall)
+        return ScenarioResult(scenario=scenario.name, success=bool(result.success),
+                              message=result.message, metrics=metrics, bag=options.bag,
+                              loop=None if options.mode == 'lockstep'
+                              else supervisor.loop_timing())
+
+    return run_graph(robot, scenario, options, drive)[1]
+
+
+def run_graph(robot: RobotDescription, scenario: Route, options: SimOptions,
+              drive: Callable[[Any, Any, Callable[[str], None]], Any],
+              supervisor_class: type[_Supervisor] = _Supervisor) -> tuple[Any, Any]:
+    """Start the graph with the plant at the scenario's start, wait for it to connect,
+    then drive(executor, supervisor, say) (the lockstep plant not yet started: drive runs
+    it); (supervisor, what drive returned), the graph torn down."""
     import importlib
 
     import rclpy
@@ -410,28 +434,15 @@ def run_scenario(robot: RobotDescription, scenario: Route, options: SimOptions
         nodes.append(runner)
         for node in nodes:
             executor.add_node(node)
-        supervisor = _Supervisor(runner, robot)
+        supervisor = supervisor_class(runner, robot)
         if options.bag is not None:
             _publish_run_parameters(runner, run_parameters(robot, options))
-
-        say(f'{scenario.name}: waiting for the graph')
-        _spin_until(executor, supervisor.action_client.server_is_ready, 60.0,
-                    'the planner action server')
-        if options.bag is not None:
             _spin_until(executor, lambda: _recorder_connected(runner), 60.0,
                         'the recorder to subscribe to the control loop')
         if options.mode == 'lockstep':
             _spin_until(executor, supervisor.connected, 60.0,
                         'the plant and the controller to connect to the runner')
-            run_plant(executor, runner, GOAL_TIME_NS)
-        goal_sent_wall = time.monotonic()
-        result = _drive(executor, supervisor, scenario, options, say)
-        wall = time.monotonic() - goal_sent_wall
-        metrics = supervisor.metrics(robot.configuration(scenario.goal).positions, wall)
-        return ScenarioResult(scenario=scenario.name, success=bool(result.success),
-                              message=result.message, metrics=metrics, bag=options.bag,
-                              loop=None if options.mode == 'lockstep'
-                              else supervisor.loop_timing())
+        return supervisor, drive(executor, supervisor, say)
     finally:
         for process in processes:
             if process.poll() is None:
@@ -514,15 +525,20 @@ def default_bag_path(out_dir: pathlib.Path, scenario: str) -> pathlib.Path:
 
 def run_scenarios(robot: RobotDescription, names: Sequence[str], options: SimOptions,
                   out_dir: pathlib.Path | None = None) -> list[ScenarioResult]:
-    results = []
+    """Each name a scenario, or a mission (kapvik_bringup.mission); in order."""
+    results: list[ScenarioResult] = []
     for name in names:
-        scenario = robot.scenario(name)
         scenario_options = options
         if out_dir is not None and options.bag is None:
             bag = default_bag_path(out_dir, name)
             bag.parent.mkdir(parents=True, exist_ok=True)
             scenario_options = dataclasses.replace(options, bag=bag)
-        results.append(run_scenario(robot, scenario, scenario_options))
+        if name in robot.mission_names:
+            from kapvik_bringup.mission import run_mission
+
+            results.append(run_mission(robot, robot.mission(name), scenario_options))
+        else:
+            results.append(run_scenario(robot, robot.scenario(name), scenario_options))
     return results
 
 

@@ -277,11 +277,14 @@ class PlannerNode(Node):
             response.trajectory = trajectory
         return response
 
-    def _request_motion(self, goal: str, duration_scale: float, preempt: bool
+    def _request_motion(self, goal: str, duration_scale: float, preempt: bool,
+                        prepared: Plan | None = None
                         ) -> tuple[Motion | None, str, JointTrajectory | None]:
-        """Validate, plan and start a motion; (motion, message, trajectory) or (None, why)."""
+        """Validate, plan and start a motion; (motion, message, trajectory) or (None, why).
+        prepared: a plan made and checked before (a mission's leg), used when it starts
+        where the arm rests."""
         try:
-            reference, summary, start = self._plan(goal, duration_scale, preempt)
+            reference, summary, start = self._plan(goal, duration_scale, preempt, prepared)
         except (InfeasibleTrajectory, ValueError, KeyError) as error:
             reason = error.args[0] if isinstance(error, KeyError) else str(error)
             self._rejected += 1
@@ -302,8 +305,8 @@ class PlannerNode(Node):
         self._publish_status()
         return motion, message, trajectory
 
-    def _plan(self, goal: str, duration_scale: float, preempt: bool
-              ) -> tuple[Trajectory, str, Time]:
+    def _plan(self, goal: str, duration_scale: float, preempt: bool,
+              prepared: Plan | None = None) -> tuple[Trajectory, str, Time]:
         """The reference of a request, a one-line summary and its start time on the node clock.
 
         Raises ValueError (or InfeasibleTrajectory) with the reason of a rejection.
@@ -331,9 +334,12 @@ class PlannerNode(Node):
             raise ValueError(reason)
         if start == goal:
             raise ValueError(f'the arm is already at {goal!r}')
-        plan = plan_between(self._robot, start, goal, duration_scale=duration_scale,
-                            torque_model=self._torque_model)
-        self._check_surroundings(plan, start, goal)
+        if prepared is not None and (prepared.route.start, prepared.route.goal) == (start, goal):
+            plan = prepared
+        else:
+            plan = plan_between(self._robot, start, goal, duration_scale=duration_scale,
+                                torque_model=self._torque_model)
+            self._check_surroundings(plan, start, goal)
         start_time = self.get_clock().now() + _seconds(self._number('start_delay'))
         return plan.trajectory, f'{start} -> {goal} via route {plan.route.name}', start_time
 
@@ -492,7 +498,8 @@ class PlannerNode(Node):
                 reason = self._resting_configuration()[1] or 'not at rest there'
                 return end(False, f'{where} failed: the arm is not at rest at {leg.start!r} '
                                   f'({reason})')
-            motion, message, _ = self._request_motion(leg.goal, request.duration_scale, False)
+            motion, message, _ = self._request_motion(leg.goal, request.duration_scale, False,
+                                                      prepared=plans[index])
             if motion is None:
                 return end(False, f'{where} failed: {message}')
             motion.goal_handle = goal_handle

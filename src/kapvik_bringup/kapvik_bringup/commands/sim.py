@@ -17,7 +17,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         'sim', help='run a scenario on the simulated graph',
         description='Start the node graph, drive the scenario through the planner action, '
                     'and print per-joint tracking metrics.')
-    parser.add_argument('scenario', help="a scenario name, or 'all'")
+    parser.add_argument('scenario', help="a scenario or mission name (sample_return), or "
+                                         "'all' (every scenario, then every mission)")
     parser.add_argument('--seed', type=int, default=1, help='encoder noise seed (default 1)')
     parser.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep',
                         help='lockstep: simulated /clock, as fast as the graph allows '
@@ -85,11 +86,11 @@ def run(args: argparse.Namespace) -> int:
         if value is not None and not (math.isfinite(value) and value >= 0.0):
             raise CliError(f'--{flag.replace("_", "-")} must be a finite number >= 0, '
                            f'got {value}')
-    names = list(robot.scenario_names) if args.scenario == 'all' else [args.scenario]
+    runnable = list(robot.scenario_names) + list(robot.mission_names)
+    names = runnable if args.scenario == 'all' else [args.scenario]
     for name in names:
-        if name not in robot.scenario_names:
-            raise CliError(f'unknown scenario {name!r}; known: all, '
-                           f'{", ".join(robot.scenario_names)}')
+        if name not in runnable:
+            raise CliError(f'unknown scenario {name!r}; known: all, {", ".join(runnable)}')
     if args.bag is not None and len(names) > 1:
         raise CliError('--bag records one scenario; use --out DIR for several')
     for flag in ('mass_scale', 'friction_scale'):
@@ -196,5 +197,23 @@ def _print_result(result: object) -> None:
               f'{loop.latency_p50_ms:.2f} / p99 {loop.latency_p99_ms:.2f} ms, '
               f'{loop.periods_without_command} periods without a command, '
               f'{loop.watchdog_brakes} watchdog brakes')
+    legs = getattr(result, 'legs', ())
+    if legs:
+        names = [joint.name for joint in metrics.joints]
+        print(f'  {"leg":<34}{"max err":>9}{"rms err":>9}{"E+":>8}{"E net":>8}{"P max":>7}'
+              f'{"I max":>7}{"F max":>7}{"M max":>7}{"payload":>8}')
+        print(f'  {"":<34}{"(deg)":>9}{"(deg)":>9}{"(J)":>8}{"(J)":>8}{"(W)":>7}'
+              f'{"(A)":>7}{"(N)":>7}{"(N m)":>7}{"(kg)":>8}')
+        for leg in [*legs, None]:
+            row = leg.metrics if leg is not None else metrics
+            loads = leg.loads if leg is not None else result.loads   # type: ignore[attr-defined]
+            print(f'  {leg.name if leg is not None else "total":<34}'
+                  f'{max(joint.max_error_deg for joint in row.joints):>9.4f}'
+                  f'{max(joint.rms_error_deg for joint in row.joints):>9.4f}'
+                  f'{sum(loads.positive_work):>8.2f}{sum(loads.net_work):>8.2f}'
+                  f'{max(loads.peak_power):>7.2f}{max(loads.peak_current):>7.3f}'
+                  f'{loads.peak_base_force:>7.2f}{loads.peak_base_moment:>7.2f}'
+                  f'{loads.payload_mass:>8.3f}')
+        del names
     if result.bag is not None:
         print(f'  bag: {result.bag}')
