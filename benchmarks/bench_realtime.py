@@ -25,9 +25,10 @@ import sys
 from typing import Any
 
 from benchmarks.common import Row
+from kapvik_common.realtime import ROS2_CONTROL_PRIORITY
 
 SCENARIO = 'sample_retrieval_to_sample_transfer'
-PRIORITY = 50            # ros2_control's controller manager
+PRIORITY = ROS2_CONTROL_PRIORITY
 HOG_CPU = 0
 ERROR_BOUND_DEG = 0.075  # 3 sigma of one encoder reading
 HOG = 'while True: pass'
@@ -79,6 +80,10 @@ def rows_of(label: str, row: dict[str, Any], *, hog: bool) -> list[Row]:
             'periods'),
         Row(prefix + 'watchdog brakes', loop['watchdog_brakes'], 'brakes', target='0',
             met=loop['watchdog_brakes'] == 0),
+        # where a long gap comes from: the plant's own timer, or the chain after it
+        Row(prefix + "plant tick max gap (its states' stamps)", loop['plant_period_max_ms'],
+            'ms'),
+        Row(prefix + 'plant states without a command', loop['unanswered_states'], 'states'),
         Row(prefix + 'true error max after 1 s (worst joint)', max_error, 'deg',
             target=f'<= {ERROR_BOUND_DEG:g} deg' if hog else None,
             met=max_error <= ERROR_BOUND_DEG if hog else None),

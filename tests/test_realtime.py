@@ -344,8 +344,10 @@ def test_loop_timing_counts_gaps_latencies_and_brakes():
     # commands at 0, 10, 20, 50 (two periods missing), 60 ms; readings 1 ms before each
     receipts = [(stamp * ms, (stamp + 1) * ms) for stamp in (0, 10, 20, 50, 60)]
     readings = {stamp * ms: stamp * ms for stamp in (0, 10, 20, 50, 60)}
+    states = [stamp * ms for stamp in range(0, 70, 10)]   # the plant ticked throughout
     timing = loop_timing(receipts, readings, [True, False, False, True, False, True],
-                         10 * ms)
+                         10 * ms, states)
+    assert timing.plant_period_max_ms == 10.0 and timing.unanswered_states == 2
     assert timing.commands == 5 and timing.period_max_ms == 30.0
     assert timing.period_p50_ms == 10.0
     assert timing.periods_without_command == 2

@@ -30,6 +30,10 @@ class LoopTiming:
     latency_p99_ms: float
     periods_without_command: int   # whole periods missing in the gaps between commands
     watchdog_brakes: int           # times the plant braked after its first release
+    # the plant's own ticks (its state stamps): a long gap here is the plant's timer held
+    # up; a long gap between commands only is the encoder, the controller or the link
+    plant_period_max_ms: float
+    unanswered_states: int         # plant states (after the first command) with no command
 
     def as_dict(self) -> dict[str, float | int]:
         return asdict(self)
@@ -37,10 +41,11 @@ class LoopTiming:
 
 def loop_timing(command_receipts: Sequence[tuple[int, int]],
                 reading_receipts: Mapping[int, int], braking: Sequence[bool],
-                period_ns: int) -> LoopTiming:
+                period_ns: int, state_stamps: Sequence[int] = ()) -> LoopTiming:
     """command_receipts: (stamp ns, received ns) per command, in arrival order;
     reading_receipts: received ns by stamp ns; braking: the plant's braking flag per
-    status message, in order; period_ns: the nominal control period."""
+    status message, in order; period_ns: the nominal control period; state_stamps: the
+    plant's state stamps (ns) seen."""
     if len(command_receipts) < 2:
         raise ValueError('fewer than two commands: no control period to measure')
     stamps = np.unique(np.array([stamp for stamp, _ in command_receipts], dtype=np.int64))
@@ -62,6 +67,10 @@ def loop_timing(command_receipts: Sequence[tuple[int, int]],
         elif released:
             brakes += 1
             released = False
+    states = np.unique(np.array(state_stamps, dtype=np.int64))
+    states = states[(states >= stamps[0]) & (states <= stamps[-1])]
+    plant_gaps = np.diff(states) / MILLISECONDS if states.size > 1 else np.array([np.nan])
+    unanswered = int(np.count_nonzero(~np.isin(states, stamps)))
     return LoopTiming(
         commands=len(command_receipts),
         period_p50_ms=float(np.percentile(periods, 50)),
@@ -69,4 +78,5 @@ def loop_timing(command_receipts: Sequence[tuple[int, int]],
         period_max_ms=float(np.max(periods)),
         latency_p50_ms=float(np.percentile(latencies, 50)),
         latency_p99_ms=float(np.percentile(latencies, 99)),
-        periods_without_command=missing, watchdog_brakes=brakes)
+        periods_without_command=missing, watchdog_brakes=brakes,
+        plant_period_max_ms=float(np.max(plant_gaps)), unanswered_states=unanswered)

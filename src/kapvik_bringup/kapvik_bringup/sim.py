@@ -154,8 +154,7 @@ def node_parameters(role: str, scenario: Route, options: SimOptions) -> dict[str
         parameters.update(port=options.foxglove_port)
     if role in ('plant', 'encoder', 'controller') and not lockstep \
             and options.realtime_priority > 0:
-        # and locked memory, as ros2_control's controller manager does by default
-        parameters.update(realtime_priority=options.realtime_priority, lock_memory=True)
+        parameters.update(realtime_priority=options.realtime_priority)
     return parameters
 
 
@@ -250,7 +249,7 @@ class _Supervisor:
             return None
         period_ns = round(1e9 / self.robot.control.rate)
         return loop_timing(self.command_receipts, self.reading_receipts, self.braking,
-                           period_ns)
+                           period_ns, list(self.true_by_stamp))
 
     def on_trajectory(self, msg: Any) -> None:
         if msg.points:
