@@ -256,8 +256,9 @@ def test_heap_is_inactive_in_a_test_process():
 class LoopWatcher(Node):
     """Records the loop's messages in arrival order: (topic, stamp ns)."""
 
-    def __init__(self, context):
+    def __init__(self, context, controller):
         super().__init__('loop_watcher', context=context)
+        self.controller = controller
         self.events: list[tuple[str, int]] = []
         self.tracking = False            # the controller's last state: in a motion
         self.collections_in_motion = 0
@@ -275,7 +276,11 @@ class LoopWatcher(Node):
         self.tracking = msg.tracking
 
     def on_collection(self, phase, info):
-        if phase == 'start' and self.tracking:
+        """Count a collection if the controller's last tick was inside its trajectory (its
+        own state, not the /controller/state messages, which arrive a little later)."""
+        trajectory, last_ns = self.controller.trajectory, self.controller._last_stamp_ns
+        if phase == 'start' and trajectory is not None and last_ns is not None \
+                and trajectory.start_time < last_ns * 1e-9 < trajectory.end_time:
             self.collections_in_motion += 1
 
     def stamps(self, topic):
@@ -302,9 +307,9 @@ def test_realtime_loop_is_in_phase_and_collects_only_between_motions(robot, ros_
     realtime = [Parameter('mode', value='realtime')]
     plant = PlantNode(context=ros_context, parameter_overrides=realtime + [
         Parameter('initial_configuration', value='navigation')])
-    nodes = [plant, EncoderNode(context=ros_context, parameter_overrides=realtime),
-             ControllerNode(context=ros_context, parameter_overrides=realtime)]
-    watcher = LoopWatcher(ros_context)
+    controller = ControllerNode(context=ros_context, parameter_overrides=realtime)
+    nodes = [plant, EncoderNode(context=ros_context, parameter_overrides=realtime), controller]
+    watcher = LoopWatcher(ros_context, controller)
     executor = events_executor(ros_context)
     for node in [*nodes, watcher]:
         executor.add_node(node)
