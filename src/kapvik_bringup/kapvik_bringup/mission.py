@@ -41,7 +41,7 @@ class LoadSummary:
     peak_current: tuple[float, ...]    # A, largest |tau| / (G k_t)
     peak_base_force: float             # N, largest |F| on the deck
     peak_base_moment: float            # N m, largest |M| on the deck (about the arm base)
-    payload_mass: float                # kg, the largest payload carried
+    payload_mass: float                # kg carried (a leg: at its start; a total: largest)
 
     def as_dict(self, joint_names: Sequence[str]) -> dict[str, object]:
         def per_joint(values: tuple[float, ...]) -> dict[str, float]:
@@ -166,10 +166,8 @@ class _MissionSupervisor(sim._Supervisor):
         power = np.array([self.power_by_stamp[stamp][2] for stamp in window])
         current = np.array([self.power_by_stamp[stamp][3] for stamp in window])
         wrench = np.array([self.wrench_by_stamp[stamp] for stamp in window])
-        carried = [mass for stamp, mass in self.payload_events
-                   if window[0] <= stamp <= window[-1]]
-        before = [mass for stamp, mass in self.payload_events if stamp < window[0]]
-        carried += before[-1:]
+        # the events come at the legs' ends: a leg carries what the tool held at its start
+        carried = [mass for stamp, mass in self.payload_events if stamp <= window[0]]
         return LoadSummary(
             positive_work=tuple((np.array(last[0]) - first[0]).tolist()),
             net_work=tuple((np.array(last[1]) - first[1]).tolist()),
@@ -177,7 +175,7 @@ class _MissionSupervisor(sim._Supervisor):
             peak_current=tuple(current.max(axis=0).tolist()),
             peak_base_force=float(wrench[:, 0].max()),
             peak_base_moment=float(wrench[:, 1].max()),
-            payload_mass=max(carried, default=0.0))
+            payload_mass=carried[-1] if carried else 0.0)
 
 
 def total_metrics(legs: Sequence[LegResult]) -> RunMetrics:
