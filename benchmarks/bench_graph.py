@@ -6,12 +6,17 @@ passing its messages through rclpy and DDS can do on this machine. Ours does the
 plus the physics, the estimator, the control law, the planner and (optionally) the
 recorder; in one process its loop messages take the intra-process bus (a run over DDS
 only is measured too, for comparison).
+
+The last row is the evidence for kapvik_common.cdr's hand-written serializer: the recorded
+one-process graph with it against the same graph with rclpy's serialize_message, in
+alternating pairs (the machine is shared), median of each.
 """
 
 from __future__ import annotations
 
 import os
 import pathlib
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -20,6 +25,8 @@ import time
 from benchmarks.common import Row
 
 RING_TICKS = 3000
+SERIALIZER_PAIRS = 3   # graph runs with and without cdr.py's serializer, alternating
+SERIALIZER_GAIN = 1.05   # below this real-time factor ratio, rclpy's serializer would do
 CONTROL_RATE = 100.0  # Hz: ticks per simulated second
 TOPICS = ('ring_a', 'ring_b', 'ring_c')
 
@@ -118,17 +125,19 @@ import sys
 sys.path.insert(0, {root!r})
 from benchmarks.bench_graph import graph_real_time_factor_here
 print(graph_real_time_factor_here(processes={processes!r}, record={record!r},
-                                  intra_process={intra_process!r}))
+                                  intra_process={intra_process!r},
+                                  hand_serializer={hand_serializer!r}))
 """
 
 
-def graph_real_time_factor(*, processes: bool, record: bool, intra_process: bool = True
-                           ) -> float:
+def graph_real_time_factor(*, processes: bool, record: bool, intra_process: bool = True,
+                           hand_serializer: bool = True) -> float:
     """The run in a fresh Python process, as `kapvik sim` runs it: no contexts, DDS
     participants or threads left over from the runs before it."""
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     result = subprocess.run([sys.executable, '-c', GRAPH_PROCESS.format(
-        root=root, processes=processes, record=record, intra_process=intra_process)],
+        root=root, processes=processes, record=record, intra_process=intra_process,
+        hand_serializer=hand_serializer)],
         stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
         text=True, timeout=900, check=False)
     lines = result.stdout.split()
@@ -137,10 +146,14 @@ def graph_real_time_factor(*, processes: bool, record: bool, intra_process: bool
     return float(lines[-1])
 
 
-def graph_real_time_factor_here(*, processes: bool, record: bool, intra_process: bool = True
-                                ) -> float:
+def graph_real_time_factor_here(*, processes: bool, record: bool, intra_process: bool = True,
+                                hand_serializer: bool = True) -> float:
     from kapvik_bringup.sim import SimOptions, run_scenario
     from kapvik_description import load_description
+
+    if not hand_serializer:   # the bus's recorder bytes from rclpy's serialize_message
+        import kapvik_common.intra_process
+        kapvik_common.intra_process.serializer_for = lambda msg_class: None
 
     robot = load_description()
     with tempfile.TemporaryDirectory() as folder:
@@ -171,4 +184,20 @@ def run() -> list[Row]:
             baseline_name=f'bare 3-node rclpy ring, {where}', baseline_value=ring,
             target=None if target is None else f'>= {target:g}',
             met=None if target is None else factor >= target))
+    rows.append(serializer_row())
     return rows
+
+
+def serializer_row(pairs: int = SERIALIZER_PAIRS) -> Row:
+    """The recorded one-process graph, bus bytes from cdr.py vs from serialize_message."""
+    factors: dict[bool, list[float]] = {True: [], False: []}
+    for index in range(pairs):
+        for hand in (True, False) if index % 2 == 0 else (False, True):
+            factors[hand].append(graph_real_time_factor(processes=False, record=True,
+                                                        hand_serializer=hand))
+    ours, baseline = statistics.median(factors[True]), statistics.median(factors[False])
+    return Row(name=f'one process, bus, recording, cdr.py serializer, median of {pairs}',
+               value=ours, unit='x real time',
+               baseline_name='the same, rclpy serialize_message',
+               baseline_value=baseline, target=f'ratio >= {SERIALIZER_GAIN:g}',
+               met=ours >= SERIALIZER_GAIN * baseline)

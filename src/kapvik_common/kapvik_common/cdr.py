@@ -8,17 +8,23 @@ In a one-process lockstep graph the recorder needs the bytes of every loop messa
 rclpy's serialize_message (convert to the C struct, then Fast-CDR) costs about 11 us for a
 JointState and 12 us for a ControllerState. FlatSerializer writes them in 4 and 8.5 us:
 the names (the same every tick) are encoded once per layout, the float64 sequences are
-copied from their array buffers. The bytes deserialize to the same message as rclpy's
-(tested). They differ from rclpy's in bytes no reader looks at: padding is zero here,
-where Fast-CDR leaves whatever was in its buffer, and rclpy's length counts up to 8 such
-bytes past the end of the content.
+copied from their array buffers. For the whole graph (`make bench`, bench_graph's last
+row: the recorded one-process lockstep graph with these serializers against the same graph
+with serialize_message, in alternating pairs, on the shared 2-core machine) that is a 1.15
+times higher real-time factor (median of 5 pairs; three other sets of 4 to 8 pairs gave
+1.07 to 1.31, single pairs 0.70 to 1.89) and 13 % less CPU time for the whole run (10.6
+against 12.1 s, medians of 7 and 8): each tick records three JointStates, a
+ControllerState and a /clock.
+The bytes deserialize to the same message as rclpy's (tested). They differ from rclpy's
+in bytes no reader looks at: padding is zero here, where Fast-CDR leaves whatever was in its
+buffer, and rclpy's length counts up to 8 such bytes past the end of the content.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 import struct
 import sys
-from collections.abc import Callable
 from typing import Any
 
 CDR_LITTLE_ENDIAN = b'\x00\x01\x00\x00'
