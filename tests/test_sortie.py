@@ -1,0 +1,109 @@
+"""The sample-return sortie in closed loop on the pure cores: the planner's plans of every
+leg, the plant at 1 kHz carrying the sample from the scoop leg's end to the dump leg's end,
+the encoder, and the controller whose model knows nothing of the sample."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from kapvik_controller.control_law import ComputedTorqueController
+from kapvik_controller.estimator import JointStateEstimator
+from kapvik_controller.reference import InterpolatedTrajectory, hold
+from kapvik_description import RobotDescription
+from kapvik_dynamics.dynamics import ArmDynamics
+from kapvik_dynamics.plant import ArmPlant
+from kapvik_dynamics.power import EnergyMeter
+from kapvik_encoder_sim.encoder_model import EncoderModel
+from kapvik_planner.planning import plan_between
+from kapvik_planner.trajectory import knot_points
+
+LEAD = 1.0      # s of hold before each leg (the planner's settle check and start delay)
+SETTLE = 1.0    # s: the acceptance counts the errors from 1 s after a leg's start
+TAIL = 2.0      # s of hold after each leg's end
+
+
+def run_sortie(robot: RobotDescription, *, mass_scale: float, friction_scale: float,
+               seed: int) -> list[tuple[str, np.ndarray, float, float]]:
+    """Per leg: (name, true errors in deg after SETTLE (ticks, dof), net work J, positive
+    work J)."""
+    mission = robot.mission('sample_return')
+    sample = robot.sample
+    assert sample is not None
+
+    def true_dynamics(carrying: bool) -> ArmDynamics:
+        return ArmDynamics(robot.with_payload(sample.payload() if carrying else None),
+                           mass_scale=mass_scale, friction_scale=friction_scale)
+
+    dt = 1.0 / robot.control.rate
+    plant = ArmPlant(robot, true_dynamics(False), smooth_step=dt,
+                     initial_positions=robot.configuration(mission.start).positions)
+    encoder = EncoderModel(robot.encoder_noise_stddev, seed=seed)
+    estimator = JointStateEstimator(robot.dof, dt, robot.encoder_noise_stddev)
+    controller = ComputedTorqueController(robot, ArmDynamics(robot), kp=robot.control.kp,
+                                          kv=robot.control.kv, estimator=estimator)
+    meter = EnergyMeter(robot)
+    legs = []
+    for leg in mission.legs:
+        plan = plan_between(robot, leg.start, leg.goal)
+        times_ns, q, qd = knot_points(plan.trajectory)
+        trajectory = InterpolatedTrajectory(LEAD, times_ns / 1e9, q, qd)
+        start_q = np.array(robot.configuration(leg.start).positions)
+        ticks = int(round((LEAD + plan.duration + TAIL) / dt)) + 1
+        errors = []
+        net, positive = meter.net_work.sum(), meter.positive_work.sum()
+        for tick in range(ticks):
+            time = tick * dt
+            truth = plant.positions
+            reference = trajectory.sample(time) if time >= LEAD else hold(start_q)
+            output = controller.step(encoder.measure(truth), reference)
+            if time >= LEAD + SETTLE:
+                errors.append(reference.positions - truth)
+            plant.set_command(output.torque)
+            before = plant.positions
+            plant.advance(dt)
+            meter.add_period(plant.applied_torque, before, plant.positions, plant.velocities)
+        if leg.payload_event is not None:
+            plant.set_dynamics(true_dynamics(leg.payload_event == 'attach'))
+        legs.append((leg.name, np.degrees(np.array(errors)),
+                     float(meter.net_work.sum() - net),
+                     float(meter.positive_work.sum() - positive)))
+    return legs
+
+
+@pytest.mark.parametrize('mass_scale, friction_scale', [(1.0, 1.0), (1.1, 1.1), (0.9, 0.9)])
+def test_the_sortie_tracks_within_the_acceptance_with_the_sample_unknown(
+        robot: RobotDescription, mass_scale: float, friction_scale: float) -> None:
+    legs = run_sortie(robot, mass_scale=mass_scale, friction_scale=friction_scale, seed=5)
+    assert [name for name, *_ in legs] == [leg.name for leg in
+                                           robot.mission('sample_return').legs]
+    for name, errors, net_work, positive_work in legs:
+        assert np.abs(errors).max() <= 0.075, name                      # at every tick
+        assert np.sqrt((errors ** 2).mean(axis=0)).max() <= 0.0125, name  # RMS per joint
+        assert positive_work >= net_work - 1e-12, name
+
+
+def test_kapvik_plan_mission_predicts_each_legs_loads(
+        capsys: pytest.CaptureFixture[str], robot: RobotDescription) -> None:
+    import json
+
+    from kapvik_bringup.cli import main
+
+    assert main(['plan', '--mission', 'sample_return', '--json']) == 0
+    result = json.loads(capsys.readouterr().out)
+    legs = result['legs']
+    assert [leg['leg'] for leg in legs] == [leg.name for leg in
+                                            robot.mission('sample_return').legs]
+    # the sample is in the scoop from the scoop leg's end to the dump leg's end
+    carried = [leg['payload_mass_kg'] > 0.0 for leg in legs]
+    assert carried == [False, False, True, True, True, False, False]
+    for leg in legs:
+        assert leg['min_clearance_m'] > 0.0
+        assert sum(leg['positive_work_j'].values()) >= sum(leg['net_work_j'].values()) - 1e-9
+        assert max(leg['peak_current_a'].values()) < robot.motor.rated_current
+    # at rest the deck carries the moving arm's weight, the sample's on the carrying legs
+    total = result['total']
+    assert total['payload_mass_kg'] == pytest.approx(robot.sample.mass)
+    assert total['peak_base_force_n'] > 4.59 * robot.gravity
+    assert main(['plan', '--mission', 'moon']) == 2
+    assert "unknown mission 'moon'" in capsys.readouterr().err
