@@ -4,6 +4,8 @@ the encoder, and the controller whose model knows nothing of the sample."""
 
 from __future__ import annotations
 
+import pathlib
+
 import numpy as np
 import pytest
 
@@ -107,3 +109,20 @@ def test_kapvik_plan_mission_predicts_each_legs_loads(
     assert total['peak_base_force_n'] > 4.59 * robot.gravity
     assert main(['plan', '--mission', 'moon']) == 2
     assert "unknown mission 'moon'" in capsys.readouterr().err
+
+
+def test_the_reference_bag_plots_power_energy_loads_and_payload(
+        robot: RobotDescription, tmp_path: pathlib.Path) -> None:
+    from kapvik_recording import plot
+
+    bag = pathlib.Path(__file__).parent.parent / 'bags' / 'sample_return'
+    written = plot.plot_bag(bag, tmp_path, robot)
+    assert tmp_path / 'sample_return_loads.png' in written
+    run = plot.load_run(bag, robot)
+    spans = plot._payload_spans(bag, run.origin)
+    # in the scoop from the scoop leg's end to the dump leg's end: legs 3 to 5
+    assert len(spans) == 1
+    carried = spans[0][1] - spans[0][0]
+    planned = sum(plan_between(robot, leg.start, leg.goal).duration
+                  for leg in robot.mission('sample_return').legs[2:5])
+    assert planned < carried < planned + 15.0

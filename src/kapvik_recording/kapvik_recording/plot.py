@@ -13,11 +13,16 @@ Figures of one bag named <bag>:
   (encoder reading, the controller's velocity estimate and its finite difference) vs true
   (plant state; acceleration by finite difference of the true velocity);
 - <bag>_torque.png: per joint, the commanded torque and the applied torque (plant effort)
-  with the joint-side limits +-tau_m G and a mark at every saturated step.
+  with the joint-side limits +-tau_m G and a mark at every saturated step;
+- <bag>_loads.png, when the bag has /plant/power: mechanical power tau qd and the
+  cumulative positive and net work per joint, the force and the moment the arm exerts on
+  the deck (/arm/base_wrench), and the manipulability |det J_reduced| of the true pose
+  with the planner's warning threshold; the payload's time in the scoop (/plant/payload)
+  shaded on every panel.
 
 Topics read: /controller/state (reference, estimate, command) or else /planned_trajectory
 (reference only), /plant/joint_states (true), /joint_states (measured), /plant/status
-(saturation).
+(saturation), /plant/power, /arm/base_wrench, /plant/payload (loads).
 """
 
 from __future__ import annotations
@@ -64,6 +69,7 @@ class RunData:
     estimated_velocity: Curve | None
     torque_command: Curve | None
     saturated: Curve | None
+    origin: float = 0.0   # s of the recording's clock at time 0 of the curves
 
     def moving_joints(self) -> list[int]:
         reference = self.reference_position or self.true_position
@@ -134,7 +140,7 @@ def load_run(bag: str | pathlib.Path, robot: RobotDescription) -> RunData:
         else curve(controller, 'measured_position'),
         estimated_velocity=curve(controller, 'estimated_velocity'),
         torque_command=curve(controller, 'torque_command'),
-        saturated=curve(status, 'saturated'))
+        saturated=curve(status, 'saturated'), origin=float(origin))
 
 
 def _followed(trajectory: bag_reader.TrajectorySample, rate: float
@@ -305,6 +311,83 @@ def plot_torque(run: RunData, robot: RobotDescription, out_dir: pathlib.Path
     return _save(figure, out_dir / f'{run.name}_torque.png')
 
 
+def _payload_spans(bag: pathlib.Path, origin: float) -> list[tuple[float, float]]:
+    """(start, end) s of each stretch with the payload attached (end: inf while it stays)."""
+    spans: list[tuple[float, float]] = []
+    since: float | None = None
+    for decoded in bag_reader.iter_decoded_messages(bag, ['/plant/payload']):
+        message = decoded.message
+        stamp = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9 - origin
+        if message.attached and since is None:
+            since = stamp
+        elif not message.attached and since is not None:
+            spans.append((since, stamp))
+            since = None
+    if since is not None:
+        spans.append((since, math.inf))
+    return spans
+
+
+def plot_loads(bag_path: str | pathlib.Path, run: RunData, robot: RobotDescription,
+               out_dir: pathlib.Path) -> pathlib.Path | None:
+    """Power and energy per joint, the loads on the deck, the manipulability."""
+    from kapvik_dynamics.kinematics import Kinematics
+
+    bag = pathlib.Path(bag_path)
+    info = bag_reader.bag_info(bag)
+    topics = {topic.name for topic in info.topics if topic.message_count}
+    if '/plant/power' not in topics:
+        return None
+    names = robot.joint_names
+    power = bag_reader.read_topic_series(bag, '/plant/power',
+                                         ('power', 'positive_work', 'net_work'), names)
+    origin = run.origin
+    time = power.stamp - origin
+    rows = 5 if run.true_position is not None else 4
+    figure, axes = _figure(rows, f'{run.name}: power, energy, loads on the deck')
+    for joint, name in enumerate(names):
+        color = f'C{joint}'
+        axes[0].plot(time, power['power'][:, joint], color=color, lw=0.9, label=name)
+        axes[1].plot(time, power['positive_work'][:, joint], color=color, lw=1.2,
+                     label=f'{name} positive')
+        axes[1].plot(time, power['net_work'][:, joint], color=color, lw=0.8, ls='--',
+                     label=f'{name} net')
+    axes[0].set_ylabel('power τ·q̇ (W)')
+    axes[1].set_ylabel('work (J)')
+    if '/arm/base_wrench' in topics:
+        stamps, force, moment = [], [], []
+        for decoded in bag_reader.iter_decoded_messages(bag, ['/arm/base_wrench']):
+            message = decoded.message
+            stamps.append(message.header.stamp.sec + message.header.stamp.nanosec * 1e-9)
+            wrench = message.wrench
+            force.append((wrench.force.x, wrench.force.y, wrench.force.z))
+            moment.append((wrench.torque.x, wrench.torque.y, wrench.torque.z))
+        wrench_time = np.array(stamps) - origin
+        for axis, values, unit in ((axes[2], np.array(force), 'force (N)'),
+                                   (axes[3], np.array(moment), 'moment (N m)')):
+            for index, component in enumerate('xyz'):
+                axis.plot(wrench_time, values[:, index], color=f'C{index}', lw=0.9,
+                          label=component)
+            axis.plot(wrench_time, np.linalg.norm(values, axis=1), color='k', lw=1.2,
+                      label='magnitude')
+            axis.set_ylabel(f'on the deck\n{unit}')
+    if run.true_position is not None:
+        kinematics = Kinematics(robot)
+        measure = np.asarray(kinematics.manipulability(run.true_position.values))
+        axes[4].plot(run.true_position.time, measure, color='k', lw=1.0, label='|det J|')
+        axes[4].axhline(robot.planning.manipulability_warning, color=COLORS['limit'], ls='--',
+                        lw=0.9, label='warning threshold')
+        axes[4].set_ylabel('manipulability (m³)')
+    spans = _payload_spans(bag, origin) if '/plant/payload' in topics else []
+    end = float(time[-1])
+    for axis in axes:
+        for index, (start, stop) in enumerate(spans):
+            axis.axvspan(start, min(stop, end), color='#8c564b', alpha=0.12,
+                         label='payload in the scoop' if index == 0 else None)
+        axis.legend(loc='upper right', fontsize=7, ncol=4)
+    return _save(figure, out_dir / f'{run.name}_loads.png')
+
+
 def plot_bag(bag_path: str | pathlib.Path, out_dir: str | pathlib.Path,
              robot: RobotDescription | None = None) -> list[pathlib.Path]:
     """Write the figure set of one bag into out_dir; the PNG paths written."""
@@ -315,4 +398,5 @@ def plot_bag(bag_path: str | pathlib.Path, out_dir: str | pathlib.Path,
     written = [plot_tracking_error(run, robot, out)]
     written += [plot_joint(run, joint, out) for joint in run.moving_joints()]
     written.append(plot_torque(run, robot, out))
+    written.append(plot_loads(bag_path, run, robot, out))
     return [path for path in written if path is not None]
