@@ -308,3 +308,27 @@ def test_a_mission_from_the_wrong_place_or_unknown_is_rejected(planner_rig: Plan
     wrapped = spin_until_future(rig.executor, handle.get_result_async(), 10.0)
     assert "the mission starts at 'stowage'; the arm is at 'navigation'" \
         in wrapped.result.message
+
+
+@pytest.mark.parametrize('planner_rig', [False], indirect=True)
+def test_cancel_stops_a_mission_and_ends_it_canceled(planner_rig: PlannerRig) -> None:
+    rig = planner_rig.rig
+    rig.wait_for_readings()
+    handle = run_mission(planner_rig, [])
+    result_future = handle.get_result_async()
+    assert spin_until(rig.executor, lambda: len(planner_rig.trajectories) == 1, 10.0)
+    rig.advance_to(rig.now() + 20.0)
+    cancel = spin_until_future(rig.executor, handle.cancel_goal_async(), 10.0)
+    assert cancel.return_code == CancelGoal.Response.ERROR_NONE
+    assert spin_until(rig.executor, lambda: len(planner_rig.trajectories) == 2, 10.0)
+    stop = planner_rig.trajectories[-1]
+    np.testing.assert_allclose(stop.points[-1].velocities, 0.0, atol=0.0)
+    rig.encoder.positions = np.array(stop.points[-1].positions)
+    rig.advance_to(rig.now() + 30.0)
+    wrapped = spin_until_future(rig.executor, result_future, 10.0)
+    assert wrapped.status == GoalStatus.STATUS_CANCELED
+    assert 'canceled during leg 1/7 (stowage -> sample_retrieval)' in wrapped.result.message
+    assert 'stopped on the way' in wrapped.result.message
+    assert list(wrapped.result.leg_names) == ['stowage_to_sample_retrieval']
+    assert not planner_rig.payload_requests
+    assert len(planner_rig.trajectories) == 2   # no further leg
