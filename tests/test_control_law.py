@@ -169,7 +169,7 @@ def test_outputs_are_whole_frozen_and_keep_their_values(robot):
     kept = [{name: getattr(output, name).copy() for name in arrays} for output in outputs]
     for _ in range(50):
         controller.step(q + 1e-4, None)
-    for output, values in zip(outputs, kept):
+    for output, values in zip(outputs, kept, strict=True):
         assert sorted(vars(output)) == sorted(names)
         assert repr(output) == repr(ControlOutput(**{name: getattr(output, name)
                                                       for name in names}))

@@ -4,22 +4,22 @@ from __future__ import annotations
 
 import math
 
+from builtin_interfaces.msg import Duration, Time
 import numpy as np
 import pytest
-from builtin_interfaces.msg import Duration, Time
-from kapvik_interfaces.msg import ControllerState
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from ros_helpers import events_executor, spin_until
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from kapvik_controller.controller_node import LATCHED_QOS, LOOP_QOS, ControllerNode
 from kapvik_common.joint_state_io import joint_state_msg
+from kapvik_controller.controller_node import LATCHED_QOS, LOOP_QOS, ControllerNode
 from kapvik_dynamics.plant import ArmPlant
 from kapvik_encoder_sim.encoder_model import EncoderModel
+from kapvik_interfaces.msg import ControllerState
 from kapvik_planner.trajectory import LspbTrajectory, knot_points
+from ros_helpers import events_executor, spin_until
 
 PERIOD_NS = 10_000_000
 
@@ -109,7 +109,8 @@ def run_ticks(arm, executor, count):
     for _ in range(count):
         tick = arm.tick
         arm.read()
-        assert spin_until(executor, lambda: arm.tick > tick, 5.0), f'no answer to tick {tick}'
+        assert spin_until(executor, lambda tick=tick: arm.tick > tick, 5.0), \
+            f'no answer to tick {tick}'
 
 
 def test_lockstep_answers_each_reading_with_its_stamp_and_tracks(robot, ros_context):
@@ -164,7 +165,8 @@ def test_malformed_readings_are_rejected_counted_and_survived(robot, ros_context
     ]
     for rejected, case in enumerate(bad, start=1):
         arm.read(**case)
-        assert spin_until(executor, lambda: node.rejected_readings == rejected, 5.0)
+        assert spin_until(executor, lambda rejected=rejected: node.rejected_readings == rejected,
+                          5.0)
     # from the future: a stamp beyond future_tolerance ahead of the clock
     arm.publish_clock(now)
     future = joint_state_msg(names, stamp(now + 10 ** 9), position=good)
@@ -216,7 +218,8 @@ def test_bad_trajectories_are_rejected_and_the_hold_goes_on(robot, ros_context):
     ]
     for rejected, msg in enumerate(bad, start=1):
         arm.trajectories.publish(msg)
-        assert spin_until(executor, lambda: node.rejected_trajectories == rejected, 5.0)
+        assert spin_until(executor,
+                          lambda rejected=rejected: node.rejected_trajectories == rejected, 5.0)
     assert node.trajectory is None
     run_ticks(arm, executor, 20)                   # holding, answering
     assert not arm.states[-1].tracking

@@ -17,6 +17,7 @@ started the way `kapvik sim --processes` starts it.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator, Sequence
 import contextlib
 import dataclasses
 import importlib
@@ -24,37 +25,36 @@ import math
 import pathlib
 import subprocess
 import time
-from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
+from builtin_interfaces.msg import Duration as DurationMsg
+from builtin_interfaces.msg import Time as TimeMsg
 import numpy as np
 import pytest
 import rclpy
-from builtin_interfaces.msg import Duration as DurationMsg
-from builtin_interfaces.msg import Time as TimeMsg
-from kapvik_interfaces.action import MoveToConfiguration as MoveAction
-from kapvik_interfaces.msg import ControllerState, PlannerStatus, PlantStatus
-from kapvik_interfaces.srv import ListConfigurations, MoveToConfiguration
 from rclpy.action import ActionClient
 from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from ros_helpers import events_executor, spin_until, spin_until_future
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from kapvik_bringup import sim
-from kapvik_recording.bag_reader import iter_decoded_messages
-from kapvik_recording.recorder_node import drain
-from kapvik_controller.controller_node import ControllerNode
-from kapvik_description import RobotDescription
 from kapvik_common.joint_state_io import joint_state_msg
 from kapvik_common.qos import SERVICE_QOS
+from kapvik_controller.controller_node import ControllerNode
+from kapvik_description import RobotDescription
 from kapvik_dynamics.dynamics import ArmDynamics
 from kapvik_dynamics.plant_node import PlantNode
 from kapvik_encoder_sim.encoder_node import EncoderNode
+from kapvik_interfaces.action import MoveToConfiguration as MoveAction
+from kapvik_interfaces.msg import ControllerState, PlannerStatus, PlantStatus
+from kapvik_interfaces.srv import ListConfigurations, MoveToConfiguration
 from kapvik_planner.planner_node import PlannerNode
+from kapvik_recording.bag_reader import iter_decoded_messages
+from kapvik_recording.recorder_node import drain
+from ros_helpers import events_executor, spin_until, spin_until_future
 
 NANOSECONDS = 1_000_000_000
 PERIOD_NS = 10_000_000                # the 100 Hz control period
@@ -574,9 +574,11 @@ def injecting(context: Any, node: Any, publishes: dict[str, tuple[Any, QoSProfil
         for topic, publisher in injector.publishers.items():
             subscription = subscriptions.get(f'/{topic}')
             if subscription is None:   # not an input: only the node's view of the graph
-                assert spin_until(executor, lambda: node.count_publishers(topic) > 0, 10.0)
+                assert spin_until(executor, lambda topic=topic: node.count_publishers(topic) > 0,
+                                  10.0)
                 continue
-            assert spin_until(executor, lambda: publisher.get_subscription_count() > 0
+            assert spin_until(executor, lambda publisher=publisher, subscription=subscription:
+                              publisher.get_subscription_count() > 0
                               and subscription.get_publisher_count() > 0, 10.0), topic
         yield executor, injector
     finally:
@@ -620,7 +622,8 @@ def reject_each(executor: EventsExecutor, publish: Callable[[Any], None],
     for problem, msg in messages:
         before = counter()
         publish(msg)
-        assert spin_until(executor, lambda: counter() > before, 5.0), f'{problem}: not counted'
+        assert spin_until(executor, lambda before=before: counter() > before, 5.0), \
+            f'{problem}: not counted'
         # a message is counted in the one callback that takes it: a double count is there now
         assert counter() == before + 1, f'{problem}: counted {counter() - before} times'
 
@@ -784,7 +787,7 @@ def trajectory_msg(names: Sequence[str], times: Sequence[float],
     msg = JointTrajectory(joint_names=list(names))
     if start is not None:
         msg.header.stamp = start
-    for index, (seconds, point) in enumerate(zip(times, positions)):
+    for index, (seconds, point) in enumerate(zip(times, positions, strict=True)):
         nanoseconds = round(seconds * NANOSECONDS)
         msg.points.append(JointTrajectoryPoint(
             positions=list(point),

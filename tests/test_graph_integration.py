@@ -13,8 +13,8 @@ import pathlib
 import numpy as np
 import pytest
 
-from kapvik_recording.bag_reader import bag_info, read_topic_series
 from kapvik_bringup.sim import SimOptions, run_scenario
+from kapvik_recording.bag_reader import bag_info, read_topic_series
 
 SIGMA_DEG = 0.025
 SCENARIOS = ('stowage_to_navigation', 'stowage_to_sample_retrieval',
@@ -70,9 +70,10 @@ def test_measured_encoder_noise_is_the_reports_sigma(runs, robot, name):
     bag = runs[name].bag
     true = read_topic_series(bag, '/plant/joint_states', ['position'], robot.joint_names)
     measured = read_topic_series(bag, '/joint_states', ['position'], robot.joint_names)
-    true_by_stamp = dict(zip(np.round(true.stamp * 1e9).astype(np.int64), true['position']))
+    true_by_stamp = dict(zip(np.round(true.stamp * 1e9).astype(np.int64), true['position'],
+                             strict=True))
     noise = np.array([position - true_by_stamp[stamp] for stamp, position in zip(
-        np.round(measured.stamp * 1e9).astype(np.int64), measured['position'])
+        np.round(measured.stamp * 1e9).astype(np.int64), measured['position'], strict=True)
         if stamp in true_by_stamp])
     assert noise.shape[0] >= len(measured) - 1
     assert math.degrees(np.std(noise)) == pytest.approx(SIGMA_DEG, rel=0.05)
@@ -87,6 +88,7 @@ def test_a_finished_run_leaves_nothing_in_the_graph(robot, ros_context):
     its executor, or by an action server that destroy_node leaves alone) would serve its
     latched trajectory to the next run, or offer it a phantom action server."""
     from rclpy.node import Node
+
     from ros_helpers import events_executor, spin_until
 
     observer = Node('graph_observer', context=ros_context)
@@ -127,7 +129,7 @@ def test_lockstep_runs_are_reproducible(robot, tmp_path):
         return series.stamp, series['position'], series['effort']
 
     first, again, other = record(7, 'a'), record(7, 'b'), record(8, 'c')
-    for left, right in zip(first, again):
+    for left, right in zip(first, again, strict=True):
         np.testing.assert_array_equal(left, right)
     assert first[1].shape != other[1].shape or not np.array_equal(first[1], other[1])
 

@@ -7,28 +7,28 @@ second of wall time.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterator
+import math
 from typing import Any
 
 import numpy as np
 import pytest
 import rclpy
-from kapvik_interfaces.action import MoveToConfiguration as MoveAction
-from kapvik_interfaces.msg import PlannerStatus
-from kapvik_interfaces.srv import ListConfigurations, MoveToConfiguration
 from rclpy.action import ActionClient
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
-from ros_helpers import events_executor, spin_until, spin_until_future
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from kapvik_description import RobotDescription
+from kapvik_interfaces.action import MoveToConfiguration as MoveAction
+from kapvik_interfaces.msg import PlannerStatus
+from kapvik_interfaces.srv import ListConfigurations, MoveToConfiguration
 from kapvik_planner.planner_node import PlannerNode
 from kapvik_planner.planning import dynamics_torque_model, plan_between
+from ros_helpers import events_executor, spin_until, spin_until_future
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)

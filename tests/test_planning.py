@@ -11,8 +11,16 @@ import pytest
 from kapvik_description import RobotDescription, Route
 from kapvik_planner.lspb import minimum_duration
 from kapvik_planner.planning import (
-    InfeasibleTrajectory, Plan, TorqueModel, check_feasibility, default_route,
-    dynamics_torque_model, plan_between, plan_route, plan_to_configuration)
+    InfeasibleTrajectory,
+    Plan,
+    TorqueModel,
+    check_feasibility,
+    default_route,
+    dynamics_torque_model,
+    plan_between,
+    plan_route,
+    plan_to_configuration,
+)
 from kapvik_planner.trajectory import LspbTrajectory, SplicedTrajectory, sample_at_rate
 
 SCENARIO_DURATIONS = {
@@ -302,7 +310,7 @@ def test_default_segment_times_are_the_margin_over_the_shortest_rounded_up(
     via = np.array(route.via_points)
     for index, time in enumerate(route.segment_times):
         shortest = max(minimum_duration(distance, acceleration) for distance, acceleration
-                       in zip(via[index + 1] - via[index], accelerations))
+                       in zip(via[index + 1] - via[index], accelerations, strict=True))
         assert margin * shortest <= time < margin * shortest + 1.0
     # fold (shoulder), turn (azimuth), unfold elbow, unfold shoulder
     assert len(route.segment_times) == 4
@@ -398,7 +406,7 @@ def test_splice_continues_the_lead_to_its_via_point_then_follows(
     assert splice.duration == pytest.approx(30.0 + follow.duration)
     np.testing.assert_allclose(splice.segment_boundaries[:2], [0.0, 30.0])
     times = np.array([0.0, 12.0, 29.999])
-    for part, expected in zip(splice.sample(times), lead.sample(times + 50.0)):
+    for part, expected in zip(splice.sample(times), lead.sample(times + 50.0), strict=True):
         np.testing.assert_array_equal(part, expected)
     left = splice.sample(30.0 - 1e-9)
     right = splice.sample(30.0 + 1e-9)

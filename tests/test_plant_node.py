@@ -8,16 +8,16 @@ import numpy as np
 import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from ros_helpers import events_executor, spin_until
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from kapvik_common.joint_state_io import joint_state_msg
-from kapvik_dynamics.dynamics import ArmDynamics
 from kapvik_common.qos import LOOP_QOS
 from kapvik_common.stamps import nanoseconds
+from kapvik_dynamics.dynamics import ArmDynamics
 from kapvik_dynamics.plant_node import PlantNode
 from kapvik_interfaces.msg import PlantStatus
+from ros_helpers import events_executor, spin_until
 
 
 class FakeRing(Node):
@@ -153,10 +153,9 @@ def test_realtime_watchdog_brakes_and_releases(robot, ros_context):
 
 
 def _run(executor, node, pause_at_ns):
+    from kapvik_common.stamps import time_msg
     from kapvik_interfaces.srv import RunSimulation
     from ros_helpers import spin_until_future
-
-    from kapvik_common.stamps import time_msg
 
     client = node.create_client(RunSimulation, 'plant/run')
     assert spin_until(executor, client.service_is_ready, 10.0)

@@ -19,11 +19,19 @@ import numpy as np
 import pytest
 
 from bag_helpers import (
-    Graph, counts, joint_state, plain, read_with_mcap_ros2, read_with_rosbags, record_live_graph,
-    recorder, serialize, typestore)
-from ros_helpers import events_executor, spin_until
-
+    Graph,
+    counts,
+    joint_state,
+    plain,
+    read_with_mcap_ros2,
+    read_with_rosbags,
+    record_live_graph,
+    recorder,
+    serialize,
+    typestore,
+)
 from kapvik_recording import bag_reader
+from ros_helpers import events_executor, spin_until
 
 RECORDER = pathlib.Path(sys.prefix) / 'bin' / 'recorder_node'
 
@@ -60,10 +68,10 @@ def test_records_the_graph_with_qos_stamps_and_tf(ros_context: Any, tmp_path: pa
     kinematics = Kinematics(robot)
     frames = [robot.base_frame] + [joint.child_link for joint in robot.joints] + \
         [robot.tool_frame]
-    for (_, publish_time, tf), position in zip(by_mcap['/tf'], positions):
+    for (_, _, tf), position in zip(by_mcap['/tf'], positions, strict=True):
         transforms = tf['transforms']
         assert [(item['header']['frame_id'], item['child_frame_id']) for item in transforms] \
-            == list(zip(frames[:-1], frames[1:]))
+            == list(zip(frames[:-1], frames[1:], strict=True))
         pose = np.eye(4)
         for item in transforms:
             pose = pose @ matrix(item['transform'])
@@ -89,14 +97,15 @@ def test_tf_frames_match_the_urdf(robot: Any) -> None:
     joint's origin times its rotation about z, for the same link names."""
     import xml.etree.ElementTree as ElementTree
 
-    from kapvik_recording.tf_cdr import ArmTransforms
     from kapvik_description.model import share_directory
+    from kapvik_recording.tf_cdr import ArmTransforms
 
     urdf = ElementTree.parse(share_directory() / 'urdf' / 'kapvik.urdf').getroot()
     joints = {joint.find('child').get('link'): joint for joint in urdf.findall('joint')}
     arm = ArmTransforms(robot)
     q = np.array([0.3, -0.4, 0.7, -0.2])
-    for index, ((parent, child), transform) in enumerate(zip(arm.frames, arm.transforms(q))):
+    pairs = zip(arm.frames, arm.transforms(q), strict=True)
+    for index, ((parent, child), transform) in enumerate(pairs):
         joint = joints[child]
         assert joint.find('parent').get('link') == parent
         origin = joint.find('origin')
@@ -131,7 +140,7 @@ def rotation_z(angle: float) -> Any:
 def _assert_same_transforms(ours: dict[str, Any], reference: dict[str, Any]) -> None:
     """Frames and stamps exactly; poses to rounding, a rotation up to its sign (q ~ -q)."""
     assert len(ours['transforms']) == len(reference['transforms'])
-    for mine, theirs in zip(ours['transforms'], reference['transforms']):
+    for mine, theirs in zip(ours['transforms'], reference['transforms'], strict=True):
         assert mine['header'] == theirs['header']
         assert mine['child_frame_id'] == theirs['child_frame_id']
         for key in ('translation', 'rotation'):
@@ -265,10 +274,11 @@ def test_log_time_is_sim_time_under_use_sim_time(ros_context: Any, tmp_path: pat
         for tick in range(3):
             now = rclpy.time.Time(seconds=42.0 + tick * 0.01).to_msg()
             clock.publish(Clock(clock=now))
-            assert spin_until(executor, lambda: node.get_clock().now().nanoseconds
+            assert spin_until(executor, lambda now=now: node.get_clock().now().nanoseconds
                               == now.sec * 1_000_000_000 + now.nanosec, 5.0)
             graph.publish(graph.measured, joint_state(robot, tick, np.zeros(4)))
-            assert spin_until(executor, lambda: node.writer.message_count == tick + 1, 5.0)
+            assert spin_until(executor, lambda tick=tick: node.writer.message_count == tick + 1,
+                              5.0)
     finally:
         executor.remove_node(node)
         node.destroy_node()

@@ -16,8 +16,7 @@ from kapvik_common.trajectory_io import TrajectoryArrays, trajectory_arrays, tra
 from kapvik_controller.reference import InterpolatedTrajectory
 from kapvik_description import RobotDescription
 from kapvik_planner.planning import Plan, plan_route, plan_to_configuration
-from kapvik_planner.trajectory import (
-    LspbTrajectory, SplicedTrajectory, Trajectory, knot_points)
+from kapvik_planner.trajectory import LspbTrajectory, SplicedTrajectory, Trajectory, knot_points
 
 SCENARIOS = ('stowage_to_navigation', 'stowage_to_sample_retrieval',
              'sample_retrieval_to_sample_transfer')

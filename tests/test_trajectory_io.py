@@ -12,7 +12,11 @@ from rclpy.serialization import deserialize_message, serialize_message  # noqa: 
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
 from kapvik_common.trajectory_io import (  # noqa: E402
-    TrajectoryArrays, times_ns, trajectory_arrays, trajectory_message)
+    TrajectoryArrays,
+    times_ns,
+    trajectory_arrays,
+    trajectory_message,
+)
 
 NAMES = ('azimuth_joint', 'shoulder_joint', 'elbow_joint', 'wrist_joint')
 FIELDS = ('times_ns', 'positions', 'velocities', 'accelerations')

@@ -51,8 +51,8 @@ def joint_state_msg(joint_names: Sequence[str], stamp: Any, *,
                     effort: Sequence[float] | FloatArray | None = None,
                     frame_id: str = '') -> Any:
     """A sensor_msgs/JointState; fields left None stay empty (nothing we cannot know)."""
-    from std_msgs.msg import Header
     from sensor_msgs.msg import JointState
+    from std_msgs.msg import Header
 
     # built in one constructor call from arrays of doubles: every control tick builds
     # three of these, and field-by-field assignment costs twice as much

@@ -297,7 +297,8 @@ class ControllerNode(Node):
             HEAP.collect_idle(IDLE_GARBAGE)
         if output.saturated.any():
             self.get_logger().warning(
-                f'torque saturated on {", ".join(n for n, s in zip(names, output.saturated) if s)}'
+                'torque saturated on '
+                f'{", ".join(n for n, s in zip(names, output.saturated, strict=True) if s)}'
                 f' ({self.controller.saturation_count} ticks so far)',
                 throttle_duration_sec=LOG_THROTTLE)
 

@@ -26,8 +26,8 @@ Typical use::
 from __future__ import annotations
 
 import bisect
-import math
 from dataclasses import dataclass
+import math
 
 import numpy as np
 import numpy.typing as npt
@@ -135,7 +135,8 @@ class InterpolatedTrajectory:
     @property
     def goal(self) -> FloatArray:
         """rad, the last point's positions."""
-        return self.positions[-1]
+        last: FloatArray = self.positions[-1]
+        return last
 
     def sample(self, time: float) -> Reference:
         """The reference at time (s, node clock)."""

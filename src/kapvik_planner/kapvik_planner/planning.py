@@ -27,9 +27,9 @@ Pure Python and numpy; SI units and radians.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+import math
 from typing import Any
 
 import numpy as np
@@ -38,7 +38,11 @@ import numpy.typing as npt
 from kapvik_description import RobotDescription, Route
 from kapvik_planner.lspb import duration_for_peak_velocity
 from kapvik_planner.trajectory import (
-    InfeasibleTrajectory, LspbTrajectory, sample_at_rate, sample_times)
+    InfeasibleTrajectory,
+    LspbTrajectory,
+    sample_at_rate,
+    sample_times,
+)
 
 FloatArray = npt.NDArray[np.float64]
 # (q, qd, qdd) of one state -> tau, N m. A model that also has rows(q, qd, qdd) for (n, dof)
@@ -96,7 +100,8 @@ class Plan:
     @property
     def accelerations(self) -> FloatArray:
         """Blend acceleration magnitude per joint, rad/s^2."""
-        return self.trajectory.accelerations[0]
+        first_segment: FloatArray = self.trajectory.accelerations[0]
+        return first_segment
 
     @property
     def peak_velocities(self) -> FloatArray:
@@ -239,10 +244,11 @@ def default_route(robot: RobotDescription, start_positions: Sequence[float] | Fl
     accelerations = robot.max_accelerations * scale
     margin = robot.planning.segment_time_margin
     times = []
-    for before, after in zip(via_points[:-1], via_points[1:]):
+    for before, after in zip(via_points[:-1], via_points[1:], strict=True):
         shortest = max(duration_for_peak_velocity(distance, acceleration, limit)
                        for distance, acceleration, limit
-                       in zip(after - before, accelerations, robot.velocity_limits))
+                       in zip(after - before, accelerations, robot.velocity_limits,
+                              strict=True))
         times.append(float(max(1, math.ceil(margin * shortest - 1e-9))))
     return Route(name=f'{start}_to_{goal}', start=start, goal=goal,
                  via_points=tuple(tuple(float(value) for value in point) for point in via_points),

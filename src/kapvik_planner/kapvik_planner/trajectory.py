@@ -24,9 +24,8 @@ Pure Python and numpy; SI units and radians. Joint vectors are ordered as the jo
 
 from __future__ import annotations
 
-import math
-from collections.abc import Sequence
 from dataclasses import dataclass, field
+import math
 from typing import Protocol
 
 import numpy as np
@@ -172,11 +171,13 @@ class LspbTrajectory:
 
     @property
     def start(self) -> FloatArray:
-        return self.via_points[0]
+        first: FloatArray = self.via_points[0]
+        return first
 
     @property
     def goal(self) -> FloatArray:
-        return self.via_points[-1]
+        last: FloatArray = self.via_points[-1]
+        return last
 
     def segment_index(self, t: ArrayLike) -> IntArray:
         """Segment of each time; a boundary belongs to the segment it starts."""
@@ -314,7 +315,8 @@ class SplicedTrajectory:
         else:
             rest = self.follow.sample(np.maximum(times - self.lead_duration, 0.0))
         mask = in_lead[..., None]
-        q, qd, qdd = (np.where(mask, before, after) for before, after in zip(lead, rest))
+        q, qd, qdd = (np.where(mask, before, after)
+                      for before, after in zip(lead, rest, strict=True))
         return q, qd, qdd
 
 

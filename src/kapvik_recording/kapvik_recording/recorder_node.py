@@ -2,10 +2,11 @@
 
 Messages are taken as serialized CDR (raw subscriptions: no decode, no re-encode) and
 written by kapvik_recording.bag_writer. On an intra-process bus (kapvik sim in one process)
-the bus hands over the same CDR, serialized once per message by rclpy. Every topic is subscribed with the QoS its publishers
-offer, the way `ros2 bag record` adapts: reliable if every publisher is reliable, transient
-local if every publisher is (so the latched /robot_description, /planned_trajectory and
-/planner/status already published before the recorder started are recorded too).
+the bus hands over the same CDR, serialized once per message (kapvik_common.cdr). Every
+topic is subscribed with the QoS its publishers offer, the way `ros2 bag record` adapts:
+reliable if every publisher is reliable, transient local if every publisher is (so the
+latched /robot_description, /planned_trajectory and /planner/status already published
+before the recorder started are recorded too).
 
 Times: logTime is the receive time on the node clock (the simulation time under
 use_sim_time); publishTime is the message's header stamp when its type starts with a
