@@ -188,7 +188,7 @@ class ControllerNode(Node):
     def on_trajectory(self, msg: JointTrajectory) -> None:
         try:
             trajectory = self._trajectory_from(trajectory_arrays(msg))
-            late = self.get_clock().now().nanoseconds * 1e-9 - trajectory.start_time
+            late = self.get_clock().now().nanoseconds / NANOSECONDS - trajectory.start_time
             if late > self.late_trajectory_tolerance:
                 raise ValueError(f'it started {late:.2f} s ago (> late_trajectory_tolerance '
                                  f'{self.late_trajectory_tolerance:g} s): holding instead')
@@ -251,12 +251,12 @@ class ControllerNode(Node):
         """The positions in description order, None for a lost reading; ValueError if bad."""
         last = self._last_stamp_ns
         if last is not None and (stamp_ns < last or (stamp_ns == last and self.on_arrival)):
-            raise ValueError(f'stamp {stamp_ns * 1e-9:.3f} s is not after the last reading '
-                             f'{last * 1e-9:.3f} s')
+            raise ValueError(f'stamp {stamp_ns / NANOSECONDS:.3f} s is not after the last '
+                             f'reading {last / NANOSECONDS:.3f} s')
         now_ns = self.get_clock().now().nanoseconds
         if stamp_ns > now_ns + self.future_tolerance * NANOSECONDS:
-            raise ValueError(f'stamp {stamp_ns * 1e-9:.3f} s is ahead of the clock '
-                             f'{now_ns * 1e-9:.3f} s')
+            raise ValueError(f'stamp {stamp_ns / NANOSECONDS:.3f} s is ahead of the clock '
+                             f'{now_ns / NANOSECONDS:.3f} s')
         if len(msg.position) == 0 and len(msg.name) > 0:
             if sorted(msg.name) != sorted(self.robot.joint_names):
                 raise ValueError(f'joint names {list(msg.name)} do not match the arm')

@@ -38,6 +38,7 @@ from kapvik_common.node_main import run_node
 from kapvik_common.parameters import declare_parameters
 from kapvik_common.qos import LOOP_QOS
 from kapvik_common.realtime import HEAP, IDLE_GARBAGE
+from kapvik_common.stamps import NANOSECONDS
 from kapvik_description import load_description
 from kapvik_encoder_sim.encoder_model import EncoderModel
 from kapvik_encoder_sim.encoder_parameters import ENCODER_PARAMETERS
@@ -108,7 +109,7 @@ class EncoderNode(Node):
         if self._latest is None:
             return
         stamp, positions, received = self._latest
-        silent = (self.get_clock().now() - received).nanoseconds * 1e-9
+        silent = (self.get_clock().now() - received).nanoseconds / NANOSECONDS
         if silent > SILENT_PLANT_PERIODS / self.rate:
             self.get_logger().warning(
                 f'no true state for {silent:.3f} s: is the plant running?',

@@ -144,7 +144,7 @@ class Motion:
     stopping: bool = False                    # the reference brings a cancelled motion to rest
 
     def elapsed(self, now: Time) -> float:
-        return (now - self.start).nanoseconds * 1e-9
+        return (now - self.start).nanoseconds / NANOSECONDS
 
 
 class PlannerNode(Node):
@@ -247,7 +247,7 @@ class PlannerNode(Node):
         if not self._readings:
             topic = self._joint_state_subscription.topic_name
             return None, f'no joint state received on {topic} yet', None
-        age = (self.get_clock().now().nanoseconds - self._readings[-1][0]) * 1e-9
+        age = (self.get_clock().now().nanoseconds - self._readings[-1][0]) / NANOSECONDS
         if age > self._number('rest_window') + STALE_AFTER:
             return None, f'the last joint state is {age:.3g} s old: is the encoder running?', None
         readings = np.array([positions for _, positions in self._readings])
@@ -686,12 +686,12 @@ class PlannerNode(Node):
 
 
 def _seconds(value: float) -> Duration:
-    return Duration(nanoseconds=int(round(value * 1e9)))
+    return Duration(nanoseconds=int(round(value * NANOSECONDS)))
 
 
 def _duration_message(seconds: float) -> DurationMsg:
-    nanoseconds = int(round(seconds * 1e9))
-    return DurationMsg(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+    sec, nanosec = divmod(int(round(seconds * NANOSECONDS)), NANOSECONDS)
+    return DurationMsg(sec=sec, nanosec=nanosec)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 import numpy.typing as npt
 
+from kapvik_common.cdr import NANOSECONDS
 from kapvik_description.model import Box, RobotDescription, Scene
 from kapvik_description.urdf import HOUSING_LENGTH, HOUSING_RADIUS, MATERIALS, TOOL_VISUAL_RADIUS
 from kapvik_dynamics.kinematics import Kinematics
@@ -143,7 +144,7 @@ def _payload(bag: pathlib.Path) -> tuple[FloatArray, FloatArray]:
     for decoded in bag_reader.iter_decoded_messages(bag, [PAYLOAD_TOPIC]):
         message = decoded.message
         header = getattr(message, 'header', None)
-        times.append(decoded.log_time_ns * 1e-9 if header is None
+        times.append(decoded.log_time_ns / NANOSECONDS if header is None
                      else header.stamp.sec + header.stamp.nanosec * 1e-9)
         if hasattr(message, 'attached'):
             attached.append(float(bool(message.attached)))

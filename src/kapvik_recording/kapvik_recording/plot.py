@@ -35,6 +35,7 @@ import pathlib
 import numpy as np
 import numpy.typing as npt
 
+from kapvik_common.cdr import NANOSECONDS
 from kapvik_controller.reference import InterpolatedTrajectory
 from kapvik_description import RobotDescription, load_description
 from kapvik_recording import bag_reader
@@ -317,7 +318,7 @@ def _payload_spans(bag: pathlib.Path, origin: float) -> list[tuple[float, float]
     since: float | None = None
     for decoded in bag_reader.iter_decoded_messages(bag, ['/plant/payload']):
         message = decoded.message
-        stamp = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9 - origin
+        stamp = message.header.stamp.sec + message.header.stamp.nanosec / NANOSECONDS - origin
         if message.attached and since is None:
             since = stamp
         elif not message.attached and since is not None:
