@@ -19,7 +19,8 @@ demo: setup
 	$(VENV)/bin/kapvik plot $(OUT)/bags --out $(OUT)/plots
 	$(VENV)/bin/kapvik animate $(OUT)/bags --out $(OUT)/plots
 
-test: setup
+# Lint and types first, then the tests (CI runs this target through .ci/run).
+test: setup lint
 	$(PYTHON) -m pytest tests
 
 # Static checks (config in pyproject.toml): ruff on every Python file, mypy on the packages
