@@ -199,7 +199,6 @@ def _print_result(result: object) -> None:
               f'{loop.watchdog_brakes} watchdog brakes')
     legs = getattr(result, 'legs', ())
     if legs:
-        names = [joint.name for joint in metrics.joints]
         print(f'  {"leg":<34}{"max err":>9}{"rms err":>9}{"E+":>8}{"E net":>8}{"P max":>7}'
               f'{"I max":>7}{"F max":>7}{"M max":>7}{"payload":>8}')
         print(f'  {"":<34}{"(deg)":>9}{"(deg)":>9}{"(J)":>8}{"(J)":>8}{"(W)":>7}'
@@ -214,6 +213,5 @@ def _print_result(result: object) -> None:
                   f'{max(loads.peak_power):>7.2f}{max(loads.peak_current):>7.3f}'
                   f'{loads.peak_base_force:>7.2f}{loads.peak_base_moment:>7.2f}'
                   f'{loads.payload_mass:>8.3f}')
-        del names
     if result.bag is not None:
         print(f'  bag: {result.bag}')
