@@ -13,7 +13,9 @@ clock), SimOptions, run_scenario.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 import dataclasses
+from dataclasses import dataclass
 import math
 import os
 import pathlib
@@ -21,18 +23,16 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from kapvik_bringup.loop_timing import LoopTiming, loop_timing
 from kapvik_bringup.tracking_metrics import RunMetrics, tracking_metrics
+from kapvik_common.node_main import destroy_waitables
+from kapvik_common.stamps import NANOSECONDS, nanoseconds, time_msg
 from kapvik_description import RobotDescription, Route
 from kapvik_dynamics.mismatch import ModelMismatch
-from kapvik_common.node_main import destroy_waitables
-from kapvik_common.stamps import nanoseconds, time_msg
 
 # (package, executable, module with the node class, class name)
 NODES = {
@@ -184,8 +184,6 @@ class _Supervisor:
     """The runner's node: drives the action, keeps one row per control tick."""
 
     def __init__(self, node: Any, robot: RobotDescription) -> None:
-        from kapvik_interfaces.action import MoveToConfiguration
-        from kapvik_interfaces.msg import ControllerState, PlantStatus
         from rclpy.action import ActionClient
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import JointState
@@ -193,6 +191,8 @@ class _Supervisor:
 
         from kapvik_common.intra_process import create_subscription
         from kapvik_common.qos import LATCHED_QOS
+        from kapvik_interfaces.action import MoveToConfiguration
+        from kapvik_interfaces.msg import ControllerState, PlantStatus
 
         self.node = node
         self.robot = robot
@@ -247,7 +247,7 @@ class _Supervisor:
     def loop_timing(self) -> LoopTiming | None:
         if len(self.command_receipts) < 2:
             return None
-        period_ns = round(1e9 / self.robot.control.rate)
+        period_ns = round(NANOSECONDS / self.robot.control.rate)
         return loop_timing(self.command_receipts, self.reading_receipts, self.braking,
                            period_ns, list(self.true_by_stamp))
 
@@ -277,7 +277,7 @@ class _Supervisor:
         dof = self.robot.dof
         saturated = [self.saturated_by_stamp.get(stamp, [False] * dof) for stamp in stamps]
         return tracking_metrics(
-            self.robot.joint_names, np.array(stamps) * 1e-9,
+            self.robot.joint_names, np.array(stamps) / NANOSECONDS,
             np.array([self.reference_by_stamp[stamp] for stamp in stamps]),
             np.array([self.true_by_stamp[stamp][0] for stamp in stamps]),
             np.array([self.true_by_stamp[stamp][1] for stamp in stamps]),
@@ -303,8 +303,8 @@ def _recorder_connected(runner: Any) -> bool:
 def _publish_run_parameters(runner: Any, parameters: dict[str, Any]) -> None:
     """The run's parameters (model mismatch, gains, seed) as YAML on a latched topic, so
     that the bag holds what the run was made with."""
-    import yaml
     from std_msgs.msg import String
+    import yaml
 
     from kapvik_common.qos import LATCHED_QOS
 
@@ -489,7 +489,9 @@ def _drive(executor: Any, supervisor: _Supervisor, scenario: Route, options: Sim
     if lockstep:
         _spin_until(executor, lambda: supervisor.trajectory_end_ns is not None, 30.0,
                     'the planned trajectory')
-        end_ns = supervisor.trajectory_end_ns + round(HOLD_AFTER_TRAJECTORY * 1e9)
+        trajectory_end_ns = supervisor.trajectory_end_ns
+        assert trajectory_end_ns is not None   # waited for above
+        end_ns = trajectory_end_ns + round(HOLD_AFTER_TRAJECTORY * NANOSECONDS)
         run_plant(executor, supervisor.node, end_ns)
     last_report = -1.0
     deadline = time.monotonic() + options.timeout

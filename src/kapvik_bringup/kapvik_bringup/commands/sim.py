@@ -67,15 +67,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         type=pathlib.Path, metavar='FILE',
                         help='ROS 2 params file for the nodes (keys: node names or /**; '
                              'e.g. a copy of share/<package>/config/<node>.params.yaml); '
-                             'repeatable, the later wins; the run\'s own settings (mode, '
+                             "repeatable, the later wins; the run's own settings (mode, "
                              'seed, start configuration, the flags given) win over it')
     add_common_flags(parser, deg=False)
     parser.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from kapvik_bringup.sim import (SimError, SimOptions, isolate_ros_environment,
-                                    run_parameters, run_scenarios)
+    from kapvik_bringup.sim import (
+        SimError,
+        SimOptions,
+        isolate_ros_environment,
+        run_parameters,
+        run_scenarios,
+    )
 
     robot = robot_from_args(args)
     if args.description is not None:   # the nodes load the description too
