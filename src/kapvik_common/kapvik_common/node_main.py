@@ -91,8 +91,9 @@ def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None,
         print(f'{getattr(node_factory, "__name__", "node")}: error: {error}', file=sys.stderr)
         rclpy.try_shutdown()
         return 1
-    executor = SingleThreadedExecutor() if waits_on_tasks else EventsExecutor()
-    try:
+    executor = None
+    try:   # a SIGINT may come at any point from here on, even while the executor is made
+        executor = SingleThreadedExecutor() if waits_on_tasks else EventsExecutor()
         start_realtime(node)
         spin_nodes(executor, [node])
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -100,7 +101,8 @@ def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None,
     finally:
         # An EventsExecutor left standing aborts the process on exit ("Destroying callback
         # manager with callbacks remaining") and keeps the node alive in the DDS graph.
-        executor.shutdown()
+        if executor is not None:
+            executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
