@@ -17,7 +17,8 @@ PURE_TEST_MODULES: frozenset[str] = frozenset({
     'test_control_law', 'test_estimator', 'test_encoder', 'test_description',
     'test_mass_model_urdf', 'test_bag_writer', 'test_cdr', 'test_trajectory_io', 'test_plot',
     'test_package_layout', 'test_domain', 'test_power', 'test_base_wrench',
-    'test_manipulability', 'test_clearance', 'test_sortie',
+    'test_manipulability', 'test_clearance', 'test_sortie', 'test_mismatch',
+    'test_sparse_trajectory',
 })
 
 
