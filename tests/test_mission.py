@@ -70,7 +70,8 @@ class HoldingRing(Node):
 def make_graph(robot: RobotDescription, ros_context: object, drive: np.ndarray | None = None
                ) -> tuple[PlantNode, HoldingRing, object]:
     plant = PlantNode(context=ros_context, parameter_overrides=[
-        Parameter('initial_configuration', value='sample_transfer')])
+        Parameter('initial_configuration', value='sample_transfer'),
+        Parameter('publish_loads', value=True)])
     ring = HoldingRing(robot, ros_context, drive)
     executor = events_executor(ros_context)
     executor.add_node(plant)

@@ -17,6 +17,7 @@ scenarios are (those pause at fixed simulated times).
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+import dataclasses
 from dataclasses import dataclass
 import math
 import time
@@ -226,6 +227,7 @@ def run_mission(robot: RobotDescription, mission: Mission, options: sim.SimOptio
     def drive(executor: Any, supervisor: Any, say: Callable[[str], None]) -> Any:
         return _drive_mission(executor, supervisor, mission, options, say)
 
+    options = dataclasses.replace(options, publish_loads=True)   # the loads are the point
     wall_start = time.monotonic()
     supervisor, result = sim.run_graph(robot, first, options, drive, _MissionSupervisor)
     wall = time.monotonic() - wall_start

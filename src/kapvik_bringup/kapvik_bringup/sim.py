@@ -95,6 +95,10 @@ class SimOptions:
     # (mode, seed, start configuration, the flags given) win over them.
     params_files: tuple[pathlib.Path, ...] = ()
     foxglove_port: int | None = None     # serve the graph to Foxglove on this port (0: any)
+    # the plant's /plant/power and /arm/base_wrench every period: about 1 ms of a lockstep
+    # tick (10.5x -> 4.7x real time for stowage_to_navigation), so on for missions and on
+    # request (--loads), off for the report scenarios
+    publish_loads: bool = False
     timeout: float = 900.0               # wall s for one scenario
     progress: Callable[[str], None] | None = None
 
@@ -129,7 +133,8 @@ def node_parameters(role: str, scenario: Route, options: SimOptions) -> dict[str
     if role == 'plant':
         parameters.update(mode=options.mode, initial_configuration=scenario.start,
                           start_on_request=lockstep,
-                          mass_scale=options.mass_scale, friction_scale=options.friction_scale)
+                          mass_scale=options.mass_scale, friction_scale=options.friction_scale,
+                          publish_loads=options.publish_loads)
         if options.mismatch is not None:
             parameters.update(options.mismatch.parameters())
     elif role == 'encoder':

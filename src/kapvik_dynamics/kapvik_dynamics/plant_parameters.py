@@ -57,8 +57,9 @@ PLANT_PARAMETERS = NodeParameters('plant_node', 'kapvik_dynamics', (
     ParameterSpec('exclusive_command', 'bool', False,
                   'brake (and report command_conflict on /plant/status) while more than one '
                   'node publishes /effort_command: a stray second controller'),
-    ParameterSpec('publish_loads', 'bool', True,
+    ParameterSpec('publish_loads', 'bool', False,
                   'publish /plant/power (kapvik_interfaces/JointPower) and /arm/base_wrench '
-                  '(geometry_msgs/WrenchStamped) every control period'),
+                  '(geometry_msgs/WrenchStamped) every control period; about 1 ms of a '
+                  'lockstep tick, so off unless asked for (kapvik sim: missions, --loads)'),
     *REALTIME_PARAMETERS,
 ))

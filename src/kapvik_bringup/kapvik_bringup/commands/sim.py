@@ -59,6 +59,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="encoder noise per reading (deg; default: the description's)")
     parser.add_argument('--lean', action='store_true',
                         help='leave derivable topics (/tf, /clock, /rosout) out of the bags')
+    parser.add_argument('--loads', action='store_true',
+                        help='the plant publishes /plant/power and /arm/base_wrench every '
+                             'period (always for missions; costs about half the speed)')
     parser.add_argument('--foxglove', type=int, nargs='?', const=8765, default=None,
                         metavar='PORT',
                         help='serve the graph live to Foxglove on ws://127.0.0.1:PORT '
@@ -123,6 +126,7 @@ def run(args: argparse.Namespace) -> int:
                          params_files=_params_files(args.params_files),
                          realtime_priority=args.realtime_priority,
                          foxglove_port=args.foxglove,
+                         publish_loads=args.loads,
                          progress=None if args.json else _progress)
     try:
         results = run_scenarios(robot, names, options, out_dir=args.out)
