@@ -99,9 +99,13 @@ def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None,
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        # An EventsExecutor left standing aborts the process on exit ("Destroying callback
-        # manager with callbacks remaining") and keeps the node alive in the DDS graph.
+        # The node leaves the executor before it is destroyed, and the executor is shut
+        # down: an EventsExecutor that still holds a node's callbacks when it is collected
+        # aborts the process ("Destroying callback manager with callbacks remaining"), and
+        # one left standing keeps the node alive in the DDS graph.
         if executor is not None:
+            if node in executor.get_nodes():
+                executor.remove_node(node)
             executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
