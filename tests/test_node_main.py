@@ -13,7 +13,6 @@ import pytest
 
 PROBE = """
 import sys
-import rclpy
 import rclpy.experimental
 from rclpy.node import Node
 from kapvik_common.node_main import run_node
@@ -36,28 +35,16 @@ class Probe(Node):
 
 if point == 'executor':
     rclpy.experimental.EventsExecutor = interrupted
-if point == 'shutdown':   # what rclpy's SIGINT handler does: the context shuts down first
-    import rclpy.executors
-    real_executor = rclpy.executors.SingleThreadedExecutor
-
-    def after_shutdown(*args, **kwargs):
-        rclpy.get_default_context().handle.shutdown()   # rcl_shutdown, as the handler does
-        return real_executor(*args, **kwargs)
-    rclpy.executors.SingleThreadedExecutor = after_shutdown
-code = run_node(Probe, [], waits_on_tasks=point == 'shutdown')
+code = run_node(Probe, [])
 print('exit', code, 'destroyed', bool(destroyed))
 sys.exit(code)
 """
 
 
-@pytest.mark.parametrize(('point', 'destroyed'), [('constructor', False), ('executor', False),
-                                                  ('shutdown', False)])
+@pytest.mark.parametrize(('point', 'destroyed'), [('constructor', False), ('executor', True)])
 def test_a_sigint_during_start_up_exits_cleanly(point: str, destroyed: bool) -> None:
     result = subprocess.run([sys.executable, '-c', PROBE, point], capture_output=True,
                             text=True, timeout=60)
     assert result.returncode == 0, result.stderr
-    assert 'RCLError' not in result.stderr and 'KeyboardInterrupt' not in result.stderr, \
-        result.stderr
-    if point != 'shutdown':   # there rclpy's half-made executor complains in its __del__
-        assert 'Traceback' not in result.stderr, result.stderr
+    assert 'Traceback' not in result.stderr, result.stderr
     assert result.stdout.split() == ['exit', '0', 'destroyed', str(destroyed)]

@@ -82,21 +82,25 @@ def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None,
     from rclpy.experimental import EventsExecutor
 
     rclpy.init(args=None if args is None else list(args))  # rclpy wants a list
-    # The executor is made before the node, so that a SIGINT after the node's start-up line
-    # finds it built: rclpy's SIGINT handler shuts the context down, and an executor made
-    # after that fails (RCLError: "the given context is not valid").
-    executor = None
     try:
-        executor = SingleThreadedExecutor() if waits_on_tasks else EventsExecutor()
         node = node_factory()
     except (KeyboardInterrupt, ExternalShutdownException):   # stopped while starting up
-        return _stop(executor, 0)
+        rclpy.try_shutdown()
+        return 0
     except (ValueError, RuntimeError, KeyError, OSError) as error:  # a bad parameter or file
-        if not rclpy.ok():   # the context was shut down under the start-up: a stop
-            return _stop(executor, 0)
+        if not rclpy.ok():   # rclpy's SIGINT handler shut the context down under it: a stop
+            rclpy.try_shutdown()
+            return 0
         print(f'{getattr(node_factory, "__name__", "node")}: error: {error}', file=sys.stderr)
-        return _stop(executor, 1)
-    try:
+        rclpy.try_shutdown()
+        return 1
+    executor = None
+    try:   # a SIGINT may come at any point from here on, even while the executor is made
+        if not rclpy.ok():
+            # rclpy's SIGINT handler shuts the context down (no KeyboardInterrupt), and an
+            # executor made on it fails (RCLError: "the given context is not valid")
+            raise ExternalShutdownException()
+        executor = SingleThreadedExecutor() if waits_on_tasks else EventsExecutor()
         start_realtime(node)
         spin_nodes(executor, [node])
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -106,18 +110,10 @@ def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None,
         # down: an EventsExecutor that still holds a node's callbacks when it is collected
         # aborts the process ("Destroying callback manager with callbacks remaining"), and
         # one left standing keeps the node alive in the DDS graph.
-        if node in executor.get_nodes():
-            executor.remove_node(node)
-        _stop(executor, 0, node)
-    return 0
-
-
-def _stop(executor: Any, code: int, node: Any = None) -> int:
-    """Shut the executor down, destroy the node, shut rclpy down; the exit code."""
-    if executor is not None:
-        executor.shutdown()
-    if node is not None:
+        if executor is not None:
+            if node in executor.get_nodes():
+                executor.remove_node(node)
+            executor.shutdown()
         node.destroy_node()
-    import rclpy
-    rclpy.try_shutdown()
-    return code
+        rclpy.try_shutdown()
+    return 0
