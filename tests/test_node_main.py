@@ -1,7 +1,9 @@
 """run_node, every node's main(): a SIGINT at any point of start-up ends the process cleanly.
 
 Each case runs in a fresh interpreter, since run_node owns the process's rclpy context, with
-the SIGINT (KeyboardInterrupt) raised at a chosen point instead of sent at a chosen time.
+the SIGINT raised at a chosen point instead of sent at a chosen time: as a KeyboardInterrupt,
+or as what rclpy's own SIGINT handler does, a shutdown of the context, so that the executor
+made next fails on it (RCLError).
 """
 
 from __future__ import annotations
@@ -13,6 +15,8 @@ import pytest
 
 PROBE = """
 import sys
+import rclpy
+import rclpy.executors
 import rclpy.experimental
 from rclpy.node import Node
 from kapvik_common.node_main import run_node
@@ -33,15 +37,30 @@ class Probe(Node):
         destroyed.append(True)
         return super().destroy_node()
 
+def made_on_a_shut_down_context(make_executor):
+    def make(*args, **kwargs):
+        rclpy.get_default_context().handle.shutdown()   # what rclpy's SIGINT handler does
+        return make_executor(*args, **kwargs)
+    return make
+
 if point == 'executor':
     rclpy.experimental.EventsExecutor = interrupted
-code = run_node(Probe, [])
+if point == 'events_executor_shut_down':
+    rclpy.experimental.EventsExecutor = made_on_a_shut_down_context(
+        rclpy.experimental.EventsExecutor)
+if point == 'single_threaded_executor_shut_down':
+    rclpy.executors.Executor.__init__ = made_on_a_shut_down_context(
+        rclpy.executors.Executor.__init__)
+code = run_node(Probe, [], waits_on_tasks=point.startswith('single_threaded'))
 print('exit', code, 'destroyed', bool(destroyed))
 sys.exit(code)
 """
 
 
-@pytest.mark.parametrize(('point', 'destroyed'), [('constructor', False), ('executor', True)])
+@pytest.mark.parametrize(('point', 'destroyed'), [
+    ('constructor', False), ('executor', True), ('events_executor_shut_down', True),
+    # made before the node, so that it stands once the node says it is up
+    ('single_threaded_executor_shut_down', False)])
 def test_a_sigint_during_start_up_exits_cleanly(point: str, destroyed: bool) -> None:
     result = subprocess.run([sys.executable, '-c', PROBE, point], capture_output=True,
                             text=True, timeout=60)

@@ -76,44 +76,71 @@ def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None,
     """Run one node until SIGINT or an external shutdown; the process exit code.
 
     waits_on_tasks: the node keeps coroutines waiting (see the module docstring).
+
+    A SIGINT may come at any point, also while the executor is made: rclpy's SIGINT handler
+    shuts the context down (no KeyboardInterrupt), and whatever is made on it then fails
+    with RCLError ("the given context is not valid"). Such a failure is a stop, not an error.
     """
     import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
     from rclpy.experimental import EventsExecutor
 
     rclpy.init(args=None if args is None else list(args))  # rclpy wants a list
+    # The SingleThreadedExecutor is made before the node, so that it stands by the time the
+    # node logs that it is up (when a caller may send SIGINT). The EventsExecutor is made
+    # after it: made before the node, it crashed the process at exit.
+    executor: Any = None
     try:
+        if waits_on_tasks:
+            executor = _single_threaded_executor()
         node = node_factory()
     except (KeyboardInterrupt, ExternalShutdownException):   # stopped while starting up
-        rclpy.try_shutdown()
+        _shutdown(executor)
         return 0
     except (ValueError, RuntimeError, KeyError, OSError) as error:  # a bad parameter or file
+        _shutdown(executor)
         if not rclpy.ok():   # rclpy's SIGINT handler shut the context down under it: a stop
             rclpy.try_shutdown()
             return 0
         print(f'{getattr(node_factory, "__name__", "node")}: error: {error}', file=sys.stderr)
         rclpy.try_shutdown()
         return 1
-    executor = None
-    try:   # a SIGINT may come at any point from here on, even while the executor is made
-        if not rclpy.ok():
-            # rclpy's SIGINT handler shuts the context down (no KeyboardInterrupt), and an
-            # executor made on it fails (RCLError: "the given context is not valid")
-            raise ExternalShutdownException()
-        executor = SingleThreadedExecutor() if waits_on_tasks else EventsExecutor()
+    try:
+        if executor is None:
+            if not rclpy.ok():
+                raise ExternalShutdownException()
+            executor = EventsExecutor()
         start_realtime(node)
         spin_nodes(executor, [node])
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:   # RCLError included
+        if rclpy.ok():
+            raise
     finally:
         # The node leaves the executor before it is destroyed, and the executor is shut
         # down: an EventsExecutor that still holds a node's callbacks when it is collected
         # aborts the process ("Destroying callback manager with callbacks remaining"), and
         # one left standing keeps the node alive in the DDS graph.
-        if executor is not None:
-            if node in executor.get_nodes():
-                executor.remove_node(node)
-            executor.shutdown()
+        if executor is not None and node in executor.get_nodes():
+            executor.remove_node(node)
+        _shutdown(executor)
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def _single_threaded_executor() -> Any:
+    from rclpy.executors import SingleThreadedExecutor
+
+    class StartUpSafeExecutor(SingleThreadedExecutor):
+        # rclpy's Executor.__del__ reads _sigint_gc, which its __init__ sets only after it
+        # has used the context: made on a shut-down one, it printed a traceback when collected
+        _sigint_gc: Any = None
+
+    return StartUpSafeExecutor()
+
+
+def _shutdown(executor: Any) -> None:
+    if executor is not None:
+        executor.shutdown()
