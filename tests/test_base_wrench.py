@@ -117,6 +117,16 @@ def test_payload_mass_is_density_volume_and_fill(robot: RobotDescription) -> Non
     assert sample.mass == pytest.approx(0.139, abs=1e-3)
 
 
+def test_a_sample_of_another_mass_keeps_its_shape(robot: RobotDescription) -> None:
+    sample = robot.sample
+    assert sample is not None
+    assert sample.payload().mass == sample.mass
+    heavier = sample.payload(2.0 * sample.mass)
+    assert heavier.mass == pytest.approx(2.0 * sample.mass)
+    assert heavier.center_of_mass == sample.center_of_mass
+    np.testing.assert_allclose(heavier.inertia_diagonal, 2.0 * np.array(sample.inertia_diagonal))
+
+
 def test_bad_payload_is_refused_with_its_name(robot: RobotDescription) -> None:
     bad = Payload(name='rock', mass=-1.0, center_of_mass=(0.0, 0.0, 0.0),
                   inertia_diagonal=(0.0, 0.0, 0.0), source='test')

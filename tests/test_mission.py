@@ -67,11 +67,11 @@ class HoldingRing(Node):
         self.command.publish(joint_state_msg(msg.name, msg.header.stamp, effort=torque))
 
 
-def make_graph(robot: RobotDescription, ros_context: object, drive: np.ndarray | None = None
-               ) -> tuple[PlantNode, HoldingRing, object]:
+def make_graph(robot: RobotDescription, ros_context: object, drive: np.ndarray | None = None,
+               *, payload_mass: float = 0.0) -> tuple[PlantNode, HoldingRing, object]:
     plant = PlantNode(context=ros_context, parameter_overrides=[
         Parameter('initial_configuration', value='sample_transfer'),
-        Parameter('publish_loads', value=True)])
+        Parameter('publish_loads', value=True), Parameter('payload_mass', value=payload_mass)])
     ring = HoldingRing(robot, ros_context, drive)
     executor = events_executor(ros_context)
     executor.add_node(plant)
@@ -118,6 +118,28 @@ def test_plant_carries_the_payload_from_set_payload_on(robot: RobotDescription,
     request.payload = PayloadMsg(attached=False)
     response = spin_until_future(executor, ring.set_payload.call_async(request))
     assert response.success and plant.payload is None
+
+
+def test_payload_mass_puts_a_sample_in_the_scoop_from_the_start(
+        robot: RobotDescription, ros_context: object) -> None:
+    """`kapvik sim --sample-mass`: the plant starts with the described sample at that mass."""
+    sample = robot.sample
+    assert sample is not None
+    empty_plant, empty_ring, executor = make_graph(robot, ros_context)
+    assert spin_until(executor, lambda: len(empty_ring.wrenches) >= 5, 20.0)
+    empty = -empty_ring.wrenches[-1].wrench.force.z / robot.gravity
+    executor.remove_node(empty_plant)
+    executor.remove_node(empty_ring)
+    empty_plant.destroy_node()
+    empty_ring.destroy_node()
+    plant, ring, executor = make_graph(robot, ros_context, payload_mass=0.5)
+    assert spin_until(executor, lambda: len(ring.wrenches) >= 5 and ring.payloads, 20.0)
+    assert ring.payloads[-1].attached and ring.payloads[-1].name == sample.name
+    assert ring.payloads[-1].mass == pytest.approx(0.5)
+    np.testing.assert_allclose(ring.payloads[-1].inertia_diagonal,
+                               np.array(sample.inertia_diagonal) * 0.5 / sample.mass)
+    loaded = -ring.wrenches[-1].wrench.force.z / robot.gravity
+    assert loaded - empty == pytest.approx(0.5, rel=1e-9)
 
 
 def test_power_and_work_of_a_moving_arm(robot: RobotDescription, ros_context: object) -> None:
@@ -248,9 +270,11 @@ def run_mission(planner_rig: PlannerRig, feedback: list[Any]) -> Any:
     return handle
 
 
+@pytest.mark.parametrize('sample_mass', [0.0, 0.3])   # 0: the described sample's mass
 def test_the_mission_runs_its_legs_with_the_payload_events(
-        planner_rig: PlannerRig, robot: RobotDescription) -> None:
+        planner_rig: PlannerRig, robot: RobotDescription, sample_mass: float) -> None:
     rig = planner_rig.rig
+    rig.planner.set_parameters([Parameter('sample_mass', value=sample_mass)])
     rig.wait_for_readings()
     feedback: list[Any] = []
     handle = run_mission(planner_rig, feedback)
@@ -269,7 +293,10 @@ def test_the_mission_runs_its_legs_with_the_payload_events(
     # attached when the scoop leg ended, released when the dump leg ended
     events = [request.payload for request in planner_rig.payload_requests]
     assert [event.attached for event in events] == [True, False]
-    assert events[0].mass == pytest.approx(robot.sample.mass)
+    sample = robot.sample
+    assert sample is not None
+    assert events[0].mass == pytest.approx(sample_mass or sample.mass)
+    assert events[0].center_of_mass == pytest.approx(sample.center_of_mass)
     # feedback: every leg in order, the mission's progress never going back
     seen = [message.leg_index for message in feedback]
     assert sorted(set(seen)) == list(range(len(legs))) and seen == sorted(seen)

@@ -107,6 +107,9 @@ def test_run_key_and_sim_arguments() -> None:
     assert run.sim_arguments() == ['--seed', '3', '--mass-scale', '1.0', '--friction-scale',
                                    '1.0', '--kp', '90.0', '--mismatch-seed', '7',
                                    '--mismatch-spread', '0.1']
+    loaded = RunParameters(scenario=SHORT, sample_mass=0.2)
+    assert loaded.sim_arguments()[-2:] == ['--sample-mass', '0.2']
+    assert loaded.key('a') != RunParameters(scenario=SHORT).key('a')
 
 
 def test_the_committed_campaign_specs_expand(robot: RobotDescription) -> None:

@@ -227,7 +227,8 @@ def run_mission(robot: RobotDescription, mission: Mission, options: sim.SimOptio
     def drive(executor: Any, supervisor: Any, say: Callable[[str], None]) -> Any:
         return _drive_mission(executor, supervisor, mission, options, say)
 
-    options = dataclasses.replace(options, publish_loads=True)   # the loads are the point
+    # the loads are the point
+    options = dataclasses.replace(options, publish_loads=True, mission=True)
     wall_start = time.monotonic()
     supervisor, result = sim.run_graph(robot, first, options, drive, _MissionSupervisor)
     wall = time.monotonic() - wall_start

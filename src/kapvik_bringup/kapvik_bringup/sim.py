@@ -87,6 +87,11 @@ class SimOptions:
     kp: float | None = None                 # controller gains (None: the description's)
     kv: float | None = None
     encoder_noise_deg: float | None = None  # sigma of one reading (None: the description's)
+    # kg of the described sample at another fill: a scenario carries it in the scoop from
+    # the start, a mission's attach puts it there (None: a scenario runs empty, a mission
+    # attaches the described mass)
+    sample_mass: float | None = None
+    mission: bool = False                # a mission's graph (kapvik_bringup.mission)
     lean_bag: bool = False               # leave derivable topics out of the bag (reference bags)
     # realtime: SCHED_FIFO priority of the loop nodes (plant, encoder, controller) and of
     # the runner that times them (kapvik_common.realtime); 0: the default scheduler
@@ -135,6 +140,8 @@ def node_parameters(role: str, scenario: Route, options: SimOptions) -> dict[str
                           start_on_request=lockstep,
                           mass_scale=options.mass_scale, friction_scale=options.friction_scale,
                           publish_loads=options.publish_loads)
+        if options.sample_mass is not None and not options.mission:
+            parameters.update(payload_mass=options.sample_mass)
         if options.mismatch is not None:
             parameters.update(options.mismatch.parameters())
     elif role == 'encoder':
@@ -146,11 +153,14 @@ def node_parameters(role: str, scenario: Route, options: SimOptions) -> dict[str
         parameters.update({name: value for name, value in (('kp', options.kp),
                                                            ('kv', options.kv))
                            if value is not None})
-    elif role == 'planner' and lockstep:
-        # The trajectory must reach the controller before it starts, or the reference
-        # jumps; simulated time runs at tens of times real time, so the lead is generous in
-        # simulated seconds (and keeps lockstep runs reproducible).
-        parameters.update(start_delay=LOCKSTEP_START_DELAY)
+    elif role == 'planner':
+        if lockstep:
+            # The trajectory must reach the controller before it starts, or the reference
+            # jumps; simulated time runs at tens of times real time, so the lead is generous
+            # in simulated seconds (and keeps lockstep runs reproducible).
+            parameters.update(start_delay=LOCKSTEP_START_DELAY)
+        if options.sample_mass is not None and options.mission:
+            parameters.update(sample_mass=options.sample_mass)
     elif role == 'recorder':
         parameters.update(output=str(options.bag))
         if options.lean_bag:
@@ -173,7 +183,17 @@ def run_parameters(robot: RobotDescription, options: SimOptions) -> dict[str, An
             'kv': robot.control.kv if options.kv is None else options.kv,
             'encoder_noise_deg': math.degrees(robot.encoder_noise_stddev)
             if options.encoder_noise_deg is None else options.encoder_noise_deg,
+            'sample_mass': sample_mass(robot, options),
             'mismatch': mismatch.as_dict(robot.joint_names)}
+
+
+def sample_mass(robot: RobotDescription, options: SimOptions) -> float:
+    """kg of sample a run carries: from the start (a scenario) or once scooped (a mission)."""
+    if options.sample_mass is not None:
+        return options.sample_mass
+    if options.mission and robot.sample is not None:
+        return robot.sample.mass
+    return 0.0
 
 
 def roles(options: SimOptions) -> list[str]:

@@ -16,6 +16,7 @@ combination) or as N random draws per scenario:
       kp: [100.0]                   # controller gains
       kv: [20.0]
       encoder_noise_deg: [0.025]
+      sample_mass: [0.07, 0.14, 0.28]  # kg in the scoop (sim --sample-mass)
       mismatch: {spread: 0.1, draws: 100}     # per-joint factors within +-spread; grid:
                                               # draws 1..N, random: a draw per run
       cases:                        # grid: points of several parameters, one dimension
@@ -26,7 +27,6 @@ combination) or as N random draws per scenario:
 A grid combines the dimensions in the order written, the first outermost, the scenario
 innermost; Dask starts the runs in that order, so a sweep stopped early has covered the
 first values of the first dimension (put the seeds first for a table of fewer seeds).
-There is no payload dimension yet (the arm has no payload model).
 
 Each run is `kapvik sim SCENARIO --json ...` in a process of its own on a ROS domain of its
 own (domain_coordinator, discovery on the worker's host only), as one Dask task: on a
@@ -92,6 +92,7 @@ class RunParameters:
     kp: float | None = None
     kv: float | None = None
     encoder_noise_deg: float | None = None
+    sample_mass: float | None = None   # kg (sim --sample-mass); None: as kapvik sim
     mismatch_spread: float = 0.0
     mismatch_seed: int | None = None   # None: no per-joint mismatch
     # (node, parameter, value) triples, sorted: a params file for the run's nodes
@@ -123,7 +124,8 @@ class RunParameters:
         arguments = ['--seed', str(self.seed), '--mass-scale', repr(self.mass_scale),
                      '--friction-scale', repr(self.friction_scale)]
         for flag, value in (('--kp', self.kp), ('--kv', self.kv),
-                            ('--encoder-noise-deg', self.encoder_noise_deg)):
+                            ('--encoder-noise-deg', self.encoder_noise_deg),
+                            ('--sample-mass', self.sample_mass)):
             if value is not None:
                 arguments += [flag, repr(value)]
         if self.mismatch_seed is not None:
@@ -143,7 +145,7 @@ class SweepSpec:
 
 SCALAR_DIMENSIONS: Mapping[str, type] = {
     'seed': int, 'mass_scale': float, 'friction_scale': float, 'kp': float, 'kv': float,
-    'encoder_noise_deg': float}
+    'encoder_noise_deg': float, 'sample_mass': float}
 DIMENSIONS = tuple(SCALAR_DIMENSIONS) + ('mismatch', 'cases', 'node_parameters')
 
 

@@ -211,9 +211,17 @@ class SamplePayload:
         """kg."""
         return self.bulk_density * self.scoop_volume * self.fill_fraction
 
-    def payload(self) -> Payload:
-        return Payload(name=self.name, mass=self.mass, center_of_mass=self.center_of_mass,
-                       inertia_diagonal=self.inertia_diagonal, source=self.source)
+    def payload(self, mass: float | None = None) -> Payload:
+        """The sample as a payload; with mass, a denser or sparser fill of the same shape
+        (same centre of mass, inertia in proportion to the mass)."""
+        if mass is None:
+            return Payload(name=self.name, mass=self.mass, center_of_mass=self.center_of_mass,
+                           inertia_diagonal=self.inertia_diagonal, source=self.source)
+        ratio = mass / self.mass
+        inertia = tuple(value * ratio for value in self.inertia_diagonal)
+        return Payload(name=self.name, mass=mass, center_of_mass=self.center_of_mass,
+                       inertia_diagonal=(inertia[0], inertia[1], inertia[2]),
+                       source=f'{self.source}; mass set to {mass:g} kg')
 
 
 PAYLOAD_EVENTS = ('attach', 'release')

@@ -48,6 +48,10 @@ plant_node:
     status_period: 0.1
     # gravity (m/s^2) (double, [0, 20], read-only, from the description: `gravity.acceleration`)
     gravity: 3.71
+    # kg of the described sample the tool carries from the start, as in the scoop (the sample's
+    #   centre of mass, inertia in proportion to the mass); 0: empty; /plant/set_payload changes it
+    #   (double, [0, 5], read-only)
+    payload_mass: 0.0
     # brake (and report command_conflict on /plant/status) while more than one node publishes
     #   /effort_command: a stray second controller (bool, read-only)
     exclusive_command: false

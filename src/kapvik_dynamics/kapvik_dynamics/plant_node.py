@@ -110,7 +110,12 @@ class PlantNode(Node):
         self.true_robot = mismatch.apply(robot)
         self.model_scales = {'gravity': gravity, 'mass_scale': mass_scale,
                              'friction_scale': friction_scale}
-        dynamics = ArmDynamics(self.true_robot, **self.model_scales)
+        self.payload: Payload | None = None
+        if values['payload_mass'] > 0.0:
+            if robot.sample is None:
+                raise ValueError("payload_mass needs the description's `payload` record")
+            self.payload = robot.sample.payload(values['payload_mass'])
+        dynamics = ArmDynamics(self.true_robot.with_payload(self.payload), **self.model_scales)
         self.plant = ArmPlant(robot, dynamics, step=step, smooth_step=smooth_step or None,
                               initial_positions=np.asarray(initial_positions, dtype=float),
                               torque_gains=None if mismatch.is_nominal
@@ -126,7 +131,6 @@ class PlantNode(Node):
         self.commanded_effort = np.zeros(robot.dof)
         self.command_publishers = 0
         self.command_conflict = False     # exclusive_command and a second publisher
-        self.payload: Payload | None = None
         self.publish_loads = values['publish_loads']
         self.energy_meter = EnergyMeter(robot)
         self.period_start_positions = self.plant.positions
@@ -169,7 +173,9 @@ class PlantNode(Node):
             f'{self.mode} plant at {start_name}, '
             f'step {step * 1e3:g} ms (smooth {smooth_step * 1e3:g} ms), masses '
             f'x{mass_scale:g}, friction x{friction_scale:g}'
-            + ('' if mismatch.is_nominal else ', per-joint model mismatch'))
+            + ('' if mismatch.is_nominal else ', per-joint model mismatch')
+            + ('' if self.payload is None
+               else f', carrying {self.payload.name} ({self.payload.mass:.4g} kg)'))
 
     # -- commands --------------------------------------------------------------------------
     def check_command_publishers(self) -> None:

@@ -54,6 +54,10 @@ PLANT_PARAMETERS = NodeParameters('plant_node', 'kapvik_dynamics', (
     ParameterSpec('gravity', 'double',
                   FromDescription(lambda robot: robot.gravity, '`gravity.acceleration`'),
                   'gravity (m/s^2)', (0.0, 20.0)),
+    ParameterSpec('payload_mass', 'double', 0.0,
+                  "kg of the described sample the tool carries from the start, as in the "
+                  "scoop (the sample's centre of mass, inertia in proportion to the mass); "
+                  "0: empty; /plant/set_payload changes it", (0.0, 5.0)),
     ParameterSpec('exclusive_command', 'bool', False,
                   'brake (and report command_conflict on /plant/status) while more than one '
                   'node publishes /effort_command: a stray second controller'),

@@ -21,6 +21,9 @@ planner_node:
     # s between planning and the trajectory start stamp, so that the controller has it before it
     #   starts (`kapvik sim` lockstep: 2.0) (double, [0, 60])
     start_delay: 0.2
+    # kg of the sample a mission's `attach` puts in the scoop (the described sample's shape,
+    #   inertia in proportion); 0: the described mass (double, [0, 5])
+    sample_mass: 0.0
     # check every plan against the scene (links and scoop clear of the ground, the deck and the
     #   container) and warn near singularities (bool)
     check_clearance: true

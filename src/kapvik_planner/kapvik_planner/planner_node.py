@@ -565,10 +565,12 @@ class PlannerNode(Node):
         assert sample is not None
         payload = PayloadMsg(attached=event == 'attach')
         if payload.attached:
-            payload.name = sample.name
-            payload.mass = sample.mass
-            payload.center_of_mass = list(sample.center_of_mass)
-            payload.inertia_diagonal = list(sample.inertia_diagonal)
+            sample_mass = self._number('sample_mass')
+            carried = sample.payload(sample_mass if sample_mass > 0.0 else None)
+            payload.name = carried.name
+            payload.mass = carried.mass
+            payload.center_of_mass = list(carried.center_of_mass)
+            payload.inertia_diagonal = list(carried.inertia_diagonal)
         if not self._payload_client.service_is_ready():
             return 'no /plant/set_payload service'
         response = await self._payload_client.call_async(SetPayload.Request(payload=payload))

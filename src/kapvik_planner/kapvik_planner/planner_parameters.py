@@ -28,6 +28,10 @@ PLANNER_PARAMETERS = NodeParameters('planner_node', 'kapvik_planner', (
                   's between planning and the trajectory start stamp, so that the controller '
                   'has it before it starts (`kapvik sim` lockstep: 2.0)', (0.0, 60.0),
                   read_only=False),
+    ParameterSpec('sample_mass', 'double', 0.0,
+                  "kg of the sample a mission's `attach` puts in the scoop (the described "
+                  "sample's shape, inertia in proportion); 0: the described mass",
+                  (0.0, 5.0), read_only=False),
     ParameterSpec('check_clearance', 'bool', True,
                   'check every plan against the scene (links and scoop clear of the ground, '
                   'the deck and the container) and warn near singularities', read_only=False),

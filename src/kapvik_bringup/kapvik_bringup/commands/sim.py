@@ -57,6 +57,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="controller velocity gain (1/s; default: the description's)")
     parser.add_argument('--encoder-noise-deg', type=float, default=None, metavar='SIGMA',
                         help="encoder noise per reading (deg; default: the description's)")
+    parser.add_argument('--sample-mass', type=float, default=None, metavar='KG',
+                        help='the described sample at another fill (kg): a scenario carries '
+                             "it in the scoop from the start, a mission's attach scoops it "
+                             '(default: scenarios empty, missions the described mass)')
     parser.add_argument('--lean', action='store_true',
                         help='leave derivable topics (/tf, /clock, /rosout) out of the bags')
     parser.add_argument('--loads', action='store_true',
@@ -105,6 +109,11 @@ def run(args: argparse.Namespace) -> int:
         value = getattr(args, flag)
         if not 0.0 < value < 10.0:
             raise CliError(f'--{flag.replace("_", "-")} must be in (0, 10), got {value}')
+    if args.sample_mass is not None:
+        if robot.sample is None:
+            raise CliError("--sample-mass needs the description's `payload` record")
+        if not 0.0 < args.sample_mass <= 5.0:   # the plant's payload_mass range
+            raise CliError(f'--sample-mass must be in (0, 5] kg, got {args.sample_mass}')
     if args.out is not None:  # generated output: a new run replaces the old bags
         for name in names:
             if (args.out / 'bags' / name).exists():
@@ -123,6 +132,7 @@ def run(args: argparse.Namespace) -> int:
                          friction_scale=args.friction_scale, lean_bag=args.lean,
                          mismatch=mismatch, kp=args.kp, kv=args.kv,
                          encoder_noise_deg=args.encoder_noise_deg,
+                         sample_mass=args.sample_mass,
                          params_files=_params_files(args.params_files),
                          realtime_priority=args.realtime_priority,
                          foxglove_port=args.foxglove,
