@@ -157,6 +157,19 @@ def test_summary_counts_failures_and_runs_out_of_bound() -> None:
     assert '| stowage_to_nudge | 4 | 1 | 1 | a_joint | 0.0800 |' in sweep.summary_table([summary])
 
 
+def test_the_report_tabulates_the_worst_by_the_columns_asked_for() -> None:
+    rows = [_row('a', 1, True, 0.02), _row('b', 1, True, 0.08), _row('c', 1, False)]
+    rows[1]['parameters']['seed'] = 2
+    rows[2]['parameters']['seed'] = 2
+    lines = sweep.grouped_table(rows, ['seed']).splitlines()
+    assert lines[0].startswith('| seed | runs | failed | out of bound | worst max (deg) |')
+    assert lines[2:] == ['| 1 | 1 | 0 | 0 | 0.0200 | 0.0050 | 0.0020 |',
+                         '| 2 | 2 | 1 | 1 | 0.0800 | 0.0050 | 0.0020 |']
+    with pytest.raises(sweep.SpecError, match="no column kq in the results; the runs' "
+                                              'parameters: scenario, seed,'):
+        sweep.grouped_table(rows, ['kq'])
+
+
 # -- sweeps of real runs -------------------------------------------------------------------
 
 @pytest.fixture(scope='module')

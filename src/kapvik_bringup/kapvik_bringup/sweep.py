@@ -753,14 +753,44 @@ def swept_parameters(rows: Sequence[Mapping[str, Any]]) -> dict[str, list[float]
     return columns
 
 
-def write_report(folder: pathlib.Path) -> str:
+def grouped_table(rows: Iterable[Mapping[str, Any]], names: Sequence[str]) -> str:
+    """A Markdown table of the worst over every joint and scenario per combination of the
+    named columns (flat_row names, e.g. controller_node.kp), in the order first run."""
+    groups: dict[tuple[Any, ...], list[Mapping[str, Any]]] = {}
+    for row in final_rows(rows):
+        flat = flat_row(row)
+        unknown = [name for name in names if name not in flat]
+        if unknown:
+            columns = list(flat)   # key, attempt, the run's parameters, success, ...
+            known = columns[columns.index('attempt') + 1:columns.index('success')]
+            raise SpecError(f'no column {", ".join(unknown)} in the results; the runs\' '
+                            f'parameters: {", ".join(known)}')
+        groups.setdefault(tuple(flat[name] for name in names), []).append(row)
+    lines = [f'| {" | ".join(names)} | runs | failed | out of bound | worst max (deg) | '
+             'worst RMS (deg) | worst final (deg) |',
+             '|' + '---|' * (len(names) + 6)]
+    for values, group in groups.items():
+        results = [row['result'] for row in group if row['success'] and row['result']]
+        joints = [metrics for result in results for metrics in result['joints'].values()]
+        worst = [max((metrics[name] for metrics in joints), default=math.nan, key=abs)
+                 for name in ('max_error_deg', 'rms_error_deg', 'final_error_deg')]
+        cells = [f'{value:g}' if isinstance(value, float) else str(value) for value in values]
+        lines.append(f'| {" | ".join(cells)} | {len(group)} | {len(group) - len(results)} | '
+                     f'{sum(not within_bound(result) for result in results)} | '
+                     f'{worst[0]:.4f} | {worst[1]:.4f} | {abs(worst[2]):.4f} |')
+    return '\n'.join(lines) + '\n'
+
+
+def write_report(folder: pathlib.Path, by: Sequence[str] = ()) -> str:
     """summary.md and max_error.png (max error per joint against each swept parameter) in
-    folder; the summary's text."""
+    folder; the summary's text. by: columns to tabulate the worst runs by as well."""
     rows = read_rows(folder)
     if not rows:
         raise SpecError(f'{folder / RESULTS_JSONL}: no results')
     summaries = summarize(rows)
     text = summary_table(summaries)
+    if by:
+        text += f'\nWorst by {", ".join(by)}:\n\n' + grouped_table(rows, by)
     (folder / 'summary.md').write_text(f'# Sweep {folder.name}\n\n{text}')
     completed = [row for row in final_rows(rows) if row['success'] and row['result']]
     parameters = swept_parameters(completed)

@@ -32,6 +32,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help='wall s one run may take (default 900)')
     parser.add_argument('--report', type=pathlib.Path, default=None, metavar='DIR',
                         help='write DIR/summary.md and DIR/max_error.png from its results')
+    parser.add_argument('--by', default='', metavar='NAME[,NAME...]',
+                        help='--report: also tabulate the worst runs per combination of '
+                             'these results columns (e.g. controller_node.kp,seed)')
     parser.add_argument('--dry-run', action='store_true',
                         help='list the runs the spec expands to, and run nothing')
     parser.add_argument('--json', action='store_true', help='machine-readable output')
@@ -45,7 +48,8 @@ def run(args: argparse.Namespace) -> int:
         if args.spec is not None:
             raise CliError('give a spec to run or --report DIR, not both')
         try:
-            text = sweep.write_report(args.report)
+            text = sweep.write_report(args.report, [name.strip() for name in
+                                                    args.by.split(',') if name.strip()])
         except sweep.SpecError as error:
             raise CliError(str(error)) from None
         print(text, end='')
@@ -53,6 +57,8 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if args.spec is None:
         raise CliError('give a sweep spec (or --report DIR)')
+    if args.by:
+        raise CliError('--by goes with --report DIR')
     if args.workers is not None and args.workers < 1:
         raise CliError(f'--workers must be >= 1, got {args.workers}')
     if args.workers is not None and args.scheduler is not None:
