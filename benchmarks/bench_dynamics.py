@@ -90,7 +90,7 @@ def _plant_rows(robot: RobotDescription, dynamics: ArmDynamics, floor: float) ->
             name=f'ArmPlant advance(10 ms), smooth 10 ms: {short}'
                  f'{note(fine_kept, smooth_kept)}', value=smooth,
             unit='us/call', baseline_name='smooth_step None',
-            baseline_value=fine, target='< 1/5 of None' if sliding else None,
+            baseline_value=fine, target='< 1/5 of baseline' if sliding else None,
             met=smooth < fine / 5.0 if sliding else None))
     # held at rest (the last regime): its steps are counted, not integrated; against ten
     # advance(1 ms), where no step can be skipped (a breakaway test per step, as before)
@@ -100,7 +100,7 @@ def _plant_rows(robot: RobotDescription, dynamics: ArmDynamics, floor: float) ->
         name=f'ArmPlant advance(10 ms), smooth None: all at rest, held'
              f'{note(held_kept, stepped_kept)}', value=held, unit='us/call',
         baseline_name='10 x advance(1 ms) (a breakaway test per step)',
-        baseline_value=stepped, target='< 1/5 of stepped', met=held < stepped / 5.0))
+        baseline_value=stepped, target='< 1/5 of baseline', met=held < stepped / 5.0))
     return step_rows + tick_rows
 
 
