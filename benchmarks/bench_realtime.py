@@ -11,6 +11,12 @@ and the true error max and RMS over the joints.
 The targets (issue 16): with the hog, period p99 <= 11 ms, no gap >= 30 ms, no watchdog
 brake, true error within 0.075 deg (3 sigma) after 1 s; quiet, period p99 <= 10.5 ms. The
 machines here are shared, so "quiet" is the machine as the others leave it.
+
+The baselines, measured just before each run in the same conditions: a bare 100 Hz loop
+on SCHED_FIFO at the same priority with a frozen heap, BARE_SECONDS long, in two kinds:
+an rclpy timer on the EventsExecutor doing nothing (what the plant's tick is) and a plain
+sleep to absolute deadlines (the floor of any loop on this machine). Their period p99 is
+what the scheduler and the virtual machine allow; ours against it is what the graph adds.
 """
 
 from __future__ import annotations
@@ -24,7 +30,7 @@ import subprocess
 import sys
 from typing import Any
 
-from benchmarks.common import Row
+from benchmarks.common import Row, time_per_call
 from kapvik_common.realtime import ROS2_CONTROL_PRIORITY
 
 SCENARIO = 'sample_retrieval_to_sample_transfer'
@@ -32,6 +38,9 @@ PRIORITY = ROS2_CONTROL_PRIORITY
 HOG_CPU = 0
 ERROR_BOUND_DEG = 0.075  # 3 sigma of one encoder reading
 HOG = 'while True: pass'
+BARE_SECONDS = 30.0
+BARE_KINDS = {'rclpy_timer': 'bare rclpy 100 Hz timer (EventsExecutor), same priority',
+              'sleep': 'bare 100 Hz sleep-to-deadline loop, same priority'}
 
 
 @contextlib.contextmanager
@@ -60,7 +69,61 @@ def realtime_run() -> dict[str, Any]:
     return row
 
 
-def rows_of(label: str, row: dict[str, Any], *, hog: bool) -> list[Row]:
+def bare_loop_periods(kind: str, seconds: float) -> list[int]:
+    """Wall ns between the ticks of a bare 100 Hz loop (run in a process of its own)."""
+    import gc
+    import time
+
+    from kapvik_common.realtime import RealtimeSettings, apply_realtime
+
+    apply_realtime(RealtimeSettings(priority=PRIORITY))
+    gc.freeze()
+    gc.disable()
+    ticks: list[int] = []
+    period_ns = 10_000_000
+    if kind == 'sleep':
+        deadline = time.monotonic_ns()
+        end = deadline + round(seconds * 1e9)
+        while deadline < end:
+            deadline += period_ns
+            delay = deadline - time.monotonic_ns()
+            if delay > 0:
+                time.sleep(delay / 1e9)
+            ticks.append(time.monotonic_ns())
+    else:
+        import rclpy
+        from rclpy.experimental import EventsExecutor
+
+        rclpy.init()
+        node = rclpy.create_node('bench_bare_loop')
+        node.create_timer(period_ns / 1e9, lambda: ticks.append(time.monotonic_ns()))
+        executor = EventsExecutor()
+        executor.add_node(node)
+        end_s = time.monotonic() + seconds
+        while time.monotonic() < end_s:
+            executor.spin_once(timeout_sec=0.1)
+        executor.remove_node(node)
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return [later - earlier for earlier, later in zip(ticks, ticks[1:], strict=False)]
+
+
+def bare_loop(kind: str) -> tuple[float, float]:
+    """The bare loop's period p99 and max (ms), in a fresh process."""
+    import numpy as np
+
+    code = ('import json, sys; from benchmarks.bench_realtime import bare_loop_periods; '
+            f'print(json.dumps(bare_loop_periods({kind!r}, {BARE_SECONDS})))')
+    result = subprocess.run([sys.executable, '-c', code], stdin=subprocess.DEVNULL,
+                            capture_output=True, text=True, timeout=300, check=True,
+                            cwd=pathlib.Path(__file__).resolve().parent.parent)
+    periods = np.array(json.loads(result.stdout.splitlines()[-1])) / 1e6
+    return float(np.percentile(periods, 99)), float(periods.max())
+
+
+def rows_of(label: str, row: dict[str, Any], *, hog: bool,
+            bare: dict[str, tuple[float, float]]) -> list[Row]:
     loop = row['loop']
     joints = row['joints'].values()
     max_error = max(joint['max_error_deg'] for joint in joints)
@@ -70,10 +133,14 @@ def rows_of(label: str, row: dict[str, Any], *, hog: bool) -> list[Row]:
     rows = [
         Row(prefix + 'control period p50', loop['period_p50_ms'], 'ms'),
         Row(prefix + 'control period p99', loop['period_p99_ms'], 'ms',
+            baseline_name=BARE_KINDS['rclpy_timer'], baseline_value=bare['rclpy_timer'][0],
             target=f'<= {p99_target:g} ms', met=loop['period_p99_ms'] <= p99_target),
         Row(prefix + 'control period max (longest gap)', loop['period_max_ms'], 'ms',
+            baseline_name=BARE_KINDS['rclpy_timer'], baseline_value=bare['rclpy_timer'][1],
             target='< 30 ms' if hog else None,
             met=loop['period_max_ms'] < 30.0 if hog else None),
+        Row(prefix + 'the floor: period p99 of a bare sleep loop', bare['sleep'][0], 'ms',
+            baseline_name=BARE_KINDS['sleep'] + ', max', baseline_value=bare['sleep'][1]),
         Row(prefix + 'reading -> command latency p50', loop['latency_p50_ms'], 'ms'),
         Row(prefix + 'reading -> command latency p99', loop['latency_p99_ms'], 'ms'),
         Row(prefix + 'control periods without a command', loop['periods_without_command'],
@@ -94,9 +161,30 @@ def rows_of(label: str, row: dict[str, Any], *, hog: bool) -> list[Row]:
     return rows
 
 
+def message_row() -> Row:
+    """A loop message on the hot path: refilled in place (JointStateMessages with reuse, as
+    where publish() serializes) against built anew each period."""
+    from builtin_interfaces.msg import Time
+    import numpy as np
+
+    from kapvik_common.joint_state_io import JointStateMessages
+
+    names = [f'joint_{index}' for index in range(4)]
+    torque, stamp = np.array([0.1, 2.0, -1.5, 0.3]), Time(sec=1)
+    refilled = JointStateMessages(names, reuse=True)
+    built = JointStateMessages(names, reuse=False)
+    ours = time_per_call(lambda: refilled.make(stamp, effort=torque))
+    baseline = time_per_call(lambda: built.make(stamp, effort=torque))
+    return Row('a 4-joint JointState command, refilled in place', ours, 'us/call',
+               baseline_name='built anew (joint_state_msg)', baseline_value=baseline)
+
+
 def run() -> list[Row]:
-    quiet = realtime_run()
-    with cpu_hog(HOG_CPU):
-        busy = realtime_run()
-    return (rows_of('quiet', quiet, hog=False)
-            + rows_of(f'with a CPU hog on CPU {HOG_CPU}', busy, hog=True))
+    rows = [message_row()]
+    for hog in (False, True):
+        with cpu_hog(HOG_CPU) if hog else contextlib.nullcontext():
+            bare = {kind: bare_loop(kind) for kind in BARE_KINDS}
+            row = realtime_run()
+        rows += rows_of(f'with a CPU hog on CPU {HOG_CPU}' if hog else 'quiet', row, hog=hog,
+                        bare=bare)
+    return rows

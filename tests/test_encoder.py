@@ -235,6 +235,8 @@ def test_node_realtime_samples_the_latest_state_on_its_timer(robot, ros_context)
     stamps = [r.header.stamp.sec * 10 ** 9 + r.header.stamp.nanosec for r in plant.readings]
     assert all(stamp % 10_000_000 == 0 and stamp > 0 for stamp in stamps)
     assert stamps == sorted(stamps)
+    # no bus on this context: one reading message, refilled (what arrived is checked above)
+    assert node.readings.reuse
     # a silent plant: the last state is read on at most the ticks of SILENT_PLANT_PERIODS
     # (a late timer sees a longer silence, so load only makes that fewer), then no more
     plant.destroy_timer(timer)

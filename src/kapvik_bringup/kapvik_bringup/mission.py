@@ -249,8 +249,9 @@ def _drive_mission(executor: Any, supervisor: _MissionSupervisor, mission: Missi
     if lockstep:   # half a second of readings at rest for the planner, then pause
         sim.run_plant(executor, supervisor.node, sim.GOAL_TIME_NS)
     sim._spin_until(executor, (lambda: supervisor.reached(sim.GOAL_TIME_NS)) if lockstep
-                    else (lambda: len(supervisor.true_by_stamp) >= 50), 60.0,
-                    'the first control ticks')
+                    else (lambda: supervisor.ready_at(mission.start)), 60.0,
+                    'the first control ticks' if lockstep
+                    else f'the planner to see the arm at rest at {mission.start!r}')
     feedback: list[Any] = []
     future = supervisor.mission_client.send_goal_async(
         supervisor.mission_goal(mission=mission.name),

@@ -217,7 +217,7 @@ class _Supervisor:
         from kapvik_common.intra_process import create_subscription
         from kapvik_common.qos import LATCHED_QOS
         from kapvik_interfaces.action import MoveToConfiguration
-        from kapvik_interfaces.msg import ControllerState, PlantStatus
+        from kapvik_interfaces.msg import ControllerState, PlannerStatus, PlantStatus
 
         self.node = node
         self.robot = robot
@@ -240,6 +240,9 @@ class _Supervisor:
         self.latest_ns = -1              # the newest true state's stamp
         self.latest_reference_ns = -1    # the newest controller state's stamp
         node.create_subscription(JointTrajectory, 'planned_trajectory', self.on_trajectory,
+                                 LATCHED_QOS)
+        self.planner_status: Any = None
+        node.create_subscription(PlannerStatus, 'planner/status', self.on_planner_status,
                                  LATCHED_QOS)
         self.action_client = ActionClient(node, MoveToConfiguration, 'move_to_configuration')
         self.goal_type = MoveToConfiguration.Goal
@@ -275,6 +278,16 @@ class _Supervisor:
         period_ns = round(NANOSECONDS / self.robot.control.rate)
         return loop_timing(self.command_receipts, self.reading_receipts, self.braking,
                            period_ns, list(self.true_by_stamp))
+
+    def on_planner_status(self, msg: Any) -> None:
+        self.planner_status = msg
+
+    def ready_at(self, configuration: str) -> bool:
+        """Realtime: the loop has run half a second and the planner has seen the arm at rest
+        at configuration (a goal sent before it has readings is refused)."""
+        status = self.planner_status
+        return len(self.true_by_stamp) >= 50 and status is not None \
+            and status.current_configuration == configuration
 
     def on_trajectory(self, msg: Any) -> None:
         if msg.points:
@@ -500,8 +513,9 @@ def _drive(executor: Any, supervisor: _Supervisor, scenario: Route, options: Sim
     # The planner starts a motion only from rest at a known pose: give it half a second of
     # readings before asking (lockstep: the plant pauses there until the goal is accepted).
     _spin_until(executor, (lambda: supervisor.reached(GOAL_TIME_NS)) if lockstep
-                else (lambda: len(supervisor.true_by_stamp) >= 50), 60.0,
-                'the first control ticks')
+                else (lambda: supervisor.ready_at(scenario.start)), 60.0,
+                'the first control ticks' if lockstep
+                else f'the planner to see the arm at rest at {scenario.start!r}')
     future = supervisor.action_client.send_goal_async(goal,
                                                       feedback_callback=supervisor.on_feedback)
     _spin_until(executor, future.done, 30.0, 'the planner to answer the goal')

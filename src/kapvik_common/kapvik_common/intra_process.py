@@ -205,6 +205,12 @@ class LoopPublisher:
     def get_subscription_count(self) -> int:
         return self.publisher.get_subscription_count()
 
+    @property
+    def serializes(self) -> bool:
+        """Every publish() serializes the message at once (no bus on the context): the
+        publisher may change the message again after publish()."""
+        return self._bus is None
+
 
 def create_publisher(node: Node, msg_type: Any, topic: str, qos: QoSProfile | int
                      ) -> LoopPublisher:

@@ -67,3 +67,51 @@ def _doubles(values: Sequence[float] | FloatArray | None) -> array.array[float]:
     if isinstance(values, np.ndarray):
         return array.array('d', values.astype(float, copy=False).tobytes())
     return array.array('d', [float(value) for value in values])
+
+
+class JointStateMessages:
+    """The JointState messages of one loop publisher, built or refilled.
+
+    With reuse (a publisher whose publish() serializes at once: no intra-process bus on the
+    context, as in realtime mode with one process per node), one message is refilled in
+    place every period, names and arrays kept: 4 us against 11 us to build one (make bench,
+    bench_realtime), and no message allocated on the hot path. Without it (on the bus the
+    subscribers keep the object they are handed), every message is a new one.
+    """
+
+    def __init__(self, joint_names: Sequence[str], *, reuse: bool) -> None:
+        self.joint_names = list(joint_names)
+        self.reuse = reuse
+        self._message: Any = None
+
+    def make(self, stamp: Any, *, position: Sequence[float] | FloatArray | None = None,
+             velocity: Sequence[float] | FloatArray | None = None,
+             effort: Sequence[float] | FloatArray | None = None) -> Any:
+        """A JointState stamped `stamp` with these values (None: the field stays empty)."""
+        values = (position, velocity, effort)
+        message = self._message
+        if message is not None and _refill(message, stamp, values):
+            return message
+        message = joint_state_msg(self.joint_names, stamp, position=position,
+                                  velocity=velocity, effort=effort)
+        if self.reuse:
+            self._message = message
+        return message
+
+
+_FIELDS = ('position', 'velocity', 'effort')
+
+
+def _refill(message: Any, stamp: Any,
+            values: tuple[Sequence[float] | FloatArray | None, ...]) -> bool:
+    """The values written into message's arrays in place; False (nothing written) where a
+    field's length would change."""
+    arrays = [getattr(message, field) for field in _FIELDS]
+    if any(len(current) != (0 if new is None else len(new))
+           for current, new in zip(arrays, values, strict=True)):
+        return False
+    message.header.stamp = stamp
+    for current, new in zip(arrays, values, strict=True):
+        if new is not None and len(new):
+            np.frombuffer(current, dtype=np.float64)[:] = new
+    return True

@@ -56,7 +56,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from kapvik_common import intra_process
-from kapvik_common.joint_state_io import joint_state_msg, read_joint_vector
+from kapvik_common.joint_state_io import JointStateMessages, read_joint_vector
 from kapvik_common.node_main import run_node
 from kapvik_common.parameters import declare_parameters
 from kapvik_common.qos import LATCHED_QOS, LOOP_QOS
@@ -130,6 +130,8 @@ class ControllerNode(Node):
 
         self.command_publisher = intra_process.create_publisher(
             self, JointState, 'effort_command', LOOP_QOS)
+        self.command_messages = JointStateMessages(
+            robot.joint_names, reuse=self.command_publisher.serializes)
         self.state_publisher = intra_process.create_publisher(
             self, ControllerState, 'controller/state', LOOP_QOS)
         intra_process.create_subscription(self, JointState, 'joint_states', self.on_reading,
@@ -230,8 +232,8 @@ class ControllerNode(Node):
             # the resting arm barely moves) rather than stopping time.
             self._last_stamp_ns = stamp_ns
             self.stale_ticks += 1
-            self.command_publisher.publish(joint_state_msg(
-                self.robot.joint_names, msg.header.stamp, effort=[0.0] * self.robot.dof))
+            self.command_publisher.publish(self.command_messages.make(
+                msg.header.stamp, effort=self._zeros))
             self.commands_published += 1
             return
         except ValueError as error:
@@ -288,17 +290,17 @@ class ControllerNode(Node):
             return
         if output.stale:
             self.stale_ticks += 1
-        names = self.robot.joint_names
-        self.command_publisher.publish(joint_state_msg(names, stamp, effort=output.torque))
+        self.command_publisher.publish(self.command_messages.make(stamp, effort=output.torque))
         self.commands_published += 1
         self.state_publisher.publish(self._state_message(stamp, reference, reading, output))
         if self.mode == 'realtime':   # the command is out: collect only between motions
             HEAP.mark('controller', reference is not None and reference.tracking)
             HEAP.collect_idle(IDLE_GARBAGE)
         if output.saturated.any():
+            saturated = [name for name, flag in zip(self.robot.joint_names, output.saturated,
+                                                    strict=True) if flag]
             self.get_logger().warning(
-                'torque saturated on '
-                f'{", ".join(n for n, s in zip(names, output.saturated, strict=True) if s)}'
+                f'torque saturated on {", ".join(saturated)}'
                 f' ({self.controller.saturation_count} ticks so far)',
                 throttle_duration_sec=LOG_THROTTLE)
 

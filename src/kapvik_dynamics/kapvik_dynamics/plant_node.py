@@ -54,7 +54,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from kapvik_common import intra_process
-from kapvik_common.joint_state_io import joint_state_msg, read_joint_vector
+from kapvik_common.joint_state_io import JointStateMessages, read_joint_vector
 from kapvik_common.node_main import run_node
 from kapvik_common.parameters import declare_parameters
 from kapvik_common.qos import LATCHED_QOS, LOOP_QOS
@@ -139,6 +139,8 @@ class PlantNode(Node):
 
         self.state_publisher = intra_process.create_publisher(
             self, JointState, 'plant/joint_states', LOOP_QOS)
+        self.state_messages = JointStateMessages(robot.joint_names,
+                                                 reuse=self.state_publisher.serializes)
         self.status_publisher = intra_process.create_publisher(
             self, PlantStatus, 'plant/status', LOOP_QOS)
         intra_process.create_subscription(self, JointState, 'effort_command', self.on_command,
@@ -397,9 +399,8 @@ class PlantNode(Node):
         self.wrench_publisher.publish(message)
 
     def publish_state(self, stamp: TimeMsg) -> None:
-        names = self.robot.joint_names
-        self.state_publisher.publish(joint_state_msg(
-            names, stamp, position=self.plant.positions, velocity=self.plant.velocities,
+        self.state_publisher.publish(self.state_messages.make(
+            stamp, position=self.plant.positions, velocity=self.plant.velocities,
             effort=self.plant.applied_torque))
         if self.publish_loads and hasattr(self, 'period_torque'):
             self.publish_loads_of_period(stamp)
@@ -414,7 +415,7 @@ class PlantNode(Node):
         self.last_status, self.last_status_ns = summary, now_ns
         status = PlantStatus()
         status.header.stamp = stamp
-        status.joint_names = list(names)
+        status.joint_names = list(self.robot.joint_names)
         status.saturated = [bool(value) for value in self.saturated]
         status.at_limit = [bool(value) for value in self.at_limit]
         status.commanded_effort = [float(value) for value in self.commanded_effort]

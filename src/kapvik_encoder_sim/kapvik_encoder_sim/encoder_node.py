@@ -33,7 +33,7 @@ from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
 from kapvik_common import intra_process
-from kapvik_common.joint_state_io import joint_state_msg, read_joint_vector
+from kapvik_common.joint_state_io import JointStateMessages, read_joint_vector
 from kapvik_common.node_main import run_node
 from kapvik_common.parameters import declare_parameters
 from kapvik_common.qos import LOOP_QOS
@@ -79,6 +79,8 @@ class EncoderNode(Node):
         self._latest: tuple[Any, Any, Time] | None = None   # stamp, positions, received
 
         self.publisher = intra_process.create_publisher(self, JointState, 'joint_states', LOOP_QOS)
+        self.readings = JointStateMessages(self.robot.joint_names,
+                                           reuse=self.publisher.serializes)
         intra_process.create_subscription(self, JointState, 'plant/joint_states',
                                           self.on_true_state, LOOP_QOS)
         if not self.on_arrival:
@@ -122,10 +124,9 @@ class EncoderNode(Node):
         if reading is None:
             self.dropouts += 1
             if self.on_arrival:   # the ring goes on: "no position known"
-                self.publisher.publish(joint_state_msg(self.robot.joint_names, stamp))
+                self.publisher.publish(self.readings.make(stamp))
             return
-        self.publisher.publish(joint_state_msg(self.robot.joint_names, stamp,
-                                               position=reading))
+        self.publisher.publish(self.readings.make(stamp, position=reading))
         self.readings_published += 1
 
 
