@@ -354,6 +354,7 @@ def test_loop_timing_counts_gaps_latencies_and_brakes():
                          10 * ms, states)
     assert timing.plant_period_max_ms == 10.0 and timing.unanswered_states == 2
     assert timing.commands == 5 and timing.period_max_ms == 30.0
+    assert timing.period_max_at_s == 0.05   # the gap ends with the command at 50 ms
     assert timing.period_p50_ms == 10.0
     assert timing.periods_without_command == 2
     assert timing.latency_p50_ms == timing.latency_p99_ms == 1.0

@@ -25,6 +25,7 @@ class LoopTiming:
     period_p50_ms: float
     period_p99_ms: float
     period_max_ms: float
+    period_max_at_s: float         # where the longest gap ends: s after the first command
     latency_p50_ms: float          # reading received -> command of its stamp received
     # (periods: from the commands' stamps, the plant ticks they answer)
     latency_p99_ms: float
@@ -76,6 +77,7 @@ def loop_timing(command_receipts: Sequence[tuple[int, int]],
         period_p50_ms=float(np.percentile(periods, 50)),
         period_p99_ms=float(np.percentile(periods, 99)),
         period_max_ms=float(np.max(periods)),
+        period_max_at_s=float(stamps[int(np.argmax(periods)) + 1] - stamps[0]) / 1e9,
         latency_p50_ms=float(np.percentile(latencies, 50)),
         latency_p99_ms=float(np.percentile(latencies, 99)),
         periods_without_command=missing, watchdog_brakes=brakes,

@@ -212,7 +212,8 @@ def _print_result(result: object) -> None:
     loop = result.loop
     if loop is not None:
         print(f'  loop: period p50 {loop.period_p50_ms:.2f} / p99 {loop.period_p99_ms:.2f} / '
-              f'max {loop.period_max_ms:.2f} ms, reading -> command p50 '
+              f'max {loop.period_max_ms:.2f} ms (at {loop.period_max_at_s:.2f} s), '
+              f'reading -> command p50 '
               f'{loop.latency_p50_ms:.2f} / p99 {loop.latency_p99_ms:.2f} ms, '
               f'{loop.periods_without_command} periods without a command, '
               f'{loop.watchdog_brakes} watchdog brakes')
