@@ -67,3 +67,41 @@ def test_a_sigint_during_start_up_exits_cleanly(point: str, destroyed: bool) -> 
     assert result.returncode == 0, result.stderr
     assert 'Traceback' not in result.stderr, result.stderr
     assert result.stdout.split() == ['exit', '0', 'destroyed', str(destroyed)]
+
+
+SIGNALLED = """
+import os, signal, sys, threading, time
+from rclpy.node import Node
+from std_msgs.msg import Float64
+from kapvik_common.node_main import run_node
+
+class Busy(Node):
+    # its subscription callback is in Python code most of the time, where a SIGINT lands
+    def __init__(self):
+        super().__init__('node_main_busy')
+        self.publisher = self.create_publisher(Float64, 'node_main_busy', 10)
+        self.create_subscription(Float64, 'node_main_busy', self.on_message, 10)
+        self.create_timer(0.02, lambda: self.publisher.publish(Float64(data=1.0)))
+        threading.Timer(1.0, os.kill, (os.getpid(), signal.SIGINT)).start()
+
+    def on_message(self, msg):
+        started = time.monotonic()
+        while time.monotonic() - started < 0.015:
+            pass
+
+code = run_node(Busy, [])
+print('exit', code)
+sys.exit(code)
+"""
+
+
+def test_a_sigint_in_a_callback_is_a_clean_stop() -> None:
+    """A real SIGINT, landing in a subscription callback: rclpy shuts the context down and
+    the node stops, with no KeyboardInterrupt in the callback (the EventsExecutor logged
+    that one as FATAL)."""
+    result = subprocess.run([sys.executable, '-c', SIGNALLED], capture_output=True, text=True,
+                            timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split() == ['exit', '0']
+    for problem in ('FATAL', 'Traceback', 'KeyboardInterrupt'):
+        assert problem not in result.stderr, result.stderr

@@ -14,6 +14,7 @@ task waits (rclpy issue #1405), taking a core from the rest of the graph.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+import signal
 import sys
 from typing import Any
 
@@ -85,7 +86,15 @@ def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None,
     from rclpy.executors import ExternalShutdownException
     from rclpy.experimental import EventsExecutor
 
+    # rclpy's SIGINT handler shuts the context down and then calls the handler it found: with
+    # Python's default that raises KeyboardInterrupt in whatever callback runs, which the
+    # EventsExecutor logs as FATAL. Ours only notes it; the context's shutdown is the stop.
+    signalled: list[int] = []
+    signal.signal(signal.SIGINT, lambda signum, frame: signalled.append(signum))
     rclpy.init(args=None if args is None else list(args))  # rclpy wants a list
+    if signalled:   # before rclpy had a handler: nobody else saw it
+        rclpy.try_shutdown()
+        return 0
     # The SingleThreadedExecutor is made before the node, so that it stands by the time the
     # node logs that it is up (when a caller may send SIGINT). The EventsExecutor is made
     # after it: made before the node, it crashed the process at exit.
