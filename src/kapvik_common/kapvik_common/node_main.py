@@ -5,6 +5,10 @@ destroy, try_shutdown. Spinning uses the EventsExecutor (10x the throughput of t
 SingleThreadedExecutor here) in a spin_once loop with a timeout: its spin() without a
 timeout never runs timers or messages from other processes and ignores SIGINT.
 
+A SIGINT (Ctrl-C, or `kapvik sim --processes` ending a run) stops the node through rclpy's
+handler, which shuts the context down; the Python handler under it only takes note, so no
+KeyboardInterrupt is raised inside a callback.
+
 A node that keeps coroutines waiting (an action server's execute callback awaiting the
 end of a motion) runs on the SingleThreadedExecutor instead: the EventsExecutor of this
 rclpy resumes a waiting task again at once, so it spins at 100 % CPU for as long as the
