@@ -138,6 +138,7 @@ def _pinocchio_rows(robot: RobotDescription, numpy_dynamics: ArmDynamics) -> lis
     for name, ours, baseline_name, baseline in pairs:
         rows.append(_row(name, time_per_call(ours), baseline_name, time_per_call(baseline)))
     auto = ArmDynamics(robot)
+    reference = ArmDynamics(robot, backend='numpy')
     api = [
         ('ArmDynamics.inverse_dynamics, auto: the controller fast path',
          lambda: auto.inverse_dynamics(q, qd, qdd), 'pinocchio rnea',
@@ -156,6 +157,9 @@ def _pinocchio_rows(robot: RobotDescription, numpy_dynamics: ArmDynamics) -> lis
         ('ArmDynamics.friction_torque', lambda: auto.friction_torque(qd), None, None, None),
         ('ArmDynamics.forward_dynamics, auto', lambda: auto.forward_dynamics(q, qd, tau),
          'pinocchio aba', lambda: pinocchio.aba(model, data, q, qd, tau), None),
+        # the plant's deck load, every period with publish_loads
+        ('ArmDynamics.base_wrench, auto', lambda: auto.base_wrench(q, qd, qdd),
+         'the same on the numpy NE', lambda: reference.base_wrench(q, qd, qdd), None),
     ]
     for api_name, call, api_baseline_name, api_baseline, target in api:
         rows.append(_row(api_name, time_per_call(call), api_baseline_name,

@@ -40,11 +40,12 @@ def random_states(robot: RobotDescription, count: int, seed: int
     return q, qd, qdd
 
 
+@pytest.mark.parametrize('backend', ['numpy', 'pinocchio'])
 @pytest.mark.parametrize('with_payload', [False, True])
 def test_base_wrench_at_rest_is_the_moving_arms_weight_and_its_moment(
-        robot: RobotDescription, with_payload: bool) -> None:
+        robot: RobotDescription, with_payload: bool, backend: str) -> None:
     payload = sample_payload(robot) if with_payload else None
-    dynamics = ArmDynamics(robot.with_payload(payload), backend='numpy')
+    dynamics = ArmDynamics(robot.with_payload(payload), backend=backend)
     model, data = pinocchio_with_payload(robot, payload)
     moving_mass = pinocchio.computeTotalMass(model)
     # the moving arm: every link's tube and actuator but the azimuth actuator on the deck
@@ -64,11 +65,12 @@ def test_base_wrench_at_rest_is_the_moving_arms_weight_and_its_moment(
                                    atol=1e-12 * weight)
 
 
+@pytest.mark.parametrize('backend', ['numpy', 'pinocchio'])
 @pytest.mark.parametrize('with_payload', [False, True])
 def test_base_wrench_in_motion_matches_pinocchios_joint_1_force(
-        robot: RobotDescription, with_payload: bool) -> None:
+        robot: RobotDescription, with_payload: bool, backend: str) -> None:
     payload = sample_payload(robot) if with_payload else None
-    dynamics = ArmDynamics(robot.with_payload(payload), backend='numpy')
+    dynamics = ArmDynamics(robot.with_payload(payload), backend=backend)
     model, data = pinocchio_with_payload(robot, payload)
     for q, qd, qdd in zip(*random_states(robot, 200, seed=5), strict=True):
         pinocchio.rnea(model, data, q, qd, qdd)

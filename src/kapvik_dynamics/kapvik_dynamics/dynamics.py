@@ -46,12 +46,13 @@ Accelerator = Callable[[FloatArray, FloatArray, FloatArray], FloatArray]
 
 BACKENDS = ('auto', 'numpy', 'pinocchio')
 CALL_SITES = ('rnea', 'mass_matrix', 'coriolis_matrix', 'coriolis_torque', 'gravity_torque',
-              'inverse_dynamics', 'forward_dynamics')
+              'inverse_dynamics', 'forward_dynamics', 'base_wrench')
 # The faster backend per call site, measured by benchmarks/bench_dynamics.py (the algorithm
 # alone, us per call on the 2-core development machine, numpy NE vs Pinocchio):
 #   rnea 136 vs 0.8, mass_matrix 144 vs 0.5, coriolis_matrix 149 vs 1.3,
 #   coriolis_torque 133 vs 0.7, gravity_torque 132 vs 0.5, forward_dynamics 157 vs 1.4
-#   (inverse_dynamics is rnea plus G^2 Jm qdd). docs/dynamics.md has the whole table.
+#   (inverse_dynamics is rnea plus G^2 Jm qdd); base_wrench, through ArmDynamics with its
+#   checks, 680 to 950 vs 12 (measured under load). docs/dynamics.md has the whole table.
 AUTO_BACKENDS: Mapping[str, str] = MappingProxyType({site: 'pinocchio' for site in CALL_SITES})
 
 
@@ -291,6 +292,8 @@ class DynamicsKernel:
     """(q, qd, qdd) -> M qdd + C qd + G: rigid bodies plus rotor inertia, no friction."""
     forward_dynamics: Callable[[FloatArray, FloatArray, FloatArray], FloatArray]
     """(q, qd, tau) -> M^-1 (tau - C qd - G), tau net of friction."""
+    base_wrench: Callable[[FloatArray, FloatArray, FloatArray], FloatArray]
+    """(q, qd, qdd) -> (6,) force and moment of the arm on its base (ArmDynamics.base_wrench)."""
 
     # -- friction --------------------------------------------------------------------------
     def coulomb(self, qd: FloatArray) -> FloatArray:
@@ -415,6 +418,17 @@ class DynamicsKernel:
         matrix, bias = self._mass_matrix_and_bias_numpy(q, qd)
         return cast(FloatArray, np.linalg.solve(matrix, tau - bias))
 
+    def _base_wrench_numpy(self, q: FloatArray, qd: FloatArray, qdd: FloatArray
+                           ) -> FloatArray:
+        newton_euler = self.newton_euler
+        _, force, moment = newton_euler.torques_and_base_load(
+            q, qd[None, :], qdd[None, :], self._base_acceleration)
+        rotation = newton_euler.rotations(q)[0]
+        origin = newton_euler.origins[0]
+        on_link = rotation @ force[0]
+        about_base = rotation @ moment[0] + np.cross(origin, on_link)
+        return cast(FloatArray, -np.concatenate((on_link, about_base)))
+
     # -- Pinocchio implementations ---------------------------------------------------------
     def _rnea_pinocchio(self, q: FloatArray, qd: FloatArray, qdd: FloatArray, gravity: bool,
                         wrench: FloatArray | None) -> FloatArray:
@@ -465,6 +479,17 @@ class DynamicsKernel:
         work = self.pinocchio
         assert work is not None
         return cast(FloatArray, work.pin.aba(work.full, work.full_data, q, qd, tau))
+
+    def _base_wrench_pinocchio(self, q: FloatArray, qd: FloatArray, qdd: FloatArray
+                               ) -> FloatArray:
+        work = self.pinocchio
+        assert work is not None
+        data = work.rigid_data
+        work.pin.rnea(work.rigid, data, q, qd, qdd)
+        # f[1]: what the base exerts on the arm, in joint 1's frame; liMi[1] (joint 1's
+        # parent is the base) takes it to the base frame, about its origin
+        on_arm = data.liMi[1].act(data.f[1])
+        return -np.concatenate((on_arm.linear, on_arm.angular))
 
 
 # -- the public model ----------------------------------------------------------------------
@@ -613,17 +638,8 @@ class ArmDynamics:
         sec. 3): its weight is not in it. The rotors' own angular momentum (Jm G qd, about
         1e-3 N m s) is left out, as in M's rigid-body part.
         """
-        q = as_vector(q, 'q', self.dof)
-        qd = as_vector(qd, 'qd', self.dof)
-        qdd = as_vector(qdd, 'qdd', self.dof)
-        newton_euler = self.kernel.newton_euler
-        _, force, moment = newton_euler.torques_and_base_load(
-            q, qd[None, :], qdd[None, :], np.array([[0.0, 0.0, self.gravity]]))
-        rotation = newton_euler.rotations(q)[0]
-        origin = newton_euler.origins[0]
-        on_link = rotation @ force[0]
-        about_base = rotation @ moment[0] + np.cross(origin, on_link)
-        return cast(FloatArray, -np.concatenate((on_link, about_base)))
+        return self.kernel.base_wrench(as_vector(q, 'q', self.dof), as_vector(qd, 'qd', self.dof),
+                                       as_vector(qdd, 'qdd', self.dof))
 
     def potential_energy(self, q: Any) -> float:
         """Gravitational energy sum m_i g z_i of the link centres of mass, J (0 at z = 0)."""
