@@ -32,6 +32,13 @@ class Probe(Node):
         if point == 'constructor':
             interrupted()
         super().__init__('node_main_probe')
+        if point == 'wall_clock_loop':   # runs on the SingleThreadedExecutor, then stops
+            self.wall_clock_loop = True
+            self.create_timer(0.05, self.stop_after_a_tick)
+
+    def stop_after_a_tick(self):
+        print('spun by', type(self.executor).__mro__[1].__name__)
+        self.context.shutdown()
 
     def destroy_node(self):
         destroyed.append(True)
@@ -43,7 +50,7 @@ def made_on_a_shut_down_context(make_executor):
         return make_executor(*args, **kwargs)
     return make
 
-if point == 'executor':
+if point in ('executor', 'wall_clock_loop'):
     rclpy.experimental.EventsExecutor = interrupted
 if point == 'events_executor_shut_down':
     rclpy.experimental.EventsExecutor = made_on_a_shut_down_context(
@@ -66,7 +73,15 @@ def test_a_sigint_during_start_up_exits_cleanly(point: str, destroyed: bool) -> 
                             text=True, timeout=60)
     assert result.returncode == 0, result.stderr
     assert 'Traceback' not in result.stderr, result.stderr
-    assert result.stdout.split() == ['exit', '0', 'destroyed', str(destroyed)]
+    assert result.stdout.split()[-4:] == ['exit', '0', 'destroyed', str(destroyed)]
+
+
+def test_a_node_with_a_wall_clock_loop_spins_on_the_single_threaded_executor() -> None:
+    result = subprocess.run([sys.executable, '-c', PROBE, 'wall_clock_loop'],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split() == ['spun', 'by', 'SingleThreadedExecutor', 'exit', '0',
+                                     'destroyed', 'True']
 
 
 SIGNALLED = """

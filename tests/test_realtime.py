@@ -309,6 +309,8 @@ def test_realtime_loop_is_in_phase_and_collects_only_between_motions(robot, ros_
         Parameter('initial_configuration', value='navigation')])
     controller = ControllerNode(context=ros_context, parameter_overrides=realtime)
     nodes = [plant, EncoderNode(context=ros_context, parameter_overrides=realtime), controller]
+    # run_node spins the loop's clock, the plant's wall timer, on the SingleThreadedExecutor
+    assert [getattr(node, 'wall_clock_loop', False) for node in nodes] == [True, False, False]
     watcher = LoopWatcher(ros_context, controller)
     executor = events_executor(ros_context)
     for node in [*nodes, watcher]:

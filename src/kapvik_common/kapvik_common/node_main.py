@@ -5,6 +5,14 @@ destroy, try_shutdown. Spinning uses the EventsExecutor (10x the throughput of t
 SingleThreadedExecutor here) in a spin_once loop with a timeout: its spin() without a
 timeout never runs timers or messages from other processes and ignores SIGINT.
 
+A node whose loop runs on a wall timer (`wall_clock_loop`: the realtime plant, the loop's
+only clock) spins on the SingleThreadedExecutor too: it waits on the timer itself, where
+the EventsExecutor hands each timer event from its timer thread to the spinning one. With
+the plant on it, the realtime graph's period p99 went from 11.1 to 10.4 ms quiet and its
+longest gap from 14.6-15.7 to 11.3-12.2 ms (benchmarks/bench_realtime.py's scenario, one
+run each). The subscription-driven encoder and controller stay on the EventsExecutor: on
+the SingleThreadedExecutor their latency rose and a 240 ms gap appeared under a CPU hog.
+
 A SIGINT (Ctrl-C, or `kapvik sim --processes` ending a run) stops the node through rclpy's
 handler, which shuts the context down; the Python handler under it only takes note, so no
 KeyboardInterrupt is raised inside a callback.
@@ -122,7 +130,8 @@ def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None,
         if executor is None:
             if not rclpy.ok():
                 raise ExternalShutdownException()
-            executor = EventsExecutor()
+            executor = _single_threaded_executor() if getattr(node, 'wall_clock_loop', False) \
+                else EventsExecutor()
         start_realtime(node)
         spin_nodes(executor, [node])
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -171,6 +171,8 @@ class PlantNode(Node):
             self.last_command_wall = time.monotonic()
             self.last_advance_wall = time.monotonic()
             self.create_timer(self.control_period, self.realtime_tick)
+        # run_node: a loop on a wall timer spins on the SingleThreadedExecutor (see there)
+        self.wall_clock_loop = self.mode == 'realtime'
         self.get_logger().info(
             f'{self.mode} plant at {start_name}, '
             f'step {step * 1e3:g} ms (smooth {smooth_step * 1e3:g} ms), masses '
