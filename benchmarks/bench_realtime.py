@@ -14,7 +14,8 @@ machines here are shared, so "quiet" is the machine as the others leave it.
 
 The baselines, measured just before each run in the same conditions: a bare 100 Hz loop
 on SCHED_FIFO at the same priority with a frozen heap, BARE_SECONDS long, in two kinds:
-an rclpy timer on the EventsExecutor doing nothing (what the plant's tick is) and a plain
+an rclpy timer on the SingleThreadedExecutor doing nothing (what the plant's tick is,
+kapvik_common.node_main's wall_clock_loop) and a plain
 sleep to absolute deadlines (the floor of any loop on this machine). Their period p99 is
 what the scheduler and the virtual machine allow; ours against it is what the graph adds.
 """
@@ -39,7 +40,7 @@ HOG_CPU = 0
 ERROR_BOUND_DEG = 0.075  # 3 sigma of one encoder reading
 HOG = 'while True: pass'
 BARE_SECONDS = 30.0
-BARE_KINDS = {'rclpy_timer': 'bare rclpy 100 Hz timer (EventsExecutor), same priority',
+BARE_KINDS = {'rclpy_timer': 'bare rclpy 100 Hz timer (SingleThreadedExecutor), same priority',
               'sleep': 'bare 100 Hz sleep-to-deadline loop, same priority'}
 
 
@@ -92,12 +93,12 @@ def bare_loop_periods(kind: str, seconds: float) -> list[int]:
             ticks.append(time.monotonic_ns())
     else:
         import rclpy
-        from rclpy.experimental import EventsExecutor
+        from rclpy.executors import SingleThreadedExecutor
 
         rclpy.init()
         node = rclpy.create_node('bench_bare_loop')
         node.create_timer(period_ns / 1e9, lambda: ticks.append(time.monotonic_ns()))
-        executor = EventsExecutor()
+        executor = SingleThreadedExecutor()
         executor.add_node(node)
         end_s = time.monotonic() + seconds
         while time.monotonic() < end_s:
