@@ -100,9 +100,9 @@ class SimOptions:
     # (mode, seed, start configuration, the flags given) win over them.
     params_files: tuple[pathlib.Path, ...] = ()
     foxglove_port: int | None = None     # serve the graph to Foxglove on this port (0: any)
-    # the plant's /plant/power and /arm/base_wrench every period: about 1 ms of a lockstep
-    # tick (10.5x -> 4.7x real time for stowage_to_navigation), so on for missions and on
-    # request (--loads), off for the report scenarios
+    # the plant's /plant/power and /arm/base_wrench every period: about 0.15 ms of a
+    # lockstep tick (11.3x -> 9.8x real time for stowage_to_navigation), so on for missions
+    # and on request (--loads), off for the report scenarios
     publish_loads: bool = False
     timeout: float = 900.0               # wall s for one scenario
     progress: Callable[[str], None] | None = None

@@ -56,8 +56,8 @@ plant_node:
     #   /effort_command: a stray second controller (bool, read-only)
     exclusive_command: false
     # publish /plant/power (kapvik_interfaces/JointPower) and /arm/base_wrench
-    #   (geometry_msgs/WrenchStamped) every control period; about 1 ms of a lockstep tick, so off
-    #   unless asked for (kapvik sim: missions, --loads) (bool, read-only)
+    #   (geometry_msgs/WrenchStamped) every control period; about 0.15 ms of a lockstep tick (two
+    #   messages more), so off unless asked for (kapvik sim: missions, --loads) (bool, read-only)
     publish_loads: false
     # realtime: SCHED_FIFO priority of the process threads (ros2_control: 50); where not permitted,
     #   one warning and the default scheduler; 0: off (integer, [0, 99], read-only)

@@ -63,7 +63,8 @@ PLANT_PARAMETERS = NodeParameters('plant_node', 'kapvik_dynamics', (
                   'node publishes /effort_command: a stray second controller'),
     ParameterSpec('publish_loads', 'bool', False,
                   'publish /plant/power (kapvik_interfaces/JointPower) and /arm/base_wrench '
-                  '(geometry_msgs/WrenchStamped) every control period; about 1 ms of a '
-                  'lockstep tick, so off unless asked for (kapvik sim: missions, --loads)'),
+                  '(geometry_msgs/WrenchStamped) every control period; about 0.15 ms of a '
+                  'lockstep tick (two messages more), so off unless asked for (kapvik sim: '
+                  'missions, --loads)'),
     *REALTIME_PARAMETERS,
 ))

@@ -65,7 +65,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help='leave derivable topics (/tf, /clock, /rosout) out of the bags')
     parser.add_argument('--loads', action='store_true',
                         help='the plant publishes /plant/power and /arm/base_wrench every '
-                             'period (always for missions; costs about half the speed)')
+                             'period (always for missions; costs about 15 %% of the speed)')
     parser.add_argument('--foxglove', type=int, nargs='?', const=8765, default=None,
                         metavar='PORT',
                         help='serve the graph live to Foxglove on ws://127.0.0.1:PORT '
