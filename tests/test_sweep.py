@@ -118,7 +118,7 @@ def test_the_committed_campaign_specs_expand(robot: RobotDescription) -> None:
     assert len(robustness.runs) == 3 * 100
     assert all(run.mismatch_spread == 0.1 for run in robustness.runs)
     tuning = sweep.load_spec(folder / 'tuning.yaml', robot.scenario_names)
-    assert len(tuning.runs) == 5 * 60
+    assert len(tuning.runs) == 5 * 120
     assert {run.seed for run in tuning.runs[:5 * 5 * 3]} == {1}   # the seeds outermost
 
 
