@@ -5,14 +5,6 @@ destroy, try_shutdown. Spinning uses the EventsExecutor (10x the throughput of t
 SingleThreadedExecutor here) in a spin_once loop with a timeout: its spin() without a
 timeout never runs timers or messages from other processes and ignores SIGINT.
 
-A node whose loop runs on a wall timer (`wall_clock_loop`: the realtime plant, the loop's
-only clock) spins on the SingleThreadedExecutor too: it waits on the timer itself, where
-the EventsExecutor hands each timer event from its timer thread to the spinning one. With
-the plant on it, the realtime graph's period p99 went from 11.1 to 10.4 ms quiet and its
-longest gap from 14.6-15.7 to 11.3-12.2 ms (benchmarks/bench_realtime.py's scenario, one
-run each). The subscription-driven encoder and controller stay on the EventsExecutor: on
-the SingleThreadedExecutor their latency rose and a 240 ms gap appeared under a CPU hog.
-
 A SIGINT (Ctrl-C, or `kapvik sim --processes` ending a run) stops the node through rclpy's
 handler, which shuts the context down; the Python handler under it only takes note, so no
 KeyboardInterrupt is raised inside a callback.
@@ -21,6 +13,14 @@ A node that keeps coroutines waiting (an action server's execute callback awaiti
 end of a motion) runs on the SingleThreadedExecutor instead: the EventsExecutor of this
 rclpy resumes a waiting task again at once, so it spins at 100 % CPU for as long as the
 task waits (rclpy issue #1405), taking a core from the rest of the graph.
+
+A node whose loop runs on a wall timer (`wall_clock_loop`: the realtime plant, the loop's
+only clock) spins on the SingleThreadedExecutor too: it waits on the timer itself, where
+the EventsExecutor hands each timer event from its timer thread to the spinning one. With
+the plant on it, the realtime graph's period p99 went from 11.1 to 10.4 ms quiet and its
+longest gap from 14.6-15.7 to 11.3-12.2 ms (benchmarks/bench_realtime.py's scenario, one
+run each). The subscription-driven encoder and controller stay on the EventsExecutor: on
+the SingleThreadedExecutor their latency rose and a 240 ms gap appeared under a CPU hog.
 """
 
 from __future__ import annotations
@@ -117,6 +117,7 @@ def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None,
         node = node_factory()
     except (KeyboardInterrupt, ExternalShutdownException):   # stopped while starting up
         _shutdown(executor)
+        rclpy.try_shutdown()
         return 0
     except (ValueError, RuntimeError, KeyError, OSError) as error:  # a bad parameter or file
         _shutdown(executor)
