@@ -74,9 +74,10 @@ class JointStateMessages:
 
     With reuse (a publisher whose publish() serializes at once: no intra-process bus on the
     context, as in realtime mode with one process per node), one message is refilled in
-    place every period, names and arrays kept: 4 us against 11 us to build one (make bench,
-    bench_realtime), and no message allocated on the hot path. Without it (on the bus the
-    subscribers keep the object they are handed), every message is a new one.
+    place every period, names and arrays kept: 0.4 of the cost of building one (7.3 against
+    17.0 us in make bench's bench_realtime), and no message allocated on the hot path.
+    Without it (on the bus the subscribers keep the object they are handed), every message
+    is a new one.
     """
 
     def __init__(self, joint_names: Sequence[str], *, reuse: bool) -> None:
