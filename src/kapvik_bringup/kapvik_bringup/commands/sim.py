@@ -112,8 +112,12 @@ def run(args: argparse.Namespace) -> int:
     if args.sample_mass is not None:
         if robot.sample is None:
             raise CliError("--sample-mass needs the description's `payload` record")
-        if not 0.0 < args.sample_mass <= 5.0:   # the plant's payload_mass range
-            raise CliError(f'--sample-mass must be in (0, 5] kg, got {args.sample_mass}')
+        from kapvik_dynamics.plant_parameters import PLANT_PARAMETERS
+
+        _, heaviest = PLANT_PARAMETERS['payload_mass'].range or (0.0, math.inf)
+        if not 0.0 < args.sample_mass <= heaviest:
+            raise CliError(f'--sample-mass must be in (0, {heaviest:g}] kg, '
+                           f'got {args.sample_mass}')
     if args.out is not None:  # generated output: a new run replaces the old bags
         for name in names:
             if (args.out / 'bags' / name).exists():
