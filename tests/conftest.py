@@ -16,13 +16,13 @@ import pytest
 os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
 
-from kapvik_common.node_main import destroy_waitables  # noqa: E402
+from kapvik_common.executors import end_nodes  # noqa: E402
 from kapvik_description import RobotDescription, load_description  # noqa: E402
 from ros_helpers import (  # noqa: E402
     PURE_TEST_MODULES,
+    executors_of,
     install_context_guard,
     no_ros_context,
-    shutdown_executors_of,
 )
 
 # Held until the session ends: domain_coordinator (what ament's isolated test runner uses)
@@ -77,8 +77,8 @@ def robot() -> RobotDescription:
     return load_description()
 
 
-def destroy_nodes_of(context: object) -> int:
-    """Destroy every node still alive on context; returns how many there were.
+def nodes_of(context: object) -> list[object]:
+    """Every node still alive on context.
 
     Shutting a context down does not remove its nodes from the DDS graph: the participant
     lives until its last node is destroyed, and a node kept alive by a reference cycle (its
@@ -88,18 +88,13 @@ def destroy_nodes_of(context: object) -> int:
     EventsExecutors must be shut down too: see ros_helpers.events_executor.)"""
     from rclpy.node import Node
 
-    nodes = [obj for obj in gc.get_objects()
-             if isinstance(obj, Node) and obj.context is context]
-    for node in nodes:
-        destroy_waitables(node)
-        node.destroy_node()              # a second destroy_node() is harmless
-    return len(nodes)
+    return [obj for obj in gc.get_objects() if isinstance(obj, Node) and obj.context is context]
 
 
 @pytest.fixture
 def ros_context() -> Iterator[object]:
-    """A private rclpy Context, initialised for one test; after it, its executors are shut
-    down, its nodes destroyed and the context shut down."""
+    """A private rclpy Context, initialised for one test; after it, its executors, its
+    nodes and the context are ended (kapvik_common.executors.end_nodes)."""
     import rclpy
     from rclpy.context import Context
 
@@ -108,6 +103,4 @@ def ros_context() -> Iterator[object]:
     try:
         yield context
     finally:
-        shutdown_executors_of(context)
-        destroy_nodes_of(context)
-        rclpy.try_shutdown(context=context)
+        end_nodes(executors_of(context), nodes_of(context), context)

@@ -6,8 +6,9 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 import contextlib
 import functools
-import time
 from typing import Any
+
+from kapvik_common import executors
 
 # Test modules of the pure cores (and of the bag format): their tests, except those that ask
 # for the ros_context fixture (test_encoder's node tests, say), must run without any rclpy
@@ -85,20 +86,15 @@ def events_executor(context: Any) -> Any:
     return executor
 
 
-def shutdown_executors_of(context: Any) -> None:
-    for executor in _executors.pop(id(context), []):
-        executor.shutdown()
+def executors_of(context: Any) -> list[Any]:
+    """The EventsExecutors made on context by events_executor, forgotten here."""
+    return _executors.pop(id(context), [])
 
 
 def spin_until(executor: Any, condition: Callable[[], bool], timeout: float = 10.0,
                step: float = 0.01) -> bool:
-    """Spin until condition() is true or timeout (wall seconds) passes; returns condition()."""
-    deadline = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > deadline:
-            return condition()
-        executor.spin_once(timeout_sec=step)
-    return True
+    """kapvik_common.executors.spin_until with the tests' defaults (10 s, 10 ms steps)."""
+    return executors.spin_until(executor, condition, timeout, step)
 
 
 def spin_until_future(executor: Any, future: Any, timeout: float = 10.0) -> Any:

@@ -12,7 +12,7 @@ import threading
 
 import pytest
 
-from kapvik_bringup.sim import NODES
+from kapvik_bringup.graph import NODES
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 INSTALL = ROOT / 'install'

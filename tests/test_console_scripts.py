@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from kapvik_bringup.sim import NODES
+from kapvik_bringup.graph import NODES
 
 VENV = pathlib.Path(sys.prefix)
 

@@ -10,9 +10,10 @@
   answered, none is accepted, the motion finishes unharmed;
 - malformed messages on every input topic are rejected, counted, and survived.
 
-The graphs are the real nodes (kapvik_bringup.sim.NODES with sim.node_parameters), all on
-one EventsExecutor in this process, except the killed controller, which is its own process
-started the way `kapvik sim --processes` starts it.
+The graphs are the real nodes, started by the commander (kapvik_bringup.commander) with
+the parameters `kapvik sim` gives them, all on one EventsExecutor in this process, except
+the killed controller, which is its own process started the way `kapvik sim --processes`
+starts it.
 """
 
 from __future__ import annotations
@@ -20,10 +21,8 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator, Sequence
 import contextlib
 import dataclasses
-import importlib
 import math
 import pathlib
-import subprocess
 import time
 from typing import Any
 
@@ -40,7 +39,9 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from kapvik_bringup import sim
+from kapvik_bringup.commander import ArmCommander, GraphOptions
+from kapvik_bringup.graph import node_parameters
+from kapvik_common.executors import end_nodes
 from kapvik_common.joint_state_io import joint_state_msg
 from kapvik_common.qos import SERVICE_QOS
 from kapvik_controller.controller_node import ControllerNode
@@ -53,7 +54,6 @@ from kapvik_interfaces.msg import ControllerState, PlannerStatus, PlantStatus
 from kapvik_interfaces.srv import ListConfigurations, MoveToConfiguration
 from kapvik_planner.planner_node import PlannerNode
 from kapvik_recording.bag_reader import iter_decoded_messages
-from kapvik_recording.recorder_node import drain
 from ros_helpers import events_executor, spin_until, spin_until_future
 
 NANOSECONDS = 1_000_000_000
@@ -76,37 +76,13 @@ def time_msg(nanoseconds: int) -> TimeMsg:
     return TimeMsg(sec=nanoseconds // NANOSECONDS, nanosec=nanoseconds % NANOSECONDS)
 
 
-def make_node(role: str, context: Any, parameters: dict[str, Any],
-              cli_args: Sequence[str] | None = None) -> Any:
-    """One node of sim.NODES in this process, with these parameters."""
-    _, _, module, class_name = sim.NODES[role]
-    node_class = getattr(importlib.import_module(module), class_name)
-    overrides = [Parameter(name, value=value) for name, value in parameters.items()]
-    return node_class(context=context, parameter_overrides=overrides, cli_args=cli_args)
-
-
 @contextlib.contextmanager
-def in_process_graph(context: Any, scenario: Any, options: sim.SimOptions,
-                     roles: Sequence[str], overrides: dict[str, dict[str, Any]] | None = None,
-                     cli_args: dict[str, list[str]] | None = None
-                     ) -> Iterator[tuple[EventsExecutor, dict[str, Any]]]:
-    """The nodes of `roles` with the parameters `kapvik sim` gives them, on one executor;
-    destroyed (the recorder drained and its bag closed) on exit."""
-    executor = events_executor(context)
-    nodes: dict[str, Any] = {}
-    try:
-        for role in roles:
-            parameters = sim.node_parameters(role, scenario, options)
-            parameters.update((overrides or {}).get(role, {}))
-            nodes[role] = make_node(role, context, parameters, (cli_args or {}).get(role))
-            executor.add_node(nodes[role])
-        yield executor, nodes
-    finally:
-        if 'recorder' in nodes:
-            drain(executor, nodes['recorder'])
-        executor.shutdown()     # else it keeps the nodes alive underneath (events_executor)
-        for node in nodes.values():
-            node.destroy_node()
+def commanded_graph(robot: RobotDescription, context: Any, **options: Any
+                    ) -> Iterator[ArmCommander]:
+    """The graph `kapvik sim` runs, as the commander starts it on the test's context (the
+    roles, overrides and processes the test asks for); ended with the block."""
+    with ArmCommander(robot, GraphOptions(**options), context=context) as arm:
+        yield arm
 
 
 class Probe:
@@ -153,22 +129,11 @@ class Probe:
         return np.array([q for _, stamped, q in self.true_states if stamped > stamp])
 
 
-@contextlib.contextmanager
-def on_executor(executor: EventsExecutor, node: Any) -> Iterator[Any]:
-    """The node spun by executor until the block ends, then destroyed."""
-    executor.add_node(node)
-    try:
-        yield node
-    finally:
-        executor.remove_node(node)
-        node.destroy_node()
-
-
-@contextlib.contextmanager
-def probe_on(executor: EventsExecutor, context: Any, *, sim_time: bool) -> Iterator[Probe]:
-    probe = Probe(context, sim_time=sim_time)
-    with on_executor(executor, probe.node):
-        yield probe
+def probe_on(arm: ArmCommander, *, sim_time: bool) -> Probe:
+    """A probe spun with the graph, ended with it."""
+    probe = Probe(arm.context, sim_time=sim_time)
+    arm.add_node(probe.node)
+    return probe
 
 
 def wait_for_move(executor: EventsExecutor, probe: Probe, configuration: str) -> Any:
@@ -178,31 +143,6 @@ def wait_for_move(executor: EventsExecutor, probe: Probe, configuration: str) ->
     response = spin_until_future(executor, probe.request(configuration), 30.0)
     assert response.accepted, response.message
     return response
-
-
-class NodeProcess:
-    """A node in its own process, as `kapvik sim --processes` starts it; log in a file."""
-
-    def __init__(self, role: str, parameters: dict[str, Any], log: pathlib.Path) -> None:
-        self.log_path = log
-        self.log = open(log, 'wb')   # closed in stop()
-        self.process = subprocess.Popen(sim.node_command(role, parameters),
-                                        stdin=subprocess.DEVNULL, stdout=self.log,
-                                        stderr=subprocess.STDOUT)
-
-    def kill(self) -> None:
-        """SIGKILL: no shutdown, no goodbye to the graph."""
-        self.process.kill()
-        self.process.wait(timeout=10)
-
-    def stop(self) -> None:
-        if self.process.poll() is None:
-            self.process.kill()
-            self.process.wait(timeout=10)
-        self.log.close()
-
-    def output(self) -> str:
-        return self.log_path.read_text(errors='replace')[-3000:]
 
 
 # -- 1. the controller killed mid-motion (realtime) --------------------------------------------
@@ -215,11 +155,8 @@ RESUMED_HOLD_TOLERANCE_DEG = 0.05
 class KilledController:
     """A realtime graph whose controller process was SIGKILLed mid-motion."""
 
-    executor: EventsExecutor
-    nodes: dict[str, Any]
+    arm: ArmCommander
     probe: Probe
-    controller_parameters: dict[str, Any]
-    start_controller: Callable[[str], NodeProcess]
     killed_wall: float         # time.monotonic() right after the SIGKILL
     brake_latency: float       # s of wall time from the SIGKILL to the plant braking
     braked_wall: float         # time.monotonic() when the plant braked
@@ -233,47 +170,35 @@ def controller_killed_mid_motion(robot: RobotDescription, context: Any, tmp_path
     """Plant, encoder, planner, recorder here; the controller its own process, killed after
     ~1 s of tracking the stowage -> navigation motion."""
     scenario = robot.scenario('stowage_to_navigation')
-    options = sim.SimOptions(mode='realtime', bag=tmp_path / 'bag')
-    controller_parameters = sim.node_parameters('controller', scenario, options)
-    assert controller_parameters == {'use_sim_time': False, 'mode': 'realtime'}
-    controllers: list[NodeProcess] = []
-
-    def start_controller(name: str) -> NodeProcess:
-        controllers.append(NodeProcess('controller', controller_parameters,
-                                       tmp_path / f'{name}.log'))
-        return controllers[-1]
-
-    try:
-        with in_process_graph(context, scenario, options,
-                              ('plant', 'encoder', 'planner', 'recorder')) as (executor, nodes), \
-                probe_on(executor, context, sim_time=False) as probe:
-            plant = nodes['plant']
-            controller = start_controller('controller')
-            # The realtime plant starts braked; the first valid command releases it.
-            assert spin_until(executor, lambda: not plant.braking, 60.0), controller.output()
-            wait_for_move(executor, probe, scenario.goal)
-            assert spin_until(executor, lambda: sum(
-                state.tracking for state in probe.controller_states) >= 100, 30.0)
-            assert not np.allclose(probe.true_states[-1][2],
-                                   robot.configuration(scenario.start).positions,
-                                   rtol=0.0, atol=1e-6), 'the arm has not moved'
-            controller.kill()
-            killed = time.monotonic()
-            assert spin_until(executor, lambda: plant.braking, 30.0, step=0.001)
-            braked_wall = time.monotonic()
-            yield KilledController(executor, nodes, probe, controller_parameters,
-                                   start_controller, killed, braked_wall - killed, braked_wall,
-                                   plant.plant.positions.copy(),
-                                   plant.get_clock().now().nanoseconds)
-    finally:
-        for controller in controllers:
-            controller.stop()
+    options = GraphOptions(mode='realtime', start=scenario.start, bag=tmp_path / 'bag',
+                           processes=frozenset({'controller'}))
+    assert node_parameters('controller', options) == {'use_sim_time': False,
+                                                      'mode': 'realtime'}
+    with ArmCommander(robot, options, context=context, log_dir=tmp_path) as arm:
+        probe = probe_on(arm, sim_time=False)
+        plant = arm.nodes['plant']
+        # The realtime plant starts braked; the first valid command releases it.
+        assert arm.spin_until(lambda: not plant.braking, 60.0), arm.process_output('controller')
+        wait_for_move(arm.executor, probe, scenario.goal)
+        assert arm.spin_until(lambda: sum(
+            state.tracking for state in probe.controller_states) >= 100, 30.0)
+        assert not np.allclose(probe.true_states[-1][2],
+                               robot.configuration(scenario.start).positions,
+                               rtol=0.0, atol=1e-6), 'the arm has not moved'
+        arm.stop_node('controller', kill=True)
+        killed = time.monotonic()
+        assert spin_until(arm.executor, lambda: plant.braking, 30.0, step=0.001)
+        braked_wall = time.monotonic()
+        yield KilledController(arm, probe, killed, braked_wall - killed, braked_wall,
+                               plant.plant.positions.copy(),
+                               plant.get_clock().now().nanoseconds)
 
 
 def test_killed_controller_brakes_the_arm_and_the_recorder_goes_on(robot, ros_context,
                                                                    tmp_path):
     with controller_killed_mid_motion(robot, ros_context, tmp_path) as killed:
-        plant, recorder, probe = killed.nodes['plant'], killed.nodes['recorder'], killed.probe
+        plant, recorder = killed.arm.nodes['plant'], killed.arm.nodes['recorder']
+        probe = killed.probe
 
         def recorded() -> int:
             return recorder.writer.topics['/plant/joint_states'].message_count
@@ -283,7 +208,7 @@ def test_killed_controller_brakes_the_arm_and_the_recorder_goes_on(robot, ros_co
             return len(probe.true_stamped_after(killed.braked_stamp_ns)) >= HOLD_TICKS \
                 and recorded() - recorded_at_brake >= HOLD_TICKS \
                 and any(stamp_ns(msg) > killed.braked_stamp_ns for _, msg in probe.statuses)
-        assert spin_until(killed.executor, watched, 60.0)
+        assert killed.arm.spin_until(watched, 60.0)
         held = probe.true_stamped_after(killed.braked_stamp_ns)
         statuses = [msg for _, msg in probe.statuses if stamp_ns(msg) > killed.braked_stamp_ns]
         recorded_while_braked = recorded() - recorded_at_brake
@@ -306,12 +231,12 @@ def test_killed_controller_brakes_the_arm_and_the_recorder_goes_on(robot, ros_co
 
 def test_restarted_controller_holds_the_arm_where_it_braked(robot, ros_context, tmp_path):
     with controller_killed_mid_motion(robot, ros_context, tmp_path) as killed:
-        plant, probe = killed.nodes['plant'], killed.probe
-        controller = killed.start_controller('controller_restarted')
-        assert spin_until(killed.executor, lambda: not plant.braking, 60.0), controller.output()
+        arm, plant, probe = killed.arm, killed.arm.nodes['plant'], killed.probe
+        arm.start_node('controller')
+        assert arm.spin_until(lambda: not plant.braking, 60.0), arm.process_output('controller')
         released_ns = plant.get_clock().now().nanoseconds
         first_state = len(probe.controller_states)
-        assert spin_until(killed.executor, lambda: len(probe.controller_states)
+        assert arm.spin_until(lambda: len(probe.controller_states)
                           >= first_state + HOLD_TICKS
                           and len(probe.true_stamped_after(released_ns)) >= HOLD_TICKS, 60.0)
         resumed = probe.true_stamped_after(released_ns)
@@ -366,16 +291,16 @@ class BurstRelay:
 
 def test_dropouts_and_bursts_are_predicted_through_and_flagged(robot, ros_context):
     scenario = robot.scenario('stowage_to_navigation')
-    options = sim.SimOptions(seed=1)
-    overrides = {'encoder': {'dropout_probability': DROPOUT_PROBABILITY}}
-    remap = {'encoder': ['--ros-args', '-r', 'joint_states:=encoder/joint_states']}
     relay = BurstRelay(ros_context, robot)
-    with in_process_graph(ros_context, scenario, options,
-                          ('plant', 'encoder', 'controller', 'planner'), overrides,
-                          remap) as (executor, nodes), \
-            on_executor(executor, relay.node), \
-            probe_on(executor, ros_context, sim_time=True) as probe:
-        sim.start_clock(executor, probe.node)
+    with commanded_graph(robot, ros_context, seed=1, start=scenario.start,
+                         roles=('plant', 'encoder', 'controller', 'planner'),
+                         node_overrides={'encoder': {'dropout_probability': DROPOUT_PROBABILITY}},
+                         node_arguments={'encoder': ['-r', 'joint_states:=encoder/joint_states']}
+                         ) as arm:
+        arm.add_node(relay.node)
+        probe = probe_on(arm, sim_time=True)
+        executor, nodes = arm.executor, arm.nodes
+        arm.run_plant()
         wait_for_move(executor, probe, scenario.goal)
         end_ns = round(DROPOUT_RUN * NANOSECONDS)
         assert spin_until(executor, lambda: bool(probe.clock_ns)
@@ -419,16 +344,14 @@ def test_dropouts_and_bursts_are_predicted_through_and_flagged(robot, ros_contex
 
 def test_lockstep_survives_losing_the_very_first_reading(robot, ros_context):
     # With seed 3 the encoder's first reading at a 20 % dropout rate is lost.
-    scenario = robot.scenario('stowage_to_navigation')
-    options = sim.SimOptions(seed=3)
-    overrides = {'encoder': {'dropout_probability': DROPOUT_PROBABILITY}}
-    with in_process_graph(ros_context, scenario, options, ('plant', 'encoder', 'controller'),
-                          overrides) as (executor, nodes), \
-            probe_on(executor, ros_context, sim_time=True) as probe:
-        sim.start_clock(executor, probe.node)
-        assert spin_until(executor, lambda: len(probe.clock_ns) > 100, 60.0), (
+    with commanded_graph(robot, ros_context, seed=3, roles=('plant', 'encoder', 'controller'),
+                         node_overrides={'encoder': {'dropout_probability': DROPOUT_PROBABILITY}}
+                         ) as arm:
+        probe = probe_on(arm, sim_time=True)
+        arm.run_plant()
+        assert arm.spin_until(lambda: len(probe.clock_ns) > 100, 60.0), (
             f'time stopped at {probe.clock_ns[-1:]} ns; controller rejected '
-            f'{nodes["controller"].rejected_readings} readings')
+            f'{arm.nodes["controller"].rejected_readings} readings')
 
 
 # -- 3. a planner request flood while a motion runs (lockstep) ---------------------------------
@@ -464,16 +387,16 @@ def flood_requests(scenario: Any, other: str, moving: bool) -> list[FloodRequest
 
 def test_request_flood_is_answered_and_the_motion_finishes_unharmed(robot, ros_context):
     scenario = robot.scenario('sample_retrieval_to_sample_transfer')
-    options = sim.SimOptions(seed=1)
     goal_positions = np.array(robot.configuration(scenario.goal).positions)
     other = 'navigation'
-    with in_process_graph(ros_context, scenario, options,
-                          ('plant', 'encoder', 'controller', 'planner')) as (executor, nodes), \
-            probe_on(executor, ros_context, sim_time=True) as probe:
+    with commanded_graph(robot, ros_context, seed=1, start=scenario.start,
+                         roles=('plant', 'encoder', 'controller', 'planner')) as arm:
+        probe = probe_on(arm, sim_time=True)
+        executor = arm.executor
         action = ActionClient(probe.node, MoveAction, 'move_to_configuration')
         assert spin_until(executor, action.server_is_ready, 30.0)
         assert spin_until(executor, probe.move.service_is_ready, 30.0)
-        sim.start_clock(executor, probe.node)
+        arm.run_plant()
         assert spin_until(executor, lambda: len(probe.true_states) >= 50, 30.0)
         goal_future = action.send_goal_async(MoveAction.Goal(configuration=scenario.goal))
         goal_handle = spin_until_future(executor, goal_future, 30.0)
@@ -582,9 +505,7 @@ def injecting(context: Any, node: Any, publishes: dict[str, tuple[Any, QoSProfil
                               and subscription.get_publisher_count() > 0, 10.0), topic
         yield executor, injector
     finally:
-        executor.shutdown()
-        injector.node.destroy_node()
-        node.destroy_node()
+        end_nodes([executor], [injector.node, node])
 
 
 def bad_joint_states(robot: RobotDescription, field: str, values: Sequence[float],

@@ -80,7 +80,7 @@ def test_measured_encoder_noise_is_the_reports_sigma(runs, robot, name):
 
 
 GRAPH_NODE_NAMES = {'description_node', 'plant_node', 'encoder_node', 'planner_node',
-                    'controller_node', 'recorder_node', 'kapvik_sim_runner'}
+                    'controller_node', 'recorder_node', 'kapvik_commander'}
 
 
 def test_a_finished_run_leaves_nothing_in_the_graph(robot, ros_context):

@@ -6,7 +6,8 @@ from its console script (`ip netns exec NS .venv/bin/<node> --ros-args ...`). Di
 crosses the link: ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET and the run's ROS_DOMAIN_ID (the
 domain conftest claimed with domain_coordinator); Fast DDS finds its peer by multicast on
 the veth. The motion is short (a 3 deg azimuth nudge of a description written for the
-test), is recorded on host B, and when the link is cut the plant on host A brakes.
+test), is recorded on host B, and when the link is cut the plant on host A brakes. The
+goal comes from `kapvik move` on host B: the commander joining a running graph.
 
 Namespaces need root (CAP_SYS_ADMIN, CAP_NET_ADMIN); the test skips with the reason where
 they cannot be made. Every wait is bounded and waits on an event (a log line, the driver's
@@ -38,45 +39,6 @@ WAIT = 40.0              # s: the bound of any one wait (never reached when thin
 NUDGE = 'azimuth_nudge'  # the test's goal: stowage with the azimuth at 3 deg
 NUDGE_DEG = [3.0, 90.0, 0.0, 0.0]
 PRIORITY = {'realtime_priority': 50}   # ros2_control's; refused without root: a warning
-
-# The driver runs on host B: waits for the planner, asks for the motion until the arm is
-# at rest (the planner refuses a goal before it has rest_window s of readings), and prints
-# one JSON line with the result.
-DRIVER = """
-import json, sys, time
-import rclpy
-from rclpy.action import ActionClient
-from kapvik_interfaces.action import MoveToConfiguration
-
-rclpy.init()
-node = rclpy.create_node('multi_host_driver')
-client = ActionClient(node, MoveToConfiguration, 'move_to_configuration')
-deadline = time.monotonic() + float(sys.argv[2])
-
-def wait(future):
-    while not future.done():
-        if time.monotonic() > deadline:
-            print(json.dumps({'event': 'timeout'}), flush=True)
-            sys.exit(2)
-        rclpy.spin_once(node, timeout_sec=0.05)
-    return future.result()
-
-while not client.server_is_ready():
-    rclpy.spin_once(node, timeout_sec=0.1)
-print(json.dumps({'event': 'server ready'}), flush=True)
-while True:
-    handle = wait(client.send_goal_async(MoveToConfiguration.Goal(configuration=sys.argv[1])))
-    if handle.accepted:
-        break
-    end = time.monotonic() + 0.5
-    while time.monotonic() < end:
-        rclpy.spin_once(node, timeout_sec=0.05)
-print(json.dumps({'event': 'accepted'}), flush=True)
-result = wait(handle.get_result_async()).result
-print(json.dumps({'event': 'result', 'success': bool(result.success),
-                  'message': result.message}), flush=True)
-"""
-
 
 def _ip(*args: str, check: bool = True) -> subprocess.CompletedProcess[str]:
     return subprocess.run(['ip', *args], capture_output=True, text=True, check=check,
@@ -231,8 +193,9 @@ def test_graph_across_two_hosts_moves_records_and_brakes_when_cut(tmp_path):
             # the first command crossed the link: the plant on host A releases its brakes
             plant.wait_for('brakes released')
             controller.wait_for('computed torque')
-            driver = start('driver', link.host_b,
-                           [sys.executable, '-c', DRIVER, NUDGE, str(WAIT)])
+            # the driver: `kapvik move`, the commander joining the graph from host B
+            driver = start('driver', link.host_b, [str(BIN / 'kapvik'), 'move', '--to', NUDGE,
+                                                   '--json', '--timeout', str(WAIT)])
             result = json.loads(driver.wait_for(r'\{"event": "result".*\}').group(0))
             assert result['success'], result['message']
             assert 'exclusive' not in plant.text()   # one controller: no conflict reported

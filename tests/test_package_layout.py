@@ -275,3 +275,103 @@ def test_a_pure_test_may_create_no_ros_context():
     assert ros_contexts_forbidden()
     with pytest.raises(RosContextInPureTest, match='created an rclpy Context'):
         Context()
+
+
+# -- kapvik_bringup: the commander is the one way in -----------------------------------------
+
+COMMANDER = 'kapvik_bringup.commander'
+
+
+def import_cycle(package: str) -> list[str]:
+    """An import circle among the package's modules (lazy imports count), or []."""
+    modules = set(packages()[package].modules())
+    edges = {module: sorted(name for name in imports_of(module)
+                            if name in modules and name != package and name != module)
+             for module in modules}
+    state: dict[str, str] = {}
+    path: list[str] = []
+
+    def visit(module: str) -> list[str]:
+        state[module] = 'open'
+        path.append(module)
+        for imported in edges[module]:
+            if state.get(imported) == 'open':
+                return path[path.index(imported):] + [imported]
+            if imported not in state:
+                found = visit(imported)
+                if found:
+                    return found
+        state[module] = 'done'
+        path.pop()
+        return []
+
+    for module in sorted(modules):
+        if module not in state:
+            found = visit(module)
+            if found:
+                return found
+    return []
+
+
+def test_the_cycle_finder_finds_a_circle(monkeypatch):
+    fake = {'kapvik_bringup.a': frozenset({'kapvik_bringup.b'}),
+            'kapvik_bringup.b': frozenset({'kapvik_bringup.a'})}
+    monkeypatch.setattr(Package, 'modules', lambda self: dict.fromkeys(fake, pathlib.Path()))
+    monkeypatch.setitem(globals(), 'imports_of', fake.__getitem__)
+    assert import_cycle('kapvik_bringup') in (
+        ['kapvik_bringup.a', 'kapvik_bringup.b', 'kapvik_bringup.a'],
+        ['kapvik_bringup.b', 'kapvik_bringup.a', 'kapvik_bringup.b'])
+
+
+def test_kapvik_bringup_has_no_import_circle():
+    cycle = import_cycle('kapvik_bringup')
+    assert not cycle, ' -> '.join(cycle)
+
+
+def private_names(path: pathlib.Path) -> set[str]:
+    """The private names a module defines: module-level, in its classes, on self."""
+    names: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, (ast.FunctionDef, ast.ClassDef, ast.AsyncFunctionDef)):
+            names.add(node.name)
+        elif isinstance(node, ast.Name) and isinstance(node.ctx, ast.Store):
+            names.add(node.id)
+        elif isinstance(node, ast.Attribute) and isinstance(node.ctx, ast.Store):
+            names.add(node.attr)
+    return {name for name in names if name.startswith('_') and not name.startswith('__')}
+
+
+def uses_of(path: pathlib.Path, names: set[str]) -> list[str]:
+    """Where a file imports one of names from the commander, or reads it off an object
+    other than self/cls."""
+    found = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module == COMMANDER:
+            found += [f'{path.name}:{node.lineno} imports {alias.name}'
+                      for alias in node.names if alias.name in names]
+        elif isinstance(node, ast.Attribute) and node.attr in names and not (
+                isinstance(node.value, ast.Name) and node.value.id in ('self', 'cls')):
+            found.append(f'{path.name}:{node.lineno} reads .{node.attr}')
+    return found
+
+
+def test_nothing_outside_the_commander_uses_its_private_names():
+    commander_path = all_modules()[COMMANDER]
+    names = private_names(commander_path) - {'_'}
+    assert {'_task', '_paced'} <= names   # the scan sees what the module keeps private
+    sources = [path for folder in ('src', 'tests', 'benchmarks', 'tools')
+               for path in sorted((ROOT / folder).rglob('*.py'))
+               if path != commander_path and 'build' not in path.parts]
+    offending = [use for path in sources for use in uses_of(path, names)]
+    # the names other modules define privately for themselves are theirs to use
+    own = {name for path in sources for name in private_names(path)}
+    offending = [use for use in offending if use.rsplit(' ', 1)[-1].lstrip('.') not in own]
+    assert not offending, offending
+
+
+def test_the_private_name_scan_sees_a_use(tmp_path):
+    user = tmp_path / 'user.py'
+    user.write_text('from kapvik_bringup.commander import _GoalKind\n'
+                    'def peek(arm):\n    return arm._task, self._task\n')
+    assert uses_of(user, {'_task', '_GoalKind'}) == [
+        'user.py:1 imports _GoalKind', 'user.py:3 reads ._task']

@@ -18,7 +18,8 @@ from typing import Any
 
 import pytest
 
-from conftest import destroy_nodes_of
+from conftest import nodes_of
+from kapvik_common.executors import end_nodes
 from kapvik_common.parameters import (
     AtStartUp,
     FromDescription,
@@ -30,7 +31,7 @@ from kapvik_common.parameters import (
     params_file_values,
     read_params_file,
 )
-from ros_helpers import shutdown_executors_of
+from ros_helpers import executors_of
 
 REPOSITORY = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPOSITORY / 'tools'))
@@ -68,9 +69,7 @@ def context_with_args(*args: str) -> Iterator[Any]:
     try:
         yield context
     finally:
-        shutdown_executors_of(context)
-        destroy_nodes_of(context)
-        rclpy.try_shutdown(context=context)
+        end_nodes(executors_of(context), nodes_of(context), context)
 
 
 def write_bag(path: pathlib.Path) -> pathlib.Path:
@@ -317,13 +316,12 @@ def sim_params_file(tmp_path: pathlib.Path) -> pathlib.Path:
 def test_sim_params_file_reaches_a_node_in_this_process(ros_context: Any, robot: Any,
                                                         tmp_path: pathlib.Path) -> None:
     """The file's values reach the node; the run's own parameters (mode, seed) win."""
-    from kapvik_bringup import sim
+    from kapvik_bringup import graph
     from kapvik_encoder_sim.encoder_node import EncoderNode
 
-    options = sim.SimOptions(seed=3, params_files=(sim_params_file(tmp_path),))
-    scenario = robot.scenario(robot.scenario_names[0])
-    parameters = sim.node_parameters('encoder', scenario, options)
-    node = EncoderNode(context=ros_context, parameter_overrides=sim.node_overrides(
+    options = graph.GraphOptions(seed=3, params_files=(sim_params_file(tmp_path),))
+    parameters = graph.node_parameters('encoder', options)
+    node = EncoderNode(context=ros_context, parameter_overrides=graph.node_overrides(
         'encoder', parameters, options.params_files))
     values = {name: node.get_parameter(name).value
               for name in ('quantization_deg', 'dropout_probability', 'seed', 'mode')}
@@ -340,11 +338,11 @@ def test_sim_params_file_reaches_a_node_process(ros_context: Any, tmp_path: path
     import rclpy
     from rclpy.parameter_client import AsyncParameterClient
 
-    from kapvik_bringup import sim
+    from kapvik_bringup import graph
     from ros_helpers import events_executor, spin_until
 
     path = sim_params_file(tmp_path)
-    command = sim.node_command('encoder', {'mode': 'lockstep', 'seed': 3}, [path])
+    command = graph.node_command('encoder', {'mode': 'lockstep', 'seed': 3}, [path])
     assert command[command.index('--ros-args') + 1:] == [
         '-p', 'dropout_probability:=0.1', '-p', 'quantization_deg:=0.01', '-p', 'seed:=3',
         '-p', "mode:='lockstep'"]

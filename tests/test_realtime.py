@@ -365,15 +365,13 @@ def test_loop_timing_counts_gaps_latencies_and_brakes():
         loop_timing(receipts[:1], readings, [], 10 * ms)
 
 
-def test_sim_gives_the_priority_to_the_realtime_loop_nodes_only(robot):
-    from kapvik_bringup.sim import SimOptions, node_parameters
+def test_sim_gives_the_priority_to_the_realtime_loop_nodes_only():
+    from kapvik_bringup.graph import GraphOptions, node_parameters
 
-    scenario = robot.scenario(robot.scenario_names[0])
-    realtime = SimOptions(mode='realtime', realtime_priority=50)
+    realtime = GraphOptions(mode='realtime', realtime_priority=50)
     for role in ('plant', 'encoder', 'controller'):
-        assert node_parameters(role, scenario, realtime)['realtime_priority'] == 50
+        assert node_parameters(role, realtime)['realtime_priority'] == 50
         assert 'realtime_priority' not in node_parameters(
-            role, scenario, SimOptions(mode='lockstep', realtime_priority=50))
-        assert 'realtime_priority' not in node_parameters(role, scenario,
-                                                          SimOptions(mode='realtime'))
-    assert 'realtime_priority' not in node_parameters('planner', scenario, realtime)
+            role, GraphOptions(mode='lockstep', realtime_priority=50))
+        assert 'realtime_priority' not in node_parameters(role, GraphOptions(mode='realtime'))
+    assert 'realtime_priority' not in node_parameters('planner', realtime)

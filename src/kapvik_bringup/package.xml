@@ -7,6 +7,7 @@
   <maintainer email="maintainers@kapvik-arm.org">Kapvik arm maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>action_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>kapvik_recording</exec_depend>
   <exec_depend>kapvik_common</exec_depend>

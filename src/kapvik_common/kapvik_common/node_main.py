@@ -1,26 +1,25 @@
 """The `main()` of every Kapvik node, shaped like ros2/demos' demo_nodes_py talker.
 
 init, create the node, spin, handle KeyboardInterrupt and ExternalShutdownException,
-destroy, try_shutdown. Spinning uses the EventsExecutor (10x the throughput of the
-SingleThreadedExecutor here) in a spin_once loop with a timeout: its spin() without a
-timeout never runs timers or messages from other processes and ignores SIGINT.
+destroy, try_shutdown. Spinning uses the EventsExecutor (several times the throughput of
+the SingleThreadedExecutor in this rclpy) in a spin_once loop with a timeout
+(kapvik_common.executors.spin_until): its spin() without a timeout never runs timers or
+messages from other processes and ignores SIGINT.
 
-A SIGINT (Ctrl-C, or `kapvik sim --processes` ending a run) stops the node through rclpy's
-handler, which shuts the context down; the Python handler under it only takes note, so no
-KeyboardInterrupt is raised inside a callback.
+A SIGINT (Ctrl-C, or the commander ending a graph of processes) stops the node through
+rclpy's handler, which shuts the context down; the Python handler under it only takes
+note, so no KeyboardInterrupt is raised inside a callback.
 
-A node that keeps coroutines waiting (an action server's execute callback awaiting the
-end of a motion) runs on the SingleThreadedExecutor instead: the EventsExecutor of this
-rclpy resumes a waiting task again at once, so it spins at 100 % CPU for as long as the
-task waits (rclpy issue #1405), taking a core from the rest of the graph.
-
-A node whose loop runs on a wall timer (`wall_clock_loop`: the realtime plant, the loop's
-only clock) spins on the SingleThreadedExecutor too: it waits on the timer itself, where
-the EventsExecutor hands each timer event from its timer thread to the spinning one. With
-the plant on it, the realtime graph's period p99 went from 11.1 to 10.4 ms quiet and its
-longest gap from 14.6-15.7 to 11.3-12.2 ms (benchmarks/bench_realtime.py's scenario, one
-run each). The subscription-driven encoder and controller stay on the EventsExecutor: on
-the SingleThreadedExecutor their latency rose and a 240 ms gap appeared under a CPU hog.
+Two kinds of node spin on the SingleThreadedExecutor instead:
+- a node that keeps coroutines waiting (an action server's execute callback awaiting the
+  end of a motion): the EventsExecutor of this rclpy resumes a waiting task again at once,
+  so it spins at 100 % CPU for as long as the task waits (rclpy issue #1405), taking a
+  core from the rest of the graph;
+- a node whose loop runs on a wall timer (`wall_clock_loop`: the realtime plant, the
+  loop's only clock): the SingleThreadedExecutor waits on the timer itself, where the
+  EventsExecutor hands each timer event from its timer thread to the spinning one, which
+  adds jitter to every period. The subscription-driven encoder and controller answer
+  faster on the EventsExecutor.
 """
 
 from __future__ import annotations
@@ -29,6 +28,10 @@ from collections.abc import Callable, Sequence
 import signal
 import sys
 from typing import Any
+
+from kapvik_common.executors import destroy_waitables, end_nodes, spin_until
+
+__all__ = ['destroy_waitables', 'run_node', 'spin_nodes', 'start_realtime']
 
 SPIN_TIMEOUT = 0.1  # s: how quickly the loop notices a shutdown
 
@@ -41,19 +44,8 @@ def spin_nodes(executor: Any, nodes: Sequence[Any], until: Callable[[], bool] | 
     for node in nodes:
         executor.add_node(node)
     context = nodes[0].context
-    while rclpy.ok(context=context) and not (until is not None and until()):
-        executor.spin_once(timeout_sec=SPIN_TIMEOUT)
-
-
-def destroy_waitables(node: Any) -> None:
-    """Destroy the node's action servers and clients, which its destroy_node() leaves
-    standing: one left keeps the node in the DDS graph after destroy_node(), a phantom
-    action server that the next graph's client finds ready and sends its goal to, never to
-    be answered. Call it before destroy_node(); a second call finds nothing to do."""
-    for waitable in list(node.waitables):
-        destroy = getattr(waitable, 'destroy', None)
-        if destroy is not None:
-            destroy()    # also removes it from node.waitables
+    spin_until(executor, lambda: not rclpy.ok(context=context)
+               or (until is not None and until()), step=SPIN_TIMEOUT)
 
 
 def start_realtime(node: Any) -> None:
@@ -141,15 +133,7 @@ def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None,
         if rclpy.ok():
             raise
     finally:
-        # The node leaves the executor before it is destroyed, and the executor is shut
-        # down: an EventsExecutor that still holds a node's callbacks when it is collected
-        # aborts the process ("Destroying callback manager with callbacks remaining"), and
-        # one left standing keeps the node alive in the DDS graph.
-        if executor is not None and node in executor.get_nodes():
-            executor.remove_node(node)
-        _shutdown(executor)
-        node.destroy_node()
-        rclpy.try_shutdown()
+        end_nodes([] if executor is None else [executor], [node], node.context)
     return 0
 
 

@@ -81,13 +81,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from kapvik_bringup.sim import (
-        SimError,
-        SimOptions,
-        isolate_ros_environment,
-        run_parameters,
-        run_scenarios,
-    )
+    from kapvik_bringup.graph import isolate_ros_environment
+    from kapvik_bringup.sim import SimError, SimOptions, run_scenarios
 
     robot = robot_from_args(args)
     if args.description is not None:   # the nodes load the description too
@@ -147,8 +142,7 @@ def run(args: argparse.Namespace) -> int:
     except SimError as error:
         raise CliError(str(error)) from None
     if args.json:
-        parameters = run_parameters(robot, options)
-        rows = [result.as_dict() | {'parameters': parameters} for result in results]
+        rows = [result.as_dict() | {'parameters': result.parameters} for result in results]
         print_json(rows if len(rows) > 1 else rows[0])
     else:
         for result in results:

@@ -1,0 +1,77 @@
+"""`kapvik move`: send a goal to a graph that runs already (started by hand, on other hosts),
+through the commander, and print how it ended. The graph's own `ros2 action send_goal`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+from kapvik_bringup.cli_support import CliError, add_common_flags, robot_from_args
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        'move', help='send a goal to a running graph and wait for its result',
+        description='Join the running graph (ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE as '
+                    'any ROS 2 program), wait until the planner has seen the arm at rest, '
+                    'send the goal, print its progress and result. Exit code 0 when it '
+                    'succeeded, 1 when it failed or was canceled.')
+    target = parser.add_mutually_exclusive_group(required=True)
+    target.add_argument('--to', metavar='CONFIGURATION',
+                        help='a named configuration (move_to_configuration)')
+    target.add_argument('--mission', metavar='NAME', help='a described mission (run_mission)')
+    parser.add_argument('--duration-scale', type=float, default=1.0,
+                        help='stretch the planned segment times (default 1)')
+    parser.add_argument('--preempt', action='store_true',
+                        help='replace a running motion instead of being refused')
+    parser.add_argument('--mode', choices=('lockstep', 'realtime'), default='realtime',
+                        help="the graph's mode; lockstep: start a plant that waits for "
+                             '/plant/run (default realtime)')
+    parser.add_argument('--timeout', type=float, default=900.0,
+                        help='wall s to wait for the graph and the result (default 900)')
+    add_common_flags(parser, deg=False)
+    parser.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from kapvik_bringup.commander import ArmCommander, CommanderError, GraphOptions
+    from kapvik_bringup.graph import isolate_ros_environment
+
+    robot = robot_from_args(args)
+    if args.to is not None and args.to not in robot.configuration_names:
+        raise CliError(f'unknown configuration {args.to!r}; known: '
+                       f'{", ".join(robot.configuration_names)}')
+    if args.mission is not None and args.mission not in robot.mission_names:
+        raise CliError(f'unknown mission {args.mission!r}; known: '
+                       f'{", ".join(robot.mission_names) or "none"}')
+    isolate_ros_environment()
+    say = _event_printer(args.json)
+    try:
+        with ArmCommander(robot, GraphOptions(mode=args.mode), launch=False,
+                          progress=lambda text: say('progress', text=text)) as arm:
+            arm.wait_until_ready(timeout=args.timeout)
+            say('ready')
+            if args.to is not None:
+                arm.move_to_configuration(args.to, duration_scale=args.duration_scale,
+                                          preempt=args.preempt)
+            else:
+                arm.run_mission(args.mission, duration_scale=args.duration_scale)
+            say('accepted')
+            result = arm.wait_for_result(args.timeout)
+    except CommanderError as error:
+        raise CliError(str(error)) from None
+    say('result', status=result.status, success=result.success, message=result.message)
+    return 0 if result.success else 1
+
+
+def _event_printer(as_json: bool) -> Any:
+    def say(event: str, **fields: Any) -> None:
+        if as_json:
+            print(json.dumps({'event': event, **fields}), flush=True)
+        elif event == 'result':
+            print(f'{fields["status"]}: {fields["message"]}', flush=True)
+        elif event == 'progress':
+            print(f'  {fields["text"]}', file=sys.stderr, flush=True)
+    return say
