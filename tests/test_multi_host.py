@@ -30,14 +30,11 @@ import sys
 import time
 
 import pytest
-import yaml
 
-from kapvik_description import load_description
+from description_helpers import NUDGE, nudge_description
 
 BIN = pathlib.Path(sys.prefix) / 'bin'
 WAIT = 40.0              # s: the bound of any one wait (never reached when things work)
-NUDGE = 'azimuth_nudge'  # the test's goal: stowage with the azimuth at 3 deg
-NUDGE_DEG = [3.0, 90.0, 0.0, 0.0]
 PRIORITY = {'realtime_priority': 50}   # ros2_control's; refused without root: a warning
 
 def _ip(*args: str, check: bool = True) -> subprocess.CompletedProcess[str]:
@@ -143,28 +140,10 @@ def _node(executable: str, **parameters: object) -> list[str]:
     return command
 
 
-def _nudge_description(path: pathlib.Path) -> pathlib.Path:
-    """The installed description plus a short motion: stowage -> azimuth_nudge, 4 s."""
-    robot = load_description()
-    document = yaml.safe_load(pathlib.Path(robot.source_path).read_text())
-    document['configurations'].append({
-        'name': NUDGE, 'description': 'stowage, azimuth turned by 3 deg (test motion)',
-        'positions_deg': NUDGE_DEG, 'source': 'tests/test_multi_host.py'})
-    stowage = next(c for c in document['configurations'] if c['name'] == 'stowage')
-    # |a| >= 4 |dq| / tf^2 (eq. 18): 0.0131 rad/s^2 for 3 deg in 4 s; 0.03 x 0.7168 is 0.0215
-    document['scenarios'].append({
-        'name': 'stowage_to_azimuth_nudge', 'start': 'stowage', 'goal': NUDGE,
-        'via_points_deg': [stowage['positions_deg'], NUDGE_DEG], 'segment_times': [4.0],
-        'acceleration_scale': 0.03, 'source': 'tests/test_multi_host.py'})
-    path.write_text(yaml.safe_dump(document, sort_keys=False))
-    load_description(path)   # valid, or fail here rather than in six processes
-    return path
-
-
 def test_graph_across_two_hosts_moves_records_and_brakes_when_cut(tmp_path):
     from kapvik_recording import bag_reader
 
-    description = _nudge_description(tmp_path / 'kapvik.yaml')
+    description = nudge_description(tmp_path / 'kapvik.yaml')
     bag = tmp_path / 'bag'
     env = dict(os.environ,
                ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET',       # beyond the host, on its subnet

@@ -11,13 +11,15 @@ from typing import Any
 from kapvik_bringup.cli_support import CliError, add_common_flags, robot_from_args
 
 
+DESCRIPTION = ('Join the running graph (ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE as any '
+               'ROS 2 program), wait until the planner has seen the arm at rest, send the '
+               'goal, print its progress and result. Exit code 0 when it succeeded, 1 when '
+               'it failed or was canceled.')
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        'move', help='send a goal to a running graph and wait for its result',
-        description='Join the running graph (ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE as '
-                    'any ROS 2 program), wait until the planner has seen the arm at rest, '
-                    'send the goal, print its progress and result. Exit code 0 when it '
-                    'succeeded, 1 when it failed or was canceled.')
+    parser = subparsers.add_parser('move', description=DESCRIPTION,
+                                   help='send a goal to a running graph, wait for its result')
     target = parser.add_mutually_exclusive_group(required=True)
     target.add_argument('--to', metavar='CONFIGURATION',
                         help='a named configuration (move_to_configuration)')
