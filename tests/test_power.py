@@ -47,6 +47,32 @@ def test_meter_separates_positive_from_net_work(robot: RobotDescription) -> None
     np.testing.assert_allclose(meter.peak_power, [5.0, 0.0, 0.0, 0.0])
 
 
+
+def test_rows_of_periods_add_up_as_one_period_after_another(robot: RobotDescription) -> None:
+    rng = np.random.default_rng(3)
+    torques = rng.normal(0.0, 5.0, (40, 4))
+    positions = np.cumsum(rng.normal(0.0, 0.01, (41, 4)), axis=0)   # back and forth
+    velocities = rng.normal(0.0, 0.1, (41, 4))
+    one_by_one, rows = EnergyMeter(robot), EnergyMeter(robot)
+    for index, tau in enumerate(torques):
+        one_by_one.add_period(tau, positions[index], positions[index + 1],
+                              velocities[index + 1])
+    rows.add_periods(torques[:25], positions[:25], positions[1:26], velocities[1:26])
+    rows.add_periods(torques[25:], positions[25:-1], positions[26:], velocities[26:])
+    rows.add_periods(np.zeros((0, 4)), np.zeros((0, 4)), np.zeros((0, 4)), np.zeros((0, 4)))
+    assert np.all(rows.positive_work > rows.net_work)     # some periods brake
+    for name in ('positive_work', 'net_work', 'peak_power', 'peak_current'):
+        np.testing.assert_allclose(getattr(rows, name), getattr(one_by_one, name),
+                                   rtol=1e-12, atol=1e-15, err_msg=name)
+    np.testing.assert_allclose(motor_current(torques, robot.gear_ratios,
+                                             robot.motor.torque_constant)[7],
+                               motor_current(torques[7], robot.gear_ratios,
+                                             robot.motor.torque_constant))
+    with pytest.raises(ValueError, match=r'torques must have shape \(4, 4\)'):
+        rows.add_periods(np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(4))
+    with pytest.raises(ValueError, match='end_positions must have shape'):
+        rows.add_periods(torques, positions[:-1], positions, velocities[1:])
+
 def energy(dynamics: ArmDynamics, plant: ArmPlant) -> float:
     q, qd = plant.positions, plant.velocities
     return dynamics.kinetic_energy(q, qd) + dynamics.potential_energy(q)

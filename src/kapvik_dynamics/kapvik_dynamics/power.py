@@ -30,27 +30,39 @@ from kapvik_description.model import RobotDescription
 FloatArray = npt.NDArray[np.float64]
 
 
-def _vector(value: Any, name: str, length: int) -> FloatArray:
+def _array(value: Any, name: str, shape: tuple[int, ...]) -> FloatArray:
     array = np.asarray(value, dtype=np.float64)
-    if array.shape != (length,):
-        raise ValueError(f'{name} must have shape ({length},), got {array.shape}')
+    if array.shape != shape:
+        raise ValueError(f'{name} must have shape {shape}, got {array.shape}')
     if not np.all(np.isfinite(array)):
         raise ValueError(f'{name} must be finite, got {array.tolist()}')
     return array
 
 
-def mechanical_power(torque: Any, velocity: Any) -> FloatArray:
-    """P = tau qd per joint, W (positive while the drive does work on the arm)."""
+def _vector(value: Any, name: str, length: int) -> FloatArray:
+    return _array(value, name, (length,))
+
+
+def _torques(torque: Any) -> FloatArray:
+    """One joint vector or rows of them (n, dof), finite."""
     tau = np.asarray(torque, dtype=np.float64)
-    tau = _vector(tau, 'torque', tau.size)
-    return tau * _vector(velocity, 'velocity', tau.size)
+    if tau.ndim not in (1, 2):
+        raise ValueError(f'torque must be a joint vector or rows of them, got shape {tau.shape}')
+    return _array(tau, 'torque', tau.shape)
+
+
+def mechanical_power(torque: Any, velocity: Any) -> FloatArray:
+    """P = tau qd per joint, W (positive while the drive does work on the arm); one joint
+    vector or rows of them."""
+    tau = _torques(torque)
+    return tau * _array(velocity, 'velocity', tau.shape)
 
 
 def motor_current(torque: Any, gear_ratios: Any, torque_constant: float) -> FloatArray:
-    """i = |tau| / (G k_t) per joint, A: the current the motor draws to give joint torque tau."""
-    tau = np.asarray(torque, dtype=np.float64)
-    tau = _vector(tau, 'torque', tau.size)
-    ratios = _vector(gear_ratios, 'gear_ratios', tau.size)
+    """i = |tau| / (G k_t) per joint, A: the current the motor draws to give joint torque tau
+    (one joint vector or rows of them)."""
+    tau = _torques(torque)
+    ratios = _vector(gear_ratios, 'gear_ratios', tau.shape[-1])
     if not math.isfinite(torque_constant) or torque_constant <= 0.0 or np.any(ratios <= 0.0):
         raise ValueError(f'torque_constant and gear_ratios must be > 0, got {torque_constant!r} '
                          f'and {ratios.tolist()}')
@@ -102,3 +114,22 @@ class EnergyMeter:
         return PowerSample(power=power, current=current,
                            positive_work=self.positive_work.copy(),
                            net_work=self.net_work.copy())
+
+    def add_periods(self, torques: Any, start_positions: Any, end_positions: Any,
+                    end_velocities: Any) -> None:
+        """Rows (n, dof) of periods, as n calls of add_period one after another: a trajectory's
+        torques (predicted, or recorded) integrated as the plant's meter integrates them."""
+        tau = _torques(torques)
+        shape = (len(tau), self.dof)
+        tau = _array(tau, 'torques', shape)     # rows of this arm's joints
+        travel = _array(end_positions, 'end_positions', shape) \
+            - _array(start_positions, 'start_positions', shape)
+        work = tau * travel
+        self.net_work += work.sum(axis=0)
+        self.positive_work += np.maximum(work, 0.0).sum(axis=0)
+        if tau.shape[0] == 0:
+            return
+        power = mechanical_power(tau, end_velocities)
+        current = motor_current(tau, self.gear_ratios, self.torque_constant)
+        np.maximum(self.peak_power, np.abs(power).max(axis=0), out=self.peak_power)
+        np.maximum(self.peak_current, current.max(axis=0), out=self.peak_current)
