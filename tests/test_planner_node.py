@@ -231,7 +231,7 @@ def test_requests_need_a_measurement_and_a_resting_named_configuration(
     assert not response.accepted and 'no joint state received on /joint_states' in \
         response.message
     rig.encoder.positions = np.array(robot.configuration('stowage').positions) + [0, 0.2, 0, 0]
-    assert spin_until(rig.executor, lambda: rig.planner._readings, 10.0)
+    assert spin_until(rig.executor, lambda: rig.planner._arm.latest is not None, 10.0)
     response = rig.move('navigation')
     assert not response.accepted
     assert "not at rest at a named configuration: the nearest, 'stowage'" in response.message

@@ -43,11 +43,15 @@ time).
 Preemption (preempt=true while a motion runs): the running reference goes on to its next
 via point, where it is at rest by construction, and the new motion starts there; the
 published trajectory holds both parts, so the reference stays continuous.
+
+The node holds the ROS side; the decisions are pure modules: kapvik_planner.motion_monitor
+(the reading window, the rest check, feedback and how a motion ends),
+kapvik_planner.missions (a mission's legs planned and checked, shared with `kapvik plan
+--mission`) and kapvik_planner.mission_sequencer (running those legs).
 """
 
 from __future__ import annotations
 
-import collections
 from dataclasses import dataclass, field
 import math
 from typing import Any
@@ -74,7 +78,6 @@ from kapvik_common.qos import LATCHED_QOS, LOOP_QOS, SERVICE_QOS
 from kapvik_common.stamps import NANOSECONDS
 from kapvik_common.trajectory_io import TrajectoryArrays, trajectory_message
 from kapvik_description import RobotDescription, load_description
-from kapvik_description.model import Mission
 from kapvik_interfaces.action import MoveToConfiguration as MoveToConfigurationAction
 from kapvik_interfaces.action import RunMission
 from kapvik_interfaces.msg import NamedConfiguration as NamedConfigurationMsg
@@ -83,6 +86,9 @@ from kapvik_interfaces.msg import PlannerStatus
 from kapvik_interfaces.srv import ListConfigurations, MoveToConfiguration, SetPayload
 from kapvik_planner.action_server import CancellableActionServer
 from kapvik_planner.clearance import ClearanceChecker
+from kapvik_planner.mission_sequencer import MissionSequencer, check_mission_start
+from kapvik_planner.missions import MissionPlan, carried_sample, plan_mission
+from kapvik_planner.motion_monitor import MotionMonitor, Outcome, Rest, preempted, progress
 from kapvik_planner.planner_parameters import PLANNER_PARAMETERS
 from kapvik_planner.planning import (
     InfeasibleTrajectory,
@@ -101,22 +107,6 @@ FloatArray = npt.NDArray[np.float64]
 MONITOR_PERIOD = 0.1    # s: feedback, settling checks
 STATUS_PERIOD = 1.0     # s: status heartbeat
 VIA_POINT_TOLERANCE = 1e-9  # s: a time this close to a via point is at it
-MAX_READINGS = 1000     # readings kept for the rest and settle checks
-STALE_AFTER = 1.0       # s beyond rest_window after which the last reading is too old
-
-
-@dataclass(eq=False)
-class MissionRun:
-    """A running mission: which leg, and the planned durations for its progress."""
-
-    mission: Mission
-    goal_handle: ServerGoalHandle
-    planned: list[float]      # s per leg
-    leg_index: int = 0
-
-    @property
-    def total(self) -> float:
-        return sum(self.planned)
 
 
 @dataclass(eq=False)
@@ -137,9 +127,9 @@ class Motion:
     reference: Trajectory
     start: Time                          # node clock time of reference time 0
     state: int = PlannerStatus.MOVING
-    finished: Future = field(default_factory=Future)   # -> (success, message, final error)
+    finished: Future = field(default_factory=Future)   # -> Outcome
     goal_handle: ServerGoalHandle | None = None
-    mission: MissionRun | None = None
+    mission: MissionSequencer | None = None
     accelerations: FloatArray | None = None   # rad/s^2 per joint: the plan's, for a stop
     stopping: bool = False                    # the reference brings a cancelled motion to rest
 
@@ -160,11 +150,7 @@ class PlannerNode(Node):
         self._cache_parameters()
         self._torque_model = torque_model if torque_model is not None \
             else dynamics_torque_model(self._robot)
-        # bounded: under a stalled sim clock the time window alone would never prune
         self.rejected_readings = 0   # malformed /joint_states messages ignored
-        # (receive time in ns of the node clock, positions in description order)
-        self._readings: collections.deque[tuple[int, FloatArray]] = collections.deque(
-            maxlen=MAX_READINGS)
         self._motion: Motion | None = None
         self._waiters: list[Waiter] = []
         self._clearance = ClearanceChecker(self._robot) \
@@ -179,6 +165,7 @@ class PlannerNode(Node):
                                                        LATCHED_QOS)
         self._joint_state_subscription = intra_process.create_subscription(
             self, JointState, topic, self._on_joint_state, LOOP_QOS)
+        self._arm = MotionMonitor(self._robot, self._joint_state_subscription.topic_name)
         self._move_service = self.create_service(
             MoveToConfiguration, 'move_to_configuration', self._on_move_request,
             qos_profile=SERVICE_QOS)
@@ -234,36 +221,14 @@ class PlannerNode(Node):
             self.get_logger().warning(f'ignoring a joint state: {error}',
                                       throttle_duration_sec=5.0)
             return
-        now = self.get_clock().now().nanoseconds
-        readings = self._readings
-        readings.append((now, positions))
-        window = self._rest_window_ns
-        # keep at least the newest reading; a clock that jumps back (sim reset) clears all
-        while len(readings) > 1 and (now - readings[0][0] > window or readings[0][0] > now):
-            readings.popleft()
+        self._arm.add_reading(self.get_clock().now().nanoseconds, positions,
+                              self._rest_window_ns)
 
-    def _resting_configuration(self) -> tuple[str | None, str, FloatArray | None]:
-        """(name, reason, mean positions): the named configuration the arm rests at, if any."""
-        if not self._readings:
-            topic = self._joint_state_subscription.topic_name
-            return None, f'no joint state received on {topic} yet', None
-        age = (self.get_clock().now().nanoseconds - self._readings[-1][0]) / NANOSECONDS
-        if age > self._number('rest_window') + STALE_AFTER:
-            return None, f'the last joint state is {age:.3g} s old: is the encoder running?', None
-        readings = np.array([positions for _, positions in self._readings])
-        mean = readings.mean(axis=0)
-        tolerance = self._number('at_rest_tolerance')
-        distances = {config.name: np.abs(readings - np.asarray(config.positions)).max(axis=0)
-                     for config in self._robot.configurations}
-        nearest = min(distances, key=lambda name: float(distances[name].max()))
-        worst_joint = int(np.argmax(distances[nearest]))
-        gap = float(distances[nearest][worst_joint])
-        if gap <= tolerance:
-            return nearest, '', mean
-        return None, (f'the arm is not at rest at a named configuration: the nearest, '
-                      f'{nearest!r}, is {gap:.4g} rad away on '
-                      f'{self._robot.joint_names[worst_joint]} (at_rest_tolerance '
-                      f'{tolerance:g} rad)'), mean
+    def _rest(self) -> Rest:
+        """Where the arm rests now: a named configuration, or why it is not at one."""
+        return self._arm.rest(self.get_clock().now().nanoseconds,
+                              rest_window=self._number('rest_window'),
+                              tolerance=self._number('at_rest_tolerance'))
 
     # -- requests --------------------------------------------------------------------------
     def _on_move_request(self, request: MoveToConfiguration.Request,
@@ -293,7 +258,7 @@ class PlannerNode(Node):
             return None, f'rejected: {reason}', None
         trajectory = trajectory_message(self._knots(reference, start))
         if self._motion is not None:
-            self._finish(False, f'preempted by a request to {goal!r}', publish_status=False)
+            self._finish(preempted(goal), publish_status=False)
         motion = Motion(goal=goal, reference=reference, start=start,
                         goal_positions=np.array(self._robot.configuration(goal).positions),
                         accelerations=self._plan_accelerations(reference))
@@ -329,9 +294,9 @@ class PlannerNode(Node):
             if goal == running.goal:
                 raise ValueError(f'a motion to {goal!r} is already running')
             return self._plan_preemption(running, goal, duration_scale)
-        start, reason, _ = self._resting_configuration()
+        start = self._rest().configuration
         if start is None:
-            raise ValueError(reason)
+            raise ValueError(self._rest().reason)
         if start == goal:
             raise ValueError(f'the arm is already at {goal!r}')
         if prepared is not None and (prepared.route.start, prepared.route.goal) == (start, goal):
@@ -390,7 +355,7 @@ class PlannerNode(Node):
                                   joint_names=list(self._robot.joint_names),
                                   positions=list(config.positions))
             for config in self._robot.configurations]
-        response.current_configuration = self._resting_configuration()[0] or ''
+        response.current_configuration = self._rest().configuration or ''
         return response
 
     # -- action ----------------------------------------------------------------------------
@@ -407,16 +372,16 @@ class PlannerNode(Node):
         motion.goal_handle = goal_handle
         if goal_handle.is_cancel_requested:   # cancelled before its motion existed
             self._stop(motion)
-        success, message, final_error = await motion.finished
+        outcome: Outcome = await motion.finished
         if goal_handle.is_cancel_requested:
             goal_handle.canceled()
-        elif success:
+        elif outcome.success:
             goal_handle.succeed()
         else:
             goal_handle.abort()
-        result.success = success
-        result.message = message
-        result.final_error = final_error.tolist()
+        result.success = outcome.success
+        result.message = outcome.message
+        result.final_error = outcome.error.tolist()
         return result
 
     def _on_cancel(self, goal_handle: ServerGoalHandle) -> CancelResponse:
@@ -465,108 +430,88 @@ class PlannerNode(Node):
     # -- missions --------------------------------------------------------------------------
     async def _execute_mission(self, goal_handle: ServerGoalHandle) -> RunMission.Result:
         request = goal_handle.request
-        result = RunMission.Result(joint_names=list(self._robot.joint_names))
-
-        def end(success: bool, message: str) -> RunMission.Result:
-            result.success = success
-            result.message = message
-            if goal_handle.is_cancel_requested:
-                goal_handle.canceled()
-            elif success:
-                goal_handle.succeed()
-            else:
-                goal_handle.abort()
-            log = self.get_logger().info if success else self.get_logger().warning
-            log(f'mission {request.mission!r}: {message}')
-            return result
-
+        run: MissionSequencer | None = None
         try:
-            mission, plans = self._plan_mission(request.mission, request.duration_scale)
+            run = MissionSequencer(self._plan_mission(request.mission, request.duration_scale))
         except (InfeasibleTrajectory, ValueError, KeyError) as error:
             reason = error.args[0] if isinstance(error, KeyError) else str(error)
-            return end(False, f'rejected: {reason}')
-        run = MissionRun(mission=mission, goal_handle=goal_handle,
-                         planned=[plan.duration for plan in plans])
-        count = len(mission.legs)
-        for index, leg in enumerate(mission.legs):
-            run.leg_index = index
-            where = f'leg {index + 1}/{count} ({leg.start} -> {leg.goal})'
+            success, message = False, f'rejected: {reason}'
+        else:
+            success, message = await self._run_legs(goal_handle, run)
+        result = RunMission.Result(joint_names=list(self._robot.joint_names),
+                                   success=success, message=message)
+        if run is not None:
+            result.leg_names = [record.name for record in run.records]
+            result.leg_durations = [record.duration for record in run.records]
+            result.leg_final_errors = [record.final_error for record in run.records]
+            if run.final_error is not None:
+                result.final_error = run.final_error.tolist()
+        if goal_handle.is_cancel_requested:
+            goal_handle.canceled()
+        elif success:
+            goal_handle.succeed()
+        else:
+            goal_handle.abort()
+        log = self.get_logger().info if success else self.get_logger().warning
+        log(f'mission {request.mission!r}: {message}')
+        return result
+
+    async def _run_legs(self, goal_handle: ServerGoalHandle, run: MissionSequencer
+                        ) -> tuple[bool, str]:
+        """Run the legs one after another, each from rest at its start: (success, the
+        mission's message)."""
+        duration_scale = goal_handle.request.duration_scale
+        while (leg := run.next_leg()) is not None:
             if goal_handle.is_cancel_requested:
-                return end(False, f'canceled before {where}')
-            if not await self._wait_for(lambda name=leg.start: self._resting_configuration()[0]
-                                        == name, self._number('settle_timeout')):
-                reason = self._resting_configuration()[1] or 'not at rest there'
-                return end(False, f'{where} failed: the arm is not at rest at {leg.start!r} '
-                                  f'({reason})')
-            motion, message, _ = self._request_motion(leg.goal, request.duration_scale, False,
-                                                      prepared=plans[index])
+                return False, run.canceled_before()
+            if not await self._wait_for(lambda: run.may_start(self._rest().configuration),
+                                        self._number('settle_timeout')):
+                return False, run.not_at_start(self._rest().reason)
+            motion, message, _ = self._request_motion(leg.goal.goal, duration_scale, False,
+                                                      prepared=leg.plan)
             if motion is None:
-                return end(False, f'{where} failed: {message}')
+                return False, run.start_failed(message)
             motion.goal_handle = goal_handle
             motion.mission = run
             if goal_handle.is_cancel_requested:
                 self._stop(motion)
             leg_start = self.get_clock().now()
-            success, message, leg_error = await motion.finished
-            result.leg_names.append(leg.name)
-            result.leg_durations.append((self.get_clock().now() - leg_start).nanoseconds * 1e-9)
-            result.leg_final_errors.append(float(np.abs(leg_error).max()) if leg_error.size
-                                           else math.inf)
-            result.final_error = leg_error.tolist()
-            if goal_handle.is_cancel_requested:
-                return end(False, f'canceled during {where}: {message}')
-            if not success:
-                return end(False, f'{where} failed: {message}')
-            if leg.payload_event is not None:
-                failure = await self._payload_event(leg.payload_event)
+            outcome: Outcome = await motion.finished
+            ending = run.leg_ended(
+                success=outcome.success, message=outcome.message, error=outcome.error,
+                duration=(self.get_clock().now() - leg_start).nanoseconds * 1e-9,
+                canceled=goal_handle.is_cancel_requested)
+            if ending is not None:
+                return False, ending
+            if run.payload_event is not None:
+                failure = await self._payload_event(run.payload_event)
                 if failure:
-                    return end(False, f'{where}: payload {leg.payload_event} failed: {failure}')
-        return end(True, f'{count} legs done in {sum(result.leg_durations):.1f} s, largest '
-                         f'final error {max(result.leg_final_errors):.3g} rad')
+                    return False, run.payload_failed(failure)
+        return True, run.final_message()
 
-    def _plan_mission(self, name: str, duration_scale: float) -> tuple[Mission, list[Plan]]:
-        """The mission and every leg's plan, checked (feasibility, clearance) before any
+    def _plan_mission(self, name: str, duration_scale: float) -> MissionPlan:
+        """Every leg of the mission planned and checked (feasibility, clearance) before any
         motion; the arm must rest at the mission's start."""
-        names = self._robot.mission_names
-        if name not in names:
-            raise ValueError(f'unknown mission {name!r}; known: {", ".join(names) or "none"}')
-        if not (math.isfinite(duration_scale) and duration_scale > 0.0):
-            raise ValueError(f'duration_scale must be a positive finite number, got '
-                             f'{duration_scale}')
-        if self._motion is not None:
-            raise ValueError(f'busy: moving to {self._motion.goal!r}')
-        mission = self._robot.mission(name)
-        at, reason, _ = self._resting_configuration()
-        if at != mission.start:
-            raise ValueError(f'the mission starts at {mission.start!r}; the arm is '
-                             + (f'at {at!r}' if at else f'not at rest there ({reason})'))
-        if any(leg.payload_event for leg in mission.legs):
-            if self._robot.sample is None:
-                raise ValueError('the mission has payload events but the description no '
-                                 '`payload` record')
-            if not self._payload_client.service_is_ready():
-                raise ValueError('no /plant/set_payload service for the payload events')
-        plans = []
-        for index, leg in enumerate(mission.legs):
-            try:
-                plan = plan_between(self._robot, leg.start, leg.goal,
-                                    duration_scale=duration_scale,
-                                    torque_model=self._torque_model)
-                self._check_surroundings(plan, leg.start, leg.goal)
-            except (InfeasibleTrajectory, ValueError) as error:
-                raise ValueError(f'leg {index + 1} ({leg.start} -> {leg.goal}): {error}') \
-                    from None
-            plans.append(plan)
-        return mission, plans
+        rest = self._rest()
+        mission = check_mission_start(
+            self._robot, name, duration_scale,
+            moving_to=None if self._motion is None else self._motion.goal,
+            resting_at=rest.configuration, resting_reason=rest.reason,
+            payload_service_ready=self._payload_client.service_is_ready())
+        checker = self._clearance if self.get_parameter('check_clearance').value else None
+        plan = plan_mission(self._robot, mission, duration_scale=duration_scale,
+                            torque_model=self._torque_model, checker=checker)
+        for leg in plan.legs:
+            for warning in leg.warnings:
+                self.get_logger().warning(warning)
+        return plan
 
     async def _payload_event(self, event: str) -> str:
         """Attach or release the described sample at the plant; '' or why it failed."""
-        sample = self._robot.sample
-        assert sample is not None
         payload = PayloadMsg(attached=event == 'attach')
         if payload.attached:
-            sample_mass = self._number('sample_mass')
-            carried = sample.payload(sample_mass if sample_mass > 0.0 else None)
+            carried = carried_sample(self._robot, self._number('sample_mass'))
+            assert carried is not None   # check_mission_start: a mission with events has one
             payload.name = carried.name
             payload.mass = carried.mass
             payload.center_of_mass = list(carried.center_of_mass)
@@ -599,69 +544,48 @@ class PlannerNode(Node):
         motion = self._motion
         if motion is None:
             return
-        now = self.get_clock().now()
-        elapsed = motion.elapsed(now)
+        elapsed = motion.elapsed(self.get_clock().now())
+        if motion.goal_handle is not None and motion.goal_handle.is_active:
+            motion.goal_handle.publish_feedback(self._feedback(motion, elapsed))
         duration = motion.reference.duration
-        measured = self._readings[-1][1] if self._readings else None
-        if motion.mission is not None and motion.goal_handle is not None \
-                and motion.goal_handle.is_active:
-            run = motion.mission
-            leg = run.mission.legs[run.leg_index]
-            planned = run.planned[run.leg_index]
-            leg_progress = min(max(elapsed / planned, 0.0), 1.0) if planned > 0.0 else 1.0
-            done = sum(run.planned[:run.leg_index]) + leg_progress * planned
-            motion.goal_handle.publish_feedback(RunMission.Feedback(
-                leg_index=run.leg_index, leg_count=len(run.mission.legs), leg_name=leg.name,
-                leg_progress=leg_progress,
-                mission_progress=min(done / run.total, 1.0) if run.total > 0.0 else 1.0))
-        elif motion.goal_handle is not None and motion.goal_handle.is_active:
-            reference = motion.reference.sample(min(max(elapsed, 0.0), duration))[0]
-            feedback = MoveToConfigurationAction.Feedback(
-                progress=min(max(elapsed / duration, 0.0), 1.0) if duration > 0.0 else 1.0,
-                elapsed=_duration_message(max(elapsed, 0.0)),
-                remaining=_duration_message(min(max(duration - elapsed, 0.0), duration)),
-                tracking_error=[] if measured is None else (reference - measured).tolist())
-            motion.goal_handle.publish_feedback(feedback)
         if elapsed < duration:
             return
         if motion.state == PlannerStatus.MOVING:
             motion.state = PlannerStatus.SETTLING
             self._publish_status()
-        if measured is None:
-            error = np.full(self._robot.dof, np.inf)
-        else:
-            mean = np.mean([positions for _, positions in self._readings], axis=0)
-            error = motion.goal_positions - mean
-        worst = int(np.argmax(np.abs(error)))
-        tolerance = self._number('goal_tolerance')
-        if motion.stopping and np.all(np.abs(error) <= tolerance):
-            stopped = np.degrees(motion.goal_positions).round(3).tolist()
-            self._finish(False, f'canceled: stopped on the way to {motion.goal!r} at '
-                                f'{stopped} deg', error)
-        elif np.all(np.abs(error) <= tolerance):
-            self._finish(True, f'settled at {motion.goal!r}: largest error '
-                               f'{abs(error[worst]):.3g} rad on '
-                               f'{self._robot.joint_names[worst]}', error)
-        elif elapsed > duration + self._number('settle_timeout'):
-            self._finish(False, f'did not settle at {motion.goal!r} within '
-                                f'{self._number("settle_timeout"):g} s of the planned end: '
-                                f'error {abs(error[worst]):.3g} rad on '
-                                f'{self._robot.joint_names[worst]} (goal_tolerance '
-                                f'{tolerance:g} rad)', error)
+        outcome = self._arm.outcome(
+            motion.goal, motion.goal_positions, stopping=motion.stopping, elapsed=elapsed,
+            duration=duration, goal_tolerance=self._number('goal_tolerance'),
+            settle_timeout=self._number('settle_timeout'))
+        if outcome is not None:
+            self._finish(outcome)
 
-    def _finish(self, success: bool, message: str, error: FloatArray | None = None, *,
-                publish_status: bool = True) -> None:
+    def _feedback(self, motion: Motion, elapsed: float
+                  ) -> RunMission.Feedback | MoveToConfigurationAction.Feedback:
+        """The feedback of the motion's goal: its mission's, or its own."""
+        run = motion.mission
+        if run is not None:
+            leg_progress, mission_progress = run.progress(elapsed)
+            return RunMission.Feedback(
+                leg_index=run.index, leg_count=run.count, leg_name=run.leg.name,
+                leg_progress=leg_progress, mission_progress=mission_progress)
+        feedback = self._arm.feedback(motion.reference, elapsed)
+        return MoveToConfigurationAction.Feedback(
+            progress=feedback.progress, elapsed=_duration_message(feedback.elapsed),
+            remaining=_duration_message(feedback.remaining),
+            tracking_error=feedback.tracking_error.tolist())
+
+    def _finish(self, outcome: Outcome, *, publish_status: bool = True) -> None:
         motion = self._motion
         if motion is None:
             return
         self._motion = None
-        if success:
-            self.get_logger().info(message)
+        if outcome.success:
+            self.get_logger().info(outcome.message)
         else:
-            self.get_logger().warning(message)
+            self.get_logger().warning(outcome.message)
         if not motion.finished.done():
-            motion.finished.set_result(
-                (success, message, np.zeros(0) if error is None else error))
+            motion.finished.set_result(outcome)
         if publish_status:
             self._publish_status()
 
@@ -670,20 +594,17 @@ class PlannerNode(Node):
         now = self.get_clock().now()
         status = PlannerStatus()
         status.header.stamp = now.to_msg()
-        if motion is None:
-            status.current_configuration = self._resting_configuration()[0] or ''
         status.accepted_requests = self._accepted
         status.rejected_requests = self._rejected
         if motion is None:
+            status.current_configuration = self._rest().configuration or ''
             status.state = PlannerStatus.IDLE
             status.progress = 1.0
         else:
-            duration = motion.reference.duration
-            elapsed = min(max(motion.elapsed(now), 0.0), duration)
             status.state = motion.state
             status.goal_configuration = motion.goal
-            status.progress = elapsed / duration if duration > 0.0 else 1.0
-            status.remaining = duration - elapsed
+            status.progress, status.remaining = progress(motion.elapsed(now),
+                                                         motion.reference.duration)
         self._status_publisher.publish(status)
 
 

@@ -1,0 +1,203 @@
+"""Missions planned before anything moves, with the model's loads along every leg.
+
+plan_mission is what the planner node checks before it runs a mission and what
+`kapvik plan --mission` prints. Every leg is first resolved to joint positions (LegGoal:
+where it starts and ends, and the names of both), then planned: the described route of
+the pair when there is one, else the default route between the positions
+(kapvik_planner.planning), checked for clearance against the scene and warned about where
+the moving arm comes near a singularity (planning.check_surroundings). Each leg carries
+the payload in the scoop while it moves: the described sample from the end of the leg
+that attaches it to the end of the leg that releases it.
+
+On request it also predicts each leg's loads, by inverse dynamics of the sampled plan with
+the payload carried: work, peak power and peak motor current per joint, integrated as the
+plant's meter integrates them (kapvik_dynamics.power.EnergyMeter, each sample's torque
+held to the next), the base force and moment at 10 Hz, the least clearance and the least
+manipulability.
+
+Pure Python and numpy (no rclpy); SI units and radians.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+import numpy.typing as npt
+
+from kapvik_description import RobotDescription
+from kapvik_description.model import Mission, Payload
+from kapvik_dynamics.dynamics import ArmDynamics
+from kapvik_dynamics.power import EnergyMeter
+from kapvik_planner.clearance import ClearanceChecker
+from kapvik_planner.planning import (
+    InfeasibleTrajectory,
+    Plan,
+    TorqueModel,
+    check_surroundings,
+    default_route,
+    dynamics_torque_model,
+    plan_route,
+)
+
+FloatArray = npt.NDArray[np.float64]
+
+WRENCH_RATE = 10.0    # Hz at which the base wrench is predicted
+
+__all__ = ['LegGoal', 'LegLoads', 'MissionPlan', 'PlannedLeg', 'carried_sample', 'plan_leg',
+           'plan_mission', 'predict_loads', 'resolve_legs']
+
+
+@dataclass(frozen=True, eq=False)
+class LegGoal:
+    """A leg resolved to joint positions: where it starts and ends, and their names."""
+
+    start: str                    # the names of both ends (a configuration's, for now)
+    goal: str
+    start_positions: FloatArray   # rad, in description order
+    goal_positions: FloatArray
+    payload_event: str | None     # 'attach' or 'release' when the leg has ended, else None
+
+    @property
+    def name(self) -> str:
+        return f'{self.start}_to_{self.goal}'
+
+    @property
+    def label(self) -> str:
+        return f'{self.start} -> {self.goal}'
+
+
+@dataclass(frozen=True, eq=False)
+class LegLoads:
+    """The model's prediction of what a leg asks of the drives and the deck."""
+
+    positive_work: FloatArray     # J per joint, of max(P, 0)
+    net_work: FloatArray          # J per joint
+    peak_power: FloatArray        # W per joint, largest |tau qd|
+    peak_current: FloatArray      # A per joint
+    peak_base_force: float        # N, largest |force| on the deck
+    peak_base_moment: float       # N m, largest |moment| about the base origin
+    min_clearance: float | None   # m, least distance to the scene (None: no checker)
+    min_manipulability: float | None   # m^3, least |det J| (None: no checker)
+
+
+@dataclass(frozen=True, eq=False)
+class PlannedLeg:
+    """A leg planned and checked: its plan, warnings, the payload it carries, its loads."""
+
+    goal: LegGoal
+    plan: Plan
+    warnings: tuple[str, ...]     # near-singularity warnings (empty: none)
+    payload: Payload | None       # carried while the leg moves (None: an empty scoop)
+    loads: LegLoads | None        # None unless plan_mission was asked to predict them
+
+    @property
+    def name(self) -> str:
+        return self.goal.name
+
+
+@dataclass(frozen=True, eq=False)
+class MissionPlan:
+    """Every leg of a mission, planned and checked before anything moves."""
+
+    mission: Mission
+    legs: tuple[PlannedLeg, ...]
+
+    @property
+    def durations(self) -> tuple[float, ...]:
+        """s, the planned duration of each leg."""
+        return tuple(leg.plan.duration for leg in self.legs)
+
+    @property
+    def duration(self) -> float:
+        return math.fsum(self.durations)
+
+
+def resolve_legs(robot: RobotDescription, mission: Mission) -> tuple[LegGoal, ...]:
+    """The mission's legs with the joint positions of their named configurations (KeyError
+    naming an unknown one)."""
+    return tuple(LegGoal(start=leg.start, goal=leg.goal,
+                         start_positions=np.array(robot.configuration(leg.start).positions),
+                         goal_positions=np.array(robot.configuration(leg.goal).positions),
+                         payload_event=leg.payload_event)
+                 for leg in mission.legs)
+
+
+def carried_sample(robot: RobotDescription, sample_mass: float | None = None) -> Payload | None:
+    """The described sample as the scoop carries it (None: the description has none);
+    sample_mass > 0 in kg sets its mass (None or 0: the described mass)."""
+    if robot.sample is None:
+        return None
+    return robot.sample.payload(sample_mass if sample_mass is not None and sample_mass > 0.0
+                                else None)
+
+
+def plan_leg(robot: RobotDescription, leg: LegGoal, *, duration_scale: float = 1.0,
+             torque_model: TorqueModel | None = None) -> Plan:
+    """The leg's plan: the described route between its two ends, else the default route
+    between its joint positions; raises InfeasibleTrajectory or ValueError."""
+    route = robot.route(leg.start, leg.goal)
+    if route is None:
+        route = default_route(robot, leg.start_positions, leg.goal_positions, start=leg.start,
+                              goal=leg.goal)
+    return plan_route(robot, route, duration_scale=duration_scale, torque_model=torque_model)
+
+
+def predict_loads(robot: RobotDescription, leg: LegGoal, plan: Plan, payload: Payload | None,
+                  checker: ClearanceChecker | None = None) -> LegLoads:
+    """The loads inverse dynamics predicts along the plan sampled at the control rate, the
+    payload in the scoop; the base wrench at WRENCH_RATE."""
+    dynamics = ArmDynamics(robot.with_payload(payload))
+    times, q, qd, qdd = plan.sample_at_rate(robot.control.rate)
+    torque = dynamics.inverse_dynamics_rows(q, qd, qdd)
+    meter = EnergyMeter(robot)
+    meter.add_periods(torque[:-1], q[:-1], q[1:], qd[1:])
+    coarse = slice(None, None, max(1, round(robot.control.rate / WRENCH_RATE)))
+    wrenches = np.array([dynamics.base_wrench(*state) for state
+                         in zip(q[coarse], qd[coarse], qdd[coarse], strict=True)])
+    clearance = manipulability = None
+    if checker is not None:
+        report = checker.check(times, q, scoop_may_touch_ground=checker.scoop_may_touch_ground(
+            leg.start, leg.goal))
+        clearance = report.minimum
+        manipulability = float(np.min(checker.kinematics.manipulability(q)))
+    return LegLoads(
+        positive_work=meter.positive_work, net_work=meter.net_work,
+        peak_power=meter.peak_power, peak_current=meter.peak_current,
+        peak_base_force=float(np.linalg.norm(wrenches[:, :3], axis=1).max()),
+        peak_base_moment=float(np.linalg.norm(wrenches[:, 3:], axis=1).max()),
+        min_clearance=clearance, min_manipulability=manipulability)
+
+
+def plan_mission(robot: RobotDescription, mission: Mission, *, duration_scale: float = 1.0,
+                 torque_model: TorqueModel | None = None,
+                 checker: ClearanceChecker | None = None, sample_mass: float | None = None,
+                 with_loads: bool = False) -> MissionPlan:
+    """Every leg of the mission planned and checked in order.
+
+    torque_model: for the torque limits (default: dynamics_torque_model(robot)).
+    checker: the scene's clearance checker; None checks neither clearance nor manipulability.
+    sample_mass: kg of the sample the legs carry (None: the described mass).
+    with_loads: also predict each leg's loads (PlannedLeg.loads).
+    Raises ValueError 'leg N (start -> goal): why' for the first leg that fails (infeasible,
+    or into the scene), KeyError for an unknown configuration.
+    """
+    model = dynamics_torque_model(robot) if torque_model is None else torque_model
+    sample = carried_sample(robot, sample_mass)
+    carrying = False
+    legs = []
+    for index, leg in enumerate(resolve_legs(robot, mission)):
+        try:
+            plan = plan_leg(robot, leg, duration_scale=duration_scale, torque_model=model)
+            warnings = [] if checker is None else check_surroundings(
+                robot, plan, leg.start, leg.goal, checker)
+        except (InfeasibleTrajectory, ValueError) as error:
+            raise ValueError(f'leg {index + 1} ({leg.label}): {error}') from None
+        payload = sample if carrying else None
+        legs.append(PlannedLeg(
+            goal=leg, plan=plan, warnings=tuple(warnings), payload=payload,
+            loads=predict_loads(robot, leg, plan, payload, checker) if with_loads else None))
+        if leg.payload_event is not None:
+            carrying = leg.payload_event == 'attach'
+    return MissionPlan(mission=mission, legs=tuple(legs))
