@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 import math
 import pathlib
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -29,6 +29,9 @@ from kapvik_bringup.cli_support import (
 )
 from kapvik_description import RobotDescription
 from kapvik_planner.planning import InfeasibleTrajectory, Plan, plan_between, plan_route
+
+if TYPE_CHECKING:
+    from kapvik_planner.missions import PlannedLeg
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -132,61 +135,56 @@ def write_csv(path: str, robot: RobotDescription, plan: Plan, degrees: bool) -> 
 
 def mission_summary(robot: RobotDescription, name: str, duration_scale: float
                     ) -> dict[str, Any]:
-    """Every leg of the mission planned and checked (feasibility, clearance), with the
-    model's loads along it: inverse dynamics at the control rate (payload carried from the
-    attach event to the release), the base wrench at 10 Hz."""
-    from kapvik_dynamics.dynamics import ArmDynamics
-    from kapvik_dynamics.power import motor_current
-    from kapvik_planner.clearance import ClearanceChecker, ClearanceError
-    from kapvik_planner.planning import check_surroundings
+    """Every leg of the mission planned and checked (feasibility, clearance) as the planner
+    node checks it, with the model's loads along it (kapvik_planner.missions)."""
+    from kapvik_planner.clearance import ClearanceChecker
+    from kapvik_planner.missions import plan_mission
 
     try:
         mission = robot.mission(name)
     except KeyError as error:
         raise CliError(error.args[0]) from None
     checker = ClearanceChecker(robot) if robot.scene and robot.clearance else None
-    sample = robot.sample.payload() if robot.sample is not None else None
-    carrying = False
-    legs: list[dict[str, Any]] = []
+    try:
+        planned = plan_mission(robot, mission, duration_scale=duration_scale, checker=checker,
+                               with_loads=True)
+    except KeyError as error:
+        raise CliError(error.args[0]) from None
+    except (InfeasibleTrajectory, ValueError) as error:
+        raise CliError(str(error)) from None
     names = list(robot.joint_names)
-    for index, leg in enumerate(mission.legs):
-        try:
-            plan = plan_between(robot, leg.start, leg.goal, duration_scale=duration_scale)
-            warnings = check_surroundings(robot, plan, leg.start, leg.goal, checker)
-        except (InfeasibleTrajectory, ClearanceError, ValueError) as error:
-            raise CliError(f'leg {index + 1} ({leg.start} -> {leg.goal}): {error}') from None
-        dynamics = ArmDynamics(robot.with_payload(sample if carrying else None))
-        times, q, qd, qdd = plan.sample_at_rate(robot.control.rate)
-        torque = dynamics.inverse_dynamics_rows(q, qd, qdd)
-        power = torque * qd
-        step = np.diff(times)[:, None]
-        work = 0.5 * (power[1:] + power[:-1]) * step   # trapezoid of P = tau qd
-        current = np.array([motor_current(row, robot.gear_ratios,
-                                          robot.motor.torque_constant) for row in torque])
-        coarse = slice(None, None, max(1, round(robot.control.rate / 10.0)))
-        wrenches = np.array([dynamics.base_wrench(*state) for state
-                             in zip(q[coarse], qd[coarse], qdd[coarse], strict=True)])
-        report = checker.check(times, q, scoop_may_touch_ground=checker.scoop_may_touch_ground(
-            leg.start, leg.goal)) if checker is not None else None
-        legs.append({
-            'leg': leg.name, 'route': plan.route.name, 'duration': plan.duration,
-            'payload_event': leg.payload_event,
-            'payload_mass_kg': sample.mass if carrying and sample else 0.0,
-            'positive_work_j': dict(zip(names, np.maximum(work, 0.0).sum(axis=0).tolist(),
-                                        strict=True)),
-            'net_work_j': dict(zip(names, work.sum(axis=0).tolist(), strict=True)),
-            'peak_power_w': dict(zip(names, np.abs(power).max(axis=0).tolist(), strict=True)),
-            'peak_current_a': dict(zip(names, current.max(axis=0).tolist(), strict=True)),
-            'peak_torque_nm': dict(zip(names, plan.peak_torques.tolist(), strict=True)),
-            'peak_base_force_n': float(np.linalg.norm(wrenches[:, :3], axis=1).max()),
-            'peak_base_moment_nm': float(np.linalg.norm(wrenches[:, 3:], axis=1).max()),
-            'min_clearance_m': None if report is None else report.minimum,
-            'min_manipulability_m3': float(np.min(checker.kinematics.manipulability(q)))
-            if checker is not None else None,
-            'warnings': warnings})
-        if leg.payload_event is not None:
-            carrying = leg.payload_event == 'attach'
-    total = {
+    legs = [leg_summary(names, leg) for leg in planned.legs]
+    return {'mission': mission.name, 'start': mission.start, 'joint_names': names,
+            'legs': legs, 'total': mission_total(legs)}
+
+
+def leg_summary(names: list[str], leg: PlannedLeg) -> dict[str, Any]:
+    """One planned leg and its predicted loads, as plain data (per joint: by name)."""
+    loads = leg.loads
+    assert loads is not None, "plan_mission(with_loads=True) predicts every leg's loads"
+
+    def per_joint(values: Any) -> dict[str, float]:
+        return dict(zip(names, np.asarray(values, dtype=float).tolist(), strict=True))
+
+    return {
+        'leg': leg.name, 'route': leg.plan.route.name, 'duration': leg.plan.duration,
+        'payload_event': leg.goal.payload_event,
+        'payload_mass_kg': leg.payload.mass if leg.payload is not None else 0.0,
+        'positive_work_j': per_joint(loads.positive_work),
+        'net_work_j': per_joint(loads.net_work),
+        'peak_power_w': per_joint(loads.peak_power),
+        'peak_current_a': per_joint(loads.peak_current),
+        'peak_torque_nm': per_joint(leg.plan.peak_torques),
+        'peak_base_force_n': loads.peak_base_force,
+        'peak_base_moment_nm': loads.peak_base_moment,
+        'min_clearance_m': loads.min_clearance,
+        'min_manipulability_m3': loads.min_manipulability,
+        'warnings': list(leg.warnings)}
+
+
+def mission_total(legs: list[dict[str, Any]]) -> dict[str, float]:
+    """The whole mission from its legs' summaries: sums of time and work, largest peaks."""
+    return {
         'duration': math.fsum(leg['duration'] for leg in legs),
         'total_positive_work_j': math.fsum(sum(leg['positive_work_j'].values())
                                            for leg in legs),
@@ -196,47 +194,33 @@ def mission_summary(robot: RobotDescription, name: str, duration_scale: float
         'peak_base_force_n': max(leg['peak_base_force_n'] for leg in legs),
         'peak_base_moment_nm': max(leg['peak_base_moment_nm'] for leg in legs),
         'payload_mass_kg': max(leg['payload_mass_kg'] for leg in legs)}
-    return {'mission': mission.name, 'start': mission.start, 'joint_names': names,
-            'legs': legs, 'total': total}
 
 
-def run(args: argparse.Namespace) -> int:
-    robot = robot_from_args(args)
-    if args.mission is not None:
-        if args.scenario or args.start or args.goal:
-            raise CliError('give --mission NAME alone')
-        result = mission_summary(robot, args.mission, args.duration_scale)
-        if args.json:
-            print_json(result)
-            return 0
-        print(f'mission {result["mission"]} from {result["start"]}: {len(result["legs"])} '
-              f'legs, all feasible and clear of the scene (model prediction)')
-        print(f'  {"leg":<34}{"t (s)":>7}{"E+ (J)":>8}{"E net":>8}{"P (W)":>7}{"I (A)":>7}'
-              f'{"F (N)":>7}{"M (N m)":>8}{"clear (m)":>10}{"payload":>8}')
-        for leg in result['legs']:
-            print(f'  {leg["leg"]:<34}{leg["duration"]:>7.0f}'
-                  f'{sum(leg["positive_work_j"].values()):>8.2f}'
-                  f'{sum(leg["net_work_j"].values()):>8.2f}'
-                  f'{max(leg["peak_power_w"].values()):>7.3f}'
-                  f'{max(leg["peak_current_a"].values()):>7.3f}'
-                  f'{leg["peak_base_force_n"]:>7.2f}{leg["peak_base_moment_nm"]:>8.2f}'
-                  f'{leg["min_clearance_m"] or 0.0:>10.4f}{leg["payload_mass_kg"]:>8.3f}')
-            for warning in leg['warnings']:
-                print(f'    warning: {warning}')
-        total = result['total']
-        print(f'  {"total":<34}{total["duration"]:>7.0f}{total["total_positive_work_j"]:>8.2f}'
-              f'{total["total_net_work_j"]:>8.2f}{total["peak_power_w"]:>7.3f}'
-              f'{total["peak_current_a"]:>7.3f}{total["peak_base_force_n"]:>7.2f}'
-              f'{total["peak_base_moment_nm"]:>8.2f}{"":>10}{total["payload_mass_kg"]:>8.3f}')
-        return 0
-    plan = make_plan(robot, args)
-    result = summary(robot, plan, args.deg)
-    rows = write_csv(args.csv, robot, plan, args.deg) if args.csv else None
-    if args.json:
-        if rows is not None:
-            result['csv'] = {'path': args.csv, 'rows': rows}
-        print_json(result)
-        return 0
+def print_mission(result: dict[str, Any]) -> None:
+    """mission_summary's result as a table, one row per leg, warnings under their leg."""
+    print(f'mission {result["mission"]} from {result["start"]}: {len(result["legs"])} '
+          f'legs, all feasible and clear of the scene (model prediction)')
+    print(f'  {"leg":<34}{"t (s)":>7}{"E+ (J)":>8}{"E net":>8}{"P (W)":>7}{"I (A)":>7}'
+          f'{"F (N)":>7}{"M (N m)":>8}{"clear (m)":>10}{"payload":>8}')
+    for leg in result['legs']:
+        print(f'  {leg["leg"]:<34}{leg["duration"]:>7.0f}'
+              f'{sum(leg["positive_work_j"].values()):>8.2f}'
+              f'{sum(leg["net_work_j"].values()):>8.2f}'
+              f'{max(leg["peak_power_w"].values()):>7.3f}'
+              f'{max(leg["peak_current_a"].values()):>7.3f}'
+              f'{leg["peak_base_force_n"]:>7.2f}{leg["peak_base_moment_nm"]:>8.2f}'
+              f'{leg["min_clearance_m"] or 0.0:>10.4f}{leg["payload_mass_kg"]:>8.3f}')
+        for warning in leg['warnings']:
+            print(f'    warning: {warning}')
+    total = result['total']
+    print(f'  {"total":<34}{total["duration"]:>7.0f}{total["total_positive_work_j"]:>8.2f}'
+          f'{total["total_net_work_j"]:>8.2f}{total["peak_power_w"]:>7.3f}'
+          f'{total["peak_current_a"]:>7.3f}{total["peak_base_force_n"]:>7.2f}'
+          f'{total["peak_base_moment_nm"]:>8.2f}{"":>10}{total["payload_mass_kg"]:>8.3f}')
+
+
+def print_plan(robot: RobotDescription, plan: Plan, result: dict[str, Any]) -> None:
+    """summary's result as text: via points, segments, peaks against limits, the verdict."""
     unit = result['angle_unit']
     names = robot.joint_names
     width = max(len(name) for name in names) + 2
@@ -274,6 +258,28 @@ def run(args: argparse.Namespace) -> int:
     (quantity, joint), highest = max(usage.items(), key=lambda item: item[1])
     print(f'feasible: eq. 18, joint limits along the path, speed and torque limits hold '
           f'(highest use: {100.0 * highest:.3g} % of the {joint} {quantity} limit)')
+
+
+def run(args: argparse.Namespace) -> int:
+    robot = robot_from_args(args)
+    if args.mission is not None:
+        if args.scenario or args.start or args.goal:
+            raise CliError('give --mission NAME alone')
+        result = mission_summary(robot, args.mission, args.duration_scale)
+        if args.json:
+            print_json(result)
+        else:
+            print_mission(result)
+        return 0
+    plan = make_plan(robot, args)
+    result = summary(robot, plan, args.deg)
+    rows = write_csv(args.csv, robot, plan, args.deg) if args.csv else None
+    if args.json:
+        if rows is not None:
+            result['csv'] = {'path': args.csv, 'rows': rows}
+        print_json(result)
+        return 0
+    print_plan(robot, plan, result)
     if rows is not None:
         print(f'wrote {rows} samples at {robot.control.rate:g} Hz to {args.csv}')
     return 0
