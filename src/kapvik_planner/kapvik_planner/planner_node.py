@@ -294,9 +294,10 @@ class PlannerNode(Node):
             if goal == running.goal:
                 raise ValueError(f'a motion to {goal!r} is already running')
             return self._plan_preemption(running, goal, duration_scale)
-        start = self._rest().configuration
+        rest = self._rest()
+        start = rest.configuration
         if start is None:
-            raise ValueError(self._rest().reason)
+            raise ValueError(rest.reason)
         if start == goal:
             raise ValueError(f'the arm is already at {goal!r}')
         if prepared is not None and (prepared.route.start, prepared.route.goal) == (start, goal):
