@@ -53,7 +53,7 @@ __all__ = ['LegGoal', 'LegLoads', 'MissionPlan', 'PlannedLeg', 'carried_sample',
 class LegGoal:
     """A leg resolved to joint positions: where it starts and ends, and their names."""
 
-    start: str                    # the names of both ends (a configuration's, for now)
+    start: str                    # the names of both ends: named configurations here
     goal: str
     start_positions: FloatArray   # rad, in description order
     goal_positions: FloatArray
