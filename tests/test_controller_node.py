@@ -241,8 +241,19 @@ def test_gains_change_at_runtime_and_bad_values_are_refused(robot, ros_context):
     assert node.set_parameters([Parameter('kp', value=64.0)])[0].successful
     assert node.controller.kp == pytest.approx(np.full(4, 64.0))
     assert not node.set_parameters([Parameter('kv', value=-1.0)])[0].successful
+    assert not node.set_parameters([Parameter('kp', value=math.nan)])[0].successful
     assert node.controller.kv == pytest.approx(np.full(4, robot.control.kv))
+    assert node.controller.kp == pytest.approx(np.full(4, 64.0))
     assert not node.set_parameters([Parameter('mode', value='realtime')])[0].successful
+    assert node.set_parameters([Parameter('friction_compensation', value=False)])[0].successful
+    assert node.controller.friction_compensation is False
+
+
+def test_an_unknown_trigger_is_refused_naming_the_choices(ros_context):
+    with pytest.raises(ValueError, match="realtime_trigger must be one of 'arrival', 'timer', "
+                       "got 'poll'"):
+        ControllerNode(context=ros_context, parameter_overrides=[
+            Parameter('mode', value='realtime'), Parameter('realtime_trigger', value='poll')])
 
 
 def test_realtime_runs_on_its_timer_and_flags_stale_measurements(robot, ros_context):

@@ -247,6 +247,9 @@ def test_node_realtime_samples_the_latest_state_on_its_timer(robot, ros_context)
     assert stamps.count(last_state) <= SILENT_PLANT_PERIODS + 1
 
 
-def test_node_refuses_an_unknown_mode(robot, ros_context):
-    with pytest.raises(ValueError, match='mode'):
+def test_node_refuses_an_unknown_mode_or_trigger(robot, ros_context):
+    with pytest.raises(ValueError, match="mode must be one of 'lockstep', 'realtime'"):
         EncoderNode(context=ros_context, parameter_overrides=[Parameter('mode', value='fast')])
+    with pytest.raises(ValueError, match="realtime_trigger must be one of 'arrival', 'timer'"):
+        EncoderNode(context=ros_context, parameter_overrides=[
+            Parameter('mode', value='realtime'), Parameter('realtime_trigger', value='poll')])

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 import contextlib
+from dataclasses import dataclass
 import importlib
 import math
 import pathlib
@@ -23,12 +24,17 @@ from kapvik_common.parameters import (
     AtStartUp,
     FromDescription,
     NodeParameters,
+    ParameterError,
     ParameterSpec,
     declare_parameters,
+    declare_values,
     format_value,
+    markdown_table,
     params_file_overrides,
+    params_file_text,
     params_file_values,
     read_params_file,
+    typed_values,
 )
 from ros_helpers import shutdown_executors_of
 
@@ -197,17 +203,114 @@ def test_declare_parameters_applies_types_ranges_and_read_only(ros_context: Any,
         ParameterSpec('names', 'string[]', [], 'some names'),
         ParameterSpec('count', 'integer', 3, 'a count', (1, 5)),
         ParameterSpec('where', 'string', AtStartUp(lambda: '/tmp', 'the host'), 'a path'),
+        ParameterSpec('shape', 'string', 'round', 'a shape', read_only=False,
+                      choices=('round', 'square')),
+        ParameterSpec('offset', 'double', 0.0, 'an offset without a range', read_only=False),
     ))
     node = rclpy.create_node('spec_node', context=ros_context, parameter_overrides=[
         Parameter('count', value=4)])
     values = declare_parameters(node, table, robot)
-    assert values == {'gain': robot.control.kp, 'names': [], 'count': 4, 'where': '/tmp'}
+    assert values == {'gain': robot.control.kp, 'names': [], 'count': 4, 'where': '/tmp',
+                      'shape': 'round', 'offset': 0.0}
     assert node.set_parameters([Parameter('gain', value=2.0)])[0].successful
     assert not node.set_parameters([Parameter('gain', value=-1.0)])[0].successful  # range
     assert not node.set_parameters([Parameter('count', value=2)])[0].successful  # read-only
     assert not node.set_parameters([Parameter('gain', value='high')])[0].successful  # type
+    assert node.set_parameters([Parameter('shape', value='square')])[0].successful
+    refused = node.set_parameters([Parameter('shape', value='oval')])[0]
+    assert not refused.successful
+    assert refused.reason == "shape must be one of 'round', 'square', got 'oval'"
+    refused = node.set_parameters([Parameter('offset', value=math.inf)])[0]
+    assert (refused.successful, refused.reason) == (False, 'offset must be finite, got inf')
+    assert node.get_parameter('shape').value == 'square'
+    assert node.get_parameter('offset').value == 0.0
     with pytest.raises(ValueError, match='description'):
         table['gain'].resolve_default(None)
+
+
+def test_a_value_outside_the_choices_is_refused_at_declaration(ros_context: Any) -> None:
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    table = NodeParameters('spec_node', 'none', (
+        ParameterSpec('shape', 'string', 'round', 'a shape', choices=('round', 'square')),))
+    node = rclpy.create_node('spec_node', context=ros_context, parameter_overrides=[
+        Parameter('shape', value='oval')])
+    with pytest.raises(ParameterError, match="shape must be one of 'round', 'square', got "
+                       "'oval'"):
+        declare_parameters(node, table)
+
+
+def test_spec_checks_type_range_choices_and_finiteness() -> None:
+    ratio = ParameterSpec('ratio', 'double', 0.5, 'a ratio', (0.0, 1.0))
+    ratio.check(1)                       # an integer is a double's value
+    ratio.check(1.0 + 1e-9)              # within rclpy's tolerance of the bound
+    for value, message in ((1.1, r'within \[0, 1\], got 1.1'), (math.nan, 'finite'),
+                           (True, 'of type double'), ('0.5', 'of type double')):
+        with pytest.raises(ParameterError, match=message):
+            ratio.check(value)
+    counts = ParameterSpec('counts', 'integer[]', [], 'counts')
+    counts.check([0, 9])
+    with pytest.raises(ParameterError, match="counts must be of type integer.*, got 'x'"):
+        counts.check([1, 'x'])
+    with pytest.raises(ParameterError, match='array'):
+        counts.check(3)
+    factors = ParameterSpec('factors', 'double[]', [], 'factors')
+    with pytest.raises(ParameterError, match='factors must be finite'):
+        factors.check([1.0, math.inf])
+    with pytest.raises(ParameterError, match="mode must be one of 'a', 'b', got 'c'"):
+        ParameterSpec('mode', 'string', 'c', 'a mode', choices=('a', 'b'))   # the default
+    with pytest.raises(ValueError, match='only string parameters have choices'):
+        ParameterSpec('count', 'integer', 1, 'a count', choices=('1',))
+    with pytest.raises(ParameterError, match='within'):
+        ParameterSpec('count', 'integer', 7, 'a count', (0, 5))
+
+
+def test_every_spec_with_choices_says_so_in_its_docs_and_params_file(robot: Any) -> None:
+    with_choices = [(table, spec) for table in TABLES.values() for spec in table.specs
+                    if spec.choices]
+    assert {(table.node, spec.name) for table, spec in with_choices} >= {
+        ('plant_node', 'mode'), ('encoder_node', 'mode'), ('encoder_node', 'realtime_trigger'),
+        ('controller_node', 'mode'), ('controller_node', 'realtime_trigger'),
+        ('recorder_node', 'compression')}
+    for table, spec in with_choices:
+        choices = ', '.join(f"'{choice}'" for choice in spec.choices)
+        assert f'one of {choices}' in markdown_table(table, robot), spec.name
+        assert f'one of {choices}' in params_file_text(table, robot, 'test')
+
+
+@dataclass(frozen=True)
+class SpecValues:
+    gain: float
+    names: tuple[str, ...]
+
+
+def test_typed_values_match_the_table_or_refuse() -> None:
+    table = NodeParameters('spec_node', 'none', (
+        ParameterSpec('gain', 'double', 1.0, 'a gain'),
+        ParameterSpec('names', 'string[]', [], 'some names')))
+    values = typed_values(table, {'gain': 2.0, 'names': ['a', 'b']}, SpecValues)
+    assert values == SpecValues(gain=2.0, names=('a', 'b'))
+    other = NodeParameters('spec_node', 'none', (
+        ParameterSpec('gain', 'integer', 1, 'a gain'),
+        ParameterSpec('names', 'string[]', [], 'some names'),
+        ParameterSpec('extra', 'bool', False, 'one more')))
+    with pytest.raises(TypeError, match='SpecValues does not match the parameters of '
+                       'spec_node: extra, gain'):
+        typed_values(other, {'gain': 2, 'names': [], 'extra': False}, SpecValues)
+
+
+def test_declare_values_returns_the_typed_values(ros_context: Any) -> None:
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from kapvik_recording.recorder_parameters import RECORDER_PARAMETERS, RecorderValues
+
+    node = rclpy.create_node('recorder_node', context=ros_context, parameter_overrides=[
+        Parameter('topics', value=['/a', '/b']), Parameter('compression', value='lz4')])
+    values = declare_values(node, RECORDER_PARAMETERS, RecorderValues)
+    assert (values.topics, values.compression, values.chunk_size) == (
+        ('/a', '/b'), 'lz4', RECORDER_PARAMETERS['chunk_size'].default)
 
 
 def test_spec_tables_load_without_rclpy() -> None:

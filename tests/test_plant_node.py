@@ -68,6 +68,12 @@ def make_graph(robot, ros_context, mode='lockstep', answer=True, **parameters):
     return plant, ring, executor
 
 
+def test_an_unknown_mode_is_refused_naming_the_choices(ros_context):
+    with pytest.raises(ValueError, match="mode must be one of 'lockstep', 'realtime', got "
+                       "'fast'"):
+        PlantNode(context=ros_context, parameter_overrides=[Parameter('mode', value='fast')])
+
+
 def test_lockstep_advances_one_period_per_command_and_holds(robot, ros_context):
     plant, ring, executor = make_graph(robot, ros_context, initial_configuration='navigation')
     assert spin_until(executor, lambda: len(ring.states) >= 201, 20.0)

@@ -315,10 +315,12 @@ def test_topic_list_and_exclude(ros_context: Any, tmp_path: pathlib.Path, robot:
 
 
 def test_bad_parameters_are_refused(ros_context: Any, tmp_path: pathlib.Path) -> None:
-    from kapvik_recording.bag_writer import BagError
+    from kapvik_common.parameters import ParameterError
 
-    with pytest.raises(BagError, match='compression'):
+    with pytest.raises(ParameterError, match="compression must be one of 'zstd', 'lz4', "
+                       "'none', got 'rar'"):
         recorder(ros_context, tmp_path / 'x', compression='rar')
+    assert not (tmp_path / 'x').exists()   # refused before a bag was opened
 
 
 # -- as a process -----------------------------------------------------------------------------

@@ -7,7 +7,6 @@
   <maintainer email="maintainers@kapvik-arm.org">Kapvik arm maintainers</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>kapvik_common</exec_depend>
   <exec_depend>kapvik_description</exec_depend>
   <exec_depend>kapvik_dynamics</exec_depend>

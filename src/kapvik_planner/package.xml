@@ -9,7 +9,6 @@
 
   <exec_depend>action_msgs</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>kapvik_common</exec_depend>
   <exec_depend>kapvik_description</exec_depend>
   <exec_depend>kapvik_dynamics</exec_depend>

@@ -1,12 +1,14 @@
 """One table of parameter specs per node drives its declarations, its docs and its params file.
 
 The idea of PickNik's generate_parameter_library (not on PyPI): a node's parameters are
-listed once, as ParameterSpec rows (name, type, default, range, read-only, description), in
-a `<node>_parameters.py` beside the node. From that table
+listed once, as ParameterSpec rows (name, type, default, range or choices, read-only,
+description), in a `<node>_parameters.py` beside the node. From that table
 - declare_parameters() declares them on the node (ParameterDescriptor with type,
-  description, range and read_only) and returns their values;
-- tools/node_docs.py (`make docs`) writes the README's parameter tables and the
-  `config/<node>.params.yaml` defaults that ship with each package.
+  description, range and read_only), checks every value against its spec (type, range,
+  choices, finite), keeps checking every later change the same way (an on-set callback),
+  and returns the values; declare_values() returns them as a typed dataclass;
+- tools/node_docs.py (`make docs`) writes the parameter tables of docs/nodes/<node>.md and
+  the `config/<node>.params.yaml` defaults that ship with each package.
 
 A default may come from the robot description (kapvik.yaml: gravity, control rate, gains,
 encoder noise): FromDescription resolves it from the node's RobotDescription, and the docs
@@ -24,12 +26,16 @@ the nodes' parameter_overrides.
 
 from __future__ import annotations
 
+import array
+import builtins
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
+import math
 import os
 import pathlib
 import re
-from typing import Any
+import typing
+from typing import Any, TypeVar
 
 # Parameter types as `ros2 param describe` names them, and the Python type of their values.
 SCALAR_TYPES: dict[str, type] = {'bool': bool, 'integer': int, 'double': float,
@@ -37,6 +43,13 @@ SCALAR_TYPES: dict[str, type] = {'bool': bool, 'integer': int, 'double': float,
 TYPES = tuple(SCALAR_TYPES) + tuple(f'{name}[]' for name in SCALAR_TYPES)
 ALL_NODES = '/**'   # the params-file key that applies to every node
 DOC_DIGITS = 12     # significant digits of the defaults in the docs and params files
+# rclpy's Node.PARAM_REL_TOL: a double this close to a bound of its range is within it.
+RANGE_REL_TOL = 1e-6
+ValuesType = TypeVar('ValuesType')
+
+
+class ParameterError(ValueError):
+    """A value that a parameter's spec refuses; the message names the parameter."""
 
 
 @dataclass(frozen=True)
@@ -59,7 +72,8 @@ class AtStartUp:
 
 @dataclass(frozen=True)
 class ParameterSpec:
-    """One parameter of a node. read_only parameters can only be set at start-up."""
+    """One parameter of a node. read_only parameters can only be set at start-up; a string
+    parameter with choices takes one of them and nothing else."""
 
     name: str
     type: str                    # one of TYPES
@@ -67,21 +81,58 @@ class ParameterSpec:
     description: str
     range: tuple[float, float] | None = None   # inclusive, integer and double only
     read_only: bool = True
+    choices: tuple[str, ...] = ()              # string only
 
     def __post_init__(self) -> None:
         if self.type not in TYPES:
             raise ValueError(f'{self.name}: type must be one of {TYPES}, got {self.type!r}')
         if self.range is not None and self.type not in ('integer', 'double'):
             raise ValueError(f'{self.name}: only integer and double parameters have a range')
+        if self.choices and self.type != 'string':
+            raise ValueError(f'{self.name}: only string parameters have choices')
+        if not isinstance(self.default, (FromDescription, AtStartUp)):
+            self.check(self._coerce(self.default))
+
+    def check(self, value: Any) -> None:
+        """Raise ParameterError when value is not of this parameter's type, not finite, out
+        of its range or not one of its choices (each element of an array)."""
+        if not self.is_array:
+            self._check_element(value)
+            return
+        if not isinstance(value, (list, tuple, array.array)):
+            raise ParameterError(f'{self.name} must be an array ({self.type}), got {value!r}')
+        for element in value:
+            self._check_element(element)
+
+    def _check_element(self, value: Any) -> None:
+        kind = self.element_type
+        accepted = (int, float) if kind is float else kind
+        if not isinstance(value, accepted) or (isinstance(value, bool) and kind is not bool):
+            raise ParameterError(f'{self.name} must be of type {self.type}, got {value!r}')
+        if kind is float and not math.isfinite(value):
+            raise ParameterError(f'{self.name} must be finite, got {value!r}')
+        if self.range is not None and not _within(value, self.range):
+            raise ParameterError(f'{self.name} must be within {describe_range(self)}, '
+                                 f'got {value!r}')
+        if self.choices and value not in self.choices:
+            raise ParameterError(f'{self.name} must be one of {describe_choices(self)}, '
+                                 f'got {value!r}')
 
     @property
     def is_array(self) -> bool:
         return self.type.endswith('[]')
 
     @property
-    def element_type(self) -> Callable[[Any], Any]:
+    def element_type(self) -> builtins.type[Any]:   # `type` is a field here
         """The Python type of the value (of each element of an array)."""
         return SCALAR_TYPES[self.type.removesuffix('[]')]
+
+    @property
+    def value_type(self) -> Any:
+        """The type of a typed value (declare_values): the element type, tuple[it, ...] for
+        an array."""
+        kind = self.element_type
+        return tuple[kind, ...] if self.is_array else kind  # type: ignore[valid-type]
 
     @property
     def host_dependent(self) -> bool:
@@ -97,13 +148,21 @@ class ParameterSpec:
             default = default.resolve(robot)
         elif isinstance(default, AtStartUp):
             default = default.resolve()
-        return self._coerce(default)
+        value = self._coerce(default)
+        self.check(value)
+        return value
 
     def _coerce(self, value: Any) -> Any:
         convert = self.element_type
         if self.is_array:
             return [convert(item) for item in value]
         return convert(value)
+
+
+def _within(value: float, bounds: tuple[float, float]) -> bool:
+    low, high = bounds
+    return low <= value <= high or any(math.isclose(value, bound, rel_tol=RANGE_REL_TOL)
+                                       for bound in bounds)
 
 
 @dataclass(frozen=True)
@@ -158,7 +217,11 @@ def descriptor(spec: ParameterSpec) -> Any:
 
 def declare_parameters(node: Any, parameters: NodeParameters, robot: Any = None
                        ) -> dict[str, Any]:
-    """Declare every parameter of the table on node; their values (overrides applied)."""
+    """Declare every parameter of the table on node; their values (overrides applied).
+
+    A value its spec refuses raises ParameterError; from then on every change is checked the
+    same way (refuse_invalid_changes). A node's reactions to a change belong in a post-set
+    callback (add_post_set_parameters_callback), which runs only after the checks passed."""
     values: dict[str, Any] = {}
     for spec in parameters.specs:
         default = spec.resolve_default(robot)
@@ -167,8 +230,49 @@ def declare_parameters(node: Any, parameters: NodeParameters, robot: Any = None
         value = node.declare_parameter(spec.name, declared, descriptor(spec)).value
         if spec.is_array:
             value = [] if value is None else list(value)   # rclpy gives array.array too
+        spec.check(value)
         values[spec.name] = value
+    refuse_invalid_changes(node, parameters)
     return values
+
+
+def declare_values(node: Any, parameters: NodeParameters, values_type: type[ValuesType],
+                   robot: Any = None) -> ValuesType:
+    """declare_parameters, the values as values_type (typed_values)."""
+    return typed_values(parameters, declare_parameters(node, parameters, robot), values_type)
+
+
+def typed_values(parameters: NodeParameters, values: Mapping[str, Any],
+                 values_type: type[ValuesType]) -> ValuesType:
+    """values as values_type: a (frozen) dataclass with one field per parameter of the
+    table, named as the parameter and annotated with its value_type (arrays as tuples).
+    A values_type that does not match the table raises TypeError."""
+    hints = typing.get_type_hints(values_type)
+    expected = {spec.name: spec.value_type for spec in parameters.specs}
+    if hints != expected:
+        differ = sorted(name for name in hints.keys() | expected.keys()
+                        if hints.get(name) != expected.get(name))
+        raise TypeError(f'{values_type.__name__} does not match the parameters of '
+                        f'{parameters.node}: {", ".join(differ)}')
+    return values_type(**{name: tuple(value) if parameters[name].is_array else value
+                          for name, value in values.items()})
+
+
+def refuse_invalid_changes(node: Any, parameters: NodeParameters) -> None:
+    """Refuse (with the spec's message) every change of a parameter of the table that its
+    spec refuses: type, range, choices, finiteness. declare_parameters registers it."""
+    from rcl_interfaces.msg import SetParametersResult
+
+    def check(changes: list[Any]) -> Any:
+        for change in changes:
+            if change.name in parameters.names:
+                try:
+                    parameters[change.name].check(change.value)
+                except ParameterError as error:
+                    return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(check)
 
 
 def _parameter_type(spec: ParameterSpec) -> Any:
@@ -214,6 +318,16 @@ def describe_range(spec: ParameterSpec) -> str:
     return f'[{int(low)}, {int(high)}]'
 
 
+def describe_choices(spec: ParameterSpec) -> str:
+    return ', '.join(format_value(choice) for choice in spec.choices)
+
+
+def describe_limits(spec: ParameterSpec) -> list[str]:
+    """The range and the choices of a spec as the docs write them (none, one or both)."""
+    return ([describe_range(spec)] if spec.range else []) + \
+        ([f'one of {describe_choices(spec)}'] if spec.choices else [])
+
+
 def describe_default(spec: ParameterSpec, robot: Any) -> str:
     """The default column of the docs: the value, and where it comes from."""
     default = spec.default
@@ -226,11 +340,11 @@ def describe_default(spec: ParameterSpec, robot: Any) -> str:
 
 
 def markdown_table(parameters: NodeParameters, robot: Any) -> str:
-    """The README table of a node's parameters."""
+    """The docs' table of a node's parameters."""
     rows = ['| parameter | type | meaning | default |', '|---|---|---|---|']
     for spec in parameters.specs:
         kind = spec.type + (', ro' if spec.read_only else '')
-        meaning = spec.description + (f', {describe_range(spec)}' if spec.range else '')
+        meaning = ', '.join([spec.description, *describe_limits(spec)])
         meaning = meaning.replace('|', r'\|')   # a table cell
         rows.append(f'| `{spec.name}` | {kind} | {meaning} | {describe_default(spec, robot)} |')
     return '\n'.join(rows) + '\n'
@@ -251,8 +365,7 @@ def params_file_text(parameters: NodeParameters, robot: Any, generator: str) -> 
     lines.append(f'{parameters.node}:')
     body: list[str] = []
     for spec in parameters.specs:
-        notes = [spec.type, *([describe_range(spec)] if spec.range else []),
-                 *(['read-only'] if spec.read_only else [])]
+        notes = [spec.type, *describe_limits(spec), *(['read-only'] if spec.read_only else [])]
         if isinstance(spec.default, FromDescription):
             notes.append(f'from the description: {spec.default.source}')
         body += comment(f'{spec.description} ({", ".join(notes)})', '    ')

@@ -31,6 +31,9 @@ from typing import Any
 
 from kapvik_common.parameters import ParameterSpec
 
+MODES = ('lockstep', 'realtime')   # the `mode` of the loop nodes
+# realtime: a loop node answers each message as it arrives, or runs on a timer of its own
+REALTIME_TRIGGERS = ('arrival', 'timer')
 ROS2_CONTROL_PRIORITY = 50   # the controller manager's SCHED_FIFO priority
 IDLE_GARBAGE = 1000          # containers allocated since the last collection worth one
 MCL_CURRENT, MCL_FUTURE = 1, 2   # <sys/mman.h> on Linux
@@ -46,6 +49,16 @@ REALTIME_PARAMETERS: tuple[ParameterSpec, ...] = (
                   'realtime: lock the process memory (mlockall), as ros2_control does by '
                   'default; off here because tests run many nodes'),
 )
+
+
+@dataclass(frozen=True)
+class RealtimeValues:
+    """The values of REALTIME_PARAMETERS, typed: the base of a loop node's typed values
+    (kapvik_common.parameters.declare_values)."""
+
+    realtime_priority: int
+    cpu_affinity: tuple[int, ...]
+    lock_memory: bool
 
 
 @dataclass(frozen=True)

@@ -4,10 +4,10 @@
 controller_node:
   ros__parameters:
     # 'lockstep': a command per reading; 'realtime': on the wall clock, see `realtime_trigger`
-    #   (string, read-only)
+    #   (string, one of 'lockstep', 'realtime', read-only)
     mode: 'lockstep'
     # realtime: 'arrival': a command per reading as it arrives, in phase with the plant; 'timer': a
-    #   timer at `rate` on the latest reading (string, read-only)
+    #   timer at `rate` on the latest reading (string, one of 'arrival', 'timer', read-only)
     realtime_trigger: 'arrival'
     # control rate (Hz); also the period the estimator assumes between readings (double, [1, 1000],
     #   read-only, from the description: `control.rate`)

@@ -49,7 +49,6 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -58,13 +57,17 @@ from trajectory_msgs.msg import JointTrajectory
 from kapvik_common import intra_process
 from kapvik_common.joint_state_io import JointStateMessages, read_joint_vector
 from kapvik_common.node_main import run_node
-from kapvik_common.parameters import declare_parameters
+from kapvik_common.parameters import declare_values
 from kapvik_common.qos import LATCHED_QOS, LOOP_QOS
 from kapvik_common.realtime import HEAP, IDLE_GARBAGE
 from kapvik_common.stamps import NANOSECONDS, nanoseconds
 from kapvik_common.trajectory_io import TrajectoryArrays, trajectory_arrays
 from kapvik_controller.control_law import ComputedTorqueController, ControlOutput
-from kapvik_controller.controller_parameters import CONTROLLER_PARAMETERS, ESTIMATOR_TUNING
+from kapvik_controller.controller_parameters import (
+    CONTROLLER_PARAMETERS,
+    ESTIMATOR_TUNING,
+    ControllerValues,
+)
 from kapvik_controller.estimator import JointStateEstimator
 from kapvik_controller.reference import InterpolatedTrajectory, Reference
 from kapvik_description import load_description
@@ -75,8 +78,6 @@ from kapvik_interfaces.msg import Payload as PayloadMsg
 
 FloatArray = npt.NDArray[np.float64]
 
-MODES = ('lockstep', 'realtime')
-TRIGGERS = ('arrival', 'timer')
 LOG_THROTTLE = 1.0           # s between repeated warnings
 
 
@@ -90,25 +91,20 @@ class ControllerNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(CONTROLLER_PARAMETERS.node, **kwargs)
         self.robot = robot = load_description()
-        values = declare_parameters(self, CONTROLLER_PARAMETERS, robot)
-        self.mode = values['mode']
-        if self.mode not in MODES:
-            raise ValueError(f'mode must be one of {MODES}, got {self.mode!r}')
-        self.rate = values['rate']
-        if values['realtime_trigger'] not in TRIGGERS:
-            raise ValueError(f'realtime_trigger must be one of {TRIGGERS}, got '
-                             f"{values['realtime_trigger']!r}")
-        self.on_arrival = self.mode == 'lockstep' or values['realtime_trigger'] == 'arrival'
-        kp, kv = values['kp'], values['kv']
-        friction = values['friction_compensation']
-        disturbance = values['disturbance_compensation']
-        mass_scale = values['mass_scale']
-        self.future_tolerance = values['future_tolerance']
-        self.late_trajectory_tolerance = values['late_trajectory_tolerance']
-        tuning = {keyword: values[name] for name, keyword in ESTIMATOR_TUNING.items()}
-        smoothing = values['friction_smoothing_velocity']
-        hold_deadband_deg = values['hold_deadband_deg']
-        self.add_on_set_parameters_callback(self._check_parameters)
+        values = declare_values(self, CONTROLLER_PARAMETERS, ControllerValues, robot)
+        self.mode = values.mode
+        self.rate = values.rate
+        self.on_arrival = self.mode == 'lockstep' or values.realtime_trigger == 'arrival'
+        kp, kv = values.kp, values.kv
+        friction = values.friction_compensation
+        disturbance = values.disturbance_compensation
+        mass_scale = values.mass_scale
+        self.future_tolerance = values.future_tolerance
+        self.late_trajectory_tolerance = values.late_trajectory_tolerance
+        tuning = {keyword: getattr(values, name) for name, keyword in ESTIMATOR_TUNING.items()}
+        smoothing = values.friction_smoothing_velocity
+        hold_deadband_deg = values.hold_deadband_deg
+        self.add_post_set_parameters_callback(self._apply_parameters)
 
         estimator = JointStateEstimator(robot.dof, 1.0 / self.rate, robot.encoder_noise_stddev,
                                         **tuning)
@@ -140,7 +136,7 @@ class ControllerNode(Node):
                                  LATCHED_QOS)
         if not self.on_arrival:
             self.timer = self.create_timer(1.0 / self.rate, self.on_timer)
-        if values['payload_feedforward']:
+        if values.payload_feedforward:
             self.create_subscription(PayloadMsg, 'plant/payload', self.on_payload, LATCHED_QOS)
         self.get_logger().info(
             f'{self.mode} computed torque at {self.rate:g} Hz: kp {kp:g}, kv {kv:g}, '
@@ -167,14 +163,9 @@ class ControllerNode(Node):
                                                     if payload else 'none'))
 
     # -- parameters ------------------------------------------------------------------------
-    def _check_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        """kp, kv and the compensation switches may change while running."""
-        for parameter in parameters:
-            if parameter.name in ('kp', 'kv') and not (
-                    isinstance(parameter.value, float) and math.isfinite(parameter.value)
-                    and parameter.value >= 0.0):
-                return SetParametersResult(successful=False,
-                                           reason=f'{parameter.name} must be finite and >= 0')
+    def _apply_parameters(self, parameters: list[Parameter]) -> None:
+        """kp, kv and the compensation switches may change while running (their specs have
+        checked the new values before this runs)."""
         gains = {'kp': self.controller.kp, 'kv': self.controller.kv}
         for parameter in parameters:
             if parameter.name in gains:
@@ -184,7 +175,6 @@ class ControllerNode(Node):
             elif parameter.name == 'disturbance_compensation':
                 self.controller.disturbance_compensation = bool(parameter.value)
         self.controller.set_gains(gains['kp'], gains['kv'])
-        return SetParametersResult(successful=True)
 
     # -- inputs ----------------------------------------------------------------------------
     def on_trajectory(self, msg: JointTrajectory) -> None:

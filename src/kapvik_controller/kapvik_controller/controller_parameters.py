@@ -4,10 +4,11 @@ Only the gains and the compensation switches may change while the node runs."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import math
 
 from kapvik_common.parameters import FromDescription, NodeParameters, ParameterSpec
-from kapvik_common.realtime import REALTIME_PARAMETERS
+from kapvik_common.realtime import MODES, REALTIME_PARAMETERS, REALTIME_TRIGGERS, RealtimeValues
 from kapvik_controller import estimator
 from kapvik_controller.control_law import (
     DEFAULT_FRICTION_SMOOTHING_VELOCITY,
@@ -17,10 +18,11 @@ from kapvik_controller.control_law import (
 CONTROLLER_PARAMETERS = NodeParameters('controller_node', 'kapvik_controller', (
     ParameterSpec('mode', 'string', 'lockstep',
                   "'lockstep': a command per reading; 'realtime': on the wall clock, see "
-                  '`realtime_trigger`'),
+                  '`realtime_trigger`', choices=MODES),
     ParameterSpec('realtime_trigger', 'string', 'arrival',
                   "realtime: 'arrival': a command per reading as it arrives, in phase with "
-                  "the plant; 'timer': a timer at `rate` on the latest reading"),
+                  "the plant; 'timer': a timer at `rate` on the latest reading",
+                  choices=REALTIME_TRIGGERS),
     ParameterSpec('rate', 'double', FromDescription(lambda robot: robot.control.rate,
                                                     '`control.rate`'),
                   'control rate (Hz); also the period the estimator assumes between readings',
@@ -69,6 +71,32 @@ CONTROLLER_PARAMETERS = NodeParameters('controller_node', 'kapvik_controller', (
                   "the controller's model is the empty arm; the payload is a disturbance)"),
     *REALTIME_PARAMETERS,
 ))
+
+
+
+@dataclass(frozen=True)
+class ControllerValues(RealtimeValues):
+    """The values of CONTROLLER_PARAMETERS, typed (kapvik_common.parameters.declare_values)."""
+
+    mode: str
+    realtime_trigger: str
+    rate: float
+    kp: float
+    kv: float
+    friction_compensation: bool
+    disturbance_compensation: bool
+    mass_scale: float
+    future_tolerance: float
+    late_trajectory_tolerance: float
+    acceleration_noise: float
+    disturbance_drift: float
+    held_acceleration_noise: float
+    breakaway_disturbance_stddev: float
+    rest_drift: float
+    friction_smoothing_velocity: float
+    hold_deadband_deg: float
+    payload_feedforward: bool
+
 
 # The estimator's keyword for each estimator parameter.
 ESTIMATOR_TUNING = {

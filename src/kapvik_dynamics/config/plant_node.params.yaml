@@ -3,7 +3,8 @@
 #   `kapvik sim --params-file FILE`.
 plant_node:
   ros__parameters:
-    # 'lockstep' (the plant owns /clock) or 'realtime' (string, read-only)
+    # 'lockstep': the plant owns /clock and advances one control_period per command; 'realtime': a
+    #   wall timer of period control_period (string, one of 'lockstep', 'realtime', read-only)
     mode: 'lockstep'
     # named configuration the arm starts at (string, read-only)
     initial_configuration: 'stowage'
@@ -56,8 +57,8 @@ plant_node:
     #   /effort_command: a stray second controller (bool, read-only)
     exclusive_command: false
     # publish /plant/power (kapvik_interfaces/JointPower) and /arm/base_wrench
-    #   (geometry_msgs/WrenchStamped) every control period; about 0.15 ms of a lockstep tick (two
-    #   messages more), so off unless asked for (kapvik sim: missions, --loads) (bool, read-only)
+    #   (geometry_msgs/WrenchStamped) every control period; two messages more per period, so off
+    #   unless asked for (kapvik sim: missions, --loads) (bool, read-only)
     publish_loads: false
     # realtime: SCHED_FIFO priority of the process threads (ros2_control: 50); where not permitted,
     #   one warning and the default scheduler; 0: off (integer, [0, 99], read-only)

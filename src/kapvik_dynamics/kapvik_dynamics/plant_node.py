@@ -81,8 +81,6 @@ class PlantNode(Node):
         robot = self.robot
         values = declare_parameters(self, PLANT_PARAMETERS, robot)
         self.mode = values['mode']
-        if self.mode not in ('lockstep', 'realtime'):
-            raise ValueError(f"mode must be 'lockstep' or 'realtime', got {self.mode!r}")
         initial_name = values['initial_configuration']
         initial_positions = values['initial_positions']
         step = values['step']

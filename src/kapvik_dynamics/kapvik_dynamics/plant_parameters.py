@@ -4,11 +4,12 @@ from (kapvik_common.parameters). No rclpy here, so the table loads without ROS."
 from __future__ import annotations
 
 from kapvik_common.parameters import FromDescription, NodeParameters, ParameterSpec
-from kapvik_common.realtime import REALTIME_PARAMETERS
+from kapvik_common.realtime import MODES, REALTIME_PARAMETERS
 
 PLANT_PARAMETERS = NodeParameters('plant_node', 'kapvik_dynamics', (
     ParameterSpec('mode', 'string', 'lockstep',
-                  "'lockstep' (the plant owns /clock) or 'realtime'"),
+                  "'lockstep': the plant owns /clock and advances one control_period per "
+                  "command; 'realtime': a wall timer of period control_period", choices=MODES),
     ParameterSpec('initial_configuration', 'string', 'stowage',
                   'named configuration the arm starts at'),
     ParameterSpec('initial_positions', 'double[]', [],
@@ -63,8 +64,7 @@ PLANT_PARAMETERS = NodeParameters('plant_node', 'kapvik_dynamics', (
                   'node publishes /effort_command: a stray second controller'),
     ParameterSpec('publish_loads', 'bool', False,
                   'publish /plant/power (kapvik_interfaces/JointPower) and /arm/base_wrench '
-                  '(geometry_msgs/WrenchStamped) every control period; about 0.15 ms of a '
-                  'lockstep tick (two messages more), so off unless asked for (kapvik sim: '
-                  'missions, --loads)'),
+                  '(geometry_msgs/WrenchStamped) every control period; two messages more '
+                  'per period, so off unless asked for (kapvik sim: missions, --loads)'),
     *REALTIME_PARAMETERS,
 ))

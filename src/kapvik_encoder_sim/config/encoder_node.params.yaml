@@ -4,10 +4,11 @@
 encoder_node:
   ros__parameters:
     # 'lockstep': one reading per true state; 'realtime': on the wall clock, see `realtime_trigger`
-    #   (string, read-only)
+    #   (string, one of 'lockstep', 'realtime', read-only)
     mode: 'lockstep'
     # realtime: 'arrival': one reading per true state as it arrives, in phase with the plant;
-    #   'timer': a timer at `rate` samples the latest (string, read-only)
+    #   'timer': a timer at `rate` samples the latest (string, one of 'arrival', 'timer',
+    #   read-only)
     realtime_trigger: 'arrival'
     # seed of the noise and dropout streams (a run with the same seed reads the same noise)
     #   (integer, [0, 2147483647], read-only)

@@ -35,16 +35,14 @@ from sensor_msgs.msg import JointState
 from kapvik_common import intra_process
 from kapvik_common.joint_state_io import JointStateMessages, read_joint_vector
 from kapvik_common.node_main import run_node
-from kapvik_common.parameters import declare_parameters
+from kapvik_common.parameters import declare_values
 from kapvik_common.qos import LOOP_QOS
 from kapvik_common.realtime import HEAP, IDLE_GARBAGE
 from kapvik_common.stamps import NANOSECONDS
 from kapvik_description import load_description
 from kapvik_encoder_sim.encoder_model import EncoderModel
-from kapvik_encoder_sim.encoder_parameters import ENCODER_PARAMETERS
+from kapvik_encoder_sim.encoder_parameters import ENCODER_PARAMETERS, EncoderValues
 
-MODES = ('lockstep', 'realtime')
-TRIGGERS = ('arrival', 'timer')
 SILENT_PLANT_PERIODS = 3.0     # realtime: no reading from a true state older than this
 LOG_THROTTLE = 1.0             # s between repeated warnings
 
@@ -55,20 +53,15 @@ class EncoderNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(ENCODER_PARAMETERS.node, **kwargs)
         self.robot = load_description()
-        values = declare_parameters(self, ENCODER_PARAMETERS, self.robot)
-        self.mode = values['mode']
-        if self.mode not in MODES:
-            raise ValueError(f'mode must be one of {MODES}, got {self.mode!r}')
-        seed = values['seed']
-        noise_deg = values['noise_stddev_deg']
-        truncate = values['truncate_sigma']
-        quantization_deg = values['quantization_deg']
-        dropout = values['dropout_probability']
-        self.rate = values['rate']
-        self.on_arrival = self.mode == 'lockstep' or values['realtime_trigger'] == 'arrival'
-        if values['realtime_trigger'] not in TRIGGERS:
-            raise ValueError(f'realtime_trigger must be one of {TRIGGERS}, got '
-                             f"{values['realtime_trigger']!r}")
+        values = declare_values(self, ENCODER_PARAMETERS, EncoderValues, self.robot)
+        self.mode = values.mode
+        seed = values.seed
+        noise_deg = values.noise_stddev_deg
+        truncate = values.truncate_sigma
+        quantization_deg = values.quantization_deg
+        dropout = values.dropout_probability
+        self.rate = values.rate
+        self.on_arrival = self.mode == 'lockstep' or values.realtime_trigger == 'arrival'
         self.model = EncoderModel(
             math.radians(noise_deg), seed=seed,
             truncate_sigma=truncate if truncate > 0.0 else None,

@@ -4,18 +4,20 @@ All are read-only: the noise model is built once."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import math
 
 from kapvik_common.parameters import FromDescription, NodeParameters, ParameterSpec
-from kapvik_common.realtime import REALTIME_PARAMETERS
+from kapvik_common.realtime import MODES, REALTIME_PARAMETERS, REALTIME_TRIGGERS, RealtimeValues
 from kapvik_encoder_sim.encoder_model import DEFAULT_TRUNCATE_SIGMA
 
 ENCODER_PARAMETERS = NodeParameters('encoder_node', 'kapvik_encoder_sim', (
     ParameterSpec('mode', 'string', 'lockstep', "'lockstep': one reading per true state; "
-                  "'realtime': on the wall clock, see `realtime_trigger`"),
+                  "'realtime': on the wall clock, see `realtime_trigger`", choices=MODES),
     ParameterSpec('realtime_trigger', 'string', 'arrival',
                   "realtime: 'arrival': one reading per true state as it arrives, in phase "
-                  "with the plant; 'timer': a timer at `rate` samples the latest"),
+                  "with the plant; 'timer': a timer at `rate` samples the latest",
+                  choices=REALTIME_TRIGGERS),
     ParameterSpec('seed', 'integer', 0, 'seed of the noise and dropout streams (a run with '
                   'the same seed reads the same noise)', (0, 2 ** 31 - 1)),
     ParameterSpec('noise_stddev_deg', 'double',
@@ -34,3 +36,17 @@ ENCODER_PARAMETERS = NodeParameters('encoder_node', 'kapvik_encoder_sim', (
                   "realtime, trigger 'timer': readings per second (Hz)", (1.0, 1000.0)),
     *REALTIME_PARAMETERS,
 ))
+
+
+@dataclass(frozen=True)
+class EncoderValues(RealtimeValues):
+    """The values of ENCODER_PARAMETERS, typed (kapvik_common.parameters.declare_values)."""
+
+    mode: str
+    realtime_trigger: str
+    seed: int
+    noise_stddev_deg: float
+    truncate_sigma: float
+    quantization_deg: float
+    dropout_probability: float
+    rate: float

@@ -55,7 +55,6 @@ from typing import Any
 from builtin_interfaces.msg import Duration as DurationMsg
 import numpy as np
 import numpy.typing as npt
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import CancelResponse
 from rclpy.action.server import ServerGoalHandle
 from rclpy.duration import Duration
@@ -155,7 +154,6 @@ class PlannerNode(Node):
         super().__init__(PLANNER_PARAMETERS.node, **kwargs)
         self._robot = robot if robot is not None else load_description()
         self._declare_parameters()
-        self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._cache_parameters)
         self._cache_parameters()
         self._torque_model = torque_model if torque_model is not None \
@@ -206,14 +204,6 @@ class PlannerNode(Node):
     # -- parameters ------------------------------------------------------------------------
     def _declare_parameters(self) -> None:
         declare_parameters(self, PLANNER_PARAMETERS, self._robot)
-
-    def _check_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        for parameter in parameters:
-            value = parameter.value
-            if parameter.type_ == Parameter.Type.DOUBLE and not math.isfinite(value):
-                return SetParametersResult(successful=False,
-                                           reason=f'{parameter.name} must be finite')
-        return SetParametersResult(successful=True)
 
     def _number(self, name: str) -> float:
         return float(self.get_parameter(name).value)

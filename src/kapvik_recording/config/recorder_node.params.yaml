@@ -10,7 +10,7 @@ recorder_node:
     topics: []
     # topics never recorded (string[], read-only)
     exclude: ['/parameter_events']
-    # MCAP chunk compression: zstd, lz4, none (string, read-only)
+    # MCAP chunk compression (string, one of 'zstd', 'lz4', 'none', read-only)
     compression: 'zstd'
     # bytes of an MCAP chunk before compression (integer, [1024, 67108864], read-only)
     chunk_size: 262144

@@ -52,11 +52,11 @@ from rclpy.qos import (
 )
 
 from kapvik_common import intra_process
-from kapvik_common.parameters import declare_parameters
+from kapvik_common.parameters import declare_values
 from kapvik_description import load_description
 from kapvik_recording import mcap_schema
 from kapvik_recording.bag_writer import INFINITE_DURATION_NS, BagError, BagWriter, QosProfile
-from kapvik_recording.recorder_parameters import RECORDER_PARAMETERS
+from kapvik_recording.recorder_parameters import RECORDER_PARAMETERS, RecorderValues
 from kapvik_recording.tf_cdr import TF_QOS, TF_TOPIC, TF_TYPE, TfSerializer
 
 _HISTORY = {HistoryPolicy.SYSTEM_DEFAULT: 'system_default', HistoryPolicy.KEEP_LAST: 'keep_last',
@@ -147,14 +147,14 @@ class RecorderNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(RECORDER_PARAMETERS.node, **kwargs)
 
-        values = declare_parameters(self, RECORDER_PARAMETERS)
-        output, topics, exclude = values['output'], values['topics'], values['exclude']
-        compression, chunk_size = values['compression'], values['chunk_size']
-        flush_period, discovery_period = values['flush_period'], values['discovery_period']
-        self.queue_depth = values['queue_depth']
-        self.derive_tf = values['derive_tf']
-        self.tf_source = _absolute(values['tf_source'])
-        description = values['description']
+        values = declare_values(self, RECORDER_PARAMETERS, RecorderValues)
+        output, topics, exclude = values.output, values.topics, values.exclude
+        compression, chunk_size = values.compression, values.chunk_size
+        flush_period, discovery_period = values.flush_period, values.discovery_period
+        self.queue_depth = values.queue_depth
+        self.derive_tf = values.derive_tf
+        self.tf_source = _absolute(values.tf_source)
+        description = values.description
 
         self.selected = tuple(_absolute(topic) for topic in topics)
         self.excluded = frozenset(_absolute(topic) for topic in exclude)

@@ -4,6 +4,8 @@ All are read-only: the bag and its subscriptions are set up once."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from kapvik_common.parameters import NodeParameters, ParameterSpec
 from kapvik_recording.bag_writer import COMPRESSIONS, DEFAULT_CHUNK_SIZE
 
@@ -15,8 +17,8 @@ RECORDER_PARAMETERS = NodeParameters('recorder_node', 'kapvik_recording', (
                   'in the working directory'),
     ParameterSpec('topics', 'string[]', [], 'topics to record; empty: all discovered topics'),
     ParameterSpec('exclude', 'string[]', list(DEFAULT_EXCLUDE), 'topics never recorded'),
-    ParameterSpec('compression', 'string', 'zstd',
-                  'MCAP chunk compression: ' + ', '.join(COMPRESSIONS)),
+    ParameterSpec('compression', 'string', 'zstd', 'MCAP chunk compression',
+                  choices=tuple(COMPRESSIONS)),
     ParameterSpec('chunk_size', 'integer', DEFAULT_CHUNK_SIZE,
                   'bytes of an MCAP chunk before compression', (1024, 64 * 1024 * 1024)),
     ParameterSpec('flush_period', 'double', 1.0, 'wall s after which an open chunk is '
@@ -32,3 +34,20 @@ RECORDER_PARAMETERS = NodeParameters('recorder_node', 'kapvik_recording', (
     ParameterSpec('description', 'string', '',
                   "robot description YAML for the kinematics; '': the installed one"),
 ))
+
+
+@dataclass(frozen=True)
+class RecorderValues:
+    """The values of RECORDER_PARAMETERS, typed (kapvik_common.parameters.declare_values)."""
+
+    output: str
+    topics: tuple[str, ...]
+    exclude: tuple[str, ...]
+    compression: str
+    chunk_size: int
+    flush_period: float
+    discovery_period: float
+    queue_depth: int
+    derive_tf: bool
+    tf_source: str
+    description: str

@@ -28,11 +28,11 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from kapvik_common.parameters import declare_parameters
+from kapvik_common.parameters import declare_values
 from kapvik_common.stamps import NANOSECONDS
 from kapvik_recording import bag_reader, mcap_schema
 from kapvik_recording.recorder_node import offer_qos
-from kapvik_recording.replay_parameters import REPLAY_PARAMETERS
+from kapvik_recording.replay_parameters import REPLAY_PARAMETERS, ReplayValues
 
 CLOCK_TOPIC = '/clock'
 CLOCK_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -44,13 +44,13 @@ class ReplayNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(REPLAY_PARAMETERS.node, **kwargs)
 
-        values = declare_parameters(self, REPLAY_PARAMETERS)
-        bag, topics = values['bag'], values['topics']
-        self.rate = values['rate']
-        self.publish_clock = values['clock']
-        self.loop = values['loop']
-        start_delay, tick = values['start_delay'], values['tick']
-        self._awaited_subscribers = values['wait_for_subscribers']   # 0 once they are there
+        values = declare_values(self, REPLAY_PARAMETERS, ReplayValues)
+        bag, topics = values.bag, values.topics
+        self.rate = values.rate
+        self.publish_clock = values.clock
+        self.loop = values.loop
+        start_delay, tick = values.start_delay, values.tick
+        self._awaited_subscribers = values.wait_for_subscribers   # 0 once they are there
         if not bag:
             raise ValueError('parameter bag is required: the bag folder or .mcap file')
         self.bag = bag

@@ -4,6 +4,8 @@ All are read-only: the replay is set up once."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from kapvik_common.parameters import NodeParameters, ParameterSpec
 
 REPLAY_PARAMETERS = NodeParameters('replay_node', 'kapvik_recording', (
@@ -22,3 +24,17 @@ REPLAY_PARAMETERS = NodeParameters('replay_node', 'kapvik_recording', (
                   '(as `ros2 topic pub --wait-matching-subscriptions`: discovery can take '
                   'longer than any fixed delay); 0: do not wait', (0, 1000)),
 ))
+
+
+@dataclass(frozen=True)
+class ReplayValues:
+    """The values of REPLAY_PARAMETERS, typed (kapvik_common.parameters.declare_values)."""
+
+    bag: str
+    rate: float
+    topics: tuple[str, ...]
+    clock: bool
+    loop: bool
+    start_delay: float
+    tick: float
+    wait_for_subscribers: int
