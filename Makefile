@@ -39,7 +39,7 @@ bags: setup
 urdf: setup
 	$(PYTHON) -m kapvik_description.urdf --write
 
-# README parameter tables and config/<node>.params.yaml, from the nodes' parameter tables.
+# The parameter tables of docs/nodes/<node>.md and config/<node>.params.yaml, from the specs.
 docs: setup
 	$(PYTHON) tools/node_docs.py
 

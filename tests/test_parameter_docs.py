@@ -1,5 +1,6 @@
-"""One source per parameter: each node declares exactly its spec table, and the README's
-parameter tables and the shipped config/<node>.params.yaml files are generated from it.
+"""One source per parameter: each node declares exactly its spec table, and the parameter
+tables of docs/nodes/<node>.md and the shipped config/<node>.params.yaml files are generated
+from it.
 
 The nodes are created in this process on a private Context whose arguments load the shipped
 params file (`--ros-args --params-file`), so rcl's reading of the generated files is tested
@@ -96,37 +97,47 @@ def write_bag(path: pathlib.Path) -> pathlib.Path:
 
 # -- generated files -----------------------------------------------------------------------
 
-def test_readme_tables_and_params_files_are_generated_from_the_specs() -> None:
+def test_node_pages_and_params_files_are_generated_from_the_specs() -> None:
     stale = node_docs.out_of_date(node_docs.generated_files())
     assert not stale, f'out of date (run `make docs`): {[str(path) for path in stale]}'
 
 
-def test_every_node_has_a_table_and_readme_markers() -> None:
+def test_every_node_has_a_table_and_a_page_with_markers() -> None:
     assert set(TABLES) == set(NODE_CLASSES)
-    readme = node_docs.README.read_text()
-    for node in TABLES:
-        assert f'<!-- parameters: {node} -->' in readme
+    index = (node_docs.NODE_DOCS / 'README.md').read_text()
+    for node, table in TABLES.items():
+        page = node_docs.node_doc_path(table).read_text()
+        assert page.startswith(f'# {node}\n'), node
+        assert f'<!-- parameters: {node} -->' in page, node
+        assert f'ros2 run {table.package} ' in page, node
+        assert f']({node}.md)' in index, node
+    pages = {path.stem for path in node_docs.NODE_DOCS.glob('*.md')} - {'README'}
+    assert pages == set(TABLES)
 
 
-def test_readme_table_is_regenerated_from_a_stale_one(robot: Any) -> None:
+def test_a_page_table_is_regenerated_from_a_stale_one(robot: Any) -> None:
     stale = ('intro\n<!-- parameters: encoder_node -->\n| parameter | type |\n| `seed` | '
              'int | old |\n<!-- end parameters -->\nafter\n')
     table = NodeParameters('encoder_node', 'kapvik_encoder_sim',
                            (ParameterSpec('seed', 'integer', 7, 'the seed', (0, 9)),))
-    text = node_docs.readme_text(stale, [table], robot)
+    text = node_docs.marked_text(stale, table, robot)
     assert text == ('intro\n<!-- parameters: encoder_node -->\n'
                     '| parameter | type | meaning | default |\n|---|---|---|---|\n'
                     '| `seed` | integer, ro | the seed, [0, 9] | `7` |\n'
                     '<!-- end parameters -->\nafter\n')
-    with pytest.raises(ValueError, match='no .* markers for plant_node'):
-        node_docs.readme_text(stale, [table, NodeParameters('plant_node', 'x', ())], robot)
+    with pytest.raises(ValueError, match='plant_node.md of plant_node marks the parameters '
+                       "of 'encoder_node'"):
+        node_docs.marked_text(stale, NodeParameters('plant_node', 'x', ()), robot,
+                              'plant_node.md')
+    with pytest.raises(ValueError, match='no <!-- parameters: encoder_node --> markers'):
+        node_docs.marked_text('intro\n', table, robot)
 
 
 def test_defaults_from_the_description_are_resolved_and_say_so(robot: Any) -> None:
     controller = TABLES['controller_node']
     assert controller['kp'].resolve_default(robot) == robot.control.kp
-    line = next(line for line in node_docs.README.read_text().splitlines()
-                if line.startswith('| `kp` |'))
+    page = node_docs.node_doc_path(controller).read_text()
+    line = next(line for line in page.splitlines() if line.startswith('| `kp` |'))
     assert f'`{format_value(robot.control.kp)}` (the description: `control.kp`)' in line
     shipped = read_params_file(node_docs.params_file_path(controller))
     assert shipped['controller_node']['kp'] == robot.control.kp

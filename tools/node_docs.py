@@ -1,8 +1,9 @@
-"""Write the README's node parameter tables and each node's params file from its spec table.
+"""Write each node's parameter table (docs/nodes/NODE.md) and params file from its spec table.
 
 Every node's parameters are one table (`<node>_parameters.py` beside the node, see
 kapvik_common.parameters). From it this writes
-- the table between `<!-- parameters: NODE -->` and `<!-- end parameters -->` in README.md;
+- the table between `<!-- parameters: NODE -->` and `<!-- end parameters -->` in
+  docs/nodes/NODE.md (the rest of the page, its topics and services, is written by hand);
 - src/<package>/config/<node>.params.yaml, the defaults as a ROS 2 params file (installed
   to share/<package>/config), with the defaults from the robot description resolved.
 
@@ -24,9 +25,9 @@ from typing import Any
 from kapvik_common.parameters import NodeParameters, markdown_table, params_file_text
 
 REPOSITORY = pathlib.Path(__file__).resolve().parents[1]
-README = REPOSITORY / 'README.md'
+NODE_DOCS = REPOSITORY / 'docs' / 'nodes'
 GENERATOR = 'tools/node_docs.py (make docs)'
-# The parameter table of every node, in the README's order: 'module:ATTRIBUTE'.
+# The parameter table of every node, in the order of docs/nodes/README.md: 'module:ATTRIBUTE'.
 TABLES = (
     'kapvik_description.description_parameters:DESCRIPTION_PARAMETERS',
     'kapvik_dynamics.plant_parameters:PLANT_PARAMETERS',
@@ -53,23 +54,26 @@ def params_file_path(parameters: NodeParameters) -> pathlib.Path:
     return REPOSITORY / 'src' / parameters.package / 'config' / parameters.params_file_name
 
 
-def readme_text(current: str, tables: list[NodeParameters], robot: Any) -> str:
-    """current with every marked table regenerated; every node needs its markers."""
-    by_node = {table.node: table for table in tables}
+def node_doc_path(parameters: NodeParameters) -> pathlib.Path:
+    return NODE_DOCS / f'{parameters.node}.md'
+
+
+def marked_text(current: str, table: NodeParameters, robot: Any, where: str = '') -> str:
+    """current (the text of a node's page) with its marked parameter table regenerated; the
+    page needs the markers of its own node, and of no other."""
     found: list[str] = []
 
-    def table(match: re.Match[str]) -> str:
-        node = match['node']
-        if node not in by_node:
-            raise ValueError(f'README.md marks parameters of an unknown node {node!r}')
-        found.append(node)
-        return f'{match[1]}{markdown_table(by_node[node], robot)}{match[4]}'
+    def regenerated(match: re.Match[str]) -> str:
+        if match['node'] != table.node:
+            raise ValueError(f'{where or "the page"} of {table.node} marks the parameters of '
+                             f'{match["node"]!r}')
+        found.append(match['node'])
+        return f'{match[1]}{markdown_table(table, robot)}{match[4]}'
 
-    text = _SECTION.sub(table, current)
-    missing = [node for node in by_node if node not in found]
-    if missing:
-        raise ValueError(f'README.md has no <!-- parameters: NODE --> markers for '
-                         f'{", ".join(missing)}')
+    text = _SECTION.sub(regenerated, current)
+    if not found:
+        raise ValueError(f'{where or "the page"} has no <!-- parameters: {table.node} --> '
+                         'markers')
     return text
 
 
@@ -78,9 +82,14 @@ def generated_files(robot: Any = None) -> dict[pathlib.Path, str]:
     from kapvik_description import load_description
 
     robot = robot if robot is not None else load_description()
-    tables = node_tables()
-    files = {README: readme_text(README.read_text(), tables, robot)}
-    for table in tables:
+    files: dict[pathlib.Path, str] = {}
+    for table in node_tables():
+        page = node_doc_path(table)
+        if not page.is_file():
+            raise ValueError(f'{page.relative_to(REPOSITORY)} is missing: write its reference '
+                             f'and the <!-- parameters: {table.node} --> markers')
+        files[page] = marked_text(page.read_text(), table, robot, str(
+            page.relative_to(REPOSITORY)))
         files[params_file_path(table)] = params_file_text(table, robot, GENERATOR)
     return files
 
