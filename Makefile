@@ -3,7 +3,7 @@ SHELL := /bin/bash
 VENV ?= .venv
 PYTHON := $(VENV)/bin/python
 OUT ?= output
-# Keep DDS discovery on this host unless the caller says otherwise (see README, "Several hosts").
+# Keep DDS discovery on this host unless the caller says otherwise (docs/deployment.md).
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
