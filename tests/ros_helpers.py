@@ -20,7 +20,7 @@ PURE_TEST_MODULES: frozenset[str] = frozenset({
     'test_package_layout', 'test_domain', 'test_power', 'test_base_wrench',
     'test_manipulability', 'test_clearance', 'test_sortie', 'test_mismatch',
     'test_sparse_trajectory', 'test_joint_state_io', 'test_mission_sequencer',
-    'test_motion_monitor',
+    'test_motion_monitor', 'test_docs',
 })
 
 

@@ -10,7 +10,6 @@ from typing import Any
 
 from kapvik_bringup.cli_support import CliError, add_common_flags, robot_from_args
 
-
 DESCRIPTION = ('Join the running graph (ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE as any '
                'ROS 2 program), wait until the planner has seen the arm at rest, send the '
                'goal, print its progress and result. Exit code 0 when it succeeded, 1 when '
