@@ -41,18 +41,19 @@ def _short_description(folder: pathlib.Path) -> pathlib.Path:
 
 
 def _runs_per_minute(folder: pathlib.Path, workers: int) -> float:
-    from kapvik_bringup import sweep
+    from kapvik_bringup.sweeps.engine import run_sweep
+    from kapvik_bringup.sweeps.spec import SweepSpec, parse_spec
     from kapvik_description import load_description
 
     description = _short_description(folder)
-    spec = sweep.parse_spec({'name': f'bench-{workers}', 'scenarios': [SCENARIO],
-                             'dimensions': {'seed': list(range(1, RUNS + 1))}},
-                            load_description(description).scenario_names)
-    spec = sweep.SweepSpec(name=spec.name, scenarios=spec.scenarios, combine=spec.combine,
-                           runs=spec.runs, description=description)
+    spec = parse_spec({'name': f'bench-{workers}', 'scenarios': [SCENARIO],
+                       'dimensions': {'seed': list(range(1, RUNS + 1))}},
+                      load_description(description).scenario_names)
+    spec = SweepSpec(name=spec.name, scenarios=spec.scenarios, combine=spec.combine,
+                     runs=spec.runs, description=description)
     started = time.perf_counter()
-    outcome = sweep.run_sweep(spec, folder / 'out', load_description(description).joint_names,
-                              workers=workers)
+    outcome = run_sweep(spec, folder / 'out', load_description(description).joint_names,
+                        workers=workers)
     elapsed = time.perf_counter() - started
     if outcome.succeeded != RUNS:
         raise RuntimeError(f'{workers}-worker bench sweep: {outcome}')

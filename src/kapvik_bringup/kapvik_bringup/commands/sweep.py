@@ -20,7 +20,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     'OUT/results.csv and results.jsonl as runs finish, and runs already '
                     'there are skipped.')
     parser.add_argument('spec', nargs='?', type=pathlib.Path, default=None,
-                        help='the sweep spec (YAML; see kapvik_bringup.sweep)')
+                        help='the sweep spec (YAML; see kapvik_bringup.sweeps.spec)')
     parser.add_argument('--workers', type=int, default=None,
                         help='LocalCluster workers (default: one per core)')
     parser.add_argument('--scheduler', default=None, metavar='ADDRESS',
@@ -42,19 +42,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from kapvik_bringup import sweep
-
     if args.report is not None:
         if args.spec is not None:
             raise CliError('give a spec to run or --report DIR, not both')
-        try:
-            text = sweep.write_report(args.report, [name.strip() for name in
-                                                    args.by.split(',') if name.strip()])
-        except sweep.SpecError as error:
-            raise CliError(str(error)) from None
-        print(text, end='')
-        print(f'written: {args.report / "summary.md"}, {args.report / "max_error.png"}')
-        return 0
+        return _report(args.report, [name.strip() for name in args.by.split(',')
+                                     if name.strip()])
     if args.spec is None:
         raise CliError('give a sweep spec (or --report DIR)')
     if args.by:
@@ -63,12 +55,15 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f'--workers must be >= 1, got {args.workers}')
     if args.workers is not None and args.scheduler is not None:
         raise CliError('--workers sizes a LocalCluster; an existing --scheduler has its own')
+    from kapvik_bringup.sweeps.dimensions import SpecError
+    from kapvik_bringup.sweeps.engine import run_sweep
+    from kapvik_bringup.sweeps.spec import load_spec
     from kapvik_description import DescriptionError, load_description
 
     try:
-        spec = sweep.load_spec(args.spec)
+        spec = load_spec(args.spec)
         robot = load_description(spec.description)
-    except (sweep.SpecError, DescriptionError) as error:
+    except (SpecError, DescriptionError) as error:
         raise CliError(f'{args.spec}: {error}') from None
     if args.dry_run:
         if args.json:
@@ -82,12 +77,23 @@ def run(args: argparse.Namespace) -> int:
         return 0
     out = args.out or DEFAULT_OUT / spec.name
     print(f'sweep {spec.name}: {len(spec.runs)} runs into {out}', file=sys.stderr)
-    outcome = sweep.run_sweep(spec, out, robot.joint_names, workers=args.workers,
-                              scheduler=args.scheduler, timeout=args.timeout,
-                              progress=sys.stderr)
+    outcome = run_sweep(spec, out, robot.joint_names, workers=args.workers,
+                        scheduler=args.scheduler, timeout=args.timeout, progress=sys.stderr)
     if args.json:
         print_json(outcome.__dict__)
     else:
         print(f'{outcome.total} runs: {outcome.skipped} done before, {outcome.succeeded} '
               f'succeeded, {outcome.failed} failed; results in {out}')
     return 0 if outcome.failed == 0 else 1
+
+
+def _report(folder: pathlib.Path, by: list[str]) -> int:
+    from kapvik_bringup.sweeps.report import MAX_ERROR_PNG, SUMMARY_MD, ReportError, write_report
+
+    try:
+        text = write_report(folder, by)
+    except ReportError as error:
+        raise CliError(str(error)) from None
+    print(text, end='')
+    print(f'written: {folder / SUMMARY_MD}, {folder / MAX_ERROR_PNG}')
+    return 0
