@@ -20,12 +20,14 @@ import pytest
 import yaml
 
 from kapvik_bringup.sweeps.engine import run_sweep
+from kapvik_bringup.sweeps.report import write_report
 from kapvik_bringup.sweeps.spec import load_spec
 from kapvik_bringup.sweeps.store import RESULTS_CSV, WALL_CLOCK_METRICS, final_rows, read_rows
 from kapvik_description import RobotDescription
 from kapvik_description.model import default_description_path
 
 SHORT = 'stowage_to_nudge'   # a 2 s motion: a whole run takes a few seconds
+SHORT_MISSION = 'nudge_and_back'   # its two legs: SHORT and back
 DASK = pathlib.Path(sys.executable).with_name('dask')
 
 
@@ -33,7 +35,8 @@ DASK = pathlib.Path(sys.executable).with_name('dask')
 
 @pytest.fixture(scope='module')
 def short_description(tmp_path_factory: pytest.TempPathFactory) -> pathlib.Path:
-    """The installed description plus a 2 s motion, so that a run takes seconds."""
+    """The installed description plus a 2 s motion and a mission there and back, so that a
+    run takes seconds."""
     document = yaml.safe_load(default_description_path().read_text())
     document['configurations'].append({'name': 'nudge', 'description': 'two degrees off',
                                        'positions_deg': [0.0, 88.0, 2.0, 0.0],
@@ -42,6 +45,9 @@ def short_description(tmp_path_factory: pytest.TempPathFactory) -> pathlib.Path:
         'name': SHORT, 'start': 'stowage', 'goal': 'nudge',
         'via_points_deg': [[0.0, 90.0, 0.0, 0.0], [0.0, 88.0, 2.0, 0.0]],
         'segment_times': [2.0], 'acceleration_scale': 0.05, 'source': 'tests/test_sweep.py'})
+    document['missions'].append({
+        'name': SHORT_MISSION, 'description': 'two degrees off and back', 'start': 'stowage',
+        'legs': [{'goal': 'nudge'}, {'goal': 'stowage'}], 'source': 'tests/test_sweep.py'})
     path = tmp_path_factory.mktemp('description') / 'short.yaml'
     path.write_text(yaml.safe_dump(document, sort_keys=False))
     return path
@@ -54,26 +60,29 @@ def _spec_file(folder: pathlib.Path, description: pathlib.Path, document: dict) 
     return path
 
 
-def kapvik_sim(description: pathlib.Path, arguments: list[str]) -> subprocess.CompletedProcess:
+def kapvik_sim(description: pathlib.Path, arguments: list[str],
+               scenario: str = SHORT) -> subprocess.CompletedProcess:
     """`kapvik sim` by itself, on a domain of its own, as a user would run it."""
     with domain_coordinator.domain_id() as domain:
         environment = dict(os.environ, ROS_DOMAIN_ID=str(domain))
-        return subprocess.run([sys.executable, '-m', 'kapvik_bringup.cli', 'sim', SHORT,
+        return subprocess.run([sys.executable, '-m', 'kapvik_bringup.cli', 'sim', scenario,
                                '--json', '--description', str(description), *arguments],
                               env=environment, capture_output=True, text=True, timeout=300)
 
 
 def without_wall_clock(result: dict[str, Any]) -> dict[str, Any]:
-    return {name: value for name, value in result.items()
-            if name not in WALL_CLOCK_METRICS}
+    """The result without its wall-clock metrics, nor those of a mission's legs."""
+    return {name: [without_wall_clock(leg) for leg in value] if name == 'legs' else value
+            for name, value in result.items() if name not in WALL_CLOCK_METRICS}
 
 
 def check_rows_equal_kapvik_sim(rows: list[dict[str, Any]], description: pathlib.Path,
-                                arguments: dict[int, list[str]]) -> None:
+                                arguments: dict[int, list[str]],
+                                scenario: str = SHORT) -> None:
     """Each run's final row has the metrics `kapvik sim` gives alone, bit for bit."""
     by_seed = {row['parameters']['seed']: row for row in final_rows(rows)}
     for seed, sim_arguments in arguments.items():
-        alone = kapvik_sim(description, sim_arguments)
+        alone = kapvik_sim(description, sim_arguments, scenario)
         row = by_seed[seed]
         if alone.returncode == 0:
             assert row['success'], row['error']
@@ -182,3 +191,18 @@ def test_sweep_on_a_separate_scheduler_and_worker(short_description: pathlib.Pat
         run.seed: ['--seed', str(run.seed), '--mismatch-seed', str(run.mismatch_seed)]
         for run in spec.runs})
 
+
+def test_a_mission_sweeps_like_a_scenario(short_description: pathlib.Path,
+                                          tmp_path: pathlib.Path,
+                                          robot: RobotDescription) -> None:
+    spec = load_spec(_spec_file(tmp_path, short_description, {
+        'name': 'mission', 'scenarios': [SHORT_MISSION], 'dimensions': {'seed': [5]}}))
+    out = tmp_path / 'out'
+    outcome = run_sweep(spec, out, robot.joint_names, workers=1)
+    assert (outcome.succeeded, outcome.failed) == (1, 0)
+    [row] = read_rows(out)
+    assert row['parameters']['scenario'] == SHORT_MISSION
+    assert [leg['goal'] for leg in row['result']['legs']] == ['nudge', 'stowage']
+    check_rows_equal_kapvik_sim([row], short_description, {5: ['--seed', '5']},
+                                SHORT_MISSION)
+    assert f'| {SHORT_MISSION} | 1 | 0 | 0 |' in write_report(out)

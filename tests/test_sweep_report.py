@@ -1,4 +1,5 @@
-"""A sweep's results store and report (pure): skipping done runs, the summary tables."""
+"""A sweep's results store and report (pure): skipping done runs, the summary tables, a
+mission's row beside a scenario's."""
 
 from __future__ import annotations
 
@@ -13,9 +14,10 @@ from kapvik_bringup.sweeps.report import (
     grouped_table,
     summarize,
     summary_table,
+    swept_parameters,
     write_report,
 )
-from kapvik_bringup.sweeps.store import RESULTS_CSV, RESULTS_JSONL, ResultStore
+from kapvik_bringup.sweeps.store import RESULTS_CSV, RESULTS_JSONL, ResultStore, flat_row
 
 SHORT = 'stowage_to_nudge'
 
@@ -66,6 +68,37 @@ def test_the_report_tabulates_the_worst_by_the_columns_asked_for() -> None:
     with pytest.raises(ReportError, match="no column kq in the results; the runs' "
                                               'parameters: scenario, seed,'):
         grouped_table(rows, ['kq'])
+
+
+
+
+def _mission_row(key: str, seed: int, max_error: float) -> dict[str, Any]:
+    """A row as `kapvik sim MISSION --json` gives it: the whole sortie's metrics, then each
+    leg's and the loads."""
+    row = _row(key, 1, True, max_error, scenario='sample_return')
+    row['parameters']['seed'] = seed
+    result = row['result']
+    result.update(message='2 legs done', ticks=900, sim_duration=9.0,
+                  legs=[{'leg': 'stowage -> nudge', 'goal': 'nudge', 'payload_event': None,
+                         'joints': result['joints'], 'loads': {'peak_base_force_n': 30.0}}],
+                  loads={'total_positive_work_j': 1.5, 'peak_base_force_n': 30.0})
+    return row
+
+
+def test_a_mission_row_is_reported_like_a_scenario_row(tmp_path: pathlib.Path) -> None:
+    store = ResultStore(tmp_path, ['a_joint'])
+    rows = [_row('a', 1, True, 0.02), _mission_row('m1', 1, 0.03), _mission_row('m2', 2, 0.09)]
+    for row in rows:
+        store.append(row)
+    text = write_report(tmp_path, ['scenario'])
+    assert '| sample_return | 2 | 0 | 1 | a_joint | 0.0900 |' in text
+    assert f'| {SHORT} | 1 | 0 | 0 | a_joint | 0.0200 |' in text
+    assert '| sample_return | 2 | 0 | 1 | 0.0900 | 0.0050 | 0.0020 |' in text
+    assert list(swept_parameters(rows)) == ['seed']   # not the mission's loads
+    assert 'a_joint.max_error_deg' in flat_row(rows[1])
+    assert not any(name.startswith(('legs', 'loads')) for name in flat_row(rows[1]))
+    assert (tmp_path / 'summary.md').read_text().startswith(f'# Sweep {tmp_path.name}\n')
+    assert (tmp_path / 'max_error.png').stat().st_size > 1000
 
 
 def test_a_report_of_no_results_is_refused(tmp_path: pathlib.Path) -> None:

@@ -184,3 +184,22 @@ def test_a_choice_dimension_checks_its_values_and_draws_among_them() -> None:
         timing.sampler({'low': 'lspb', 'high': 'time_optimal'})
     margin = Scalar('margin', float, '--torque-margin', field='torque_margin')
     assert margin.grid([1, 0.9]) == [{'torque_margin': 1.0}, {'torque_margin': 0.9}]
+
+
+def test_missions_are_named_like_scenarios_and_all_is_the_scenarios() -> None:
+    spec = parse_spec({'scenarios': [SCENARIOS[0], 'sample_return'],
+                       'dimensions': {'seed': [1, 2]}}, SCENARIOS,
+                      mission_names=('sample_return',))
+    assert [run.scenario for run in spec.runs] == [SCENARIOS[0], 'sample_return'] * 2
+    assert parse_spec({'scenarios': 'all'}, SCENARIOS, mission_names=('sample_return',)
+                      ).scenarios == SCENARIOS
+    with pytest.raises(SpecError, match=r"unknown scenarios \['sample_return'\]"):
+        parse_spec({'scenarios': ['sample_return']}, SCENARIOS)
+
+
+def test_load_spec_takes_the_names_from_the_description(tmp_path: pathlib.Path) -> None:
+    path = tmp_path / 'mission.yaml'
+    path.write_text('scenarios: [sample_return, stowage_to_navigation]\n')
+    spec = load_spec(path)
+    assert spec.scenarios == ('sample_return', 'stowage_to_navigation')
+    assert spec.description is None

@@ -42,7 +42,7 @@ KEYED_AT_DEFAULT = ('scenario', 'seed', 'mass_scale', 'friction_scale', 'kp', 'k
 class RunParameters:
     """One run of a sweep: `kapvik sim` options; None leaves the description's value."""
 
-    scenario: str
+    scenario: str                      # a scenario or a mission of the description
     seed: int = 1
     mass_scale: float = 1.0
     friction_scale: float = 1.0

@@ -1,6 +1,7 @@
 """A sweep's report: summary.md (the worst and percentile errors per scenario and joint,
 and, with `--by`, the worst per combination of results columns) and max_error.png (max
-error per joint against each swept parameter). matplotlib is imported by the plot only."""
+error per joint against each swept parameter). A mission's row counts like a scenario's:
+its errors are those over the whole sortie. matplotlib is imported by the plot only."""
 
 from __future__ import annotations
 
@@ -44,7 +45,7 @@ class JointSummary:
 
 @dataclass(frozen=True)
 class ScenarioSummary:
-    scenario: str
+    scenario: str             # a scenario or a mission
     runs: int
     failed: int
     out_of_bound: int         # completed runs beyond the max or the RMS bound on some joint

@@ -2,7 +2,7 @@
 (every combination) or as N random draws per scenario:
 
     name: robustness
-    scenarios: all                  # or a list of scenario names
+    scenarios: all                  # every scenario, or a list of scenario and mission names
     description: null               # a description YAML, relative to the spec (null: installed)
     combine: random                 # grid (default) or random
     runs: 100                       # random: draws per scenario
@@ -26,7 +26,8 @@ The dimensions and the `kapvik sim` flags they become are the table
 kapvik_bringup.sweeps.dimensions.DIMENSIONS. A grid combines the dimensions in the order
 written, the first outermost, the scenario innermost; the engine starts the runs in that
 order, so a sweep stopped early has covered the first values of the first dimension (put
-the seeds first for a table of fewer seeds).
+the seeds first for a table of fewer seeds). A mission (sample_return) is named like a
+scenario: its run is `kapvik sim MISSION`, the whole sortie.
 
 Pure: no Dask, no ROS; load_spec reads the spec and, without scenario names, the
 description.
@@ -61,14 +62,16 @@ DIMENSION_NAMES = (*DIMENSIONS, 'cases')
 @dataclass(frozen=True)
 class SweepSpec:
     name: str
-    scenarios: tuple[str, ...]
+    scenarios: tuple[str, ...]         # scenario and mission names
     combine: str
     runs: tuple[RunParameters, ...]
     description: pathlib.Path | None   # None: the installed description
 
 
-def load_spec(path: pathlib.Path, scenario_names: Sequence[str] | None = None) -> SweepSpec:
-    """Read and expand a spec; scenario names default to those of its description."""
+def load_spec(path: pathlib.Path, scenario_names: Sequence[str] | None = None,
+              mission_names: Sequence[str] = ()) -> SweepSpec:
+    """Read and expand a spec; the scenario and mission names default to those of its
+    description."""
     try:
         document = yaml.safe_load(path.read_text())
     except (OSError, yaml.YAMLError) as error:
@@ -82,13 +85,14 @@ def load_spec(path: pathlib.Path, scenario_names: Sequence[str] | None = None) -
                                      else path.parent / description)
         except DescriptionError as error:
             raise SpecError(f'description: {error}') from None
-        scenario_names = robot.scenario_names
-    return parse_spec(document, scenario_names, base=path.parent)
+        scenario_names, mission_names = robot.scenario_names, robot.mission_names
+    return parse_spec(document, scenario_names, base=path.parent, mission_names=mission_names)
 
 
 def parse_spec(document: Any, scenario_names: Sequence[str],
-               base: pathlib.Path = pathlib.Path('.')) -> SweepSpec:
-    """A validated spec with its runs expanded (scenario names: of the description)."""
+               base: pathlib.Path = pathlib.Path('.'),
+               mission_names: Sequence[str] = ()) -> SweepSpec:
+    """A validated spec with its runs expanded (the names: of the description)."""
     if not isinstance(document, Mapping):
         raise SpecError('a sweep spec must be a mapping')
     unknown = set(document) - set(SPEC_KEYS)
@@ -97,7 +101,7 @@ def parse_spec(document: Any, scenario_names: Sequence[str],
     name = document.get('name', 'sweep')
     if not isinstance(name, str) or not name or '/' in name:
         raise SpecError(f'name must be a file-name-like string, got {name!r}')
-    scenarios = _scenarios(document.get('scenarios', 'all'), scenario_names)
+    scenarios = _scenarios(document.get('scenarios', 'all'), scenario_names, mission_names)
     combine = document.get('combine', 'grid')
     if combine not in COMBINE_MODES:
         raise SpecError(f'combine must be one of {COMBINE_MODES}, got {combine!r}')
@@ -119,13 +123,16 @@ def parse_spec(document: Any, scenario_names: Sequence[str],
                      else (base / description).resolve())
 
 
-def _scenarios(value: Any, known: Sequence[str]) -> tuple[str, ...]:
-    names = list(known) if value == 'all' else value
+def _scenarios(value: Any, scenarios: Sequence[str],
+               missions: Sequence[str]) -> tuple[str, ...]:
+    """The names to run; 'all' is every scenario (a mission is named)."""
+    names = list(scenarios) if value == 'all' else value
     if isinstance(names, str):
         names = [names]
     if not isinstance(names, list) or not names \
             or not all(isinstance(item, str) for item in names):
         raise SpecError(f"scenarios must be 'all' or a list of names, got {value!r}")
+    known = [*scenarios, *missions]
     missing = [item for item in names if item not in known]
     if missing:
         raise SpecError(f'unknown scenarios {missing}; known: {", ".join(known)}')
