@@ -31,8 +31,8 @@ Fields = dict[str, Any]                            # RunParameters field -> valu
 Draw = Callable[[np.random.Generator], Fields]
 
 # The fields in every run key, at their defaults too: stored results are matched by these
-# keys. A field added since enters a run's key only where the run sets it off its
-# default, so the runs that leave it alone keep their keys.
+# keys. Any other field enters a run's key only where the run sets it off its default, so
+# that a new field leaves the keys of the runs that do not use it as they were.
 KEYED_AT_DEFAULT = ('scenario', 'seed', 'mass_scale', 'friction_scale', 'kp', 'kv',
                     'encoder_noise_deg', 'sample_mass', 'mismatch_spread', 'mismatch_seed',
                     'node_parameters')
