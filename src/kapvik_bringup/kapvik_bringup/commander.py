@@ -382,6 +382,10 @@ class ArmCommander:
             self._wait(self._client(kind).server_is_ready,
                        f'the {entry.action} action server', timeout)
         if self._paced:
+            if 'planner' in self.options.selected_roles():   # else it sees no tick
+                self._wait(lambda: self.planner_status is not None
+                           and self.planner_status.joint_state_publishers > 0,
+                           'the planner to connect to /joint_states', timeout)
             self.run_plant(READY_TIME_NS)
             self._wait(lambda: self.log.reached(READY_TIME_NS), 'the first control ticks',
                        timeout)

@@ -221,9 +221,10 @@ def create_publisher(node: Node, msg_type: Any, topic: str, qos: QoSProfile | in
 
 def create_subscription(node: Node, msg_type: Any, topic: str,
                         callback: Callable[[Any], None], qos: QoSProfile | int, *,
-                        raw: bool = False) -> Subscription:
-    """node.create_subscription, also served by the Context's bus when it has one."""
-    subscription = node.create_subscription(msg_type, topic, callback, qos, raw=raw)
+                        raw: bool = False, **options: Any) -> Subscription:
+    """node.create_subscription (options: its keywords, e.g. event_callbacks), also served
+    by the Context's bus when it has one."""
+    subscription = node.create_subscription(msg_type, topic, callback, qos, raw=raw, **options)
     bus = IntraProcessBus.of(node.context)
     if bus is not None:
         bus.add_subscription(node, subscription, callback, raw)

@@ -11,3 +11,4 @@ float64 progress               # 0..1 of the running motion (1 when idle)
 float64 remaining              # s of planned motion left
 uint32 accepted_requests
 uint32 rejected_requests
+uint32 joint_state_publishers   # matched on the planner's joint-state topic (0: it cannot see the arm)

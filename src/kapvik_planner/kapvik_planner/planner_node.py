@@ -62,6 +62,7 @@ import numpy.typing as npt
 from rclpy.action import CancelResponse
 from rclpy.action.server import ServerGoalHandle
 from rclpy.duration import Duration
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.task import Future
@@ -161,8 +162,11 @@ class PlannerNode(Node):
             JointTrajectory, 'planned_trajectory', LATCHED_QOS)
         self._status_publisher = self.create_publisher(PlannerStatus, 'planner/status',
                                                        LATCHED_QOS)
+        # a (dis)connected encoder is news: a commander starts the clock once it is matched
         self._joint_state_subscription = intra_process.create_subscription(
-            self, JointState, topic, self._on_joint_state, LOOP_QOS)
+            self, JointState, topic, self._on_joint_state, LOOP_QOS,
+            event_callbacks=SubscriptionEventCallbacks(
+                matched=lambda info: self._publish_status()))
         self._arm = MotionMonitor(self._robot, self._joint_state_subscription.topic_name)
         self._move_service = self.create_service(
             MoveToConfiguration, 'move_to_configuration', self._on_move_request,
@@ -587,6 +591,7 @@ class PlannerNode(Node):
         status.header.stamp = now.to_msg()
         status.accepted_requests = self._accepted
         status.rejected_requests = self._rejected
+        status.joint_state_publishers = self._joint_state_subscription.get_publisher_count()
         if motion is None:
             status.current_configuration = self._rest().configuration or ''
             status.state = PlannerStatus.IDLE
