@@ -79,6 +79,8 @@ def test_every_package_is_built(colcon_install):
     share = colcon_install / 'kapvik_description' / 'share' / 'kapvik_description'
     assert (share / 'config' / 'kapvik.yaml').is_file()
     assert (share / 'urdf' / 'kapvik.urdf').is_file()
+    # control_msgs is the underlay's (the venv's, from make setup), never built here
+    assert not (colcon_install / 'control_msgs').exists()
 
 
 @pytest.mark.parametrize('role', sorted(NODES))
@@ -125,3 +127,12 @@ def test_sourced_workspace_imports_the_installed_packages(colcon_install):
     module_file, description = output.stdout.split()
     assert module_file.startswith(str(colcon_install)), output
     assert description.startswith(str(colcon_install)), output
+
+
+def test_build_stops_without_control_msgs_on_the_underlay(tmp_path):
+    """src/control_msgs is never built by colcon: an underlay without one is an error."""
+    build = subprocess.run(['bash', str(ROOT / 'tools' / 'colcon_build.sh')], cwd=ROOT,
+                           env=dict(os.environ, KAPVIK_VENV=str(tmp_path)),
+                           capture_output=True, text=True, timeout=60)
+    assert build.returncode == 1
+    assert f'no control_msgs in {tmp_path}: run make setup' in build.stderr

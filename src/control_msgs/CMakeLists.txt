@@ -1,0 +1,23 @@
+cmake_minimum_required(VERSION 3.8)
+project(control_msgs)
+
+# The Jazzy definitions this stack uses, byte for byte (see README.md): the same package
+# name, fields and constants, so the type hashes equal those of ros-jazzy-control-msgs.
+find_package(ament_cmake REQUIRED)
+find_package(rosidl_default_generators REQUIRED)
+find_package(action_msgs REQUIRED)
+find_package(builtin_interfaces REQUIRED)
+find_package(std_msgs REQUIRED)
+find_package(trajectory_msgs REQUIRED)
+
+rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/JointComponentTolerance.msg"
+  "msg/JointTolerance.msg"
+  "msg/JointTrajectoryControllerState.msg"
+  "srv/QueryTrajectoryState.srv"
+  "action/FollowJointTrajectory.action"
+  DEPENDENCIES action_msgs builtin_interfaces std_msgs trajectory_msgs
+)
+
+ament_export_dependencies(rosidl_default_runtime)
+ament_package()
