@@ -15,7 +15,6 @@ Command line (`make urdf` runs the first)::
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Sequence
 import math
 import pathlib
@@ -25,6 +24,7 @@ import xml.etree.ElementTree as ElementTree
 import numpy as np
 import numpy.typing as npt
 
+from kapvik_description import generated
 from kapvik_description.mass_model import LinkInertia, link_inertias, next_joint_origin
 from kapvik_description.model import Joint, RobotDescription, load_description, share_directory
 
@@ -170,27 +170,10 @@ def generate_urdf(robot: RobotDescription) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog='python -m kapvik_description.urdf',
-                                     description='Generate the Kapvik URDF from kapvik.yaml.')
-    group = parser.add_mutually_exclusive_group()
-    group.add_argument('--write', action='store_true', help=f'write {urdf_path()}')
-    group.add_argument('--check', action='store_true',
-                       help='exit 1 if the committed URDF differs from the generated one')
-    args = parser.parse_args(argv)
-    text = generate_urdf(load_description())
-    path = urdf_path()
-    if args.write:
-        path.write_text(text)
-        print(f'wrote {path}')
-    elif args.check:
-        current = path.read_text() if path.is_file() else ''
-        if current != text:
-            print(f'{path} is stale: run `make urdf`', file=sys.stderr)
-            return 1
-        print(f'{path} is up to date')
-    else:
-        sys.stdout.write(text)
-    return 0
+    return generated.run(argv, prog='python -m kapvik_description.urdf',
+                         description='Generate the Kapvik URDF from kapvik.yaml.',
+                         files=lambda: {urdf_path(): generate_urdf(load_description())},
+                         target='make urdf')
 
 
 if __name__ == '__main__':
