@@ -8,7 +8,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
 
-.PHONY: setup demo test lint bench bags colcon urdf docs clean distclean
+.PHONY: setup demo test lint bench bags colcon urdf moveit docs clean distclean
 
 setup:
 	@bash tools/setup.sh
@@ -36,8 +36,13 @@ bench:
 bags: setup
 	$(VENV)/bin/kapvik sim all --seed 1 --lean --out .
 
+# The URDF and the MoveIt 2 configuration (SRDF, controllers, joint limits) from kapvik.yaml.
 urdf: setup
 	$(PYTHON) -m kapvik_description.urdf --write
+	$(PYTHON) -m kapvik_description.moveit_config --write
+
+moveit: setup
+	$(PYTHON) -m kapvik_description.moveit_config --write
 
 # README parameter tables and config/<node>.params.yaml, from the nodes' parameter tables.
 docs: setup

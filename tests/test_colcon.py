@@ -79,6 +79,8 @@ def test_every_package_is_built(colcon_install):
     share = colcon_install / 'kapvik_description' / 'share' / 'kapvik_description'
     assert (share / 'config' / 'kapvik.yaml').is_file()
     assert (share / 'urdf' / 'kapvik.urdf').is_file()
+    for name in ('kapvik.srdf', 'moveit_controllers.yaml', 'joint_limits.yaml'):
+        assert (share / 'config' / name).is_file(), name
     # control_msgs is the underlay's (the venv's, from make setup), never built here
     assert not (colcon_install / 'control_msgs').exists()
 

@@ -11,7 +11,9 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config',
-         ['config/kapvik.yaml', 'config/description_node.params.yaml']),
+         ['config/kapvik.yaml', 'config/description_node.params.yaml',
+          # the MoveIt 2 configuration (make moveit, docs/moveit.md)
+          'config/kapvik.srdf', 'config/moveit_controllers.yaml', 'config/joint_limits.yaml']),
         ('share/' + package_name + '/urdf', ['urdf/kapvik.urdf']),
     ],
     install_requires=['setuptools'],
