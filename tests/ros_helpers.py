@@ -21,6 +21,7 @@ PURE_TEST_MODULES: frozenset[str] = frozenset({
     'test_manipulability', 'test_clearance', 'test_sortie', 'test_mismatch',
     'test_sparse_trajectory', 'test_joint_state_io', 'test_mission_sequencer',
     'test_motion_monitor', 'test_docs', 'test_sweep_spec', 'test_sweep_report',
+    'test_moveit_config', 'test_control_msgs',
 })
 
 
