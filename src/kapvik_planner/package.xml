@@ -18,6 +18,7 @@
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>kapvik_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-ompl-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

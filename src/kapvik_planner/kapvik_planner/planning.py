@@ -335,11 +335,14 @@ def _torques(torque_model: TorqueModel, times: FloatArray, q: FloatArray, qd: Fl
 
 
 def check_surroundings(robot: RobotDescription, plan: Plan, start: str, goal: str,
-                       checker: Any = None) -> list[str]:
+                       checker: Any = None, *,
+                       scoop_may_touch_ground: bool | None = None) -> list[str]:
     """Clearance against the scene along the plan sampled at the control rate (raises
     kapvik_planner.clearance.ClearanceError naming body, time and obstacle), then the
     manipulability: the warnings (empty: none) for where the moving arm comes within
     planning.manipulability_warning of a singularity. checker: a ClearanceChecker to reuse.
+    scoop_may_touch_ground: default from the names (clearance.scoop_on_ground); given, for
+    ends that are not named configurations (a sample site's scoop poses).
     """
     from kapvik_dynamics.kinematics import Kinematics
     from kapvik_planner.clearance import ClearanceChecker
@@ -348,8 +351,9 @@ def check_surroundings(robot: RobotDescription, plan: Plan, start: str, goal: st
     warnings = []
     if robot.scene is not None and robot.clearance is not None:
         checker = ClearanceChecker(robot) if checker is None else checker
-        checker.require_clear(times, q,
-                              scoop_may_touch_ground=checker.scoop_may_touch_ground(start, goal),
+        touch = checker.scoop_may_touch_ground(start, goal) if scoop_may_touch_ground is None \
+            else scoop_may_touch_ground
+        checker.require_clear(times, q, scoop_may_touch_ground=touch,
                               what=f'{start} -> {goal} via route {plan.route.name}')
     threshold = robot.planning.manipulability_warning
     if threshold > 0.0:
