@@ -13,11 +13,21 @@ import sys
 from typing import NoReturn
 
 from kapvik_bringup.cli_support import CliError
-from kapvik_bringup.commands import animate, bag, describe, dynamics, kinematics, plan, sim, sweep
+from kapvik_bringup.commands import (
+    animate,
+    bag,
+    describe,
+    dynamics,
+    kinematics,
+    plan,
+    sim,
+    sweep,
+    workspace,
+)
 
 # Each module defines register(subparsers): one or more subcommands whose handler takes
 # the parsed arguments and returns the exit code.
-COMMAND_MODULES = (describe, kinematics, dynamics, plan, sim, bag, animate, sweep)
+COMMAND_MODULES = (describe, kinematics, dynamics, plan, sim, bag, animate, sweep, workspace)
 
 
 class _Parser(argparse.ArgumentParser):
