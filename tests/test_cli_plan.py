@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import pathlib
 
 import numpy as np
@@ -108,3 +109,71 @@ def test_unwritable_csv_exits_2(tmp_path: pathlib.Path,
     path = tmp_path / 'missing' / 'plan.csv'
     assert main(['plan', 'stowage', 'navigation', '--csv', str(path)]) == 2
     assert 'cannot write' in capsys.readouterr().err
+
+
+# -- the path planner: --from/--to, --to-pose --------------------------------------------------
+
+def test_from_to_named_pair_with_a_route_is_the_described_route(
+        capsys: pytest.CaptureFixture[str], robot: RobotDescription) -> None:
+    result = run_json(capsys, '--from', 'stowage', '--to', 'navigation')
+    assert result['kind'] == 'described'
+    np.testing.assert_allclose([point['positions'] for point in result['via_points']],
+                               robot.scenario('stowage_to_navigation').via_points)
+    assert result['clearance_ok'] is True and result['ompl_runs'] == 0
+
+
+def test_from_to_joint_vectors_in_degrees(capsys: pytest.CaptureFixture[str],
+                                          robot: RobotDescription) -> None:
+    result = run_json(capsys, '--from', '0,30,-60,0', '--to', 'sample_transfer', '--deg')
+    assert result['kind'] in ('direct', 'planned')
+    np.testing.assert_allclose(result['via_points'][0]['positions'], [0, 30, -60, 0])
+    np.testing.assert_allclose(result['via_points'][-1]['positions'],
+                               np.degrees(robot.configuration('sample_transfer').positions))
+    assert result['duration'] == pytest.approx(sum(result['segment_times']))
+    assert [point['time'] for point in result['via_points']] == pytest.approx(
+        np.concatenate(([0.0], np.cumsum(result['segment_times']))))
+
+
+def test_to_pose_shows_the_ik_branch_and_ends_at_the_pose(
+        capsys: pytest.CaptureFixture[str], robot: RobotDescription) -> None:
+    from kapvik_dynamics.kinematics import Kinematics
+
+    result = run_json(capsys, '--from', 'navigation', '--to-pose', '0.5,0.2,0.1,-120', '--deg')
+    ik = result['ik']
+    assert ik['branch'].startswith('azimuth_') and ik['pitch_free'] is False
+    goal = np.radians(result['via_points'][-1]['positions'])
+    kinematics = Kinematics(robot)
+    np.testing.assert_allclose(kinematics.tool_position(goal), [0.5, 0.2, 0.1], atol=1e-9)
+    assert math.degrees(float(kinematics.tool_pitch(goal))) == pytest.approx(-120.0, abs=1e-9)
+    np.testing.assert_allclose(ik['positions'], result['via_points'][-1]['positions'])
+
+
+def test_to_pose_text_with_a_free_pitch(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(['plan', '--to-pose', '0.5,0.2,0.1']) == 0
+    out = capsys.readouterr().out
+    for text in ('IK branch azimuth_', '(free: nearest to the start)', 'stowage -> pose',
+                 'via points (rad)', 'segment times (s)', 'clearance OK at 100 Hz',
+                 'planning time'):
+        assert text in out
+
+
+@pytest.mark.parametrize('argv, message', [
+    (['--from', 'stowage'], 'give --to B or --to-pose'),
+    (['--to', 'stowage'], 'give --from A with --to B'),
+    (['--from', 'stowage', '--to', 'nowhere'], "'nowhere' is neither a configuration name"),
+    (['--from', 'stowage', '--to', '0,0,nan,0'], 'must be finite'),
+    (['--from', 'stowage', '--to', '0,0,0'], 'needs 4 values'),
+    (['--from', 'stowage', '--to', '0,0,0,0.5'], 'wrist_joint at 28.6479 deg is outside'),
+    (['--from', 'stowage', '--to', '0,-1.5707963,1.9198621,0'], 'into the ground'),
+    (['--from', 'stowage', '--to-pose', '2,0,0,0'], 'out of reach'),
+    (['--from', 'stowage', '--to-pose', '2,0'], 'needs x,y,z or x,y,z,pitch'),
+    (['--from', 'stowage', '--to', 'navigation', '--to-pose', '0.5,0,0'], 'not both'),
+    (['stowage', 'navigation', '--to', 'navigation'], 'instead of FROM TO'),
+])
+def test_bad_goal_requests_exit_2_with_one_line(capsys: pytest.CaptureFixture[str],
+                                                argv: list[str], message: str) -> None:
+    assert main(['plan', *argv]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ''
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0]

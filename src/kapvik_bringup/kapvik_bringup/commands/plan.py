@@ -8,6 +8,8 @@ between its events). It prints the via
 points, the segment times, tc per joint and segment, the peak velocity, acceleration and
 torque per joint and the feasibility verdict; `--csv PATH` writes the trajectory sampled at
 the control rate. An unknown name or an infeasible plan exits with 2 and one line.
+`kapvik plan --from A --to B` and `--to-pose x,y,z[,pitch]` show what the path planner
+would do (plan_goals).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from kapvik_bringup.cli_support import (
     print_json,
     robot_from_args,
 )
+from kapvik_bringup.commands import plan_goals
 from kapvik_description import RobotDescription
 from kapvik_planner.planning import InfeasibleTrajectory, Plan, plan_between, plan_route
 
@@ -53,6 +56,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument('--csv', metavar='PATH', default=None,
                         help='write t, q, qd, qdd per joint sampled at the control rate '
                              '(s, rad; deg with --deg)')
+    plan_goals.add_arguments(parser)
     add_common_flags(parser)
     parser.set_defaults(handler=run)
 
@@ -202,6 +206,8 @@ def mission_summary(robot: RobotDescription, name: str, duration_scale: float
 
 def run(args: argparse.Namespace) -> int:
     robot = robot_from_args(args)
+    if plan_goals.requested(args):
+        return run_goal(robot, args)
     if args.mission is not None:
         if args.scenario or args.start or args.goal:
             raise CliError('give --mission NAME alone')
@@ -276,4 +282,16 @@ def run(args: argparse.Namespace) -> int:
           f'(highest use: {100.0 * highest:.3g} % of the {joint} {quantity} limit)')
     if rows is not None:
         print(f'wrote {rows} samples at {robot.control.rate:g} Hz to {args.csv}')
+    return 0
+
+
+def run_goal(robot: RobotDescription, args: argparse.Namespace) -> int:
+    """--from/--to/--to-pose: what the path planner would do (plan_goals)."""
+    if args.csv:
+        raise CliError('--csv writes FROM TO and --scenario plans only')
+    result = plan_goals.goal_summary(robot, args)
+    if args.json:
+        print_json(result)
+    else:
+        plan_goals.print_goal_summary(robot, result)
     return 0
