@@ -36,7 +36,8 @@ PURE_CORES = (
     'kapvik_controller.estimator', 'kapvik_controller.reference', 'kapvik_description.model',
     'kapvik_description.arrays', 'kapvik_description.mass_model', 'kapvik_description.urdf',
     'kapvik_dynamics.power', 'kapvik_dynamics.mismatch', 'kapvik_planner.clearance',
-    'kapvik_planner.stopping',
+    'kapvik_planner.stopping', 'kapvik_planner.path_planning', 'kapvik_planner.goals',
+    'kapvik_planner.workspace',
 )
 # What a pure core must not reach: the node runtime and everything above it, and ROS.
 NOT_FOR_PURE_CORES = frozenset({'kapvik_common', 'kapvik_recording', 'kapvik_bringup', 'rclpy'})
@@ -56,6 +57,7 @@ PYTHON_DEPENDENCY_KEYS = {
     'foxglove': 'python3-foxglove-sdk-pip',   # foxglove-sdk: PyPI only, a pip rosdep key
     'mcap': 'python3-mcap',
     'mcap_ros2': 'python3-mcap-ros2-support',
+    'ompl': 'python3-ompl-pip',               # OMPL's Python wheel: PyPI only, a pip key
 }
 RUNTIME_DEPENDENCY_TAGS = ('depend', 'exec_depend')
 DOTTED_MODULE = re.compile(r'[A-Za-z_]\w*(\.[A-Za-z_]\w*)+')

@@ -25,7 +25,7 @@ sys.path.insert(0, str(ROOT))
 from benchmarks.common import Row  # noqa: E402
 
 MODULES = ('bench_kinematics', 'bench_dynamics', 'bench_control', 'bench_recorder',
-           'bench_graph', 'bench_sweep', 'bench_foxglove', 'bench_realtime')
+           'bench_graph', 'bench_sweep', 'bench_foxglove', 'bench_realtime', 'bench_path_planning')
 
 
 def machine() -> str:
