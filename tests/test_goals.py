@@ -71,8 +71,8 @@ def test_a_free_pitch_is_the_one_nearest_to_the_current_configuration(
     kinematics = resolver.kinematics
     for q in clear_configurations(resolver.robot, resolver.checker, 4, 6):
         solution = resolver.pose_goal(kinematics.tool_position(q), None, current=q)
-        np.testing.assert_allclose(solution.positions, q, atol=1e-6)
-        assert abs(solution.pose.pitch - float(kinematics.tool_pitch(q))) < 1e-6
+        np.testing.assert_allclose(solution.positions, q, atol=1e-9)
+        assert abs(solution.pose.pitch - float(kinematics.tool_pitch(q))) < 1e-9
 
 
 def test_the_branch_nearest_to_the_current_configuration_wins(resolver: GoalResolver) -> None:

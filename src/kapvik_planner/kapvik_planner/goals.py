@@ -231,12 +231,17 @@ class GoalResolver:
                 high = right
             else:
                 low = left
-        best = 0.5 * (low + high)
-        refined = on_branch(best)
-        if refined is None or refined.distance > solution.distance \
-                or self.collision(refined.q, touch):
-            return pitch, solution
-        return best, refined
+        # the search ends where distances differ by less than their rounding; the pitch that
+        # keeps the current wrist angle is the exact optimum when the wrist alone turns the
+        # pitch (no tool offset in the arm plane)
+        wrist_kept = pitch + float(seed[-1] - solution.q[-1])
+        found = [(value, on_branch(value)) for value in (wrist_kept, 0.5 * (low + high))]
+        refined = [(value, item) for value, item in found
+                   if item is not None and item.distance <= solution.distance]
+        for value, item in sorted(refined, key=lambda pair: pair[1].distance):
+            if not self.collision(item.q, touch):
+                return value, item
+        return pitch, solution
 
     def _out_of_reach(self, target: FloatArray, pitch: float | None) -> OutOfReach:
         """The error for a target no configuration reaches: the nearest reachable pose."""
