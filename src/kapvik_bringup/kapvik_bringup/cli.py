@@ -23,11 +23,13 @@ from kapvik_bringup.commands import (
     plan,
     sim,
     sweep,
+    workspace,
 )
 
 # Each module defines register(subparsers): one or more subcommands whose handler takes
 # the parsed arguments and returns the exit code.
-COMMAND_MODULES = (describe, kinematics, dynamics, plan, sim, move, bag, animate, sweep)
+COMMAND_MODULES = (describe, kinematics, dynamics, plan, workspace, sim, move, bag, animate,
+                   sweep)
 
 
 class _Parser(argparse.ArgumentParser):
