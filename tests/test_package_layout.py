@@ -36,7 +36,7 @@ PURE_CORES = (
     'kapvik_controller.estimator', 'kapvik_controller.reference', 'kapvik_description.model',
     'kapvik_description.arrays', 'kapvik_description.mass_model', 'kapvik_description.urdf',
     'kapvik_dynamics.power', 'kapvik_dynamics.mismatch', 'kapvik_planner.clearance',
-    'kapvik_planner.stopping',
+    'kapvik_planner.stopping', 'kapvik_description.attitude',
 )
 # What a pure core must not reach: the node runtime and everything above it, and ROS.
 NOT_FOR_PURE_CORES = frozenset({'kapvik_common', 'kapvik_recording', 'kapvik_bringup', 'rclpy'})

@@ -28,6 +28,7 @@ import numpy.typing as npt
 import yaml
 
 from kapvik_description.arrays import read_only_array
+from kapvik_description.attitude import LEVEL, Attitude, gravity_vector
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -264,7 +265,7 @@ class RobotDescription:
     name: str
     base_frame: str
     tool_frame: str
-    gravity: float                     # m/s^2, along -z of the base frame
+    gravity: float                     # m/s^2, magnitude (along -z of the base on the level)
     motor: Motor
     joints: tuple[Joint, ...]
     tool: Tool
@@ -282,6 +283,7 @@ class RobotDescription:
     routes: tuple[Route, ...] = ()     # described routes that are not report scenarios
     payload: Payload | None = None     # carried by the tool now (mass_model adds it); None: empty
     clearance: ClearanceSettings | None = None
+    attitude: Attitude = LEVEL         # the rover's roll and pitch: turns gravity in the base
 
     # -- lookups -------------------------------------------------------------------------
     @property
@@ -347,6 +349,17 @@ class RobotDescription:
                 raise ValueError(f'payload {payload.name!r}: mass and inertia must be finite '
                                  f'and >= 0, the centre of mass finite, got {payload}')
         return dataclasses.replace(self, payload=payload)
+
+    def with_attitude(self, attitude: Attitude) -> RobotDescription:
+        """A copy on a rover at the given roll and pitch: its dynamics see gravity_vector."""
+        if not isinstance(attitude, Attitude):
+            raise TypeError(f'attitude must be an Attitude, got {attitude!r}')
+        return dataclasses.replace(self, attitude=attitude)
+
+    @functools.cached_property
+    def gravity_vector(self) -> FloatArray:
+        """Gravity in the base frame, m/s^2 (3,): (0, 0, -gravity) on the level deck."""
+        return gravity_vector(self.gravity, self.attitude)
 
     def with_arm_lengths(self, variant: str) -> RobotDescription:
         """A copy with the upper arm and forearm lengths of a named variant."""

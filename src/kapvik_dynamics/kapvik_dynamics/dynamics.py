@@ -3,12 +3,15 @@
 Pure Python (no rclpy), SI units, radians. Two implementations of the rigid-body part:
 
 - our recursive Newton-Euler (report sec. 5.1, Craig's formulation) in numpy: outward link
-  velocities and accelerations, inward forces and moments, gravity as an upward
-  acceleration g of the base along +z, an optional external wrench at the tool. The
+  velocities and accelerations, inward forces and moments, gravity g_arm as an acceleration
+  -g_arm of the base (upward, +z, on a level deck), an optional external wrench at the tool. The
   kernel is batched over rows of (qd, qdd, base acceleration) at one q, so M (eq. 15: its
   columns are NE(q, 0, e_j)) and the Coriolis matrix each take a single pass;
 - Pinocchio (rnea, crba, computeCoriolisMatrix, computeGeneralizedGravity, aba) on a model
   built from the same URDF, with armature = G^2 Jm.
+
+Gravity is a vector in the base frame: (0, 0, -g) on a level deck, turned by the rover's
+attitude on a slope (kapvik_description.attitude, robot.gravity_vector).
 
 They agree to ~1e-15 (tests/test_dynamics.py). `backend='auto'` uses, per call site, the one
 measured faster by benchmarks/bench_dynamics.py (see AUTO_BACKENDS); Pinocchio's C++ wins
@@ -37,7 +40,8 @@ from typing import Any, cast
 import numpy as np
 import numpy.typing as npt
 
-from kapvik_description.arrays import all_finite
+from kapvik_description.arrays import all_finite, read_only_array
+from kapvik_description.attitude import Attitude, gravity_vector
 from kapvik_description.mass_model import link_inertias, next_joint_origin
 from kapvik_description.model import RobotDescription
 
@@ -69,6 +73,19 @@ def as_vector(value: Any, name: str, length: int) -> FloatArray:
     if not all_finite(array):
         raise ValueError(f'{name} must be finite, got {array.tolist()}')
     return array
+
+
+def _gravity(robot: RobotDescription, gravity: Any, attitude: Attitude | None
+             ) -> tuple[float, FloatArray]:
+    """ArmDynamics' gravity arguments as a magnitude and a (3,) vector in the base frame."""
+    if gravity is None or np.ndim(gravity) == 0:
+        magnitude = _non_negative(robot.gravity if gravity is None else gravity, 'gravity')
+        return magnitude, gravity_vector(magnitude,
+                                         robot.attitude if attitude is None else attitude)
+    if attitude is not None:
+        raise ValueError('give gravity as a magnitude with an attitude, or as a vector alone')
+    vector = read_only_array(as_vector(gravity, 'gravity', 3) + 0.0)
+    return math.sqrt(float(vector @ vector)), vector
 
 
 def _non_negative(value: float, name: str) -> float:
@@ -229,13 +246,14 @@ class _PinocchioWorkspace:
     """Three models of one arm and their data: with armature (the full M), rigid bodies only
     with and without gravity (so that rnea and C qd need no subtraction)."""
 
-    def __init__(self, robot: RobotDescription, gravity: float, mass_scale: float) -> None:
+    def __init__(self, robot: RobotDescription, gravity: FloatArray, mass_scale: float
+                 ) -> None:
         import pinocchio
 
         from kapvik_dynamics.pinocchio_model import build_pinocchio_model, tool_frame_id
         self.pin = pinocchio
         self.full = build_pinocchio_model(robot, mass_scale=mass_scale)
-        self.full.gravity.linear = np.array([0.0, 0.0, -gravity])
+        self.full.gravity.linear = np.array(gravity)
         self.rigid = self.full.copy()
         self.rigid.armature = np.zeros(robot.dof)
         self.rigid_free = self.rigid.copy()
@@ -256,19 +274,22 @@ class DynamicsKernel:
 
     Every argument is a float64 (dof,) array (q, qd, qdd, tau), finite; results are fresh
     arrays. ArmDynamics is this plus validation; the plant steps this directly.
+    gravity: (3,) m/s^2 in the base frame, finite.
     """
 
-    def __init__(self, robot: RobotDescription, *, gravity: float, mass_scale: float,
+    def __init__(self, robot: RobotDescription, *, gravity: FloatArray, mass_scale: float,
                  friction_scale: float, backend: str) -> None:
         if backend not in BACKENDS:
             raise ValueError(f'backend must be one of {BACKENDS}, got {backend!r}')
         self.dof = robot.dof
-        self.gravity = gravity
+        self.gravity = read_only_array(gravity)
         self.reflected_inertia = np.array(robot.reflected_inertia)
         self.friction_positive = friction_scale * np.array(robot.friction_positive)
         self.friction_negative = friction_scale * np.array(robot.friction_negative)
         self.newton_euler = NewtonEuler(robot, mass_scale=mass_scale)
-        self._base_acceleration = np.array([[0.0, 0.0, gravity]])
+        # NE's base accelerates against gravity; + 0.0: no negative zeros, so that the level
+        # deck's (0, 0, g) is the very array of a scalar gravity along -z
+        self._base_acceleration = -self.gravity[None, :] + 0.0
         self._no_base_acceleration = np.zeros((1, 3))
         self._identity = np.eye(self.dof)
         self._zeros = np.zeros(self.dof)
@@ -367,7 +388,7 @@ class DynamicsKernel:
         accelerations = np.zeros((self.dof + 1, self.dof))
         accelerations[:-1] = self._identity
         base = np.zeros((self.dof + 1, 3))
-        base[-1, 2] = self.gravity
+        base[-1] = self._base_acceleration[0]
         torques = self.newton_euler.torques(q, rates, accelerations, base)
         matrix = torques[:-1].T + np.diag(self.reflected_inertia)
         return 0.5 * (matrix + matrix.T), torques[-1]   # exactly symmetric
@@ -497,24 +518,27 @@ class DynamicsKernel:
 class ArmDynamics:
     """M, C, G, F, inverse and forward dynamics of the arm; tau = M qdd + C qd + G + F.
 
-    gravity: m/s^2 along -z of the base (default robot.gravity). mass_scale multiplies every
+    gravity: the magnitude in m/s^2 (default robot.gravity), along the attitude's down
+    (default robot.attitude: the rover's roll and pitch; level: -z of the base), or a (3,)
+    vector in the base frame (then without attitude). mass_scale multiplies every
     link mass and inertia, friction_scale both Coulomb levels (the plant runs perturbed
     against the controller's nominal model); the rotor inertia G^2 Jm is not scaled.
     backend: 'numpy' (our NE), 'pinocchio', or 'auto' (AUTO_BACKENDS per call site).
     Inputs are validated: a wrong shape, NaN or inf raises ValueError naming the argument.
     """
 
-    def __init__(self, robot: RobotDescription, *, gravity: float | None = None,
-                 mass_scale: float = 1.0, friction_scale: float = 1.0,
-                 backend: str = 'auto') -> None:
+    def __init__(self, robot: RobotDescription, *, gravity: Any = None,
+                 attitude: Attitude | None = None, mass_scale: float = 1.0,
+                 friction_scale: float = 1.0, backend: str = 'auto') -> None:
         self.robot = robot
         self.dof = robot.dof
-        self.gravity = _non_negative(robot.gravity if gravity is None else gravity, 'gravity')
+        self.gravity, self.gravity_vector = _gravity(robot, gravity, attitude)   # m/s^2
         self.mass_scale = _non_negative(mass_scale, 'mass_scale')
         if self.mass_scale == 0.0:
             raise ValueError('mass_scale must be > 0, got 0')
         self.friction_scale = _non_negative(friction_scale, 'friction_scale')
-        self.kernel = DynamicsKernel(robot, gravity=self.gravity, mass_scale=self.mass_scale,
+        self.kernel = DynamicsKernel(robot, gravity=self.gravity_vector,
+                                     mass_scale=self.mass_scale,
                                      friction_scale=self.friction_scale, backend=backend)
 
     @property
@@ -633,19 +657,25 @@ class ArmDynamics:
         base frame, the moment about the base origin: the base wrench of the Newton-Euler
         recursion, -(R_1 f_1, R_1 n_1 + P_1 x R_1 f_1), in gravity (payload included).
 
-        At rest it is the moving arm's weight, straight down, and that weight's moment about
-        the base. The azimuth actuator sits on the deck and does not move with the arm (brief
-        sec. 3): its weight is not in it. The rotors' own angular momentum (Jm G qd, about
+        At rest it is the moving arm's weight m g_arm (straight down in the world, tilted in
+        the base on a slope) and that weight's moment about the base. The azimuth actuator
+        sits on the deck and does not move with the arm (brief sec. 3): its weight is not in
+        it. The rotors' own angular momentum (Jm G qd, about
         1e-3 N m s) is left out, as in M's rigid-body part.
         """
         return self.kernel.base_wrench(as_vector(q, 'q', self.dof), as_vector(qd, 'qd', self.dof),
                                        as_vector(qdd, 'qdd', self.dof))
 
     def potential_energy(self, q: Any) -> float:
-        """Gravitational energy sum m_i g z_i of the link centres of mass, J (0 at z = 0)."""
+        """Gravitational energy -sum m_i g_arm . p_i = g sum m_i h_i of the link centres of
+        mass p_i, h_i their heights along up = -g_arm / g, J (0 at the base origin)."""
         newton_euler = self.kernel.newton_euler
         rotations, origins = newton_euler.placements(as_vector(q, 'q', self.dof))
+        if self.gravity == 0.0:
+            return 0.0
+        # up is exactly (0, 0, 1) on the level: the heights are then the z of the centres
+        up = -self.gravity_vector / self.gravity + 0.0
         return self.gravity * math.fsum(
-            mass * (origins[index, 2] + rotations[index, 2] @ com)
+            mass * (up @ origins[index] + (up @ rotations[index]) @ com)
             for index, (mass, com) in enumerate(
                 zip(newton_euler.masses, newton_euler.coms, strict=True)))

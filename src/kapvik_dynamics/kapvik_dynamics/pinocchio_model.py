@@ -2,7 +2,8 @@
 
 The model is parsed from `generate_urdf(robot)` (so it sees exactly the URDF we publish),
 then given what a URDF cannot carry: `armature` = G^2 Jm, the reflected rotor inertia on
-the diagonal of M (report sec. 5.2), and gravity from the description (Mars by default).
+the diagonal of M (report sec. 5.2), and gravity from the description (Mars by default),
+as a vector in the base frame that the rover's attitude turns (robot.gravity_vector).
 Pinocchio's rnea, crba and aba include the armature; it has no Coulomb friction, which
 stays ours to add (kapvik_dynamics.dynamics).
 """
@@ -31,7 +32,7 @@ def build_pinocchio_model(robot: RobotDescription, *, mass_scale: float = 1.0
             model.inertias[index] = pinocchio.Inertia(
                 inertia.mass * mass_scale, inertia.lever, inertia.inertia * mass_scale)
     model.armature = np.array(robot.reflected_inertia)
-    model.gravity.linear = np.array([0.0, 0.0, -robot.gravity])
+    model.gravity.linear = np.array(robot.gravity_vector)
     return model
 
 
