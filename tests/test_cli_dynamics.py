@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from kapvik_bringup.cli import main
+from kapvik_description import Attitude, gravity_vector
 from kapvik_dynamics.dynamics import ArmDynamics
 
 STATE_DEG = {'--q': ['0', '40.37', '-83.58', '0'], '--qd': ['1', '-2', '3', '0.5'],
@@ -66,6 +67,39 @@ def test_gravity_option(capsys) -> None:
                                atol=1e-15)
 
 
+def test_tilt_option_turns_gravity(capsys, robot) -> None:
+    """--tilt ROLL,PITCH: G, M, C and F under that attitude; the azimuth carries a load."""
+    q = [0.3, 0.5, -1.0, 0.2]
+    qd = [0.01, -0.02, 0.03, 0.0]
+    state = ['--q', *map(repr, q), '--qd', *map(repr, qd)]
+    tilted = run_json(capsys, *state, '--tilt=-0.1,0.2')
+    dynamics = ArmDynamics(robot.with_attitude(Attitude(-0.1, 0.2)))
+    np.testing.assert_allclose(tilted['G'], dynamics.gravity_torque(q), rtol=1e-12)
+    np.testing.assert_allclose(tilted['M'], dynamics.mass_matrix(q), rtol=1e-12)
+    np.testing.assert_allclose(tilted['C'], dynamics.coriolis_matrix(q, qd), rtol=1e-12,
+                               atol=1e-15)
+    np.testing.assert_allclose(tilted['F'], dynamics.friction_torque(qd))
+    np.testing.assert_allclose(tilted['gravity_vector'], gravity_vector(3.71, Attitude(-0.1, 0.2)))
+    assert tilted['attitude'] == {'roll': -0.1, 'pitch': 0.2}
+    assert abs(tilted['G'][0]) > 0.1   # the azimuth joint carries a gravity load
+    level = run_json(capsys, *state)
+    assert level['attitude'] == {'roll': 0.0, 'pitch': 0.0}
+    assert level['gravity_vector'] == [0.0, 0.0, -3.71]
+    assert abs(level['G'][0]) < 1e-12
+    np.testing.assert_array_equal(tilted['M'], level['M'])
+    in_degrees = run_json(capsys, '--q', *(repr(math.degrees(value)) for value in q),
+                          '--qd', *(repr(math.degrees(value)) for value in qd),
+                          '--tilt', '5,10', '--deg')
+    in_radians = run_json(capsys, *state, '--tilt', f'{math.radians(5)!r},{math.radians(10)!r}')
+    np.testing.assert_allclose(in_degrees['G'], in_radians['G'], rtol=1e-12)
+    assert in_degrees['attitude']['pitch'] == pytest.approx(10.0)
+    earth = run_json(capsys, *state, '--tilt', '0,0.2', '--gravity', '9.81')
+    np.testing.assert_allclose(earth['G'], ArmDynamics(
+        robot.with_attitude(Attitude(0.0, 0.2)), gravity=9.81).gravity_torque(q), rtol=1e-12)
+    assert main(['dynamics', *state, '--tilt', '0,0.2']) == 0
+    assert 'tilt roll 0 rad, pitch 0.2 rad' in capsys.readouterr().out
+
+
 def test_text_output_names_every_term(capsys) -> None:
     assert main(['dynamics', *arguments(STATE_DEG), '--deg']) == 0
     out = capsys.readouterr().out
@@ -77,6 +111,9 @@ def test_text_output_names_every_term(capsys) -> None:
     (['--q', '0', '0', '0', 'nan'], 'q[3] must be finite'),
     (['--q', '0', '0', '0', '0', '--qd', '0', 'x', '0', '0'], 'qd[1] is not a number'),
     (['--q', '0', '0', '0', '0', '--gravity', '-1'], 'gravity'),
+    (['--q', '0', '0', '0', '0', '--tilt', '0.1'], 'tilt needs 2 values'),
+    (['--q', '0', '0', '0', '0', '--tilt', '0.1,x'], 'tilt[1] is not a number'),
+    (['--q', '0', '0', '0', '0', '--tilt', 'inf,0'], 'tilt[0] must be finite'),
 ])
 def test_bad_input_exits_2_with_one_line(capsys, argv: list[str], message: str) -> None:
     assert main(['dynamics', *argv]) == 2

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from kapvik_description import DescriptionError, RobotDescription, load_description
+from kapvik_description import Attitude, DescriptionError, RobotDescription, load_description
 
 
 class CliError(Exception):
@@ -51,6 +51,18 @@ def parse_vector(values: Sequence[str], length: int, name: str, *, degrees: bool
             raise CliError(f'{name}[{index}] must be finite, got {text}')
         result[index] = math.radians(value) if degrees else value
     return result
+
+
+TILT_HELP = ('the attitude of the rover, ROLL,PITCH (REP 103: roll about x, then pitch about y; '
+             'radians, degrees with --deg; a negative first value as --tilt=-5,0)')
+
+
+def parse_tilt(text: str | None, *, degrees: bool = False) -> Attitude | None:
+    """--tilt ROLL,PITCH as an Attitude (None: not given)."""
+    if text is None:
+        return None
+    roll, pitch = parse_vector(text.split(','), 2, 'tilt', degrees=degrees)
+    return Attitude(float(roll), float(pitch))
 
 
 def angle_out(value: Any, degrees: bool) -> Any:

@@ -1,7 +1,8 @@
 """`kapvik dynamics`: the terms of tau = M qdd + C qd + G + F at one state of the arm.
 
 Joint values in rad, rad/s, rad/s^2 (deg, deg/s, deg/s^2 with --deg); the output is always
-SI: M in kg m^2, C in N m s/rad, C qd, G, F and tau in N m.
+SI: M in kg m^2, C in N m s/rad, C qd, G, F and tau in N m. --tilt ROLL,PITCH puts the rover
+on a slope (rad, deg with --deg): gravity turns in the arm base (kapvik_description.attitude).
 """
 
 from __future__ import annotations
@@ -12,10 +13,12 @@ from typing import Any
 import numpy as np
 
 from kapvik_bringup.cli_support import (
+    TILT_HELP,
     CliError,
     add_common_flags,
     angle_out,
     format_vector,
+    parse_tilt,
     parse_vector,
     print_json,
     robot_from_args,
@@ -41,6 +44,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help='joint accelerations (default 0)')
     parser.add_argument('--gravity', type=float, default=None, metavar='G',
                         help='gravity in m/s^2 (default: the description, Mars 3.71)')
+    parser.add_argument('--tilt', default=None, metavar='ROLL,PITCH',
+                        help=f'{TILT_HELP} (default: level)')
     add_common_flags(parser)
     parser.set_defaults(handler=run)
 
@@ -67,18 +72,27 @@ def run(args: argparse.Namespace) -> int:
     qdd = np.zeros(robot.dof) if args.qdd is None else \
         parse_vector(args.qdd, robot.dof, 'qdd', degrees=args.deg)
     try:
+        attitude = parse_tilt(args.tilt, degrees=args.deg)
+        if attitude is not None:
+            robot = robot.with_attitude(attitude)
         dynamics = ArmDynamics(robot, gravity=args.gravity)
         terms = evaluate(dynamics, q, qd, qdd)
     except ValueError as error:
         raise CliError(str(error)) from None
+    tilt = angle_out([robot.attitude.roll, robot.attitude.pitch], args.deg)
     if args.json:
         print_json({'joint_names': robot.joint_names, 'convention': CONVENTION,
                     'angle_unit': 'deg' if args.deg else 'rad', 'gravity': dynamics.gravity,
+                    'attitude': {'roll': tilt[0], 'pitch': tilt[1]},
+                    'gravity_vector': dynamics.gravity_vector,
                     'q': angle_out(q, args.deg), 'qd': angle_out(qd, args.deg),
                     'qdd': angle_out(qdd, args.deg), **terms})
         return 0
     unit = 'deg' if args.deg else 'rad'
     print(f'state ({unit}, {unit}/s, {unit}/s^2), gravity {dynamics.gravity} m/s^2:')
+    if not robot.attitude.level:
+        print(f'  tilt roll {tilt[0]:.6g} {unit}, pitch {tilt[1]:.6g} {unit}: gravity in the '
+              f'arm base {format_vector(dynamics.gravity_vector)} m/s^2')
     for name, values in (('q', q), ('qd', qd), ('qdd', qdd)):
         print(f'  {name:<4}{format_vector(angle_out(values, args.deg))}')
     print(f'{CONVENTION}  (SI: kg m^2, N m s/rad, N m)')
