@@ -19,6 +19,7 @@ PURE_TEST_MODULES: frozenset[str] = frozenset({
     'test_package_layout', 'test_domain', 'test_power', 'test_base_wrench',
     'test_manipulability', 'test_clearance', 'test_sortie', 'test_mismatch',
     'test_sparse_trajectory', 'test_joint_state_io', 'test_slope',
+    'test_time_optimal',
 })
 
 

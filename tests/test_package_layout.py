@@ -36,7 +36,7 @@ PURE_CORES = (
     'kapvik_controller.estimator', 'kapvik_controller.reference', 'kapvik_description.model',
     'kapvik_description.arrays', 'kapvik_description.mass_model', 'kapvik_description.urdf',
     'kapvik_dynamics.power', 'kapvik_dynamics.mismatch', 'kapvik_planner.clearance',
-    'kapvik_planner.stopping', 'kapvik_description.attitude',
+    'kapvik_planner.stopping', 'kapvik_description.attitude', 'kapvik_planner.time_optimal',
 )
 # What a pure core must not reach: the node runtime and everything above it, and ROS.
 NOT_FOR_PURE_CORES = frozenset({'kapvik_common', 'kapvik_recording', 'kapvik_bringup', 'rclpy'})
@@ -54,6 +54,7 @@ PYTHON_DEPENDENCY_KEYS = {
     'dask': 'python3-dask',
     'distributed': 'python3-distributed',     # dask's scheduler and workers
     'foxglove': 'python3-foxglove-sdk-pip',   # foxglove-sdk: PyPI only, a pip rosdep key
+    'toppra': 'python3-toppra-pip',           # PyPI only, a pip rosdep key
     'mcap': 'python3-mcap',
     'mcap_ros2': 'python3-mcap-ros2-support',
 }

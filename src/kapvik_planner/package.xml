@@ -3,7 +3,7 @@
 <package format="3">
   <name>kapvik_planner</name>
   <version>0.1.0</version>
-  <description>LSPB trajectory planner between named configurations of the Kapvik arm, with its ROS 2 service and action.</description>
+  <description>LSPB and time-optimal (toppra) trajectory planner between named configurations of the Kapvik arm, with its ROS 2 service and action.</description>
   <maintainer email="maintainers@kapvik-arm.org">Kapvik arm maintainers</maintainer>
   <license>Apache-2.0</license>
 
@@ -18,6 +18,8 @@
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>kapvik_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <!-- toppra (PyPI, pinned in requirements/runtime.txt): no rosdep key -->
+  <exec_depend>python3-toppra-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

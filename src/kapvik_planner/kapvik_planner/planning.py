@@ -40,6 +40,7 @@ from kapvik_planner.lspb import duration_for_peak_velocity
 from kapvik_planner.trajectory import (
     InfeasibleTrajectory,
     LspbTrajectory,
+    SegmentedTrajectory,
     sample_at_rate,
     sample_times,
 )
@@ -256,7 +257,7 @@ def default_route(robot: RobotDescription, start_positions: Sequence[float] | Fl
                  source=DEFAULT_ROUTE_SOURCE)
 
 
-def check_feasibility(robot: RobotDescription, trajectory: LspbTrajectory,
+def check_feasibility(robot: RobotDescription, trajectory: SegmentedTrajectory,
                       torque_model: TorqueModel, rate: float | None = None
                       ) -> tuple[list[InfeasibleTrajectory], FloatArray]:
     """Every limit the trajectory exceeds (earliest segment first) and the peak |tau| per joint.

@@ -88,8 +88,59 @@ class Trajectory(Protocol):
     def sample(self, t: ArrayLike) -> Samples: ...
 
 
+class SegmentedTrajectory(Trajectory, Protocol):
+    """A trajectory at rest at each via point, with the peak speeds planning.check_feasibility
+    checks (LspbTrajectory, time_optimal.TimeOptimalTrajectory)."""
+
+    @property
+    def dof(self) -> int: ...
+
+    @property
+    def segment_peak_velocities(self) -> FloatArray: ...
+
+    def segment_index(self, t: ArrayLike) -> IntArray: ...
+
+
+class ViaPointSegments:
+    """The shape and timing of a trajectory through via points (n_points, dof), one segment
+    between each two, from its segment boundaries (n_points,) s from 0: what LspbTrajectory
+    and time_optimal.TimeOptimalTrajectory share."""
+
+    via_points: FloatArray
+    segment_boundaries: FloatArray
+
+    @property
+    def dof(self) -> int:
+        return int(self.via_points.shape[1])
+
+    @property
+    def segment_count(self) -> int:
+        return int(self.segment_boundaries.shape[0]) - 1
+
+    @property
+    def duration(self) -> float:
+        """Total time, s."""
+        return float(self.segment_boundaries[-1])
+
+    @property
+    def start(self) -> FloatArray:
+        first: FloatArray = self.via_points[0]
+        return first
+
+    @property
+    def goal(self) -> FloatArray:
+        last: FloatArray = self.via_points[-1]
+        return last
+
+    def segment_index(self, t: ArrayLike) -> IntArray:
+        """Segment of each time; a boundary belongs to the segment it starts."""
+        index = np.searchsorted(self.segment_boundaries, np.asarray(t, dtype=float),
+                                side='right') - 1
+        return np.clip(index, 0, self.segment_count - 1)
+
+
 @dataclass(frozen=True, eq=False)
-class LspbTrajectory:
+class LspbTrajectory(ViaPointSegments):
     """Joint via points (n_points, dof) joined by LSPB segments of the given times.
 
     accelerations: magnitudes in rad/s^2, one per joint (dof,) for every segment, or one
@@ -156,35 +207,6 @@ class LspbTrajectory:
                            read_only_array(np.concatenate(([0.0], np.cumsum(times)))))
 
     # -- shape and timing ------------------------------------------------------------------
-    @property
-    def dof(self) -> int:
-        return int(self.via_points.shape[1])
-
-    @property
-    def segment_count(self) -> int:
-        return int(self.segment_times.shape[0])
-
-    @property
-    def duration(self) -> float:
-        """Total time, s."""
-        return float(self.segment_boundaries[-1])
-
-    @property
-    def start(self) -> FloatArray:
-        first: FloatArray = self.via_points[0]
-        return first
-
-    @property
-    def goal(self) -> FloatArray:
-        last: FloatArray = self.via_points[-1]
-        return last
-
-    def segment_index(self, t: ArrayLike) -> IntArray:
-        """Segment of each time; a boundary belongs to the segment it starts."""
-        index = np.searchsorted(self.segment_boundaries, np.asarray(t, dtype=float),
-                                side='right') - 1
-        return np.clip(index, 0, self.segment_count - 1)
-
     @property
     def knot_times(self) -> FloatArray:
         """s: the via points and every blend start and end of any joint, sorted and unique.
