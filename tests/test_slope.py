@@ -13,7 +13,8 @@ from kapvik_description.attitude import attitude_from_specific_force
 from kapvik_dynamics.dynamics import ArmDynamics, NewtonEuler
 from kapvik_dynamics.pinocchio_model import build_pinocchio_model
 from kapvik_dynamics.plant import ArmPlant
-from kapvik_dynamics.power import EnergyMeter
+from test_dynamics import random_states
+import test_power
 
 BACKENDS = ('numpy', 'pinocchio')
 RELATIVE = 1e-12
@@ -26,15 +27,6 @@ def random_attitudes(count: int, seed: int) -> list[Attitude]:
     rng = np.random.default_rng(seed)
     return [Attitude(*rng.uniform(-math.radians(35.0), math.radians(35.0), 2))
             for _ in range(count)]
-
-
-def random_states(robot: RobotDescription, count: int, seed: int
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    rng = np.random.default_rng(seed)
-    q = rng.uniform(robot.lower_limits, robot.upper_limits, (count, robot.dof))
-    qd = rng.uniform(-3.0, 3.0, (count, robot.dof)) * robot.velocity_limits
-    qdd = rng.uniform(-10.0, 10.0, (count, robot.dof)) * robot.max_accelerations
-    return q, qd, qdd
 
 
 def world_gravity_in_base(gravity: float, attitude: Attitude, yaw: float = 0.0) -> np.ndarray:
@@ -298,36 +290,10 @@ def test_tilted_gravity_torque_holds_the_arm_the_level_one_does_not(
 
 @pytest.mark.parametrize('attitude', [Attitude.from_degrees(8.0, -12.0),
                                       Attitude.from_degrees(-15.0, 5.0)])
-def test_energy_balance_of_held_torques_on_a_slope(robot: RobotDescription,
-                                                   attitude: Attitude) -> None:
-    """tests/test_power.py's balance on a slope: net work of the applied torques = change of
-    kinetic + potential energy (with the tilted gravity) + friction losses."""
+def test_energy_balance_holds_on_a_slope(robot: RobotDescription, attitude: Attitude) -> None:
+    """tests/test_power.py's two balances (net work = change of kinetic + potential energy +
+    friction losses), run on a robot whose gravity the slope turns: its dynamics, the plant
+    and the potential energy all take the tilted vector from robot.with_attitude."""
     on_slope = robot.with_attitude(attitude)
-    dynamics = ArmDynamics(on_slope)
-    start = np.array(robot.configuration('sample_transfer').positions)
-    plant = ArmPlant(on_slope, dynamics, initial_positions=start)
-    drive = np.array([8.0, -8.0, 8.0, -8.0])
-    meter = EnergyMeter(on_slope)
-    friction_loss = 0.0
-
-    def energy() -> float:
-        return dynamics.kinetic_energy(plant.positions, plant.velocities) \
-            + dynamics.potential_energy(plant.positions)
-    energy_start = energy()
-    potential_start = dynamics.potential_energy(plant.positions)
-    for _ in range(300):   # 3 s
-        plant.set_command(dynamics.gravity_torque(plant.positions) + drive)
-        q_start = plant.positions
-        for _ in range(10):
-            before = plant.positions
-            plant.advance(plant.step)
-            step = plant.positions - before
-            friction_loss += float(dynamics.friction_torque(step) @ step)
-        meter.add_period(plant.applied_torque, q_start, plant.positions, plant.velocities)
-    assert np.all(np.sign(plant.velocities) == np.sign(drive))
-    change = energy() - energy_start
-    net_work = float(meter.net_work.sum())
-    assert friction_loss > 0.1 * net_work > 0.0
-    # the slope's potential energy takes part in the balance
-    assert abs(dynamics.potential_energy(plant.positions) - potential_start) > 0.01 * net_work
-    assert net_work == pytest.approx(change + friction_loss, rel=1e-9)
+    test_power.test_energy_balance_of_held_torques_sliding_joints(on_slope)
+    test_power.test_energy_balance_with_reversals_and_sticking(on_slope)
