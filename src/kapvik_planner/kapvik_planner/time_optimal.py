@@ -10,8 +10,9 @@ its own from rest to rest. So the path is exactly the polyline of the route's vi
 a blend through a via point would cut the corner where the arm turns from folding to
 turning, which is where the route keeps it clear of the deck and the ground, and a path
 that leaves the polyline would need its own clearance check. The stops cost little: the
-motors accelerate the arm about a hundred times faster than the report's blends do. Via
-points equal to the one before are dropped (a segment that moves nothing has no timing).
+report's blends use 0.5 % of the motor-limited accelerations (acceleration_scale 5e-3),
+this timing nearly all of them, so a stop takes a fraction of a second. Via points equal
+to the one before are dropped (a segment that moves nothing has no timing).
 
 A segment from a to b is q(s) = a + s (b - a), s in [0, 1], q' = b - a, q'' = 0. toppra
 finds the largest path speed sd(s) on a grid of s under
@@ -74,7 +75,7 @@ DEFAULT_SMOOTHING_TIME = 0.1
 DEFAULT_GRID_INTERVALS = 100   # toppra's grid on each segment
 # Relative: toppra's bounds are met to its solver's rounding; this keeps the result inside
 LIMIT_HEADROOM = 1e-6
-# Lowering the torque bound by the smoothed trajectory's excess converges in one or two runs
+# toppra runs on a segment at most this often (the bound lowered by the excess each time)
 MAX_RETIMINGS = 6
 
 
