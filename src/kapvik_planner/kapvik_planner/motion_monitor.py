@@ -20,9 +20,10 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from kapvik_common.cdr import NANOSECONDS
 from kapvik_description import RobotDescription
 from kapvik_planner.trajectory import Trajectory
+
+NANOSECONDS = 1_000_000_000   # the node clock's unit
 
 FloatArray = npt.NDArray[np.float64]
 
