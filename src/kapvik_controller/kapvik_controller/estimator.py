@@ -91,6 +91,17 @@ class FilterGains:
     velocity_stddev: float        # rad/s, posterior standard deviation of qd
     disturbance_stddev: float     # rad/s^2, posterior standard deviation of d
 
+    @classmethod
+    def of_posterior(cls, posterior: FloatArray, measurement_variance: float) -> FilterGains:
+        """The gains K = P+ H' / r and deviations of a steady posterior covariance P+."""
+        return cls(
+            position_gain=float(posterior[0, 0] / measurement_variance),
+            velocity_gain=float(posterior[1, 0] / measurement_variance),
+            disturbance_gain=float(posterior[2, 0] / measurement_variance),
+            position_stddev=math.sqrt(posterior[0, 0]),
+            velocity_stddev=math.sqrt(posterior[1, 1]),
+            disturbance_stddev=math.sqrt(posterior[2, 2]))
+
 
 def steady_state_covariance(transition: FloatArray, measurement: FloatArray,
                             process_noise: FloatArray, measurement_variance: float
@@ -154,19 +165,15 @@ class JointStateEstimator:
                  ) -> None:
         if isinstance(dof, bool) or not isinstance(dof, int) or dof < 1:
             raise ValueError(f'dof must be a positive integer, got {dof!r}')
-        for name, value, positive in (
-                ('dt', dt, True), ('position_noise_stddev', position_noise_stddev, True),
-                ('acceleration_noise_stddev', acceleration_noise_stddev, True),
-                ('disturbance_drift', disturbance_drift, True),
-                ('held_acceleration_noise_stddev', held_acceleration_noise_stddev, True),
-                ('breakaway_disturbance_stddev', breakaway_disturbance_stddev, False),
-                ('rest_drift', rest_drift, True),
-                ('initial_velocity_stddev', initial_velocity_stddev, False),
-                ('initial_disturbance_stddev', initial_disturbance_stddev, False)):
-            if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                    or not math.isfinite(value) or value < 0.0 or (positive and value == 0.0):
-                raise ValueError(f'{name} must be finite and {"> 0" if positive else ">= 0"}, '
-                                 f'got {value!r}')
+        _check_settings((
+            ('dt', dt, True), ('position_noise_stddev', position_noise_stddev, True),
+            ('acceleration_noise_stddev', acceleration_noise_stddev, True),
+            ('disturbance_drift', disturbance_drift, True),
+            ('held_acceleration_noise_stddev', held_acceleration_noise_stddev, True),
+            ('breakaway_disturbance_stddev', breakaway_disturbance_stddev, False),
+            ('rest_drift', rest_drift, True),
+            ('initial_velocity_stddev', initial_velocity_stddev, False),
+            ('initial_disturbance_stddev', initial_disturbance_stddev, False)))
         self.dof = dof
         self.dt = float(dt)
         self.position_noise_stddev = float(position_noise_stddev)
@@ -178,76 +185,22 @@ class JointStateEstimator:
         self._measurement_variance = self.position_noise_stddev ** 2
         self._initial_velocity_variance = float(initial_velocity_stddev) ** 2
         self._initial_disturbance_variance = float(initial_disturbance_stddev) ** 2
-
-        # The three models, stacked by JointMode so that one fancy index picks each joint's.
-        half_dt2 = 0.5 * dt * dt
-        accel_input = np.array([half_dt2, dt, 0.0])
-        acceleration_noise = acceleration_noise_stddev ** 2 * np.outer(accel_input, accel_input)
-        moving_a = np.array([[1.0, dt, half_dt2], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
-        held_a = np.array([[1.0, dt, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
-        stuck_a = np.diag([1.0, 0.0, 1.0])
-        moving_q = acceleration_noise + np.diag([0.0, 0.0, disturbance_drift ** 2 * dt])
-        held_q = held_acceleration_noise_stddev ** 2 * np.outer(accel_input, accel_input)
-        stuck_q = np.diag([rest_drift ** 2 * dt, 0.0, 0.0])
-        # The state moves with d in motion and while held (d is mostly the gravity error, a
-        # force at rest too), the covariance of a held joint without it: d is not learned
-        # while held, so no correlation may carry readings into it.
-        self._transitions = np.stack([moving_a, moving_a, stuck_a])
-        self._covariance_transitions = np.stack([moving_a, held_a, stuck_a])
-        self._inputs = np.stack([accel_input, accel_input, np.zeros(3)])
-        self._process_noises = np.stack([moving_q, held_q, stuck_q])
-
-        # Steady states: the full filter moving, the (q, qd) filter held, the q filter stuck
-        # (d keeps whatever variance it had when not moving).
-        variance = self._measurement_variance
-        steady = np.zeros((3, 3, 3))
-        steady[JointMode.MOVING] = _posterior(moving_a, moving_q, variance)
-        steady[JointMode.HELD, :2, :2] = _posterior(held_a[:2, :2], held_q[:2, :2], variance)
-        steady[JointMode.STUCK, :1, :1] = _posterior(stuck_a[:1, :1], stuck_q[:1, :1],
-                                                     variance)
-        self._steady_posteriors = steady
-        # The block of each mode's covariance that converges (d is frozen unless moving).
-        self._converging = np.zeros((3, 3, 3), dtype=bool)
-        self._converging[JointMode.MOVING] = True
-        self._converging[JointMode.HELD, :2, :2] = True
-        self._converging[JointMode.STUCK, 0, 0] = True
-        moving = steady[JointMode.MOVING]
-        self.gains = FilterGains(
-            position_gain=float(moving[0, 0] / variance),
-            velocity_gain=float(moving[1, 0] / variance),
-            disturbance_gain=float(moving[2, 0] / variance),
-            position_stddev=math.sqrt(moving[0, 0]), velocity_stddev=math.sqrt(moving[1, 1]),
-            disturbance_stddev=math.sqrt(moving[2, 2]))
-        # Steady updates of (q, qd, d, u, z) -> (q, qd, d), one (3, 5) matrix per mode.
-        # The posterior gain of a steady filter is K = P+ H' / r.
-        self._steady_updates = np.stack([
-            _update_matrix(self._transitions[mode], self._inputs[mode],
-                           steady[mode][:, 0] / variance) for mode in JointMode])
+        self._mode_models = _mode_models(dt, acceleration_noise_stddev, disturbance_drift,
+                                         held_acceleration_noise_stddev, rest_drift,
+                                         self._measurement_variance)
+        self.gains = FilterGains.of_posterior(
+            self._mode_models.steady_posteriors[JointMode.MOVING], self._measurement_variance)
 
         # Two workspaces: the steady update writes the state into the spare one, which then
         # becomes the current one (no copy back).
         self._work, self._spare = _Workspace(dof), _Workspace(dof)
+        self._buffers = _StepBuffers(dof)
         self._covariance = np.zeros((dof, 3, 3))
         self._position_variance = self._covariance[:, 0, 0]
         self._modes = np.full(dof, JointMode.MOVING, dtype=np.int_)
         self._converged = np.zeros(dof, dtype=bool)
         self._all_converged = False
         self._exact_steps = 0
-        # Buffers of the exact step, and the views of them it uses (built once: making a
-        # view costs about as much as a ufunc on 4 joints). Vectors are (3, dof) rows q, qd,
-        # d like the workspace: ufuncs on contiguous rows are the cheaper ones.
-        self._predicted = np.zeros((3, dof))
-        self._predicted_columns = self._predicted.T[:, :, None]   # (dof, 3, 1)
-        self._input_term = np.zeros((3, dof))
-        self._prior = np.zeros((dof, 3, 3))
-        self._prior_columns = self._prior[:, :, 0].T       # P H', (3, dof)
-        self._prior_rows = self._prior[:, None, 0, :]      # H P, (dof, 1, 3)
-        self._prior_variance = self._prior[:, 0, 0]        # H P H'
-        self._denominator = np.zeros(dof)
-        self._innovation = np.zeros(dof)
-        self._scratch = np.zeros((dof, 3, 3))
-        self._gain = np.zeros((3, dof))
-        self._gain_columns = self._gain.T[:, :, None]      # (dof, 3, 1)
         self._models_by_modes: dict[tuple[int, ...], _Models] = {}
         self._slip_mean = [0.0] * dof             # running mean of a stuck joint's innovation
         self._slip_limit = SLIP_THRESHOLD * self.position_noise_stddev * math.sqrt(
@@ -406,13 +359,13 @@ class JointStateEstimator:
     def _exact_step(self, measured_positions: FloatArray | None) -> None:
         """The Kalman filter step with each joint's covariance."""
         self._stddev_cache = None
-        work, models = self._work, self._models
+        work, models, buffers = self._work, self._models, self._buffers
         state, covariance = work.state_rows, self._covariance
-        predicted, prior, scratch = self._predicted, self._prior, self._scratch
+        predicted, prior, scratch = buffers.predicted, buffers.prior, buffers.scratch
         # Predict: x = A x + B u, P = A P A' + Q.
-        np.matmul(models.transition, work.state_columns, out=self._predicted_columns)
-        np.multiply(models.input_rows, work.inputs, out=self._input_term)
-        predicted += self._input_term
+        np.matmul(models.transition, work.state_columns, out=buffers.predicted_columns)
+        np.multiply(models.input_rows, work.inputs, out=buffers.input_term)
+        predicted += buffers.input_term
         np.matmul(models.covariance_transition, covariance, out=scratch)
         np.matmul(scratch, models.transition_t, out=prior)
         prior += models.process_noise
@@ -423,13 +376,13 @@ class JointStateEstimator:
             self._all_converged = False
             return
         # Correct with the reading: K = P H' / (H P H' + r), H = [1 0 0].
-        gain = self._gain
-        np.add(self._prior_variance, self._measurement_variance, out=self._denominator)
-        np.divide(self._prior_columns, self._denominator, out=gain)
-        np.subtract(measured_positions, predicted[0], out=self._innovation)
-        np.multiply(gain, self._innovation, out=state)
+        gain = buffers.gain
+        np.add(buffers.prior_variance, self._measurement_variance, out=buffers.denominator)
+        np.divide(buffers.prior_columns, buffers.denominator, out=gain)
+        np.subtract(measured_positions, predicted[0], out=buffers.innovation)
+        np.multiply(gain, buffers.innovation, out=state)
         state += predicted
-        np.multiply(self._gain_columns, self._prior_rows, out=scratch)
+        np.multiply(buffers.gain_columns, buffers.prior_rows, out=scratch)
         np.subtract(prior, scratch, out=covariance)
         self._exact_steps += 1
         if self._exact_steps % CONVERGENCE_CHECK_PERIOD == 0:
@@ -444,7 +397,7 @@ class JointStateEstimator:
         for joint in np.flatnonzero(converged & ~self._converged):
             # Snap to the steady state (keeping a frozen d variance) so that the steady
             # update is exactly this joint's filter from now on.
-            mask = self._converging[self._modes[joint]]
+            mask = self._mode_models.converging[self._modes[joint]]
             self._covariance[joint][mask] = steady[joint][mask]
         self._converged[:] = converged
         self._all_converged = bool(converged.all())
@@ -489,17 +442,18 @@ class JointStateEstimator:
         key = tuple(self._mode_list)
         models = self._models_by_modes.get(key)
         if models is None:
-            covariance_transition = self._covariance_transitions[modes]
-            steady = self._steady_posteriors[modes]
+            by_mode = self._mode_models
+            covariance_transition = by_mode.covariance_transitions[modes]
+            steady = by_mode.steady_posteriors[modes]
             models = _Models(
-                transition=self._transitions[modes],
+                transition=by_mode.transitions[modes],
                 covariance_transition=covariance_transition,
                 transition_t=covariance_transition.transpose(0, 2, 1).copy(),
-                input_rows=self._inputs[modes].T.copy(),
-                process_noise=self._process_noises[modes],
-                joint_updates=self._steady_updates[modes],   # (dof, 3, 5)
+                input_rows=by_mode.inputs[modes].T.copy(),
+                process_noise=by_mode.process_noises[modes],
+                joint_updates=by_mode.steady_updates[modes],   # (dof, 3, 5)
                 steady=steady, tolerance=CONVERGED_RELATIVE * np.abs(steady),
-                frozen=~self._converging[modes])
+                frozen=~by_mode.converging[modes])
             self._models_by_modes[key] = models
         self._models = models
         self._stuck_joints = [joint for joint, mode in enumerate(self._mode_list)
@@ -508,6 +462,73 @@ class JointStateEstimator:
             if mode != JointMode.STUCK:
                 self._slip_mean[joint] = 0.0
                 self._slipping[joint] = False
+
+
+def _check_settings(settings: Sequence[tuple[str, float, bool]]) -> None:
+    """(name, value, positive): each value finite and >= 0, or > 0 when positive."""
+    for name, value, positive in settings:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                or not math.isfinite(value) or value < 0.0 or (positive and value == 0.0):
+            raise ValueError(f'{name} must be finite and {"> 0" if positive else ">= 0"}, '
+                             f'got {value!r}')
+
+
+@dataclass(frozen=True)
+class _ModeModels:
+    """The filter's model of each JointMode, stacked by mode so that one fancy index picks
+    each joint's."""
+
+    transitions: FloatArray               # (3, 3, 3) A of the state
+    covariance_transitions: FloatArray    # A of the covariance (d frozen while held)
+    inputs: FloatArray                    # (3, 3) B
+    process_noises: FloatArray            # Q
+    steady_posteriors: FloatArray         # the steady posterior covariance
+    converging: npt.NDArray[np.bool_]     # the block of the covariance that converges
+    steady_updates: FloatArray            # (3, 3, 5): (q, qd, d, u, z) -> (q, qd, d)
+
+
+def _mode_models(dt: float, acceleration_noise_stddev: float, disturbance_drift: float,
+                 held_acceleration_noise_stddev: float, rest_drift: float,
+                 measurement_variance: float) -> _ModeModels:
+    """The MOVING, HELD and STUCK models, their steady states and steady updates."""
+    half_dt2 = 0.5 * dt * dt
+    accel_input = np.array([half_dt2, dt, 0.0])
+    acceleration_noise = acceleration_noise_stddev ** 2 * np.outer(accel_input, accel_input)
+    moving_a = np.array([[1.0, dt, half_dt2], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
+    held_a = np.array([[1.0, dt, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    stuck_a = np.diag([1.0, 0.0, 1.0])
+    moving_q = acceleration_noise + np.diag([0.0, 0.0, disturbance_drift ** 2 * dt])
+    held_q = held_acceleration_noise_stddev ** 2 * np.outer(accel_input, accel_input)
+    stuck_q = np.diag([rest_drift ** 2 * dt, 0.0, 0.0])
+    # The state moves with d in motion and while held (d is mostly the gravity error, a
+    # force at rest too), the covariance of a held joint without it: d is not learned
+    # while held, so no correlation may carry readings into it.
+    transitions = np.stack([moving_a, moving_a, stuck_a])
+    inputs = np.stack([accel_input, accel_input, np.zeros(3)])
+
+    # Steady states: the full filter moving, the (q, qd) filter held, the q filter stuck
+    # (d keeps whatever variance it had when not moving).
+    variance = measurement_variance
+    steady = np.zeros((3, 3, 3))
+    steady[JointMode.MOVING] = _posterior(moving_a, moving_q, variance)
+    steady[JointMode.HELD, :2, :2] = _posterior(held_a[:2, :2], held_q[:2, :2], variance)
+    steady[JointMode.STUCK, :1, :1] = _posterior(stuck_a[:1, :1], stuck_q[:1, :1], variance)
+    # The block of each mode's covariance that converges (d is frozen unless moving).
+    converging = np.zeros((3, 3, 3), dtype=bool)
+    converging[JointMode.MOVING] = True
+    converging[JointMode.HELD, :2, :2] = True
+    converging[JointMode.STUCK, 0, 0] = True
+    return _ModeModels(
+        transitions=transitions,
+        covariance_transitions=np.stack([moving_a, held_a, stuck_a]),
+        inputs=inputs,
+        process_noises=np.stack([moving_q, held_q, stuck_q]),
+        steady_posteriors=steady,
+        converging=converging,
+        # The posterior gain of a steady filter is K = P+ H' / r.
+        steady_updates=np.stack([
+            _update_matrix(transitions[mode], inputs[mode], steady[mode][:, 0] / variance)
+            for mode in JointMode]))
 
 
 class _Workspace:
@@ -525,6 +546,26 @@ class _Workspace:
         # (dof, 3, 1): x of each joint; (dof, 5, 1): (x, u, z) per joint
         self.state_columns: FloatArray = self.rows[:3].T[:, :, None]
         self.columns: FloatArray = self.rows.T[:, :, None]
+
+
+class _StepBuffers:
+    """The buffers of the exact step, and the views of them it uses (built once: making a
+    view costs about as much as a ufunc on 4 joints). Vectors are (3, dof) rows q, qd, d
+    like the workspace: ufuncs on contiguous rows are the cheaper ones."""
+
+    def __init__(self, dof: int) -> None:
+        self.predicted: FloatArray = np.zeros((3, dof))
+        self.predicted_columns: FloatArray = self.predicted.T[:, :, None]   # (dof, 3, 1)
+        self.input_term: FloatArray = np.zeros((3, dof))
+        self.prior: FloatArray = np.zeros((dof, 3, 3))
+        self.prior_columns: FloatArray = self.prior[:, :, 0].T     # P H', (3, dof)
+        self.prior_rows: FloatArray = self.prior[:, None, 0, :]    # H P, (dof, 1, 3)
+        self.prior_variance: FloatArray = self.prior[:, 0, 0]      # H P H'
+        self.denominator: FloatArray = np.zeros(dof)
+        self.innovation: FloatArray = np.zeros(dof)
+        self.scratch: FloatArray = np.zeros((dof, 3, 3))
+        self.gain: FloatArray = np.zeros((3, dof))
+        self.gain_columns: FloatArray = self.gain.T[:, :, None]    # (dof, 3, 1)
 
 
 @dataclass(frozen=True)
