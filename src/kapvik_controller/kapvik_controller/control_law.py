@@ -230,65 +230,26 @@ class ComputedTorqueController:
             (the average of the readings while friction holds it, frozen while it moves).
         Raises ValueError for a malformed reading or reference.
         """
-        estimator = self.estimator
-        if not estimator.initialized:
-            if measured_positions is None:
-                raise ValueError('no reading yet: the controller cannot start without one')
-            self.reset(measured_positions)
-        else:
-            reading = None if measured_positions is None else self._reading(measured_positions)
-            estimator.update(reading, self._expected, self._modes)
-        q_hat, qd_hat, d_hat = estimator.state_lists()
+        q_hat, qd_hat, d_hat = self._estimate(measured_positions)
         if reference is None:
             reference = self._hold_reference(q_hat)
-        positions, velocities = reference.positions, reference.velocities
-        accelerations = reference.accelerations
-        shape = self._shape
-        if positions.shape != shape or velocities.shape != shape \
-                or accelerations.shape != shape:
-            raise ValueError(f'reference must have {self.dof} joints, got positions of shape '
-                             f'{positions.shape}')
-        q_d, qd_d, qdd_d = positions.tolist(), velocities.tolist(), accelerations.tolist()
-
-        # report eq. 21: the servo acceleration; a joint moves while its reference does,
-        # the way qd_d (or, at the start of a segment, qdd_d) points
-        position_error: list[float] = []
-        velocity_error: list[float] = []
-        tau_prime: list[float] = []
-        commanded: list[float] = []    # tau' - d_hat
-        direction: list[int] = []
-        for goal, estimate, velocity, rate, acceleration, disturbance, kp, kv in zip(
-                q_d, q_hat, qd_d, qd_hat, qdd_d, d_hat, self._kp, self._kv, strict=True):
-            error, rate_error = goal - estimate, velocity - rate
-            servo = acceleration + kv * rate_error + kp * error
-            position_error.append(error)
-            velocity_error.append(rate_error)
-            tau_prime.append(servo)
-            commanded.append(servo - disturbance)
-            direction.append((velocity > 0.0) - (velocity < 0.0) if velocity != 0.0
-                             else (acceleration > 0.0) - (acceleration < 0.0))
+        q_d, qd_d, qdd_d = self._reference_lists(reference)
+        position_error, velocity_error, tau_prime, direction = self._servo(
+            q_d, qd_d, qdd_d, q_hat, qd_hat)
         if direction != self._direction:   # a joint starts, stops or reverses: rare
             d_hat = self._recall_disturbance(direction, d_hat)
-            commanded = [servo - disturbance
-                         for servo, disturbance in zip(tau_prime, d_hat, strict=True)]
-        if not self.disturbance_compensation:
-            commanded = tau_prime
+        # the acceleration asked of the rigid-body model: tau' - d_hat
+        commanded = tau_prime if not self.disturbance_compensation else [
+            servo - disturbance for servo, disturbance in zip(tau_prime, d_hat, strict=True)]
         # M u + C qd + G in one Newton-Euler pass (the kernel: the inputs are valid here)
+        estimator = self.estimator
         torque = self._inverse_dynamics(estimator.positions, estimator.velocities,
                                         np.array(commanded)).tolist()
         friction = self._friction(qd_d, direction, position_error)
         # torque keeps what the law wants, command what is sent (clipped at tau_m G)
         torque = [rigid + compensation
                   for rigid, compensation in zip(torque, friction, strict=True)]
-        command = torque     # a copy once a joint is clipped
-        clipped = 0          # bit j set: joint j clipped
-        for j, limit in enumerate(self._limits):
-            wanted = torque[j]
-            if not -limit <= wanted <= limit:   # (NaN too: sent as is, reported saturated)
-                if command is torque:
-                    command = list(torque)
-                command[j] = min(max(wanted, -limit), limit)
-                clipped |= 1 << j
+        command, clipped = self._saturate(torque)
         if clipped:
             self.saturation_count += 1
         self._plan_next_period(qd_hat, d_hat, commanded, friction, command, torque, direction,
@@ -305,6 +266,66 @@ class ComputedTorqueController:
             'saturated': self._saturation_flags(clipped),
             'stale': estimator.stale, 'reference': reference,
             'modes': _shared(self._mode_arrays, self._modes)})
+
+    def _estimate(self, measured_positions: npt.ArrayLike | None
+                  ) -> tuple[list[float], list[float], list[float]]:
+        """(q_hat, qd_hat, d_hat) after this tick's reading; the first one starts the
+        estimator."""
+        estimator = self.estimator
+        if not estimator.initialized:
+            if measured_positions is None:
+                raise ValueError('no reading yet: the controller cannot start without one')
+            self.reset(measured_positions)
+        else:
+            reading = None if measured_positions is None else self._reading(measured_positions)
+            estimator.update(reading, self._expected, self._modes)
+        return estimator.state_lists()
+
+    def _reference_lists(self, reference: Reference) -> tuple[list[float], list[float],
+                                                                list[float]]:
+        """(q_d, qd_d, qdd_d) of a reference of the robot's joint count."""
+        positions, velocities = reference.positions, reference.velocities
+        accelerations = reference.accelerations
+        shape = self._shape
+        if positions.shape != shape or velocities.shape != shape \
+                or accelerations.shape != shape:
+            raise ValueError(f'reference must have {self.dof} joints, got positions of shape '
+                             f'{positions.shape}')
+        return positions.tolist(), velocities.tolist(), accelerations.tolist()
+
+    def _servo(self, q_d: list[float], qd_d: list[float], qdd_d: list[float],
+               q_hat: list[float], qd_hat: list[float]
+               ) -> tuple[list[float], list[float], list[float], list[int]]:
+        """Report eq. 21: (position error, velocity error, servo acceleration tau',
+        direction). A joint moves while its reference does, the way qd_d (or, at the start
+        of a segment, qdd_d) points."""
+        position_error: list[float] = []
+        velocity_error: list[float] = []
+        tau_prime: list[float] = []
+        direction: list[int] = []
+        for goal, estimate, velocity, rate, acceleration, kp, kv in zip(
+                q_d, q_hat, qd_d, qd_hat, qdd_d, self._kp, self._kv, strict=True):
+            error, rate_error = goal - estimate, velocity - rate
+            position_error.append(error)
+            velocity_error.append(rate_error)
+            tau_prime.append(acceleration + kv * rate_error + kp * error)
+            direction.append((velocity > 0.0) - (velocity < 0.0) if velocity != 0.0
+                             else (acceleration > 0.0) - (acceleration < 0.0))
+        return position_error, velocity_error, tau_prime, direction
+
+    def _saturate(self, torque: list[float]) -> tuple[list[float], int]:
+        """(the command, clipped at the torque limits; a bit mask of the clipped joints).
+        The command is torque itself while no joint is clipped."""
+        command = torque
+        clipped = 0          # bit j set: joint j clipped
+        for j, limit in enumerate(self._limits):
+            wanted = torque[j]
+            if not -limit <= wanted <= limit:   # (NaN too: sent as is, reported saturated)
+                if command is torque:
+                    command = list(torque)
+                command[j] = min(max(wanted, -limit), limit)
+                clipped |= 1 << j
+        return command, clipped
 
     # -- internals -----------------------------------------------------------------------
     def _reading(self, values: npt.ArrayLike) -> FloatArray:
@@ -431,27 +452,13 @@ class ComputedTorqueController:
         """
         dof = self.dof
         if 0 not in direction:
-            # every joint moves: by u, less what saturation took away (the list is not
-            # changed later, so u can be kept as it is)
-            if clipped:
-                inertia = self._inertia()
-                acceleration = [u + (sent - wanted) / mass for u, sent, wanted, mass in zip(
-                    acceleration, command, torque, inertia, strict=True)]
-            self._expected = acceleration
-            self._modes = [_MOVING] * dof
-            self._held_ticks = [0] * dof
-            self._sliding = [True] * dof
+            self._plan_all_moving(acceleration, command, torque, clipped)
             return
         expected = list(acceleration)
         inertia = self._inertia()
         slipping = self.estimator.slipping
-        modes, sliding, held_ticks = self._modes, self._sliding, self._held_ticks
-        positive_levels, negative_levels = self._positive, self._negative
-        learned_up, learned_down = self._learned
-        memory_up, memory_down = self._memory
-        slacks = None      # computed on the first direction not learned yet
+        held_ticks, sliding = self._held_ticks, self._sliding
         new_modes = [_MOVING] * dof
-        dt = self.dt
         for j in range(dof):
             mass = inertia[j]
             expected[j] += (command[j] - torque[j]) / mass
@@ -459,55 +466,80 @@ class ComputedTorqueController:
                 held_ticks[j] = 0
                 sliding[j] = True     # when its reference stops, it still has to stop
                 continue
-            positive, negative = positive_levels[j], negative_levels[j]
-            # The drive in each direction: the torque beyond the model's G + C qd, plus
-            # what the model misses when the joint moves that way (M d_s). With d_s learned
-            # moving that way, "drive_s beyond the friction level" is exactly the plant's
-            # breakaway condition, gravity and friction errors included. A direction not
-            # learned yet gets d = 0 and an uncertain level: friction and the gravity load
-            # may each be off by their uncertainty, so the joint is trusted to stick only
-            # well inside, and predicted to break away only well beyond.
-            base = mass * expected[j] + friction[j]
-            if learned_up[j]:
-                drive_up, slack_up = base + mass * memory_up[j], 0.0
-            else:
-                if slacks is None:
-                    slacks = self._slacks()
-                drive_up, slack_up = base, slacks[0][j]
-            if learned_down[j]:
-                drive_down, slack_down = base + mass * memory_down[j], 0.0
-            else:
-                if slacks is None:
-                    slacks = self._slacks()
-                drive_down, slack_down = base, slacks[1][j]
-            mode = modes[j]
-            rate = qd_hat[j] if mode != _STUCK else 0.0
-            slide: float | None = None   # the acceleration if held, found when needed
-            if sliding[j] and rate != 0.0:
-                # kinetic friction against the velocity, until the joint stops
-                slide = (drive_up - positive if rate > 0.0 else drive_down - negative) / mass
-                if rate * (rate + slide * dt) <= 0.0:
-                    sliding[j] = False
-                    slide = -rate / dt
-            else:
-                sliding[j] = False
-            held_ticks[j] = held_ticks[j] + 1 if mode == _HELD else 0
-            settled = mode == _STUCK or held_ticks[j] >= MIN_HELD_TICKS
-            if not sliding[j] and settled and not slipping[j] and \
-                    drive_up <= STICK_MARGIN * (positive - slack_up) and \
-                    drive_down >= STICK_MARGIN * (negative + slack_down):
-                new_modes[j] = _STUCK
-                expected[j] = 0.0
-                continue
-            if slide is None:
-                # resting: what surely exceeds static friction accelerates it
-                slide = (max(drive_up - positive - slack_up, 0.0)
-                         + min(drive_down - negative + slack_down, 0.0)) / mass
-            new_modes[j] = _HELD
-            expected[j] = slide - d_hat[j]   # the estimator adds d_hat for a held joint
+            new_modes[j], expected[j] = self._plan_resting_joint(
+                j, mass, mass * expected[j] + friction[j], qd_hat[j], d_hat[j], slipping[j])
         self._expected = expected
         self._modes = new_modes
 
+    def _plan_all_moving(self, acceleration: list[float], command: list[float],
+                         torque: list[float], clipped: bool) -> None:
+        """Every joint moves: by u, less what saturation took away (the list is not changed
+        later, so u can be kept as it is)."""
+        dof = self.dof
+        if clipped:
+            inertia = self._inertia()
+            acceleration = [u + (sent - wanted) / mass for u, sent, wanted, mass in zip(
+                acceleration, command, torque, inertia, strict=True)]
+        self._expected = acceleration
+        self._modes = [_MOVING] * dof
+        self._held_ticks = [0] * dof
+        self._sliding = [True] * dof
+
+    def _plan_resting_joint(self, j: int, mass: float, base: float, rate_estimate: float,
+                            disturbance: float, slipping: bool) -> tuple[int, float]:
+        """(mode, expected acceleration) over the coming period of joint j, whose reference
+        is at rest. base: N m, the torque beyond the model's G + C qd (M u + F);
+        rate_estimate: qd_hat; disturbance: d_hat (the estimator adds it for a held joint).
+        """
+        positive, negative = self._positive[j], self._negative[j]
+        drive_up, slack_up, drive_down, slack_down = self._drives(j, mass, base)
+        mode = self._modes[j]
+        sliding, held_ticks, dt = self._sliding, self._held_ticks, self.dt
+        rate = rate_estimate if mode != _STUCK else 0.0
+        slide: float | None = None   # the acceleration if held, found when needed
+        if sliding[j] and rate != 0.0:
+            # kinetic friction against the velocity, until the joint stops
+            slide = (drive_up - positive if rate > 0.0 else drive_down - negative) / mass
+            if rate * (rate + slide * dt) <= 0.0:
+                sliding[j] = False
+                slide = -rate / dt
+        else:
+            sliding[j] = False
+        held_ticks[j] = held_ticks[j] + 1 if mode == _HELD else 0
+        settled = mode == _STUCK or held_ticks[j] >= MIN_HELD_TICKS
+        if not sliding[j] and settled and not slipping and \
+                drive_up <= STICK_MARGIN * (positive - slack_up) and \
+                drive_down >= STICK_MARGIN * (negative + slack_down):
+            return _STUCK, 0.0
+        if slide is None:
+            # resting: what surely exceeds static friction accelerates it
+            slide = (max(drive_up - positive - slack_up, 0.0)
+                     + min(drive_down - negative + slack_down, 0.0)) / mass
+        return _HELD, slide - disturbance
+
+    def _drives(self, j: int, mass: float, base: float) -> tuple[float, float, float, float]:
+        """(drive_up, slack_up, drive_down, slack_down), N m: joint j's drive in each
+        direction and how uncertain its breakaway level is that way.
+
+        The drive is the torque beyond the model's G + C qd (base), plus what the model
+        misses when the joint moves that way (M d_s). With d_s learned moving that way,
+        "drive_s beyond the friction level" is exactly the plant's breakaway condition,
+        gravity and friction errors included. A direction not learned yet gets d = 0 and
+        an uncertain level: friction and the gravity load may each be off by their
+        uncertainty, so the joint is trusted to stick only well inside, and predicted to
+        break away only well beyond.
+        """
+        learned_up, learned_down = self._learned
+        memory_up, memory_down = self._memory
+        if learned_up[j]:
+            drive_up, slack_up = base + mass * memory_up[j], 0.0
+        else:
+            drive_up, slack_up = base, self._slacks()[0][j]
+        if learned_down[j]:
+            drive_down, slack_down = base + mass * memory_down[j], 0.0
+        else:
+            drive_down, slack_down = base, self._slacks()[1][j]
+        return drive_up, slack_up, drive_down, slack_down
 
 def _control_output(fields: dict[str, Any]) -> ControlOutput:
     """ControlOutput(**fields) without the frozen dataclass's __init__, which sets each
