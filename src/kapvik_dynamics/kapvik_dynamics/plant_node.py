@@ -83,43 +83,15 @@ class PlantNode(Node):
         self.mode = values['mode']
         if self.mode not in ('lockstep', 'realtime'):
             raise ValueError(f"mode must be 'lockstep' or 'realtime', got {self.mode!r}")
-        initial_name = values['initial_configuration']
-        initial_positions = values['initial_positions']
-        step = values['step']
-        smooth_step = values['smooth_step']
         self.control_period = values['control_period']
         self.command_timeout = values['command_timeout']
         self.lockstep_warn_after = values['lockstep_warn_after']
-        mass_scale = values['mass_scale']
-        friction_scale = values['friction_scale']
         self.start_requested = not values['start_on_request']
         self.status_period_ns = round(values['status_period'] * NANOSECONDS)
-        gravity = values['gravity']
         self.exclusive_command = values['exclusive_command']
+        self.publish_loads = values['publish_loads']
+        start_name, mismatch = self._build_plant(values)
 
-        start_name = initial_name
-        if len(initial_positions) == 0:
-            initial_positions = robot.configuration(initial_name).positions
-        elif len(initial_positions) != robot.dof or not robot.within_limits(initial_positions):
-            raise ValueError(f'initial_positions needs {robot.dof} values within the joint '
-                             f'limits, got {list(initial_positions)}')
-        else:
-            start_name = 'initial_positions'
-        # the true arm: the description with the per-joint mismatch applied
-        mismatch = ModelMismatch.from_parameters(robot.dof, values)
-        self.true_robot = mismatch.apply(robot)
-        self.model_scales = {'gravity': gravity, 'mass_scale': mass_scale,
-                             'friction_scale': friction_scale}
-        self.payload: Payload | None = None
-        if values['payload_mass'] > 0.0:
-            if robot.sample is None:
-                raise ValueError("payload_mass needs the description's `payload` record")
-            self.payload = robot.sample.payload(values['payload_mass'])
-        dynamics = ArmDynamics(self.true_robot.with_payload(self.payload), **self.model_scales)
-        self.plant = ArmPlant(robot, dynamics, step=step, smooth_step=smooth_step or None,
-                              initial_positions=np.asarray(initial_positions, dtype=float),
-                              torque_gains=None if mismatch.is_nominal
-                              else mismatch.torque_gains)
         self.period_ns = round(self.control_period * NANOSECONDS)
         self.tick_ns = 0                 # simulated time of the current tick
         self.rejected_commands = 0
@@ -131,15 +103,64 @@ class PlantNode(Node):
         self.commanded_effort = np.zeros(robot.dof)
         self.command_publishers = 0
         self.command_conflict = False     # exclusive_command and a second publisher
-        self.publish_loads = values['publish_loads']
         self.energy_meter = EnergyMeter(robot)
         self.period_start_positions = self.plant.positions
         self.period_start_velocities = self.plant.velocities
         self.period_start_ns = 0
 
+        self._create_interfaces()
+        self.publish_payload(time_msg(0))
+        if self.mode == 'lockstep':
+            self._start_lockstep()
+        else:
+            self._start_realtime()
+        # run_node: a loop on a wall timer spins on the SingleThreadedExecutor (see there)
+        self.wall_clock_loop = self.mode == 'realtime'
+        self.get_logger().info(
+            f'{self.mode} plant at {start_name}, '
+            f'step {values["step"] * 1e3:g} ms (smooth {values["smooth_step"] * 1e3:g} ms), '
+            f'masses x{values["mass_scale"]:g}, friction x{values["friction_scale"]:g}'
+            + ('' if mismatch.is_nominal else ', per-joint model mismatch')
+            + ('' if self.payload is None
+               else f', carrying {self.payload.name} ({self.payload.mass:.4g} kg)'))
+
+    def _build_plant(self, values: dict[str, Any]) -> tuple[str, ModelMismatch]:
+        """The true arm (the description with the per-joint mismatch and the payload) and
+        its plant at the initial configuration. Returns the start's name and the mismatch.
+        """
+        robot = self.robot
+        initial_name = values['initial_configuration']
+        initial_positions = values['initial_positions']
+        start_name = initial_name
+        if len(initial_positions) == 0:
+            initial_positions = robot.configuration(initial_name).positions
+        elif len(initial_positions) != robot.dof or not robot.within_limits(initial_positions):
+            raise ValueError(f'initial_positions needs {robot.dof} values within the joint '
+                             f'limits, got {list(initial_positions)}')
+        else:
+            start_name = 'initial_positions'
+        mismatch = ModelMismatch.from_parameters(robot.dof, values)
+        self.true_robot = mismatch.apply(robot)
+        self.model_scales = {'gravity': values['gravity'], 'mass_scale': values['mass_scale'],
+                             'friction_scale': values['friction_scale']}
+        self.payload: Payload | None = None
+        if values['payload_mass'] > 0.0:
+            if robot.sample is None:
+                raise ValueError("payload_mass needs the description's `payload` record")
+            self.payload = robot.sample.payload(values['payload_mass'])
+        dynamics = ArmDynamics(self.true_robot.with_payload(self.payload), **self.model_scales)
+        self.plant = ArmPlant(robot, dynamics, step=values['step'],
+                              smooth_step=values['smooth_step'] or None,
+                              initial_positions=np.asarray(initial_positions, dtype=float),
+                              torque_gains=None if mismatch.is_nominal
+                              else mismatch.torque_gains)
+        return start_name, mismatch
+
+    def _create_interfaces(self) -> None:
+        """The topics and services of both modes."""
         self.state_publisher = intra_process.create_publisher(
             self, JointState, 'plant/joint_states', LOOP_QOS)
-        self.state_messages = JointStateMessages(robot.joint_names,
+        self.state_messages = JointStateMessages(self.robot.joint_names,
                                                  reuse=self.state_publisher.serializes)
         self.status_publisher = intra_process.create_publisher(
             self, PlantStatus, 'plant/status', LOOP_QOS)
@@ -153,33 +174,26 @@ class PlantNode(Node):
                 self, JointPower, 'plant/power', LOOP_QOS)
             self.wrench_publisher = intra_process.create_publisher(
                 self, WrenchStamped, 'arm/base_wrench', LOOP_QOS)
-        self.publish_payload(time_msg(0))
 
-        if self.mode == 'lockstep':
-            self.clock_publisher = intra_process.create_publisher(self, Clock, 'clock', LOOP_QOS)
-            self.started = False
-            self.waiting_since = time.monotonic()
-            self.create_timer(0.05, self.lockstep_supervisor)
-            self.create_service(Trigger, 'plant/start', self.on_start_request)
-            self.create_service(RunSimulation, 'plant/run', self.on_run_request)
-            self.pause_ns: int | None = None    # pause after publishing this tick
-            self.paused_with_command = False    # the answer to the paused tick, held
-        else:
-            # Brakes stay engaged until the first valid command, as on the real arm.
-            self.braking = True
-            self.plant.brake()
-            self.last_command_wall = time.monotonic()
-            self.last_advance_wall = time.monotonic()
-            self.create_timer(self.control_period, self.realtime_tick)
-        # run_node: a loop on a wall timer spins on the SingleThreadedExecutor (see there)
-        self.wall_clock_loop = self.mode == 'realtime'
-        self.get_logger().info(
-            f'{self.mode} plant at {start_name}, '
-            f'step {step * 1e3:g} ms (smooth {smooth_step * 1e3:g} ms), masses '
-            f'x{mass_scale:g}, friction x{friction_scale:g}'
-            + ('' if mismatch.is_nominal else ', per-joint model mismatch')
-            + ('' if self.payload is None
-               else f', carrying {self.payload.name} ({self.payload.mass:.4g} kg)'))
+    def _start_lockstep(self) -> None:
+        """/clock, the supervisor and the start and run services; the clock waits."""
+        self.clock_publisher = intra_process.create_publisher(self, Clock, 'clock', LOOP_QOS)
+        self.started = False
+        self.waiting_since = time.monotonic()
+        self.create_timer(0.05, self.lockstep_supervisor)
+        self.create_service(Trigger, 'plant/start', self.on_start_request)
+        self.create_service(RunSimulation, 'plant/run', self.on_run_request)
+        self.pause_ns: int | None = None    # pause after publishing this tick
+        self.paused_with_command = False    # the answer to the paused tick, held
+
+    def _start_realtime(self) -> None:
+        """The wall-clock timer that advances the plant, brakes engaged."""
+        # Brakes stay engaged until the first valid command, as on the real arm.
+        self.braking = True
+        self.plant.brake()
+        self.last_command_wall = time.monotonic()
+        self.last_advance_wall = time.monotonic()
+        self.create_timer(self.control_period, self.realtime_tick)
 
     # -- commands --------------------------------------------------------------------------
     def check_command_publishers(self) -> None:
