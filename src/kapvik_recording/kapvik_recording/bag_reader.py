@@ -11,7 +11,7 @@ complete record: every finished chunk is recovered.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Container, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 import heapq
 import pathlib
@@ -298,51 +298,24 @@ def bag_info(path: str | pathlib.Path) -> BagInfo:
     ros_distro = ''
     profile = library = ''
     for file_path in files:
-        with open(file_path, 'rb') as stream:
-            try:
-                header = next(StreamReader(stream).records)
-            except _TRUNCATION_ERRORS as error:
-                raise BagReadError(f'{file_path} is not an MCAP file: {error}') from None
-            profile, library = getattr(header, 'profile', ''), getattr(header, 'library', '')
-            summary = _summary(stream)
-            if summary is not None and summary.statistics is not None:
-                statistics = summary.statistics
-                channel_counts = statistics.channel_message_counts
-                channels, schemas = summary.channels, summary.schemas
-                chunk_count += len(summary.chunk_indexes)
-                compressions.update(index.compression or 'none'
-                                    for index in summary.chunk_indexes)
-                if statistics.message_count:
-                    starts.append(statistics.message_start_time)
-                    ends.append(statistics.message_end_time)
-                stream.seek(0)
-                ros_distro = _ros_distro(SeekingReader(stream).iter_metadata()) or ros_distro
-            else:
-                complete = False
-                scan = _scan(stream)
-                channel_counts, channels, schemas = scan.counts, scan.channels, scan.schemas
-                chunk_count += scan.chunk_count
-                compressions.update(scan.compressions)
-                if scan.start_ns is not None and scan.end_ns is not None:
-                    starts.append(scan.start_ns)
-                    ends.append(scan.end_ns)
-                ros_distro = _ros_distro(scan.metadata) or ros_distro
-        for channel_id, channel in channels.items():
-            count = channel_counts.get(channel_id, 0)
+        facts = _file_facts(file_path)
+        profile, library = facts.profile, facts.library
+        complete = complete and facts.complete
+        chunk_count += facts.chunk_count
+        compressions.update(facts.compressions)
+        if facts.start_ns is not None and facts.end_ns is not None:
+            starts.append(facts.start_ns)
+            ends.append(facts.end_ns)
+        ros_distro = facts.ros_distro or ros_distro
+        for channel_id, channel in facts.channels.items():
+            count = facts.counts.get(channel_id, 0)
             counts[channel.topic] = counts.get(channel.topic, 0) + count
-            topics.setdefault(channel.topic, _channel_topic(channel, schemas, count))
+            topics.setdefault(channel.topic, _channel_topic(channel, facts.schemas, count))
     folder_metadata = _folder_metadata(path) if path.is_dir() else None
-    for entry in (folder_metadata or {}).get('topics_with_message_count', []):
-        topic_metadata = entry.get('topic_metadata', {})
-        name = topic_metadata.get('name')
-        if name and name not in topics:   # declared, never published
-            topics[name] = TopicInfo(
-                name=name, type=topic_metadata.get('type', ''), message_count=0,
-                offered_qos_profiles=tuple(QosProfile.from_yaml(item) for item in
-                                           topic_metadata.get('offered_qos_profiles') or []),
-                type_description_hash=topic_metadata.get('type_description_hash', ''))
-            counts[name] = 0
     if folder_metadata is not None:
+        for topic in _declared_topics(folder_metadata, topics):   # never published
+            topics[topic.name] = topic
+            counts[topic.name] = 0
         ros_distro = ros_distro or str(folder_metadata.get('ros_distro', ''))
     topic_infos = tuple(
         TopicInfo(name=topic.name, type=topic.type, message_count=counts[topic.name],
@@ -356,6 +329,66 @@ def bag_info(path: str | pathlib.Path) -> BagInfo:
         compression=tuple(sorted(compressions)), chunk_count=chunk_count,
         message_count=sum(counts.values()), start_ns=min(starts) if starts else 0,
         end_ns=max(ends) if ends else 0, topics=topic_infos, complete=complete)
+
+
+@dataclass(frozen=True)
+class _FileFacts:
+    """What bag_info needs of one MCAP file, from its summary or, without one, its records."""
+
+    profile: str
+    library: str
+    complete: bool                    # the file has its summary
+    channels: Mapping[int, Channel]
+    schemas: Mapping[int, Schema]
+    counts: Mapping[int, int]         # messages per channel id
+    chunk_count: int
+    compressions: set[str]
+    start_ns: int | None              # log time of the first message (None without any)
+    end_ns: int | None
+    ros_distro: str
+
+
+def _file_facts(file_path: pathlib.Path) -> _FileFacts:
+    with open(file_path, 'rb') as stream:
+        try:
+            header = next(StreamReader(stream).records)
+        except _TRUNCATION_ERRORS as error:
+            raise BagReadError(f'{file_path} is not an MCAP file: {error}') from None
+        profile, library = getattr(header, 'profile', ''), getattr(header, 'library', '')
+        summary = _summary(stream)
+        if summary is None or summary.statistics is None:
+            scan = _scan(stream)
+            return _FileFacts(
+                profile=profile, library=library, complete=False, channels=scan.channels,
+                schemas=scan.schemas, counts=scan.counts, chunk_count=scan.chunk_count,
+                compressions=scan.compressions, start_ns=scan.start_ns, end_ns=scan.end_ns,
+                ros_distro=_ros_distro(scan.metadata))
+        statistics = summary.statistics
+        with_messages = bool(statistics.message_count)
+        stream.seek(0)
+        return _FileFacts(
+            profile=profile, library=library, complete=True, channels=summary.channels,
+            schemas=summary.schemas, counts=statistics.channel_message_counts,
+            chunk_count=len(summary.chunk_indexes),
+            compressions={index.compression or 'none' for index in summary.chunk_indexes},
+            start_ns=statistics.message_start_time if with_messages else None,
+            end_ns=statistics.message_end_time if with_messages else None,
+            ros_distro=_ros_distro(SeekingReader(stream).iter_metadata()))
+
+
+def _declared_topics(folder_metadata: Mapping[str, Any], known: Container[str]
+                     ) -> Iterator[TopicInfo]:
+    """The topics a rosbag2 folder's metadata.yaml declares that are not known (yet: known
+    is checked at each topic), with no messages counted."""
+    for entry in folder_metadata.get('topics_with_message_count', []):
+        topic_metadata = entry.get('topic_metadata', {})
+        name = topic_metadata.get('name')
+        if name and name not in known:
+            yield TopicInfo(
+                name=name, type=topic_metadata.get('type', ''), message_count=0,
+                offered_qos_profiles=tuple(QosProfile.from_yaml(item) for item in
+                                           topic_metadata.get('offered_qos_profiles') or []),
+                type_description_hash=topic_metadata.get('type_description_hash', ''))
 
 
 # -- messages ----------------------------------------------------------------------------------
