@@ -543,13 +543,10 @@ class _Reader:
         names = {config.name: config for config in configurations}
         scenarios = self.scenarios(dof, lower, upper, names)
         routes = self.scenarios(dof, lower, upper, names, section='routes')
-        planning = self.get(doc, 'planning', 'planning')
+        planning = self.planning_defaults(dof)
         control = self.get(doc, 'control', 'control')
         encoder = self.get(doc, 'encoder', 'encoder')
         plant = self.get(doc, 'plant', 'plant')
-        transit = self.vector(self.get(planning, 'transit_configuration_deg',
-                                       'planning.transit_configuration_deg'),
-                              'planning.transit_configuration_deg', dof, allow_none=True)
         return RobotDescription(
             name=self.text(robot, 'name', 'robot.name'),
             base_frame=self.text(robot, 'base_frame', 'robot.base_frame'),
@@ -562,17 +559,7 @@ class _Reader:
             arm_length_variants=self.arm_length_variants(),
             configurations=configurations,
             scenarios=scenarios,
-            planning=PlanningDefaults(
-                default_acceleration_scale=self.number(
-                    planning, 'default_acceleration_scale',
-                    'planning.default_acceleration_scale', positive=True),
-                transit_configuration=tuple(None if value is None else math.radians(value)
-                                            for value in transit),
-                segment_time_margin=self.number(planning, 'segment_time_margin',
-                                                'planning.segment_time_margin', positive=True),
-                manipulability_warning=self.number(
-                    planning, 'manipulability_warning', 'planning.manipulability_warning',
-                    non_negative=True, default=0.0)),
+            planning=planning,
             control=ControlDefaults(
                 rate=self.number(control, 'rate', 'control.rate', positive=True),
                 kp=self.number(control, 'kp', 'control.kp', positive=True),
@@ -589,63 +576,33 @@ class _Reader:
             clearance=self.clearance(),
         )
 
+    def planning_defaults(self, dof: int) -> PlanningDefaults:
+        planning = self.get(self.document, 'planning', 'planning')
+        transit = self.vector(self.get(planning, 'transit_configuration_deg',
+                                       'planning.transit_configuration_deg'),
+                              'planning.transit_configuration_deg', dof, allow_none=True)
+        return PlanningDefaults(
+            default_acceleration_scale=self.number(
+                planning, 'default_acceleration_scale', 'planning.default_acceleration_scale',
+                positive=True),
+            transit_configuration=tuple(None if value is None else math.radians(value)
+                                        for value in transit),
+            segment_time_margin=self.number(planning, 'segment_time_margin',
+                                            'planning.segment_time_margin', positive=True),
+            manipulability_warning=self.number(
+                planning, 'manipulability_warning', 'planning.manipulability_warning',
+                non_negative=True, default=0.0))
+
     def joints(self) -> tuple[Joint, ...]:
         records = self.records('joints')
         joints = []
         seen: set[str] = set()
         for index, record in enumerate(records):
-            field = f'joints[{index}]'
-            name = self.text(record, 'name', f'{field}.name')
+            name = self.text(record, 'name', f'joints[{index}].name')
             if name in seen:
-                raise self.fail(f'{field}.name', f'duplicate joint name {name!r}')
+                raise self.fail(f'joints[{index}].name', f'duplicate joint name {name!r}')
             seen.add(name)
-            field = f'joints[{index}] ({name})'
-            mdh = self.get(record, 'mdh', f'{field}.mdh')
-            limits = self.get(record, 'limits_deg', f'{field}.limits_deg')
-            lower = self.number(limits, 'lower', f'{field}.limits_deg.lower')
-            upper = self.number(limits, 'upper', f'{field}.limits_deg.upper')
-            if lower > upper:
-                raise self.fail(f'{field}.limits_deg', f'lower {lower} > upper {upper}')
-            friction = self.get(record, 'coulomb_friction', f'{field}.coulomb_friction')
-            friction_positive = self.number(friction, 'positive',
-                                            f'{field}.coulomb_friction.positive',
-                                            non_negative=True)
-            friction_negative = self.number(friction, 'negative',
-                                            f'{field}.coulomb_friction.negative')
-            if friction_negative > 0.0:
-                raise self.fail(f'{field}.coulomb_friction.negative',
-                                f'must be <= 0 (it opposes qd < 0), got {friction_negative}')
-            tube = None
-            if record.get('tube') is not None:
-                tube_record = record['tube']
-                tube = Tube(
-                    outer_radius=self.number(tube_record, 'outer_radius',
-                                             f'{field}.tube.outer_radius', positive=True),
-                    inner_radius=self.number(tube_record, 'inner_radius',
-                                             f'{field}.tube.inner_radius', non_negative=True),
-                    density=self.number(tube_record, 'density', f'{field}.tube.density',
-                                        positive=True))
-                if tube.inner_radius >= tube.outer_radius:
-                    raise self.fail(f'{field}.tube', 'inner_radius must be < outer_radius')
-            joints.append(Joint(
-                name=name,
-                child_link=self.text(record, 'child_link', f'{field}.child_link'),
-                mdh=MdhRow(
-                    alpha=math.radians(self.number(mdh, 'alpha_deg', f'{field}.mdh.alpha_deg')),
-                    a=self.number(mdh, 'a', f'{field}.mdh.a', non_negative=True),
-                    d=self.number(mdh, 'd', f'{field}.mdh.d'),
-                    offset=math.radians(
-                        self.number(mdh, 'offset_deg', f'{field}.mdh.offset_deg'))),
-                lower=math.radians(lower),
-                upper=math.radians(upper),
-                actuator_mass=self.number(record, 'actuator_mass', f'{field}.actuator_mass',
-                                          non_negative=True),
-                gear_ratio=self.number(record, 'gear_ratio', f'{field}.gear_ratio', positive=True),
-                friction_positive=friction_positive,
-                friction_negative=friction_negative,
-                tube=tube,
-                source=self.text(record, 'source', f'{field}.source'),
-            ))
+            joints.append(self.joint(record, name, f'joints[{index}] ({name})'))
         if len(joints) != 4:
             raise self.fail('joints', f'the Kapvik arm has 4 joints, the file lists {len(joints)}')
         for joint in joints:
@@ -653,6 +610,52 @@ class _Reader:
                 raise self.fail(f'joints ({joint.name}).tube',
                                 'the last link has no next joint to end its tube')
         return tuple(joints)
+
+    def joint(self, record: dict[str, Any], name: str, field: str) -> Joint:
+        mdh = self.get(record, 'mdh', f'{field}.mdh')
+        limits = self.get(record, 'limits_deg', f'{field}.limits_deg')
+        lower = self.number(limits, 'lower', f'{field}.limits_deg.lower')
+        upper = self.number(limits, 'upper', f'{field}.limits_deg.upper')
+        if lower > upper:
+            raise self.fail(f'{field}.limits_deg', f'lower {lower} > upper {upper}')
+        friction = self.get(record, 'coulomb_friction', f'{field}.coulomb_friction')
+        friction_positive = self.number(friction, 'positive',
+                                        f'{field}.coulomb_friction.positive', non_negative=True)
+        friction_negative = self.number(friction, 'negative',
+                                        f'{field}.coulomb_friction.negative')
+        if friction_negative > 0.0:
+            raise self.fail(f'{field}.coulomb_friction.negative',
+                            f'must be <= 0 (it opposes qd < 0), got {friction_negative}')
+        tube = None if record.get('tube') is None else self.tube(record['tube'], f'{field}.tube')
+        return Joint(
+            name=name,
+            child_link=self.text(record, 'child_link', f'{field}.child_link'),
+            mdh=MdhRow(
+                alpha=math.radians(self.number(mdh, 'alpha_deg', f'{field}.mdh.alpha_deg')),
+                a=self.number(mdh, 'a', f'{field}.mdh.a', non_negative=True),
+                d=self.number(mdh, 'd', f'{field}.mdh.d'),
+                offset=math.radians(self.number(mdh, 'offset_deg', f'{field}.mdh.offset_deg'))),
+            lower=math.radians(lower),
+            upper=math.radians(upper),
+            actuator_mass=self.number(record, 'actuator_mass', f'{field}.actuator_mass',
+                                      non_negative=True),
+            gear_ratio=self.number(record, 'gear_ratio', f'{field}.gear_ratio', positive=True),
+            friction_positive=friction_positive,
+            friction_negative=friction_negative,
+            tube=tube,
+            source=self.text(record, 'source', f'{field}.source'),
+        )
+
+    def tube(self, record: Any, field: str) -> Tube:
+        tube = Tube(
+            outer_radius=self.number(record, 'outer_radius', f'{field}.outer_radius',
+                                     positive=True),
+            inner_radius=self.number(record, 'inner_radius', f'{field}.inner_radius',
+                                     non_negative=True),
+            density=self.number(record, 'density', f'{field}.density', positive=True))
+        if tube.inner_radius >= tube.outer_radius:
+            raise self.fail(field, 'inner_radius must be < outer_radius')
+        return tube
 
     def motor(self) -> Motor:
         motor = self.get(self.document, 'motor', 'motor')
