@@ -18,7 +18,7 @@ PURE_TEST_MODULES: frozenset[str] = frozenset({
     'test_mass_model_urdf', 'test_bag_writer', 'test_cdr', 'test_trajectory_io', 'test_plot',
     'test_package_layout', 'test_domain', 'test_power', 'test_base_wrench',
     'test_manipulability', 'test_clearance', 'test_sortie', 'test_mismatch',
-    'test_sparse_trajectory', 'test_joint_state_io',
+    'test_sparse_trajectory', 'test_joint_state_io', 'test_code_shape',
 })
 
 
