@@ -17,6 +17,15 @@ from kapvik_dynamics.kinematics import Kinematics
 NAVIGATION_DEG = ['0', '40.37', '-83.58', '0']
 
 
+def rotation_from_rpy(rpy):
+    """URDF's fixed-axis roll, pitch, yaw (rad): R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    (cr, cp, cy), (sr, sp, sy) = np.cos(rpy), np.sin(rpy)
+    roll = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+    pitch = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+    yaw = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    return yaw @ pitch @ roll
+
+
 def run_json(capsys, *argv: str) -> dict:
     assert main([*argv, '--json']) == 0
     return json.loads(capsys.readouterr().out)
@@ -32,7 +41,11 @@ def test_fk_json_gives_the_navigation_target_and_every_frame(capsys, robot):
     for frame, pose in zip(result['frames'], poses, strict=True):
         np.testing.assert_allclose(frame['matrix'], pose, atol=1e-12)
         assert frame['position'] == pytest.approx(pose[:3, 3].tolist(), abs=1e-12)
-    assert result['rpy'] == result['frames'][-1]['rpy']
+        np.testing.assert_allclose(rotation_from_rpy(np.radians(frame['rpy'])), pose[:3, :3],
+                                   atol=1e-9)
+    # the tool's rpy, in URDF's convention, is the rotation of its FK pose
+    np.testing.assert_allclose(rotation_from_rpy(np.radians(result['rpy'])), poses[-1][:3, :3],
+                               atol=1e-9)
     assert result['angle_unit'] == 'deg'
 
 
