@@ -161,18 +161,30 @@ def test_outputs_are_whole_frozen_and_keep_their_values(robot):
     do not change (outputs share arrays, the estimator reuses its buffers)."""
     q = np.array(robot.configuration('stowage').positions)
     controller = make_controller(robot)
-    outputs = [controller.step(q, hold(q + np.array([0.0, 0.5, -0.5, 0.0]))),
-               controller.step(q, hold(q + np.array([0.5, 0.0, 0.0, 0.5]))),
-               controller.step(None, hold(q))]
+    references = [hold(q + np.array([0.0, 0.5, -0.5, 0.0])),
+                  hold(q + np.array([0.5, 0.0, 0.0, 0.5])), hold(q)]
+    outputs = [controller.step(q, references[0]), controller.step(q, references[1]),
+               controller.step(None, references[2])]
     names = [field.name for field in dataclasses.fields(ControlOutput)]
     arrays = [name for name in names if isinstance(getattr(outputs[0], name), np.ndarray)]
     kept = [{name: getattr(output, name).copy() for name in arrays} for output in outputs]
     for _ in range(50):
         controller.step(q + 1e-4, None)
-    for output, values in zip(outputs, kept, strict=True):
+    kp, kv = robot.control.kp, robot.control.kv
+    for output, values, reference in zip(outputs, kept, references, strict=True):
         assert sorted(vars(output)) == sorted(names)
-        assert repr(output) == repr(ControlOutput(**{name: getattr(output, name)
-                                                      for name in names}))
+        # each vector sits under its own name: the errors and the servo law (report eq. 21)
+        # from the estimate and the reference the output holds
+        assert output.reference is reference
+        np.testing.assert_allclose(output.position_error, reference.positions - output.q_hat,
+                                   rtol=0.0, atol=1e-15)
+        np.testing.assert_allclose(output.velocity_error, reference.velocities - output.qd_hat,
+                                   rtol=0.0, atol=1e-15)
+        np.testing.assert_allclose(output.tau_prime, reference.accelerations
+                                   + kv * output.velocity_error + kp * output.position_error,
+                                   rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(
+            np.abs(output.torque[output.saturated]), robot.torque_limits[output.saturated])
         with pytest.raises(dataclasses.FrozenInstanceError):
             output.stale = False  # type: ignore[misc]
         for name in arrays:
@@ -182,6 +194,8 @@ def test_outputs_are_whole_frozen_and_keep_their_values(robot):
     assert [output.saturated.tolist() for output in outputs] == [
         [False, True, True, False], [True, False, False, True], [False] * 4]
     assert [output.stale for output in outputs] == [False, False, True]
+    # the first tick starts the estimator from its reading, at rest
+    assert outputs[0].q_hat.tolist() == q.tolist() and outputs[0].qd_hat.tolist() == [0.0] * 4
 
 
 def test_lost_reading_gives_a_stale_prediction_and_bad_readings_raise(robot):

@@ -541,10 +541,12 @@ class ComputedTorqueController:
             drive_down, slack_down = base, self._slacks()[1][j]
         return drive_up, slack_up, drive_down, slack_down
 
+
 def _control_output(fields: dict[str, Any]) -> ControlOutput:
     """ControlOutput(**fields) without the frozen dataclass's __init__, which sets each
-    field through object.__setattr__ (about 1 us a tick): the same frozen instance, its
-    __dict__ set at once. fields must name every field (the tests compare the two)."""
+    field through object.__setattr__, slow for a per-tick record: the same frozen instance,
+    its __dict__ set at once. fields must name every field (a test checks that every output
+    has them all, each under its own name)."""
     output = object.__new__(ControlOutput)
     object.__setattr__(output, '__dict__', fields)
     return output
