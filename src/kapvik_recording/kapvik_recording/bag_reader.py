@@ -436,7 +436,7 @@ def iter_decoded_messages(path: str | pathlib.Path, topics: Sequence[str] | None
 
 def _decoded_file_messages(path: pathlib.Path, topics: Sequence[str] | None
                            ) -> Iterator[DecodedMessage]:
-    # imported here: 45 ms that `bag info` and replay, which never decode, do not pay
+    # imported here: a slow import that `bag info` and replay, which never decode, skip
     from mcap_ros2.decoder import DecoderFactory
 
     factory = DecoderFactory()   # one per file: it keys its decoders by schema id
