@@ -24,6 +24,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from kapvik_bringup.commander import ArmCommander, GraphOptions
 from kapvik_common.joint_state_io import joint_state_msg
 from kapvik_common.qos import LATCHED_QOS, LOOP_QOS
 from kapvik_common.realtime import (
@@ -34,10 +35,8 @@ from kapvik_common.realtime import (
     apply_realtime,
 )
 from kapvik_common.stamps import nanoseconds, time_msg
-from kapvik_controller.controller_node import ControllerNode
 from kapvik_dynamics.dynamics import ArmDynamics
 from kapvik_dynamics.plant_node import PlantNode
-from kapvik_encoder_sim.encoder_node import EncoderNode
 from kapvik_interfaces.msg import ControllerState, PlantStatus
 from ros_helpers import events_executor, spin_until
 
@@ -304,31 +303,31 @@ def test_realtime_loop_is_in_phase_and_collects_only_between_motions(robot, ros_
     """Each command answers the reading of the plant's state of its own period (stamp for
     stamp, in the order state, reading, command), and no collection starts while the
     controller tracks; the holds before and after the motion collect."""
-    realtime = [Parameter('mode', value='realtime')]
-    plant = PlantNode(context=ros_context, parameter_overrides=realtime + [
-        Parameter('initial_configuration', value='navigation')])
-    controller = ControllerNode(context=ros_context, parameter_overrides=realtime)
-    nodes = [plant, EncoderNode(context=ros_context, parameter_overrides=realtime), controller]
-    # run_node spins the loop's clock, the plant's wall timer, on the SingleThreadedExecutor
-    assert [getattr(node, 'wall_clock_loop', False) for node in nodes] == [True, False, False]
-    watcher = LoopWatcher(ros_context, controller)
-    executor = events_executor(ros_context)
-    for node in [*nodes, watcher]:
-        executor.add_node(node)
-    gc.callbacks.append(watcher.on_collection)
-    HEAP.start()
-    try:
-        assert spin_until(executor, lambda: len(watcher.stamps('effort_command')) >= 50, 20.0)
-        start_ns = watcher.get_clock().now().nanoseconds + 300_000_000
-        watcher.trajectory.publish(_nudge(robot, start_ns, plant.plant.positions.copy()))
-        assert spin_until(executor, lambda: watcher.tracking, 20.0)
-        idle_before = HEAP.idle_collections
-        assert spin_until(executor, lambda: not watcher.tracking, 30.0)   # motion over
-        in_motion = watcher.collections_in_motion
-        assert spin_until(executor, lambda: HEAP.idle_collections > idle_before, 20.0)
-    finally:
-        HEAP.stop()
-        gc.callbacks.remove(watcher.on_collection)
+    options = GraphOptions(mode='realtime', start='navigation',
+                           roles=('plant', 'encoder', 'controller'))
+    with ArmCommander(robot, options, context=ros_context) as arm:
+        plant, controller = arm.nodes['plant'], arm.nodes['controller']
+        nodes = [plant, arm.nodes['encoder'], controller]
+        # run_node spins the loop's clock, the plant's wall timer, on the
+        # SingleThreadedExecutor
+        assert [getattr(node, 'wall_clock_loop', False) for node in nodes] == [
+            True, False, False]
+        assert HEAP.active   # the commander of a realtime graph keeps collections out
+        watcher = LoopWatcher(ros_context, controller)
+        arm.add_node(watcher)
+        gc.callbacks.append(watcher.on_collection)
+        try:
+            assert arm.spin_until(lambda: len(watcher.stamps('effort_command')) >= 50, 20.0)
+            start_ns = watcher.get_clock().now().nanoseconds + 300_000_000
+            watcher.trajectory.publish(_nudge(robot, start_ns, plant.plant.positions.copy()))
+            assert arm.spin_until(lambda: watcher.tracking, 20.0)
+            idle_before = HEAP.idle_collections
+            assert arm.spin_until(lambda: not watcher.tracking, 30.0)   # motion over
+            in_motion = watcher.collections_in_motion
+            assert arm.spin_until(lambda: HEAP.idle_collections > idle_before, 20.0)
+        finally:
+            gc.callbacks.remove(watcher.on_collection)
+    assert not HEAP.active
     assert in_motion == 0 and HEAP.busy_collections == 0
 
     states, readings = watcher.stamps('plant/joint_states'), watcher.stamps('joint_states')

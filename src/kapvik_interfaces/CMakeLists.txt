@@ -4,6 +4,7 @@ project(kapvik_interfaces)
 find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
 find_package(builtin_interfaces REQUIRED)
+find_package(geometry_msgs REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(trajectory_msgs REQUIRED)
 
@@ -18,9 +19,14 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/ListConfigurations.srv"
   "srv/RunSimulation.srv"
   "srv/SetPayload.srv"
+  "srv/MoveToJoints.srv"
+  "srv/MoveToPose.srv"
+  "srv/RunMission.srv"
   "action/MoveToConfiguration.action"
   "action/RunMission.action"
-  DEPENDENCIES builtin_interfaces std_msgs trajectory_msgs
+  "action/MoveToJoints.action"
+  "action/MoveToPose.action"
+  DEPENDENCIES builtin_interfaces geometry_msgs std_msgs trajectory_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

@@ -19,8 +19,9 @@ planner_node:
     # s after the planned end before an unsettled motion is aborted (double, [0, 3600])
     settle_timeout: 10.0
     # s between planning and the trajectory start stamp, so that the controller has it before it
-    #   starts (`kapvik sim` lockstep: 2.0) (double, [0, 60])
-    start_delay: 0.2
+    #   starts, also across hosts and on a busy machine (`kapvik sim` lockstep: 2.0) (double, [0,
+    #   60])
+    start_delay: 1.0
     # kg of the sample a mission's `attach` puts in the scoop (the described sample's shape,
     #   inertia in proportion); 0: the described mass (double, [0, 5])
     sample_mass: 0.0

@@ -24,9 +24,10 @@ PLANNER_PARAMETERS = NodeParameters('planner_node', 'kapvik_planner', (
     ParameterSpec('settle_timeout', 'double', 10.0,
                   's after the planned end before an unsettled motion is aborted',
                   (0.0, 3600.0), read_only=False),
-    ParameterSpec('start_delay', 'double', 0.2,
+    ParameterSpec('start_delay', 'double', 1.0,
                   's between planning and the trajectory start stamp, so that the controller '
-                  'has it before it starts (`kapvik sim` lockstep: 2.0)', (0.0, 60.0),
+                  'has it before it starts, also across hosts and on a busy machine '
+                  '(`kapvik sim` lockstep: 2.0)', (0.0, 60.0),
                   read_only=False),
     ParameterSpec('sample_mass', 'double', 0.0,
                   "kg of the sample a mission's `attach` puts in the scoop (the described "
