@@ -11,10 +11,12 @@ from kapvik_description import RobotDescription, load_description
 
 NUDGE = 'azimuth_nudge'                 # stowage with the azimuth at 3 deg
 NUDGE_DEG = [3.0, 90.0, 0.0, 0.0]
+FETCH = 'fetch_sample'                  # the sortie's sample legs alone, from the container
 
 
 def nudge_description(path: pathlib.Path) -> pathlib.Path:
-    """The installed description plus azimuth_nudge and a 4 s route to it from stowage."""
+    """The installed description plus azimuth_nudge and a 4 s route to it from stowage, and
+    the mission fetch_sample: the sortie's legs to the sample and back to the container."""
     robot = load_description()
     document = yaml.safe_load(pathlib.Path(robot.source_path).read_text())
     document['configurations'].append({
@@ -26,6 +28,12 @@ def nudge_description(path: pathlib.Path) -> pathlib.Path:
         'name': 'stowage_to_azimuth_nudge', 'start': 'stowage', 'goal': NUDGE,
         'via_points_deg': [stowage['positions_deg'], NUDGE_DEG], 'segment_times': [4.0],
         'acceleration_scale': 0.03, 'source': 'tests/description_helpers.py'})
+    document['missions'].append({
+        'name': FETCH, 'description': 'from the container to the sample and back (test)',
+        'start': 'sample_transfer',
+        'legs': [{'goal': 'sample_retrieval'}, {'goal': 'scoop', 'payload': 'attach'},
+                 {'goal': 'sample_retrieval'}, {'goal': 'sample_transfer'}],
+        'source': 'tests/description_helpers.py'})
     path.write_text(yaml.safe_dump(document, sort_keys=False))
     load_description(path)   # valid, or fail here rather than in the nodes
     return path

@@ -250,8 +250,8 @@ def test_cancel_brings_the_arm_to_rest_and_ends_the_goal_canceled(
 def test_a_refused_cancel_says_so_in_its_return_code(planner_rig: PlannerRig) -> None:
     rig = planner_rig.rig
     rig.wait_for_readings()
-    rig.planner._on_cancel = lambda goal_handle: CancelResponse.REJECT   # a refusing server
-    rig.planner._action_server._cancel_callback = rig.planner._on_cancel
+    for server in rig.planner._servers:   # every server of the planner refuses
+        server._cancel_callback = lambda goal_handle: CancelResponse.REJECT
     from test_planner_node import send_goal
 
     handle = send_goal(rig, 'navigation')

@@ -172,7 +172,8 @@ def test_the_sequencer_runs_the_legs_in_order(sample_return: MissionPlan) -> Non
     seen = []
     while (leg := run.next_leg()) is not None:
         seen.append(leg.name)
-        assert run.may_start(leg.goal.start) and not run.may_start(leg.goal.goal)
+        assert run.may_start(leg.goal.start_positions) \
+            and not run.may_start(leg.goal.goal_positions)
         assert not run.may_start(None)
         assert run.progress(-1.0) == (0.0, pytest.approx(sum(planned[:run.index])
                                                          / sum(planned)))

@@ -101,9 +101,14 @@ class _GoalKind:
 GOAL_KINDS: dict[str, _GoalKind] = {
     'configuration': _GoalKind('move_to_configuration', 'kapvik_interfaces.action',
                                'MoveToConfiguration', runs_on=False),
+    'joints': _GoalKind('move_to_joints', 'kapvik_interfaces.action', 'MoveToJoints',
+                        runs_on=False),
+    'pose': _GoalKind('move_to_pose', 'kapvik_interfaces.action', 'MoveToPose',
+                      runs_on=False),
     'mission': _GoalKind('run_mission', 'kapvik_interfaces.action', 'RunMission',
                          runs_on=True),
 }
+GOAL_TOPIC = '/sim/goal'   # every goal sent, latched: the bag holds what the run was asked
 
 
 @dataclass
@@ -117,6 +122,20 @@ class _Task:
     pause_at: int | None = None    # lockstep: the plant pauses at this stamp (ns)
     feedback: Any = None
     reported: float = -1.0         # progress already said
+
+
+def _fields(message: Any) -> dict[str, Any]:
+    """A ROS message's fields as plain values (nested messages as dicts)."""
+    values: dict[str, Any] = {}
+    for name in message.get_fields_and_field_types():
+        value = getattr(message, name)
+        if hasattr(value, 'get_fields_and_field_types'):
+            values[name] = _fields(value)
+        elif isinstance(value, (str, bool, int, float)):
+            values[name] = value
+        else:
+            values[name] = [item if isinstance(item, str) else float(item) for item in value]
+    return values
 
 
 def _status_name(status: int) -> str:
@@ -157,6 +176,7 @@ class ArmCommander:
         self._pause_point: int | None = 0
         self._ready = False
         self._heap_started = False
+        self._goal_publisher: Any = None
         self._started_wall = 0.0
         self.planner_status: Any = None
 
@@ -306,6 +326,10 @@ class ArmCommander:
                                  LATCHED_QOS)
         if self.options.run_parameters is not None:
             self._publish_run_parameters(self.options.run_parameters)
+        from std_msgs.msg import String
+
+        # made before the recorder is waited for, so that the bag has every goal
+        self._goal_publisher = node.create_publisher(String, GOAL_TOPIC, LATCHED_QOS)
 
     def _on_planner_status(self, msg: Any) -> None:
         self.planner_status = msg
@@ -330,8 +354,9 @@ class ArmCommander:
                        'the plant and the controller to connect to the commander')
 
     def _recorder_connected(self) -> bool:
-        topics = RECORDED_LOOP_TOPICS + ((RUN_PARAMETERS_TOPIC,)
-                                         if self.options.run_parameters is not None else ())
+        topics = RECORDED_LOOP_TOPICS + (GOAL_TOPIC,) + ((RUN_PARAMETERS_TOPIC,)
+                                                         if self.options.run_parameters
+                                                         is not None else ())
         return all(any(info.node_name == 'recorder_node'
                        for info in self.node.get_subscriptions_info_by_topic(topic))
                    for topic in topics)
@@ -404,8 +429,8 @@ class ArmCommander:
         status = self.planner_status
         if status is None or (self.launch and self.log.ticks < REALTIME_READY_TICKS):
             return False
-        at = status.current_configuration
-        return status.state == status.IDLE and at != '' and configuration in (None, at)
+        return status.state == status.IDLE and status.at_rest \
+            and configuration in (None, status.current_configuration)
 
     # -- the lockstep plant -----------------------------------------------------------------
     def run_plant(self, pause_at_ns: int = 0) -> int:
@@ -460,10 +485,36 @@ class ArmCommander:
                                                duration_scale=duration_scale, preempt=preempt)
         self.send_goal('configuration', goal, f'move to {name!r}')
 
-    def run_mission(self, name: str, *, duration_scale: float = 1.0) -> None:
-        """Run a described mission (the planner's run_mission)."""
-        goal = self.goal_type('mission')(mission=name, duration_scale=duration_scale)
-        self.send_goal('mission', goal, f'mission {name!r}')
+    def move_to_joints(self, positions: Sequence[float], *,
+                       joint_names: Sequence[str] = (), duration_scale: float = 1.0,
+                       preempt: bool = False) -> None:
+        """Send the arm to joint positions (rad; in joint_names' order, default the
+        description's) from wherever it rests (the planner's move_to_joints)."""
+        goal = self.goal_type('joints')(
+            joint_names=list(joint_names), positions=[float(value) for value in positions],
+            duration_scale=duration_scale, preempt=preempt)
+        rounded = [round(float(value), 6) for value in positions]
+        self.send_goal('joints', goal, f'move to joints {rounded}')
+
+    def move_to_pose(self, position: Sequence[float], pitch: float | None = None, *,
+                     duration_scale: float = 1.0, preempt: bool = False) -> None:
+        """Send the tool point to position (m, arm_base) at pitch (rad; None: the reachable
+        pitch nearest to the current wrist) (the planner's move_to_pose)."""
+        goal = self.goal_type('pose')(duration_scale=duration_scale, preempt=preempt,
+                                      free_pitch=pitch is None,
+                                      pitch=0.0 if pitch is None else float(pitch))
+        goal.position.x, goal.position.y, goal.position.z = (float(value) for value in position)
+        self.send_goal('pose', goal, f'move the tool to {list(position)} m, pitch '
+                                     f'{"free" if pitch is None else pitch}')
+
+    def run_mission(self, name: str, *, duration_scale: float = 1.0,
+                    site: Sequence[float] | None = None) -> None:
+        """Run a described mission (the planner's run_mission); site: (x, y) m of the
+        sample's ground site (None: the described one)."""
+        goal = self.goal_type('mission')(mission=name, duration_scale=duration_scale,
+                                         site=[] if site is None else list(site))
+        self.send_goal('mission', goal, f'mission {name!r}'
+                       + ('' if site is None else f' at site {list(site)} m'))
 
     def send_goal(self, kind: str, goal: Any, description: str) -> None:
         """Send goal (a Goal message of the kind's action); GoalRejected when refused.
@@ -484,9 +535,17 @@ class ArmCommander:
                      result_future=handle.get_result_async(), first_trajectory=first,
                      sent_wall=time.monotonic())
         self._task = task
+        self._publish_goal(kind, goal)
         self.say(f'{description}: accepted')
         if self._paced:
             self._start_paced(task)
+
+    def _publish_goal(self, kind: str, goal: Any) -> None:
+        from std_msgs.msg import String
+        import yaml
+
+        document = {'kind': kind, 'action': GOAL_KINDS[kind].action, **_fields(goal)}
+        self._goal_publisher.publish(String(data=yaml.safe_dump(document, sort_keys=False)))
 
     def _start_paced(self, task: _Task) -> None:
         """Lockstep: once the goal's first trajectory is out (the planner plans and checks

@@ -19,6 +19,8 @@ import math
 import pathlib
 from typing import Any
 
+import numpy as np
+
 from kapvik_bringup.commander import ArmCommander, CommanderError
 from kapvik_bringup.graph import GraphOptions
 from kapvik_bringup.loop_timing import LoopTiming
@@ -29,6 +31,8 @@ from kapvik_description.model import Mission
 from kapvik_dynamics.mismatch import ModelMismatch
 
 SimError = CommanderError
+# with a sample site, the described poses its legs are modelled on stand for the site's
+SITE_POSES = {'sample_retrieval': 'site_retrieval', 'scoop': 'site_scoop'}
 
 
 @dataclass(frozen=True)
@@ -59,11 +63,13 @@ class SimOptions:
     publish_loads: bool = False
     timeout: float = 900.0               # wall s for one scenario
     progress: Callable[[str], None] | None = None
+    site: tuple[float, float] | None = None   # a mission's sample site (x, y) m on the ground
 
     def __post_init__(self) -> None:
         GraphOptions(mode=self.mode)   # the same check of the mode
 
-    def graph(self, robot: RobotDescription, start: str, *, mission: bool) -> GraphOptions:
+    def graph(self, robot: RobotDescription, start: str | tuple[float, ...], *,
+              mission: bool) -> GraphOptions:
         """The graph of a scenario (mission False) or of a mission starting at start."""
         return GraphOptions(
             mode=self.mode, seed=self.seed, start=start, processes=self.processes,
@@ -93,6 +99,19 @@ class ScenarioResult:
         return {'scenario': self.scenario, 'success': self.success, 'message': self.message,
                 **self.metrics.as_dict(), 'bag': None if self.bag is None else str(self.bag),
                 **({} if self.loop is None else {'loop': self.loop.as_dict()})}
+
+
+@dataclass(frozen=True)
+class GoalResult(ScenarioResult):
+    goal_positions: tuple[float, ...] = ()   # rad, the goal in the description's order
+    pose: PoseReached | None = None          # a pose goal: how near the tool ended
+
+    def as_dict(self) -> dict[str, object]:
+        result = super().as_dict()
+        result['goal_positions'] = list(self.goal_positions)
+        if self.pose is not None:
+            result['pose'] = self.pose.as_dict()
+        return result
 
 
 @dataclass(frozen=True)
@@ -133,6 +152,86 @@ def sample_mass(robot: RobotDescription, options: SimOptions, *, mission: bool) 
     return 0.0
 
 
+@dataclass(frozen=True)
+class GoalRun:
+    """A goal of `kapvik sim` without a scenario: where the arm starts, and where to."""
+
+    start: str | tuple[float, ...]     # a named configuration, or joint positions (rad)
+    kind: str                          # 'configuration', 'joints' or 'pose'
+    target: str | tuple[float, ...]    # the configuration, joint positions (rad), tool point (m)
+    pitch: float | None = None         # pose: the tool pitch (rad); None: free
+
+    @property
+    def name(self) -> str:
+        start = self.start if isinstance(self.start, str) else 'joints'
+        goal = self.target if isinstance(self.target, str) else self.kind
+        return f'{start}_to_{goal}'
+
+    def send(self, arm: ArmCommander) -> None:
+        if self.kind == 'configuration':
+            assert isinstance(self.target, str)
+            arm.move_to_configuration(self.target)
+        elif self.kind == 'joints':
+            arm.move_to_joints([float(value) for value in self.target])
+        else:
+            arm.move_to_pose([float(value) for value in self.target], self.pitch)
+
+
+@dataclass(frozen=True)
+class PoseReached:
+    """Where a pose goal's tool ended, from the plant's true state through the FK."""
+
+    position_error: float    # m, |tool point - target|
+    pitch_error: float       # rad, |tool pitch - target pitch| (0 for a free pitch)
+
+    def as_dict(self) -> dict[str, float]:
+        return {'tool_position_error_mm': 1000.0 * self.position_error,
+                'tool_pitch_error_deg': math.degrees(self.pitch_error)}
+
+
+def run_goal(robot: RobotDescription, goal: GoalRun, options: SimOptions) -> ScenarioResult:
+    """Run the arm from goal.start to the goal (configuration, joints or pose) on a fresh
+    graph; the tracking metrics against the goal's joint positions (a pose's: the IK's)."""
+    graph = options.graph(robot, goal.start, mission=False)
+    with ArmCommander(robot, graph, progress=options.progress) as arm:
+        arm.say(f'{goal.name}: waiting for the graph')
+        arm.wait_until_ready()
+        result = arm.run(lambda: goal.send(arm), options.timeout)
+        final = arm.log.true_by_stamp[max(arm.log.true_by_stamp)][0]
+        positions = _goal_positions(robot, goal, result.result, final)
+        metrics = arm.tracking_metrics(positions)
+        loop = None if graph.lockstep else arm.log.loop_timing()
+    reached = _pose_reached(robot, goal, final) if goal.kind == 'pose' and result.success \
+        else None
+    return GoalResult(scenario=goal.name, success=result.success, message=result.message,
+                      metrics=metrics, bag=options.bag, loop=loop,
+                      parameters=run_parameters(robot, options, mission=False),
+                      goal_positions=tuple(positions), pose=reached)
+
+
+def _goal_positions(robot: RobotDescription, goal: GoalRun, result: Any,
+                    final: Sequence[float]) -> list[float]:
+    """rad: the configuration's, the planner's (joints, a pose's IK), else where the arm
+    ended (a refused goal leaves it where it was)."""
+    if goal.kind == 'configuration':
+        assert isinstance(goal.target, str)
+        return list(robot.configuration(goal.target).positions)
+    given = list(getattr(result, 'goal_positions', []))
+    return given if given else list(final)
+
+
+def _pose_reached(robot: RobotDescription, goal: GoalRun, final: Sequence[float]
+                  ) -> PoseReached:
+    from kapvik_dynamics.kinematics import Kinematics
+
+    kinematics = Kinematics(robot)
+    q = np.array(final, dtype=float)
+    position_error = float(np.linalg.norm(kinematics.tool_position(q) - np.array(goal.target)))
+    pitch_error = 0.0 if goal.pitch is None \
+        else abs(math.remainder(float(kinematics.tool_pitch(q)) - goal.pitch, 2.0 * math.pi))
+    return PoseReached(position_error=position_error, pitch_error=pitch_error)
+
+
 def run_scenario(robot: RobotDescription, scenario: Route, options: SimOptions
                  ) -> ScenarioResult:
     """Run one scenario from its start configuration to its goal; metrics of the run."""
@@ -152,25 +251,48 @@ def run_mission(robot: RobotDescription, mission: Mission, options: SimOptions
                 ) -> MissionResult:
     """Run the mission on a fresh graph; per-leg and total metrics and loads."""
     graph = options.graph(robot, mission.start, mission=True)
-    legs = [LegSpec(name=leg.name, goal=leg.goal,
-                    goal_positions=tuple(robot.configuration(leg.goal).positions),
-                    payload_event=leg.payload_event) for leg in mission.legs]
     with ArmCommander(robot, graph, progress=options.progress) as arm:
         arm.say(f'{mission.name}: waiting for the graph')
         arm.wait_until_ready()
-        result = arm.run(lambda: arm.run_mission(mission.name), options.timeout)
+        result = arm.run(lambda: arm.run_mission(mission.name, site=options.site),
+                         options.timeout)
         wall = arm.task_wall_time()
+        legs = _leg_specs(robot, mission, arm.log.trajectory_ends[arm.first_trajectory:],
+                          options.site)
         try:
             leg_results = arm.log.leg_results(legs, wall, arm.first_trajectory)
         except ValueError as error:
             raise SimError(f'{mission.name}: {error}') from None
+        if not leg_results:   # refused before it moved: the figures of the arm at rest
+            metrics = arm.tracking_metrics(robot.configuration(mission.start).positions)
     if not leg_results:
-        raise SimError(f'{mission.name}: no leg ran ({result.message})')
+        return MissionResult(scenario=mission.name, success=False, message=result.message,
+                             metrics=metrics, bag=options.bag, joint_names=robot.joint_names,
+                             parameters=run_parameters(robot, options, mission=True))
     return MissionResult(scenario=mission.name, success=result.success,
                          message=result.message, metrics=total_metrics(leg_results),
                          bag=options.bag, legs=tuple(leg_results),
                          loads=total_loads(leg_results), joint_names=robot.joint_names,
                          parameters=run_parameters(robot, options, mission=True))
+
+
+def _leg_specs(robot: RobotDescription, mission: Mission,
+               trajectory_ends: Sequence[tuple[float, ...]],
+               site: tuple[float, float] | None) -> list[LegSpec]:
+    """The legs as run: a named goal's positions from the description; with a site, the
+    sample legs' goals are the site's poses, the ends of their trajectories."""
+    specs = []
+    for index, leg in enumerate(mission.legs):
+        sited = site is not None and leg.goal in SITE_POSES
+        start = SITE_POSES.get(leg.start, leg.start) if site is not None else leg.start
+        goal = SITE_POSES[leg.goal] if sited else leg.goal
+        if sited and index < len(trajectory_ends):
+            positions = trajectory_ends[index]
+        else:
+            positions = tuple(robot.configuration(leg.goal).positions)
+        specs.append(LegSpec(name=f'{start}_to_{goal}', goal=goal, goal_positions=positions,
+                             payload_event=leg.payload_event))
+    return specs
 
 
 def default_bag_path(out_dir: pathlib.Path, scenario: str) -> pathlib.Path:

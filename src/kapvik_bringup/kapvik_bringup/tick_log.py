@@ -68,10 +68,19 @@ class LegResult:
     payload_event: str | None
     metrics: RunMetrics
     loads: LoadSummary
+    goal_positions: tuple[float, ...] = ()   # rad
 
     def as_dict(self, joint_names: Sequence[str]) -> dict[str, object]:
         return {'leg': self.name, 'goal': self.goal, 'payload_event': self.payload_event,
+                'goal_positions': list(self.goal_positions),
                 **self.metrics.as_dict(), 'loads': self.loads.as_dict(joint_names)}
+
+    @property
+    def final_positions(self) -> tuple[float, ...]:
+        """rad: the true positions at the leg's last tick (its goal less its final error)."""
+        return tuple(goal - math.radians(joint.final_error_deg)
+                     for goal, joint in zip(self.goal_positions, self.metrics.joints,
+                                            strict=True))
 
 
 @dataclass(frozen=True)
@@ -99,6 +108,7 @@ class TickLog:
     payload_events: list[tuple[int, float]] = field(default_factory=list)   # stamp, kg
     # each trajectory published: (start ns, end ns); a new one per motion, preemption, stop
     trajectories: list[tuple[int, int]] = field(default_factory=list)
+    trajectory_ends: list[tuple[float, ...]] = field(default_factory=list)   # rad, last points
     braking: list[bool] = field(default_factory=list)
     reading_receipts: dict[int, int] = field(default_factory=dict)    # stamp -> wall ns
     command_receipts: list[tuple[int, int]] = field(default_factory=list)
@@ -141,8 +151,10 @@ class TickLog:
 
     def on_trajectory(self, msg: Any) -> None:
         if msg.points:
-            start = stamp_of(msg)
-            self.trajectories.append((start, start + _duration_ns(msg.points[-1].time_from_start)))
+            start, last = stamp_of(msg), msg.points[-1]
+            self.trajectories.append((start, start + _duration_ns(last.time_from_start)))
+            order = [list(msg.joint_names).index(name) for name in self.joint_names]
+            self.trajectory_ends.append(tuple(float(last.positions[index]) for index in order))
 
     # -- where the run is -------------------------------------------------------------------
     @property
@@ -219,7 +231,8 @@ class TickLog:
                                    wall_duration * len(window) / len(stamps), window)
             results.append(LegResult(name=leg.name, goal=leg.goal,
                                      payload_event=leg.payload_event, metrics=metrics,
-                                     loads=self.loads(window)))
+                                     loads=self.loads(window),
+                                     goal_positions=leg.goal_positions))
         return results
 
 

@@ -17,9 +17,11 @@ import numpy.typing as npt
 FloatArray = npt.NDArray[np.float64]
 
 
-def read_joint_vector(msg: Any, field: str, joint_names: Sequence[str]) -> FloatArray:
-    """The msg.<field> values reordered to joint_names; ValueError if malformed."""
-    names = list(msg.name)
+def read_joint_vector(msg: Any, field: str, joint_names: Sequence[str], *,
+                      names_field: str = 'name') -> FloatArray:
+    """The msg.<field> values, named by msg.<names_field>, reordered to joint_names;
+    ValueError if malformed."""
+    names = list(getattr(msg, names_field))
     values = getattr(msg, field)
     if len(values) != len(names):
         raise ValueError(f'{field} has {len(values)} values for {len(names)} joint names')

@@ -179,6 +179,18 @@ routes:
     segment_times: [47.0]
     acceleration_scale: 5.0e-3
     source: "assumed: the wrist alone, over the container; 47 s = 1.25 x the eq. 18 minimum 37.4 s at the default acceleration scale, rounded up"
+  - name: sample_transfer_to_stowage
+    start: sample_transfer
+    goal: stowage
+    via_points_deg:
+      - [75.96, -24.76, 54.47, 0.0]
+      - [75.96, 0.0, 54.47, 0.0]
+      - [75.96, 0.0, 0.0, 0.0]
+      - [0.0, 0.0, 0.0, 0.0]
+      - [0.0, 90.0, 0.0, 0.0]
+    segment_times: [28.0, 33.0, 49.0, 53.0]
+    acceleration_scale: 5.0e-3
+    source: "assumed: the sortie's stowing leg, the fold-turn-unfold route (planning.transit_configuration) with its default times (1.25 x the eq. 18 minimum, rounded up), written out so that the sortie keeps it; a motion between other poses is planned (kapvik_planner.path_planning)"
 
 # Missions: a start configuration and legs run one after another, each on the route of
 # its (start, goal) pair (a described scenario or its reverse, else the planner's default

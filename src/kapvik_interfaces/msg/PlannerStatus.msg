@@ -6,6 +6,8 @@ uint8 SETTLING=2        # trajectory time is over, waiting for the arm to settle
 std_msgs/Header header
 uint8 state
 string current_configuration   # name of the configuration the arm rests at, or "" if none
+bool at_rest                   # idle, and the arm rests where a new motion would start
+float64[] current_positions    # rad: where a new motion would start (empty: not at rest)
 string goal_configuration      # name of the goal of the running motion, or ""
 float64 progress               # 0..1 of the running motion (1 when idle)
 float64 remaining              # s of planned motion left

@@ -51,6 +51,7 @@ OUT_OF_REACH = 'out_of_reach'
 ON_THE_ROVER = 'on_the_rover'
 
 RETRIEVAL, SCOOP = 'sample_retrieval', 'scoop'   # the described poses a site's are modelled on
+SITE_RETRIEVAL, SITE_SCOOP = 'site_retrieval', 'site_scoop'   # a site's poses, by name
 LIMIT_TOLERANCE = 1e-9            # rad, as RobotDescription.within_limits
 PITCH_SCAN_STEP = math.radians(0.5)
 PITCH_TOLERANCE = 1e-10           # rad, the golden-section refinement of a free pitch
@@ -106,8 +107,8 @@ class SiteGoal:
     retrieval: FloatArray       # rad, the tool point on the ground at the site
     scoop: FloatArray           # rad, the wrist turned to scoop
     branch: str
-    retrieval_name: str = 'site_retrieval'   # the described names when the site is theirs
-    scoop_name: str = 'site_scoop'
+    retrieval_name: str = SITE_RETRIEVAL   # the described names when the site is theirs
+    scoop_name: str = SITE_SCOOP
     described: bool = False
     rejected: tuple[str, ...] = field(default=())
 

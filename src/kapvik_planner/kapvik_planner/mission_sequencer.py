@@ -24,6 +24,8 @@ from kapvik_planner.missions import MissionPlan, PlannedLeg
 
 FloatArray = npt.NDArray[np.float64]
 
+SAME_POSITIONS = 1e-9   # rad: an arm held this close to a leg's start is at it
+
 __all__ = ['LegRecord', 'MissionSequencer', 'check_mission_start']
 
 
@@ -97,9 +99,11 @@ class MissionSequencer:
     def where(self) -> str:
         return f'leg {self.index + 1}/{self.count} ({self.leg.goal.label})'
 
-    def may_start(self, resting_at: str | None) -> bool:
-        """Whether the current leg may start with the arm resting at resting_at."""
-        return resting_at == self.leg.goal.start
+    def may_start(self, resting_at: FloatArray | None) -> bool:
+        """Whether the current leg may start with the arm resting at resting_at (rad; None:
+        not at rest): at the leg's start positions."""
+        return resting_at is not None and bool(np.allclose(
+            resting_at, self.leg.goal.start_positions, rtol=0.0, atol=SAME_POSITIONS))
 
     def progress(self, elapsed: float) -> tuple[float, float]:
         """(leg, mission) progress, 0..1, elapsed s into the current leg's motion."""

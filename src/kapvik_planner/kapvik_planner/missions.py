@@ -31,6 +31,8 @@ from kapvik_description.model import Mission, Payload
 from kapvik_dynamics.dynamics import ArmDynamics
 from kapvik_dynamics.power import EnergyMeter
 from kapvik_planner.clearance import ClearanceChecker
+from kapvik_planner.goals import RETRIEVAL, SCOOP, SITE_RETRIEVAL, SITE_SCOOP, SiteGoal
+from kapvik_planner.path_planning import PathPlanner
 from kapvik_planner.planning import (
     InfeasibleTrajectory,
     Plan,
@@ -44,6 +46,7 @@ from kapvik_planner.planning import (
 FloatArray = npt.NDArray[np.float64]
 
 WRENCH_RATE = 10.0    # Hz at which the base wrench is predicted
+SITE_POSES = (SITE_RETRIEVAL, SITE_SCOOP)   # a site's poses rest the scoop on the ground
 
 __all__ = ['LegGoal', 'LegLoads', 'MissionPlan', 'PlannedLeg', 'carried_sample', 'plan_leg',
            'plan_mission', 'predict_loads', 'resolve_legs']
@@ -114,14 +117,29 @@ class MissionPlan:
         return math.fsum(self.durations)
 
 
-def resolve_legs(robot: RobotDescription, mission: Mission) -> tuple[LegGoal, ...]:
+def resolve_legs(robot: RobotDescription, mission: Mission, site: SiteGoal | None = None
+                 ) -> tuple[LegGoal, ...]:
     """The mission's legs with the joint positions of their named configurations (KeyError
-    naming an unknown one)."""
-    return tuple(LegGoal(start=leg.start, goal=leg.goal,
-                         start_positions=np.array(robot.configuration(leg.start).positions),
-                         goal_positions=np.array(robot.configuration(leg.goal).positions),
-                         payload_event=leg.payload_event)
-                 for leg in mission.legs)
+    naming an unknown one); with a sample site, its retrieval and scoop poses stand for the
+    described sample_retrieval and scoop."""
+    def end(name: str) -> tuple[str, FloatArray]:
+        if site is not None and not site.described and name in (RETRIEVAL, SCOOP):
+            return (site.retrieval_name, site.retrieval) if name == RETRIEVAL \
+                else (site.scoop_name, site.scoop)
+        return name, np.array(robot.configuration(name).positions)
+
+    legs = []
+    for leg in mission.legs:
+        (start, start_q), (goal, goal_q) = end(leg.start), end(leg.goal)
+        legs.append(LegGoal(start=start, goal=goal, start_positions=start_q,
+                            goal_positions=goal_q, payload_event=leg.payload_event))
+    return tuple(legs)
+
+
+def _scoop_may_touch(checker: ClearanceChecker, leg: LegGoal) -> bool:
+    """On a leg from or to a pose with the scoop on the ground: a described one, a site's."""
+    return leg.start in SITE_POSES or leg.goal in SITE_POSES \
+        or checker.scoop_may_touch_ground(leg.start, leg.goal)
 
 
 def carried_sample(robot: RobotDescription, sample_mass: float | None = None) -> Payload | None:
@@ -134,10 +152,18 @@ def carried_sample(robot: RobotDescription, sample_mass: float | None = None) ->
 
 
 def plan_leg(robot: RobotDescription, leg: LegGoal, *, duration_scale: float = 1.0,
-             torque_model: TorqueModel | None = None) -> Plan:
-    """The leg's plan: the described route between its two ends, else the default route
-    between its joint positions; raises InfeasibleTrajectory or ValueError."""
+             torque_model: TorqueModel | None = None, paths: PathPlanner | None = None
+             ) -> Plan:
+    """The leg's plan: the described route between its two ends, else a path planned by
+    paths (direct or around the rover; kapvik_planner.path_planning), else the default
+    route between its joint positions; raises InfeasibleTrajectory or ValueError."""
     route = robot.route(leg.start, leg.goal)
+    if route is None and paths is not None:
+        touch = leg.start in SITE_POSES or leg.goal in SITE_POSES \
+            or paths.checker.scoop_may_touch_ground(leg.start, leg.goal)
+        return paths.plan(leg.start_positions, leg.goal_positions, start=leg.start,
+                          goal=leg.goal, scoop_may_touch_ground=touch,
+                          duration_scale=duration_scale).plan
     if route is None:
         route = default_route(robot, leg.start_positions, leg.goal_positions, start=leg.start,
                               goal=leg.goal)
@@ -158,8 +184,7 @@ def predict_loads(robot: RobotDescription, leg: LegGoal, plan: Plan, payload: Pa
                          in zip(q[coarse], qd[coarse], qdd[coarse], strict=True)])
     clearance = manipulability = None
     if checker is not None:
-        report = checker.check(times, q, scoop_may_touch_ground=checker.scoop_may_touch_ground(
-            leg.start, leg.goal))
+        report = checker.check(times, q, scoop_may_touch_ground=_scoop_may_touch(checker, leg))
         clearance = report.minimum
         manipulability = float(np.min(checker.kinematics.manipulability(q)))
     return LegLoads(
@@ -173,13 +198,16 @@ def predict_loads(robot: RobotDescription, leg: LegGoal, plan: Plan, payload: Pa
 def plan_mission(robot: RobotDescription, mission: Mission, *, duration_scale: float = 1.0,
                  torque_model: TorqueModel | None = None,
                  checker: ClearanceChecker | None = None, sample_mass: float | None = None,
-                 with_loads: bool = False) -> MissionPlan:
+                 with_loads: bool = False, site: SiteGoal | None = None,
+                 paths: PathPlanner | None = None) -> MissionPlan:
     """Every leg of the mission planned and checked in order.
 
     torque_model: for the torque limits (default: dynamics_torque_model(robot)).
     checker: the scene's clearance checker; None checks neither clearance nor manipulability.
     sample_mass: kg of the sample the legs carry (None: the described mass).
     with_loads: also predict each leg's loads (PlannedLeg.loads).
+    site: a sample site's poses for the described sample_retrieval and scoop.
+    paths: plans the legs without a described route (default: the default route).
     Raises ValueError 'leg N (start -> goal): why' for the first leg that fails (infeasible,
     or into the scene), KeyError for an unknown configuration.
     """
@@ -187,11 +215,13 @@ def plan_mission(robot: RobotDescription, mission: Mission, *, duration_scale: f
     sample = carried_sample(robot, sample_mass)
     carrying = False
     legs = []
-    for index, leg in enumerate(resolve_legs(robot, mission)):
+    for index, leg in enumerate(resolve_legs(robot, mission, site)):
         try:
-            plan = plan_leg(robot, leg, duration_scale=duration_scale, torque_model=model)
+            plan = plan_leg(robot, leg, duration_scale=duration_scale, torque_model=model,
+                            paths=paths)
             warnings = [] if checker is None else check_surroundings(
-                robot, plan, leg.start, leg.goal, checker)
+                robot, plan, leg.start, leg.goal, checker,
+                scoop_may_touch_ground=_scoop_may_touch(checker, leg))
         except (InfeasibleTrajectory, ValueError) as error:
             raise ValueError(f'leg {index + 1} ({leg.label}): {error}') from None
         payload = sample if carrying else None

@@ -29,6 +29,7 @@ FloatArray = npt.NDArray[np.float64]
 
 MAX_READINGS = 1000     # readings kept for the rest and settle checks
 STALE_AFTER = 1.0       # s beyond rest_window after which the last reading is too old
+SAME_POSITIONS = 1e-9   # rad: a held pose this close to a named configuration is at it
 
 __all__ = ['MAX_READINGS', 'STALE_AFTER', 'MotionMonitor', 'MoveFeedback', 'Outcome', 'Rest',
            'preempted', 'progress']
@@ -36,11 +37,13 @@ __all__ = ['MAX_READINGS', 'STALE_AFTER', 'MotionMonitor', 'MoveFeedback', 'Outc
 
 @dataclass(frozen=True, eq=False)
 class Rest:
-    """Where the arm rests: a named configuration, or None and the reason it is not at one."""
+    """Where the arm rests, a motion's start: the pose held (None and the reason when the
+    arm is not at rest), and the named configuration that pose is, if any."""
 
     configuration: str | None
-    reason: str                   # '' when at a configuration
+    reason: str                   # '' when at rest
     mean: FloatArray | None       # rad, mean of the readings in the window (None: none fresh)
+    positions: FloatArray | None = None   # rad, the pose held (None: not at rest)
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,8 +104,11 @@ class MotionMonitor:
     def _positions(self) -> FloatArray:
         return np.array([positions for _, positions in self.readings])
 
-    def rest(self, now: int, *, rest_window: float, tolerance: float) -> Rest:
-        """The named configuration the arm rests at (now: node clock time, ns), if any."""
+    def rest(self, now: int, *, rest_window: float, tolerance: float,
+             held: FloatArray | None = None) -> Rest:
+        """Where the arm rests (now: node clock time, ns). held: the pose the controller
+        holds (rad), when known: the arm rests there if every reading of the window is within
+        tolerance of it; unknown: at the named configuration every reading is that near."""
         if not self.readings:
             return Rest(None, f'no joint state received on {self.topic} yet', None)
         age = (now - self.readings[-1][0]) / NANOSECONDS
@@ -111,17 +117,33 @@ class MotionMonitor:
                               'running?', None)
         readings = self._positions()
         mean = readings.mean(axis=0)
+        if held is not None:
+            return self._rest_at(readings, mean, np.asarray(held, dtype=float), tolerance)
         distances = {config.name: np.abs(readings - np.asarray(config.positions)).max(axis=0)
                      for config in self.robot.configurations}
         nearest = min(distances, key=lambda name: float(distances[name].max()))
         worst_joint = int(np.argmax(distances[nearest]))
         gap = float(distances[nearest][worst_joint])
         if gap <= tolerance:
-            return Rest(nearest, '', mean)
+            return Rest(nearest, '', mean,
+                        np.array(self.robot.configuration(nearest).positions))
         return Rest(None, f'the arm is not at rest at a named configuration: the nearest, '
                           f'{nearest!r}, is {gap:.4g} rad away on '
                           f'{self.robot.joint_names[worst_joint]} (at_rest_tolerance '
                           f'{tolerance:g} rad)', mean)
+
+    def _rest_at(self, readings: FloatArray, mean: FloatArray, held: FloatArray,
+                 tolerance: float) -> Rest:
+        gaps = np.abs(readings - held).max(axis=0)
+        worst = int(np.argmax(gaps))
+        if gaps[worst] > tolerance:
+            return Rest(None, f'the arm is not at rest where the controller holds it: '
+                              f'{gaps[worst]:.4g} rad away on {self.robot.joint_names[worst]} '
+                              f'(at_rest_tolerance {tolerance:g} rad)', mean)
+        named = next((config.name for config in self.robot.configurations
+                      if np.allclose(held, config.positions, rtol=0.0, atol=SAME_POSITIONS)),
+                     None)
+        return Rest(named, '', mean, held)
 
     def feedback(self, reference: Trajectory, elapsed: float) -> MoveFeedback:
         """The feedback of a motion elapsed s after its reference started."""

@@ -1,65 +1,69 @@
-"""planner_node: plans LSPB motions between named configurations and publishes them.
+"""planner_node: plans motions of the arm from wherever it rests, and runs missions.
 
-Interface (docs/architecture.md, docs/planner.md):
+Interface (docs/architecture.md, docs/planner.md, docs/nodes/planner_node.md):
 
-- service `move_to_configuration` (kapvik_interfaces/srv/MoveToConfiguration): validate,
-  plan from the measured configuration, publish `/planned_trajectory`, answer accepted +
-  planned duration + the trajectory, or accepted=false + the reason;
-- action `move_to_configuration` (kapvik_interfaces/action/MoveToConfiguration): the same
-  motion with feedback (progress, elapsed, remaining, tracking error from /joint_states) and
-  a result once the arm has settled at the goal (abort on timeout, on a rejected request
-  and when a later request preempts it). A cancel is accepted: the reference brings every
-  joint to rest from where it is at the plan's (scaled) acceleration
-  (kapvik_planner.stopping), holds it there, and the goal ends CANCELED once the arm has
-  settled, its message saying where it stopped; a refused cancel answers ERROR_REJECTED
-  (kapvik_planner.action_server);
-- action `run_mission` (kapvik_interfaces/action/RunMission): a described mission
-  (robot.missions, e.g. sample_return): every leg planned and checked before anything
-  moves, then run one after another, each from rest at its start; the payload events of
-  a leg (attach / release the described sample) go to the plant's `/plant/set_payload`
-  when it has settled. Feedback: leg index and name, progress of the leg and of the
-  mission. A failing leg ends the mission (aborted) with a message naming it; cancel stops
-  the arm as above and ends it CANCELED;
-- service `list_configurations` (kapvik_interfaces/srv/ListConfigurations);
-- every plan is checked for clearance against the scene (kapvik_planner.clearance: a route
-  into the deck or a link on the ground is rejected, naming the body, the time and the
-  obstacle) and warned about where the moving arm comes near a singularity (manipulability
-  below planning.manipulability_warning), with `check_clearance`;
-- topics `/planned_trajectory` (trajectory_msgs/JointTrajectory) and `/planner/status`
-  (kapvik_interfaces/msg/PlannerStatus), both reliable + transient local, depth 1.
+- goals, each as a service (validate, plan, publish `/planned_trajectory`, answer accepted +
+  planned duration + the trajectory, or accepted=false + the reason) and as an action (the
+  same motion with feedback: progress, elapsed, remaining, tracking error; a result once the
+  arm has settled at the goal; aborted on a refusal, a timeout or a preemption):
+  `move_to_configuration` (a named configuration), `move_to_joints` (joint positions in
+  rad, in any joint order) and `move_to_pose` (the tool point in arm_base and the tool
+  pitch, or a free pitch: the closed-form IK branch within the limits, clear of the scene
+  and nearest to where the arm is; out of reach, refused with the distance to the nearest
+  reachable point). A cancel is accepted: the reference brings every joint to rest from
+  where it is at the plan's (scaled) acceleration (kapvik_planner.stopping), holds it
+  there, and the goal ends CANCELED once the arm has settled, its message saying where it
+  stopped; a refused cancel answers ERROR_REJECTED (kapvik_planner.action_server);
+- `run_mission` (action, and a service that starts it): a described mission (sample_return)
+  with an optional sample site (x, y) on the ground whose retrieval and scoop poses the IK
+  gives: every leg planned and checked before anything moves, then run one after another,
+  each from rest at its start; the payload events of a leg (attach / release the described
+  sample) go to the plant's `/plant/set_payload` when it has settled. A failing leg ends
+  the mission (aborted) with a message naming it; cancel stops the arm as above;
+- service `list_configurations`; topics `/planned_trajectory` (trajectory_msgs/
+  JointTrajectory) and `/planner/status` (kapvik_interfaces/PlannerStatus), both reliable +
+  transient local, depth 1;
+- every plan passes the joint, speed and torque limits and the clearance check against the
+  scene (with `check_clearance`), and is warned about near singularities.
+
+A motion starts from rest anywhere within the joint limits: from the pose the controller
+holds (its latched `/arm_controller/reference_owner`: the end of the last trajectory, where a
+cancel stopped it, where a restarted controller holds a braked arm), so the reference is
+continuous; not from the mean of noisy readings. Until the controller has said where it
+holds, the planner takes the end of its own last motion, else the named configuration every
+recent reading is at. The arm is at rest when every reading of the last rest_window s is
+within at_rest_tolerance of that pose. A pair of named configurations with a described route
+takes that route (the report's); every other motion is planned (kapvik_planner.motions:
+direct where clear, else around the rover with OMPL). A trajectory another client gives the
+controller (a FollowJointTrajectory goal) preempts the running motion.
 
 /planned_trajectory carries only the knots of the motion (kapvik_planner.trajectory:
 every via point and every blend start and end of any joint), with positions and
-velocities and no accelerations: between two knots every joint has a constant acceleration,
-which a cubic Hermite through the two points reproduces exactly, as the controller (and
-ros2_controllers' joint_trajectory_controller) interpolates points with positions and
-velocities. A 110 s motion is 10 points.
+velocities: between two knots every joint has a constant acceleration, which a cubic
+Hermite through the two points reproduces exactly, as the controller (and ros2_controllers'
+joint_trajectory_controller) interpolates points with positions and velocities.
 
-A new motion starts only from rest at a named configuration (within at_rest_tolerance
-over the last rest_window seconds of readings); it starts at that configuration's exact
-joint values: the pose the controller was holding, so the reference is continuous (the
-mean of noisy readings is not, and at stowage it lies beyond the shoulder's limit half the
-time).
 Preemption (preempt=true while a motion runs): the running reference goes on to its next
 via point, where it is at rest by construction, and the new motion starts there; the
 published trajectory holds both parts, so the reference stays continuous.
 
-The node holds the ROS side; the decisions are pure modules: kapvik_planner.motion_monitor
-(the reading window, the rest check, feedback and how a motion ends),
-kapvik_planner.missions (a mission's legs planned and checked, shared with `kapvik plan
---mission`) and kapvik_planner.mission_sequencer (running those legs).
+The node holds the ROS side; the decisions are pure modules: kapvik_planner.motions (goals
+and plans), kapvik_planner.motion_monitor (the reading window, the rest check, feedback and
+how a motion ends), kapvik_planner.missions (a mission's legs planned and checked, shared
+with `kapvik plan --mission`) and kapvik_planner.mission_sequencer (running those legs).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import functools
 import math
 from typing import Any
 
 from builtin_interfaces.msg import Duration as DurationMsg
 import numpy as np
 import numpy.typing as npt
-from rclpy.action import CancelResponse
+from rclpy.action import ActionClient, CancelResponse
 from rclpy.action.server import ServerGoalHandle
 from rclpy.duration import Duration
 from rclpy.event_handler import SubscriptionEventCallbacks
@@ -78,26 +82,23 @@ from kapvik_common.qos import LATCHED_QOS, LOOP_QOS, SERVICE_QOS
 from kapvik_common.stamps import NANOSECONDS
 from kapvik_common.trajectory_io import TrajectoryArrays, trajectory_message
 from kapvik_description import RobotDescription, load_description
-from kapvik_interfaces.action import MoveToConfiguration as MoveToConfigurationAction
-from kapvik_interfaces.action import RunMission
+from kapvik_interfaces import action, srv
+from kapvik_interfaces.msg import ControllerReference, PlannerStatus
 from kapvik_interfaces.msg import NamedConfiguration as NamedConfigurationMsg
 from kapvik_interfaces.msg import Payload as PayloadMsg
-from kapvik_interfaces.msg import PlannerStatus
-from kapvik_interfaces.srv import ListConfigurations, MoveToConfiguration, SetPayload
 from kapvik_planner.action_server import CancellableActionServer
 from kapvik_planner.clearance import ClearanceChecker
+from kapvik_planner.goals import OutOfReach
 from kapvik_planner.mission_sequencer import MissionSequencer, check_mission_start
 from kapvik_planner.missions import MissionPlan, carried_sample, plan_mission
 from kapvik_planner.motion_monitor import MotionMonitor, Outcome, Rest, preempted, progress
+from kapvik_planner.motions import Goal, MotionPlanner
 from kapvik_planner.planner_parameters import PLANNER_PARAMETERS
 from kapvik_planner.planning import (
     InfeasibleTrajectory,
     Plan,
     TorqueModel,
-    check_surroundings,
     dynamics_torque_model,
-    plan_between,
-    plan_to_configuration,
 )
 from kapvik_planner.stopping import StoppingTrajectory
 from kapvik_planner.trajectory import LspbTrajectory, SplicedTrajectory, Trajectory, knot_points
@@ -107,6 +108,10 @@ FloatArray = npt.NDArray[np.float64]
 MONITOR_PERIOD = 0.1    # s: feedback, settling checks
 STATUS_PERIOD = 1.0     # s: status heartbeat
 VIA_POINT_TOLERANCE = 1e-9  # s: a time this close to a via point is at it
+SAME_POSITIONS = 1e-9   # rad: a prepared leg starting this close to where the arm rests fits
+REFUSALS = (InfeasibleTrajectory, ValueError, KeyError)   # a goal or plan refused, with why
+# goal kinds: the action and service types, and how a request becomes a goal
+MOVE_KINDS = ('configuration', 'joints', 'pose')
 
 
 @dataclass(eq=False)
@@ -119,13 +124,25 @@ class Waiter:
 
 
 @dataclass(eq=False)
+class Request:
+    """A motion asked for: how it went (motion None: refused, message says why)."""
+
+    motion: Motion | None
+    message: str
+    trajectory: JointTrajectory | None = None
+    goal: Goal | None = None
+    out_of_reach: OutOfReach | None = None
+
+
+@dataclass(eq=False)
 class Motion:
     """The running motion: mutable node state, owned by the node's single executor thread."""
 
-    goal: str
+    goal: str                            # the goal's name (Goal.name)
     goal_positions: FloatArray
     reference: Trajectory
     start: Time                          # node clock time of reference time 0
+    feedback_type: Any = None            # the action's Feedback type (None: a mission's)
     state: int = PlannerStatus.MOVING
     finished: Future = field(default_factory=Future)   # -> Outcome
     goal_handle: ServerGoalHandle | None = None
@@ -138,7 +155,7 @@ class Motion:
 
 
 class PlannerNode(Node):
-    """Service- and action-driven planner between the named configurations of the arm."""
+    """Service- and action-driven planner of the arm's motions and missions."""
 
     def __init__(self, *, robot: RobotDescription | None = None,
                  torque_model: TorqueModel | None = None, **kwargs: Any) -> None:
@@ -154,6 +171,10 @@ class PlannerNode(Node):
         self._waiters: list[Waiter] = []
         self._clearance = ClearanceChecker(self._robot) \
             if self._robot.scene is not None and self._robot.clearance is not None else None
+        self._motions = MotionPlanner(self._robot, self._torque_model, self._clearance)
+        # where the controller holds the arm (its reference), when it has said; else the end
+        # of this planner's last motion
+        self._held: FloatArray | None = None
         self._accepted = 0
         self._rejected = 0
 
@@ -168,19 +189,11 @@ class PlannerNode(Node):
             event_callbacks=SubscriptionEventCallbacks(
                 matched=lambda info: self._publish_status()))
         self._arm = MotionMonitor(self._robot, self._joint_state_subscription.topic_name)
-        self._move_service = self.create_service(
-            MoveToConfiguration, 'move_to_configuration', self._on_move_request,
-            qos_profile=SERVICE_QOS)
-        self._list_service = self.create_service(
-            ListConfigurations, 'list_configurations', self._on_list_request,
-            qos_profile=SERVICE_QOS)
-        self._action_server = CancellableActionServer(
-            self, MoveToConfigurationAction, 'move_to_configuration', self._execute_goal,
-            cancel_callback=self._on_cancel)
-        self._mission_server = CancellableActionServer(
-            self, RunMission, 'run_mission', self._execute_mission,
-            cancel_callback=self._on_cancel)
-        self._payload_client = self.create_client(SetPayload, 'plant/set_payload')
+        self.create_subscription(ControllerReference, 'arm_controller/reference_owner',
+                                 self._on_reference_owner, LATCHED_QOS)
+        self._create_goal_interfaces()
+        self._mission_client = ActionClient(self, action.RunMission, 'run_mission')
+        self._payload_client = self.create_client(srv.SetPayload, 'plant/set_payload')
         self._monitor_timer = self.create_timer(MONITOR_PERIOD, self._monitor)
         self._status_timer = self.create_timer(STATUS_PERIOD, self._publish_status)
         self._publish_status()
@@ -188,8 +201,33 @@ class PlannerNode(Node):
             f'planning between {", ".join(self._robot.configuration_names)}; '
             f'joint states from {topic}')
 
+    def _create_goal_interfaces(self) -> None:
+        """A service and an action per goal kind, run_mission's, list_configurations."""
+        names = {'configuration': 'move_to_configuration', 'joints': 'move_to_joints',
+                 'pose': 'move_to_pose'}
+        types = {'configuration': 'MoveToConfiguration', 'joints': 'MoveToJoints',
+                 'pose': 'MoveToPose'}
+        self._servers = []
+        for kind in MOVE_KINDS:
+            service_type, action_type = getattr(srv, types[kind]), getattr(action, types[kind])
+            self.create_service(service_type, names[kind],
+                                functools.partial(self._on_move_request, kind),
+                                qos_profile=SERVICE_QOS)
+            # a partial of the coroutine method: rclpy awaits what iscoroutinefunction says
+            self._servers.append(CancellableActionServer(
+                self, action_type, names[kind],
+                functools.partial(self._execute_goal, kind, action_type),
+                cancel_callback=self._on_cancel))
+        self._servers.append(CancellableActionServer(
+            self, action.RunMission, 'run_mission', self._execute_mission,
+            cancel_callback=self._on_cancel))
+        self.create_service(srv.RunMission, 'run_mission', self._on_mission_request,
+                            qos_profile=SERVICE_QOS)
+        self.create_service(srv.ListConfigurations, 'list_configurations',
+                            self._on_list_request, qos_profile=SERVICE_QOS)
+
     def destroy_node(self) -> None:
-        destroy_waitables(self)    # the action server, which rclpy's destroy_node leaves
+        destroy_waitables(self)    # the action servers, which rclpy's destroy_node leaves
         super().destroy_node()
 
     # -- parameters ------------------------------------------------------------------------
@@ -218,43 +256,80 @@ class PlannerNode(Node):
         self._arm.add_reading(self.get_clock().now().nanoseconds, positions,
                               self._rest_window_ns)
 
+    def _on_reference_owner(self, message: ControllerReference) -> None:
+        """The controller says who moves the arm and where it holds it."""
+        if not message.hold_positions:
+            return    # it has no reading yet: nothing held
+        try:
+            held = read_joint_vector(message, 'hold_positions', self._robot.joint_names,
+                                     names_field='joint_names')
+        except ValueError as error:
+            self.get_logger().warning(f'ignoring /arm_controller/reference_owner: {error}')
+            return
+        motion = self._motion
+        if message.source != 'planner' and message.moving and motion is not None \
+                and not motion.stopping:
+            self._finish(Outcome(False, f'preempted: the controller follows a trajectory '
+                                        f'from {message.source}', np.zeros(0)))
+        if not message.moving:
+            self._held = held
+
     def _rest(self) -> Rest:
-        """Where the arm rests now: a named configuration, or why it is not at one."""
+        """Where the arm rests now (see the module docstring), or why it is not at rest."""
         return self._arm.rest(self.get_clock().now().nanoseconds,
                               rest_window=self._number('rest_window'),
-                              tolerance=self._number('at_rest_tolerance'))
+                              tolerance=self._number('at_rest_tolerance'), held=self._held)
 
     # -- requests --------------------------------------------------------------------------
-    def _on_move_request(self, request: MoveToConfiguration.Request,
-                         response: MoveToConfiguration.Response) -> MoveToConfiguration.Response:
-        motion, message, trajectory = self._request_motion(
-            request.configuration, request.duration_scale, request.preempt)
-        response.accepted = motion is not None
-        response.message = message
-        if motion is not None and trajectory is not None:
-            response.planned_duration = motion.reference.duration
-            response.trajectory = trajectory
+    def _goal_of(self, kind: str, request: Any) -> Goal:
+        """The goal a request names (ValueError, GoalError, OutOfReach with the reason)."""
+        if kind == 'configuration':
+            return self._motions.configuration_goal(request.configuration)
+        if kind == 'joints':
+            return self._motions.joint_goal(list(request.joint_names), list(request.positions))
+        position = request.position
+        rest = self._rest()
+        current = rest.positions if rest.positions is not None else self._arm.latest
+        return self._motions.pose_goal(
+            [position.x, position.y, position.z], None if request.free_pitch else request.pitch,
+            np.zeros(self._robot.dof) if current is None else current)
+
+    def _on_move_request(self, kind: str, request: Any, response: Any) -> Any:
+        asked = self._request_motion(lambda: self._goal_of(kind, request),
+                                     request.duration_scale, request.preempt)
+        response.accepted = asked.motion is not None
+        response.message = asked.message
+        if asked.motion is not None and asked.trajectory is not None:
+            response.planned_duration = asked.motion.reference.duration
+            response.trajectory = asked.trajectory
+        if kind != 'configuration' and asked.goal is not None:
+            response.goal_positions = asked.goal.positions.tolist()
+        if kind == 'pose' and asked.out_of_reach is not None:
+            _fill_out_of_reach(response, asked.out_of_reach)
         return response
 
-    def _request_motion(self, goal: str, duration_scale: float, preempt: bool,
-                        prepared: Plan | None = None
-                        ) -> tuple[Motion | None, str, JointTrajectory | None]:
-        """Validate, plan and start a motion; (motion, message, trajectory) or (None, why).
-        prepared: a plan made and checked before (a mission's leg), used when it starts
-        where the arm rests."""
+    def _request_motion(self, resolve: Any, duration_scale: float, preempt: bool,
+                        prepared: Plan | None = None, feedback_type: Any = None) -> Request:
+        """Resolve the goal (resolve(): a Goal), plan and start a motion; the Request says
+        how it went. prepared: a plan made and checked before (a mission's leg), used when
+        it starts where the arm rests."""
+        goal = None
         try:
+            goal = resolve()
             reference, summary, start = self._plan(goal, duration_scale, preempt, prepared)
-        except (InfeasibleTrajectory, ValueError, KeyError) as error:
+        except REFUSALS as error:
             reason = error.args[0] if isinstance(error, KeyError) else str(error)
             self._rejected += 1
-            self.get_logger().warning(f'rejected move to {goal!r}: {reason}')
+            self.get_logger().warning(f'rejected move to {goal.name if goal else "?"}: '
+                                      f'{reason}')
             self._publish_status()
-            return None, f'rejected: {reason}', None
+            return Request(None, f'rejected: {reason}', goal=goal,
+                           out_of_reach=error if isinstance(error, OutOfReach) else None)
         trajectory = trajectory_message(self._knots(reference, start))
         if self._motion is not None:
-            self._finish(preempted(goal), publish_status=False)
-        motion = Motion(goal=goal, reference=reference, start=start,
-                        goal_positions=np.array(self._robot.configuration(goal).positions),
+            self._finish(preempted(goal.name), publish_status=False)
+        motion = Motion(goal=goal.name, reference=reference, start=start,
+                        goal_positions=goal.positions, feedback_type=feedback_type,
                         accelerations=self._plan_accelerations(reference))
         self._motion = motion
         self._trajectory_publisher.publish(trajectory)
@@ -262,19 +337,14 @@ class PlannerNode(Node):
         message = f'accepted: {summary}, {reference.duration:.6g} s'
         self.get_logger().info(message)
         self._publish_status()
-        return motion, message, trajectory
+        return Request(motion, message, trajectory, goal)
 
-    def _plan(self, goal: str, duration_scale: float, preempt: bool,
+    def _plan(self, goal: Goal, duration_scale: float, preempt: bool,
               prepared: Plan | None = None) -> tuple[Trajectory, str, Time]:
         """The reference of a request, a one-line summary and its start time on the node clock.
 
         Raises ValueError (or InfeasibleTrajectory) with the reason of a rejection.
         """
-        names = self._robot.configuration_names
-        if not goal:
-            raise ValueError(f'empty configuration name; known: {", ".join(names)}')
-        if goal not in names:
-            raise ValueError(f'unknown configuration {goal!r}; known: {", ".join(names)}')
         if not (math.isfinite(duration_scale) and duration_scale > 0.0):
             raise ValueError(f'duration_scale must be a positive finite number, got '
                              f'{duration_scale}')
@@ -285,32 +355,26 @@ class PlannerNode(Node):
                     self.get_clock().now())
                 raise ValueError(f'busy: moving to {running.goal!r} ({max(remaining, 0.0):.1f} s '
                                  f'of planned motion left); send preempt=true to replace it')
-            if goal == running.goal:
-                raise ValueError(f'a motion to {goal!r} is already running')
+            if goal.name == running.goal:
+                raise ValueError(f'a motion to {goal.name!r} is already running')
             return self._plan_preemption(running, goal, duration_scale)
         rest = self._rest()
-        start = rest.configuration
-        if start is None:
+        if rest.positions is None:
             raise ValueError(rest.reason)
-        if start == goal:
-            raise ValueError(f'the arm is already at {goal!r}')
-        if prepared is not None and (prepared.route.start, prepared.route.goal) == (start, goal):
-            plan = prepared
+        if prepared is not None and _starts_at(prepared, rest.positions):
+            plan, summary = prepared, f'{prepared.route.start} -> {prepared.route.goal} via ' \
+                                      f'route {prepared.route.name}'
         else:
-            plan = plan_between(self._robot, start, goal, duration_scale=duration_scale,
-                                torque_model=self._torque_model)
-            self._check_surroundings(plan, start, goal)
+            planned = self._motions.plan(rest.positions, goal, duration_scale=duration_scale,
+                                         check_clearance=self.get_parameter(
+                                             'check_clearance').value)
+            for warning in planned.warnings:
+                self.get_logger().warning(warning)
+            plan, summary = planned.plan, planned.summary
         start_time = self.get_clock().now() + _seconds(self._number('start_delay'))
-        return plan.trajectory, f'{start} -> {goal} via route {plan.route.name}', start_time
+        return plan.trajectory, summary, start_time
 
-    def _check_surroundings(self, plan: Plan, start: str, goal: str) -> None:
-        """Clearance (raises ClearanceError, a ValueError) and manipulability warnings."""
-        if not self.get_parameter('check_clearance').value or self._clearance is None:
-            return
-        for warning in check_surroundings(self._robot, plan, start, goal, self._clearance):
-            self.get_logger().warning(warning)
-
-    def _plan_preemption(self, running: Motion, goal: str, duration_scale: float
+    def _plan_preemption(self, running: Motion, goal: Goal, duration_scale: float
                          ) -> tuple[Trajectory, str, Time]:
         """Finish the running reference's current segment, then go to the new goal.
 
@@ -325,16 +389,15 @@ class PlannerNode(Node):
         lead_end = float(boundaries[np.searchsorted(boundaries, lead_start - VIA_POINT_TOLERANCE)])
         lead_start = min(lead_start, lead_end)   # at a via point up to rounding: start there
         via_point = lead.sample(lead_end)[0]
-        goal_positions = np.asarray(self._robot.configuration(goal).positions)
         follow = None
-        if not np.allclose(via_point, goal_positions, rtol=0.0, atol=1e-12):
-            follow = plan_to_configuration(
-                self._robot, via_point, goal, duration_scale=duration_scale,
-                torque_model=self._torque_model, start_name=f'{running.goal}_route').trajectory
+        if not np.allclose(via_point, goal.positions, rtol=0.0, atol=1e-12):
+            follow = self._motions.plan(via_point, goal, duration_scale=duration_scale,
+                                        check_clearance=self.get_parameter(
+                                            'check_clearance').value).plan.trajectory
         reference = SplicedTrajectory(lead=lead, lead_start=lead_start, lead_end=lead_end,
                                       follow=follow)
         return reference, (f'preempting the motion to {running.goal!r} at its via point in '
-                           f'{lead_end - lead_start:.3g} s, then to {goal!r}'), start_time
+                           f'{lead_end - lead_start:.3g} s, then to {goal.name!r}'), start_time
 
     def _knots(self, reference: Trajectory, start: Time) -> TrajectoryArrays:
         """The reference's knots, positions and velocities, as /planned_trajectory carries
@@ -342,8 +405,9 @@ class PlannerNode(Node):
         times, q, qd = knot_points(reference)
         return TrajectoryArrays(start.nanoseconds, '', self._robot.joint_names, times, q, qd)
 
-    def _on_list_request(self, request: ListConfigurations.Request,
-                         response: ListConfigurations.Response) -> ListConfigurations.Response:
+    def _on_list_request(self, request: srv.ListConfigurations.Request,
+                         response: srv.ListConfigurations.Response
+                         ) -> srv.ListConfigurations.Response:
         del request
         response.configurations = [
             NamedConfigurationMsg(name=config.name, description=config.description,
@@ -354,15 +418,21 @@ class PlannerNode(Node):
         return response
 
     # -- action ----------------------------------------------------------------------------
-    async def _execute_goal(self, goal_handle: ServerGoalHandle
-                            ) -> MoveToConfigurationAction.Result:
+    async def _execute_goal(self, kind: str, action_type: Any,
+                            goal_handle: ServerGoalHandle) -> Any:
         request = goal_handle.request
-        motion, message, _ = self._request_motion(request.configuration, request.duration_scale,
-                                                  request.preempt)
-        result = MoveToConfigurationAction.Result(joint_names=list(self._robot.joint_names))
+        asked = self._request_motion(lambda: self._goal_of(kind, request),
+                                     request.duration_scale, request.preempt,
+                                     feedback_type=action_type.Feedback)
+        result = action_type.Result(joint_names=list(self._robot.joint_names))
+        if kind != 'configuration' and asked.goal is not None:
+            result.goal_positions = asked.goal.positions.tolist()
+        motion = asked.motion
         if motion is None:
             goal_handle.abort()
-            result.message = message
+            result.message = asked.message
+            if kind == 'pose' and asked.out_of_reach is not None:
+                _fill_out_of_reach(result, asked.out_of_reach)
             return result
         motion.goal_handle = goal_handle
         if goal_handle.is_cancel_requested:   # cancelled before its motion existed
@@ -423,18 +493,41 @@ class PlannerNode(Node):
         self._publish_status()
 
     # -- missions --------------------------------------------------------------------------
-    async def _execute_mission(self, goal_handle: ServerGoalHandle) -> RunMission.Result:
+    def _on_mission_request(self, request: srv.RunMission.Request,
+                            response: srv.RunMission.Response) -> srv.RunMission.Response:
+        """The service form: the mission planned and checked here, then run by the action."""
+        try:
+            plan = self._plan_mission(request.mission, request.duration_scale,
+                                      list(request.site))
+        except REFUSALS as error:
+            reason = error.args[0] if isinstance(error, KeyError) else str(error)
+            response.message = f'rejected: {reason}'
+            self.get_logger().warning(f'mission {request.mission!r} {response.message}')
+            return response
+        self._mission_client.send_goal_async(action.RunMission.Goal(
+            mission=request.mission, duration_scale=request.duration_scale,
+            site=list(request.site)))
+        response.accepted = True
+        response.leg_names = [leg.name for leg in plan.legs]
+        response.planned_duration = plan.duration
+        response.message = (f'started: {len(plan.legs)} legs, {plan.duration:.6g} s planned; '
+                            'follow /planner/status')
+        return response
+
+    async def _execute_mission(self, goal_handle: ServerGoalHandle
+                               ) -> action.RunMission.Result:
         request = goal_handle.request
         run: MissionSequencer | None = None
         try:
-            run = MissionSequencer(self._plan_mission(request.mission, request.duration_scale))
-        except (InfeasibleTrajectory, ValueError, KeyError) as error:
+            run = MissionSequencer(self._plan_mission(request.mission, request.duration_scale,
+                                                      list(request.site)))
+        except REFUSALS as error:
             reason = error.args[0] if isinstance(error, KeyError) else str(error)
             success, message = False, f'rejected: {reason}'
         else:
             success, message = await self._run_legs(goal_handle, run)
-        result = RunMission.Result(joint_names=list(self._robot.joint_names),
-                                   success=success, message=message)
+        result = action.RunMission.Result(joint_names=list(self._robot.joint_names),
+                                          success=success, message=message)
         if run is not None:
             result.leg_names = [record.name for record in run.records]
             result.leg_durations = [record.duration for record in run.records]
@@ -459,13 +552,16 @@ class PlannerNode(Node):
         while (leg := run.next_leg()) is not None:
             if goal_handle.is_cancel_requested:
                 return False, run.canceled_before()
-            if not await self._wait_for(lambda: run.may_start(self._rest().configuration),
+            if not await self._wait_for(lambda: run.may_start(self._rest().positions),
                                         self._number('settle_timeout')):
                 return False, run.not_at_start(self._rest().reason)
-            motion, message, _ = self._request_motion(leg.goal.goal, duration_scale, False,
-                                                      prepared=leg.plan)
+            goal = Goal(name=leg.goal.goal, positions=leg.goal.goal_positions,
+                        configuration=self._motions.configuration_at(leg.goal.goal_positions))
+            asked = self._request_motion(lambda goal=goal: goal, duration_scale, False,
+                                         prepared=leg.plan)
+            motion = asked.motion
             if motion is None:
-                return False, run.start_failed(message)
+                return False, run.start_failed(asked.message)
             motion.goal_handle = goal_handle
             motion.mission = run
             if goal_handle.is_cancel_requested:
@@ -484,9 +580,11 @@ class PlannerNode(Node):
                     return False, run.payload_failed(failure)
         return True, run.final_message()
 
-    def _plan_mission(self, name: str, duration_scale: float) -> MissionPlan:
+    def _plan_mission(self, name: str, duration_scale: float, site: list[float]
+                      ) -> MissionPlan:
         """Every leg of the mission planned and checked (feasibility, clearance) before any
-        motion; the arm must rest at the mission's start."""
+        motion; the arm must rest at the mission's start. site: (x, y) m of the sample's
+        ground site, or empty."""
         rest = self._rest()
         mission = check_mission_start(
             self._robot, name, duration_scale,
@@ -494,8 +592,15 @@ class PlannerNode(Node):
             resting_at=rest.configuration, resting_reason=rest.reason,
             payload_service_ready=self._payload_client.service_is_ready())
         checker = self._clearance if self.get_parameter('check_clearance').value else None
+        site_goal = None
+        if site:
+            if len(site) != 2 or self._motions.goals is None:
+                raise ValueError(f'a sample site is (x, y) m on the ground of a described '
+                                 f'scene, got {site}')
+            site_goal = self._motions.goals.site_goal(site[0], site[1])
         plan = plan_mission(self._robot, mission, duration_scale=duration_scale,
-                            torque_model=self._torque_model, checker=checker)
+                            torque_model=self._torque_model, checker=checker, site=site_goal,
+                            paths=self._motions.paths if checker is not None else None)
         for leg in plan.legs:
             for warning in leg.warnings:
                 self.get_logger().warning(warning)
@@ -513,7 +618,8 @@ class PlannerNode(Node):
             payload.inertia_diagonal = list(carried.inertia_diagonal)
         if not self._payload_client.service_is_ready():
             return 'no /plant/set_payload service'
-        response = await self._payload_client.call_async(SetPayload.Request(payload=payload))
+        response = await self._payload_client.call_async(
+            srv.SetPayload.Request(payload=payload))
         if response is None or not response.success:
             return 'no answer' if response is None else response.message
         self.get_logger().info(f'payload {event}: {response.message}')
@@ -555,17 +661,16 @@ class PlannerNode(Node):
         if outcome is not None:
             self._finish(outcome)
 
-    def _feedback(self, motion: Motion, elapsed: float
-                  ) -> RunMission.Feedback | MoveToConfigurationAction.Feedback:
+    def _feedback(self, motion: Motion, elapsed: float) -> Any:
         """The feedback of the motion's goal: its mission's, or its own."""
         run = motion.mission
         if run is not None:
             leg_progress, mission_progress = run.progress(elapsed)
-            return RunMission.Feedback(
+            return action.RunMission.Feedback(
                 leg_index=run.index, leg_count=run.count, leg_name=run.leg.name,
                 leg_progress=leg_progress, mission_progress=mission_progress)
         feedback = self._arm.feedback(motion.reference, elapsed)
-        return MoveToConfigurationAction.Feedback(
+        return motion.feedback_type(
             progress=feedback.progress, elapsed=_duration_message(feedback.elapsed),
             remaining=_duration_message(feedback.remaining),
             tracking_error=feedback.tracking_error.tolist())
@@ -575,6 +680,8 @@ class PlannerNode(Node):
         if motion is None:
             return
         self._motion = None
+        if not outcome.message.startswith('preempted'):   # the controller holds the end
+            self._held = np.array(motion.goal_positions)
         if outcome.success:
             self.get_logger().info(outcome.message)
         else:
@@ -593,7 +700,10 @@ class PlannerNode(Node):
         status.rejected_requests = self._rejected
         status.joint_state_publishers = self._joint_state_subscription.get_publisher_count()
         if motion is None:
-            status.current_configuration = self._rest().configuration or ''
+            rest = self._rest()
+            status.current_configuration = rest.configuration or ''
+            status.at_rest = rest.positions is not None
+            status.current_positions = [] if rest.positions is None else rest.positions.tolist()
             status.state = PlannerStatus.IDLE
             status.progress = 1.0
         else:
@@ -602,6 +712,19 @@ class PlannerNode(Node):
             status.progress, status.remaining = progress(motion.elapsed(now),
                                                          motion.reference.duration)
         self._status_publisher.publish(status)
+
+
+def _starts_at(plan: Plan, positions: FloatArray) -> bool:
+    return bool(np.allclose(plan.trajectory.via_points[0], positions, rtol=0.0,
+                            atol=SAME_POSITIONS))
+
+
+def _fill_out_of_reach(answer: Any, refusal: OutOfReach) -> None:
+    """A pose goal's result or response: how far out of reach, and the nearest pose."""
+    answer.distance_to_reach = float(refusal.distance)
+    x, y, z = refusal.nearest.position
+    answer.nearest_position.x, answer.nearest_position.y, answer.nearest_position.z = x, y, z
+    answer.nearest_pitch = float(refusal.nearest.pitch)
 
 
 def _seconds(value: float) -> Duration:

@@ -8,7 +8,7 @@ import json
 import sys
 from typing import Any
 
-from kapvik_bringup.cli_support import CliError, add_common_flags, robot_from_args
+from kapvik_bringup.cli_support import CliError, add_common_flags, parse_vector, robot_from_args
 
 DESCRIPTION = ('Join the running graph (ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE as any '
                'ROS 2 program), wait until the planner has seen the arm at rest, send the '
@@ -22,7 +22,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     target = parser.add_mutually_exclusive_group(required=True)
     target.add_argument('--to', metavar='CONFIGURATION',
                         help='a named configuration (move_to_configuration)')
+    target.add_argument('--joints', metavar='Q1,Q2,Q3,Q4',
+                        help='joint positions (rad; deg with --deg) (move_to_joints)')
+    target.add_argument('--pose', metavar='X,Y,Z[,PITCH]',
+                        help='the tool point in arm_base (m) at PITCH (rad; deg with --deg; '
+                             'left out: free) (move_to_pose)')
     target.add_argument('--mission', metavar='NAME', help='a described mission (run_mission)')
+    parser.add_argument('--site', metavar='X,Y',
+                        help='--mission: scoop the sample at this ground site (m)')
     parser.add_argument('--duration-scale', type=float, default=1.0,
                         help='stretch the planned segment times (default 1)')
     parser.add_argument('--preempt', action='store_true',
@@ -32,7 +39,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                              '/plant/run (default realtime)')
     parser.add_argument('--timeout', type=float, default=900.0,
                         help='wall s to wait for the graph and the result (default 900)')
-    add_common_flags(parser, deg=False)
+    add_common_flags(parser, deg=True)
     parser.set_defaults(handler=run)
 
 
@@ -54,17 +61,36 @@ def run(args: argparse.Namespace) -> int:
                           progress=lambda text: say('progress', text=text)) as arm:
             arm.wait_until_ready(timeout=args.timeout)
             say('ready')
-            if args.to is not None:
-                arm.move_to_configuration(args.to, duration_scale=args.duration_scale,
-                                          preempt=args.preempt)
-            else:
-                arm.run_mission(args.mission, duration_scale=args.duration_scale)
+            _send(arm, args, robot)
             say('accepted')
             result = arm.wait_for_result(args.timeout)
     except CommanderError as error:
         raise CliError(str(error)) from None
     say('result', status=result.status, success=result.success, message=result.message)
     return 0 if result.success else 1
+
+
+def _send(arm: Any, args: argparse.Namespace, robot: Any) -> None:
+    """The goal the flags name."""
+    scale = args.duration_scale
+    if args.to is not None:
+        arm.move_to_configuration(args.to, duration_scale=scale, preempt=args.preempt)
+    elif args.joints is not None:
+        positions = parse_vector(args.joints.split(','), robot.dof, '--joints',
+                                 degrees=args.deg)
+        arm.move_to_joints(positions.tolist(), duration_scale=scale, preempt=args.preempt)
+    elif args.pose is not None:
+        values = args.pose.split(',')
+        if len(values) not in (3, 4):
+            raise CliError(f'--pose takes X,Y,Z or X,Y,Z,PITCH, got {args.pose!r}')
+        pitch = None if len(values) == 3 \
+            else float(parse_vector(values[3:], 1, '--pose pitch', degrees=args.deg)[0])
+        arm.move_to_pose(parse_vector(values[:3], 3, '--pose').tolist(), pitch,
+                         duration_scale=scale, preempt=args.preempt)
+    else:
+        site = None if args.site is None \
+            else parse_vector(args.site.split(','), 2, '--site').tolist()
+        arm.run_mission(args.mission, duration_scale=scale, site=site)
 
 
 def _event_printer(as_json: bool) -> Any:

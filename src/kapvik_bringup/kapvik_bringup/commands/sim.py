@@ -1,4 +1,5 @@
-"""`kapvik sim SCENARIO|all`: run the closed-loop graph on the report's scenarios."""
+"""`kapvik sim SCENARIO|MISSION|all` or `kapvik sim --to ...`: run the closed-loop graph on
+a scenario, a mission (at a sample site), or a goal from anywhere, and print its figures."""
 
 from __future__ import annotations
 
@@ -9,7 +10,13 @@ import pathlib
 import sys
 from typing import Any
 
-from kapvik_bringup.cli_support import CliError, add_common_flags, print_json, robot_from_args
+from kapvik_bringup.cli_support import (
+    CliError,
+    add_common_flags,
+    parse_vector,
+    print_json,
+    robot_from_args,
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -17,8 +24,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         'sim', help='run a scenario on the simulated graph',
         description='Start the node graph, drive the scenario through the planner action, '
                     'and print per-joint tracking metrics.')
-    parser.add_argument('scenario', help="a scenario or mission name (sample_return), or "
-                                         "'all' (every scenario, then every mission)")
+    parser.add_argument('scenario', nargs='?', default=None,
+                        help="a scenario or mission name (sample_return), or 'all' (every "
+                             'scenario, then every mission); none: a goal of --to, '
+                             '--to-joints or --to-pose')
+    _add_goal_flags(parser)
     parser.add_argument('--seed', type=int, default=1, help='encoder noise seed (default 1)')
     parser.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep',
                         help='lockstep: simulated /clock, as fast as the graph allows '
@@ -76,28 +86,79 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                              'e.g. a copy of share/<package>/config/<node>.params.yaml); '
                              "repeatable, the later wins; the run's own settings (mode, "
                              'seed, start configuration, the flags given) win over it')
-    add_common_flags(parser, deg=False)
+    add_common_flags(parser, deg=True)
     parser.set_defaults(handler=run)
+
+
+def _add_goal_flags(parser: argparse.ArgumentParser) -> None:
+    start = parser.add_mutually_exclusive_group()
+    start.add_argument('--from', dest='start', default=None, metavar='CONFIGURATION',
+                       help='a goal run: the arm starts at this configuration (default '
+                            'stowage)')
+    start.add_argument('--from-joints', default=None, metavar='Q1,Q2,Q3,Q4',
+                       help='a goal run: the arm starts at these joint positions (rad; deg '
+                            'with --deg)')
+    goal = parser.add_mutually_exclusive_group()
+    goal.add_argument('--to', dest='goal', default=None, metavar='CONFIGURATION',
+                      help='a goal run to a named configuration, from anywhere')
+    goal.add_argument('--to-joints', default=None, metavar='Q1,Q2,Q3,Q4',
+                      help='a goal run to joint positions (rad; deg with --deg)')
+    goal.add_argument('--to-pose', default=None, metavar='X,Y,Z[,PITCH]',
+                      help='a goal run of the tool point to X,Y,Z m in arm_base at PITCH '
+                           '(rad; deg with --deg; left out: the reachable pitch nearest '
+                           'the current wrist)')
+    parser.add_argument('--site', default=None, metavar='X,Y',
+                        help='a mission: scoop the sample at this ground site (m, arm_base; '
+                             "the IK's retrieval and scoop poses there)")
 
 
 def run(args: argparse.Namespace) -> int:
     from kapvik_bringup.graph import isolate_ros_environment
-    from kapvik_bringup.sim import SimError, SimOptions, run_scenarios
+    from kapvik_bringup.sim import SimError, SimOptions, run_goal, run_scenarios
 
     robot = robot_from_args(args)
     if args.description is not None:   # the nodes load the description too
         os.environ['KAPVIK_DESCRIPTION'] = str(pathlib.Path(args.description).resolve())
     mismatch = _mismatch(args, robot)
+    goal = _goal_run(args, robot)
+    names = _names(args, robot) if goal is None else [goal.name]
+    _check_flags(args, robot, names)
+    isolate_ros_environment()
+    options = SimOptions(seed=args.seed, mode=args.mode, processes=args.processes,
+                         intra_process=args.intra_process,
+                         bag=args.bag, mass_scale=args.mass_scale,
+                         friction_scale=args.friction_scale, lean_bag=args.lean,
+                         mismatch=mismatch, kp=args.kp, kv=args.kv,
+                         encoder_noise_deg=args.encoder_noise_deg,
+                         sample_mass=args.sample_mass,
+                         params_files=_params_files(args.params_files),
+                         realtime_priority=args.realtime_priority,
+                         foxglove_port=args.foxglove,
+                         publish_loads=args.loads, site=_site(args),
+                         progress=None if args.json else _progress)
+    try:
+        if goal is not None:
+            results = [run_goal(robot, goal, _with_bag(options, args.out, goal.name))]
+        else:
+            results = run_scenarios(robot, names, options, out_dir=args.out)
+    except SimError as error:
+        raise CliError(str(error)) from None
+    if args.json:
+        rows = [result.as_dict() | {'parameters': result.parameters} for result in results]
+        print_json(rows if len(rows) > 1 else rows[0])
+    else:
+        for result in results:
+            _print_result(result)
+    return 0 if all(result.success for result in results) else 1
+
+
+def _check_flags(args: argparse.Namespace, robot: Any, names: list[str]) -> None:
+    """CliError for a flag out of its range; an old bag of --out removed."""
     for flag in ('kp', 'kv', 'encoder_noise_deg'):
         value = getattr(args, flag)
         if value is not None and not (math.isfinite(value) and value >= 0.0):
             raise CliError(f'--{flag.replace("_", "-")} must be a finite number >= 0, '
                            f'got {value}')
-    runnable = list(robot.scenario_names) + list(robot.mission_names)
-    names = runnable if args.scenario == 'all' else [args.scenario]
-    for name in names:
-        if name not in runnable:
-            raise CliError(f'unknown scenario {name!r}; known: all, {", ".join(runnable)}')
     if args.bag is not None and len(names) > 1:
         raise CliError('--bag records one scenario; use --out DIR for several')
     for flag in ('mass_scale', 'friction_scale'):
@@ -124,30 +185,76 @@ def run(args: argparse.Namespace) -> int:
 
     if not 0 <= args.realtime_priority <= 99:
         raise CliError(f'--realtime-priority must be in [0, 99], got {args.realtime_priority}')
-    isolate_ros_environment()
-    options = SimOptions(seed=args.seed, mode=args.mode, processes=args.processes,
-                         intra_process=args.intra_process,
-                         bag=args.bag, mass_scale=args.mass_scale,
-                         friction_scale=args.friction_scale, lean_bag=args.lean,
-                         mismatch=mismatch, kp=args.kp, kv=args.kv,
-                         encoder_noise_deg=args.encoder_noise_deg,
-                         sample_mass=args.sample_mass,
-                         params_files=_params_files(args.params_files),
-                         realtime_priority=args.realtime_priority,
-                         foxglove_port=args.foxglove,
-                         publish_loads=args.loads,
-                         progress=None if args.json else _progress)
-    try:
-        results = run_scenarios(robot, names, options, out_dir=args.out)
-    except SimError as error:
-        raise CliError(str(error)) from None
-    if args.json:
-        rows = [result.as_dict() | {'parameters': result.parameters} for result in results]
-        print_json(rows if len(rows) > 1 else rows[0])
-    else:
-        for result in results:
-            _print_result(result)
-    return 0 if all(result.success for result in results) else 1
+
+
+def _names(args: argparse.Namespace, robot: Any) -> list[str]:
+    """The scenarios and missions to run (a scenario is needed without a goal)."""
+    runnable = list(robot.scenario_names) + list(robot.mission_names)
+    if args.scenario is None:
+        raise CliError('give a scenario, a mission or all, or a goal: --to, --to-joints or '
+                       '--to-pose')
+    names = runnable if args.scenario == 'all' else [args.scenario]
+    for name in names:
+        if name not in runnable:
+            raise CliError(f'unknown scenario {name!r}; known: all, {", ".join(runnable)}')
+    if args.site is not None and not all(name in robot.mission_names for name in names):
+        raise CliError('--site is for a mission (sample_return)')
+    return names
+
+
+def _goal_run(args: argparse.Namespace, robot: Any) -> Any:
+    """The goal run of --from/--from-joints and --to/--to-joints/--to-pose, or None."""
+    from kapvik_bringup.sim import GoalRun
+
+    starts = args.start is not None or args.from_joints is not None
+    if args.goal is None and args.to_joints is None and args.to_pose is None:
+        if starts:
+            raise CliError('--from and --from-joints need a goal: --to, --to-joints or '
+                           '--to-pose')
+        return None
+    if args.scenario is not None or args.site is not None:
+        raise CliError('a goal run (--to, --to-joints, --to-pose) takes no scenario or --site')
+    start: Any = args.start or 'stowage'
+    if args.from_joints is not None:
+        start = tuple(parse_vector(args.from_joints.split(','), robot.dof, '--from-joints',
+                                   degrees=args.deg).tolist())
+    for name in (start, args.goal):
+        if isinstance(name, str) and name not in robot.configuration_names:
+            raise CliError(f'unknown configuration {name!r}; known: '
+                           f'{", ".join(robot.configuration_names)}')
+    if args.goal is not None:
+        return GoalRun(start=start, kind='configuration', target=args.goal)
+    if args.to_joints is not None:
+        target = parse_vector(args.to_joints.split(','), robot.dof, '--to-joints',
+                              degrees=args.deg)
+        return GoalRun(start=start, kind='joints', target=tuple(target.tolist()))
+    values = args.to_pose.split(',')
+    if len(values) not in (3, 4):
+        raise CliError(f'--to-pose takes X,Y,Z or X,Y,Z,PITCH, got {args.to_pose!r}')
+    position = parse_vector(values[:3], 3, '--to-pose')
+    pitch = None if len(values) == 3 else float(parse_vector(values[3:], 1, '--to-pose pitch',
+                                                             degrees=args.deg)[0])
+    return GoalRun(start=start, kind='pose', target=tuple(position.tolist()), pitch=pitch)
+
+
+def _site(args: argparse.Namespace) -> tuple[float, float] | None:
+    if args.site is None:
+        return None
+    x, y = parse_vector(args.site.split(','), 2, '--site')
+    return float(x), float(y)
+
+
+def _with_bag(options: Any, out: pathlib.Path | None, name: str) -> Any:
+    """A goal run recorded to OUT/bags/<name> with --out."""
+    import dataclasses
+
+    from kapvik_bringup.sim import default_bag_path
+
+    if out is None or options.bag is not None:
+        return options
+    bag = default_bag_path(out, name)
+    bag.parent.mkdir(parents=True, exist_ok=True)
+    return dataclasses.replace(options, bag=bag)
 
 
 def _mismatch(args: argparse.Namespace, robot: Any) -> Any:
@@ -231,5 +338,9 @@ def _print_result(result: object) -> None:
                   f'{max(loads.peak_power):>7.2f}{max(loads.peak_current):>7.3f}'
                   f'{loads.peak_base_force:>7.2f}{loads.peak_base_moment:>7.2f}'
                   f'{loads.payload_mass:>8.3f}')
+    pose = getattr(result, 'pose', None)
+    if pose is not None:
+        print(f'  tool point {1000.0 * pose.position_error:.3f} mm and pitch '
+              f'{math.degrees(pose.pitch_error):.4f} deg from the target (true state, FK)')
     if result.bag is not None:
         print(f'  bag: {result.bag}')
