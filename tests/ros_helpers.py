@@ -18,10 +18,11 @@ PURE_TEST_MODULES: frozenset[str] = frozenset({
     'test_control_law', 'test_control_msgs', 'test_description', 'test_docs', 'test_domain',
     'test_dynamics', 'test_encoder', 'test_estimator', 'test_goals', 'test_joint_state_io',
     'test_kinematics', 'test_lspb', 'test_manipulability', 'test_mass_model_urdf',
-    'test_mismatch', 'test_mission_sequencer', 'test_motion_monitor', 'test_moveit_config',
-    'test_package_layout', 'test_path_planning', 'test_planning', 'test_plant', 'test_plot',
-    'test_power', 'test_slope', 'test_sortie', 'test_sparse_trajectory', 'test_sweep_report',
-    'test_sweep_spec', 'test_time_optimal', 'test_trajectory_io', 'test_workspace',
+    'test_mismatch', 'test_mission_sequencer', 'test_motion_monitor', 'test_motions',
+    'test_moveit_config', 'test_package_layout', 'test_path_planning', 'test_planning',
+    'test_plant', 'test_plot', 'test_power', 'test_slope', 'test_sortie',
+    'test_sparse_trajectory', 'test_sweep_report', 'test_sweep_spec', 'test_time_optimal',
+    'test_trajectory_io', 'test_workspace',
 })
 
 
