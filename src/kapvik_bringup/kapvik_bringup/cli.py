@@ -18,6 +18,7 @@ from kapvik_bringup.commands import (
     bag,
     describe,
     dynamics,
+    follow,
     kinematics,
     move,
     plan,
@@ -28,8 +29,8 @@ from kapvik_bringup.commands import (
 
 # Each module defines register(subparsers): one or more subcommands whose handler takes
 # the parsed arguments and returns the exit code.
-COMMAND_MODULES = (describe, kinematics, dynamics, plan, workspace, sim, move, bag, animate,
-                   sweep)
+COMMAND_MODULES = (describe, kinematics, dynamics, plan, workspace, sim, move, follow, bag,
+                   animate, sweep)
 
 
 class _Parser(argparse.ArgumentParser):

@@ -51,6 +51,7 @@ from kapvik_bringup.graph import (
 )
 from kapvik_bringup.tick_log import TickLog
 from kapvik_bringup.tracking_metrics import RunMetrics
+from kapvik_bringup.trajectory_files import TrajectoryFile
 from kapvik_common.executors import end_nodes, spin_until
 from kapvik_description import RobotDescription, load_description
 
@@ -96,6 +97,7 @@ class _GoalKind:
     module: str        # the action type's module and class
     type_name: str
     runs_on: bool      # True: the plant runs on once it starts (a mission's many legs)
+    planner: bool = True   # the planner's (it publishes the trajectory), else the controller's
 
 
 GOAL_KINDS: dict[str, _GoalKind] = {
@@ -107,6 +109,9 @@ GOAL_KINDS: dict[str, _GoalKind] = {
                       runs_on=False),
     'mission': _GoalKind('run_mission', 'kapvik_interfaces.action', 'RunMission',
                          runs_on=True),
+    # joint_trajectory_controller's contract, served by the controller
+    'follow': _GoalKind('arm_controller/follow_joint_trajectory', 'control_msgs.action',
+                        'FollowJointTrajectory', runs_on=False, planner=False),
 }
 GOAL_TOPIC = '/sim/goal'   # every goal sent, latched: the bag holds what the run was asked
 
@@ -115,6 +120,7 @@ GOAL_TOPIC = '/sim/goal'   # every goal sent, latched: the bag holds what the ru
 class _Task:
     kind: str
     description: str
+    goal: Any                      # the Goal message sent
     goal_handle: Any
     result_future: Any
     first_trajectory: int          # index in the log of the task's first trajectory
@@ -124,18 +130,41 @@ class _Task:
     reported: float = -1.0         # progress already said
 
 
+def _point(trajectory: TrajectoryFile, index: int) -> Any:
+    from trajectory_msgs.msg import JointTrajectoryPoint
+
+    point = JointTrajectoryPoint(positions=trajectory.positions[index].tolist())
+    if trajectory.velocities is not None:
+        point.velocities = trajectory.velocities[index].tolist()
+    if trajectory.accelerations is not None:
+        point.accelerations = trajectory.accelerations[index].tolist()
+    sec, nanosec = divmod(round(float(trajectory.times[index]) * NANOSECONDS), NANOSECONDS)
+    point.time_from_start.sec, point.time_from_start.nanosec = sec, nanosec
+    return point
+
+
+def _tolerances(by_joint: Mapping[str, float]) -> list[Any]:
+    """control_msgs/JointTolerance per joint: the position tolerance (rad); velocity and
+    acceleration 0, the controller's default."""
+    from control_msgs.msg import JointTolerance
+
+    return [JointTolerance(name=name, position=float(value))
+            for name, value in by_joint.items()]
+
+
 def _fields(message: Any) -> dict[str, Any]:
     """A ROS message's fields as plain values (nested messages as dicts)."""
-    values: dict[str, Any] = {}
-    for name in message.get_fields_and_field_types():
-        value = getattr(message, name)
-        if hasattr(value, 'get_fields_and_field_types'):
-            values[name] = _fields(value)
-        elif isinstance(value, (str, bool, int, float)):
-            values[name] = value
-        else:
-            values[name] = [item if isinstance(item, str) else float(item) for item in value]
-    return values
+    return {name: _plain(getattr(message, name))
+            for name in message.get_fields_and_field_types()}
+
+
+def _plain(value: Any) -> Any:
+    if hasattr(value, 'get_fields_and_field_types'):
+        return _fields(value)
+    if isinstance(value, (str, bool, int, float)):
+        return value
+    return [item if isinstance(item, str) else _plain(item) if hasattr(
+        item, 'get_fields_and_field_types') else float(item) for item in value]
 
 
 def _status_name(status: int) -> str:
@@ -404,8 +433,9 @@ class ArmCommander:
         """Until the planner serves goals and has seen the arm at rest: lockstep, the clock
         started and paused at READY_TIME_NS; realtime, REALTIME_READY_TICKS ticks seen."""
         for kind, entry in GOAL_KINDS.items():
-            self._wait(self._client(kind).server_is_ready,
-                       f'the {entry.action} action server', timeout)
+            if entry.planner:
+                self._wait(self._client(kind).server_is_ready,
+                           f'the {entry.action} action server', timeout)
         if self._paced:
             if 'planner' in self.options.selected_roles():   # else it sees no tick
                 self._wait(lambda: self.planner_status is not None
@@ -516,6 +546,21 @@ class ArmCommander:
         self.send_goal('mission', goal, f'mission {name!r}'
                        + ('' if site is None else f' at site {list(site)} m'))
 
+    def follow_trajectory(self, trajectory: TrajectoryFile, *, start_ns: int = 0) -> None:
+        """Send a FollowJointTrajectory goal to the controller (joint_trajectory_controller's
+        contract); start_ns: its header stamp (0: start now)."""
+        goal = self.goal_type('follow')()
+        message = goal.trajectory
+        message.joint_names = list(trajectory.joint_names)
+        message.header.stamp.sec, message.header.stamp.nanosec = divmod(start_ns, NANOSECONDS)
+        message.points = [_point(trajectory, index) for index in range(trajectory.times.size)]
+        goal.path_tolerance = _tolerances(trajectory.path_tolerance)
+        goal.goal_tolerance = _tolerances(trajectory.goal_tolerance)
+        sec, nanosec = divmod(round(trajectory.goal_time_tolerance * NANOSECONDS), NANOSECONDS)
+        goal.goal_time_tolerance.sec, goal.goal_time_tolerance.nanosec = sec, nanosec
+        self.send_goal('follow', goal, f'follow a trajectory of {trajectory.times.size} '
+                                       f'points, {trajectory.duration:g} s')
+
     def send_goal(self, kind: str, goal: Any, description: str) -> None:
         """Send goal (a Goal message of the kind's action); GoalRejected when refused.
         Lockstep: sent with the plant paused, which then runs as the kind is paced."""
@@ -531,7 +576,7 @@ class ArmCommander:
         handle = future.result()
         if not handle.accepted:
             raise GoalRejected(f'the planner refused the goal: {description}')
-        task = _Task(kind=kind, description=description, goal_handle=handle,
+        task = _Task(kind=kind, description=description, goal=goal, goal_handle=handle,
                      result_future=handle.get_result_async(), first_trajectory=first,
                      sent_wall=time.monotonic())
         self._task = task
@@ -550,16 +595,29 @@ class ArmCommander:
     def _start_paced(self, task: _Task) -> None:
         """Lockstep: once the goal's first trajectory is out (the planner plans and checks
         every leg while the plant is paused), run to its end and the hold, or on."""
-        self._wait(lambda: len(self.log.trajectories) > task.first_trajectory
-                   or task.result_future.done(), f'the trajectory of {task.description}')
-        if len(self.log.trajectories) == task.first_trajectory:
-            return     # ended before it moved (refused by the planner): stay paused
-        if GOAL_KINDS[task.kind].runs_on:
-            self.run_plant(0)
-            return
-        end = self.log.trajectories[-1][1] + round(HOLD_AFTER_TRAJECTORY * NANOSECONDS)
+        if not GOAL_KINDS[task.kind].planner:
+            end = self._goal_end(task)
+        else:
+            self._wait(lambda: len(self.log.trajectories) > task.first_trajectory
+                       or task.result_future.done(), f'the trajectory of {task.description}')
+            if len(self.log.trajectories) == task.first_trajectory:
+                return     # ended before it moved (refused by the planner): stay paused
+            if GOAL_KINDS[task.kind].runs_on:
+                self.run_plant(0)
+                return
+            end = self.log.trajectories[-1][1]
+        end += round(HOLD_AFTER_TRAJECTORY * NANOSECONDS)
         task.pause_at = end
         self.run_plant(end)
+
+    def _goal_end(self, task: _Task) -> int:
+        """A trajectory goal's end (ns): its stamp (zero: now, the paused tick) plus its
+        last point's time."""
+        trajectory = task.goal.trajectory
+        stamp = trajectory.header.stamp.sec * NANOSECONDS + trajectory.header.stamp.nanosec
+        last = trajectory.points[-1].time_from_start
+        start = stamp if stamp else max(self.log.latest_true_ns, 0)
+        return start + last.sec * NANOSECONDS + last.nanosec
 
     def _on_feedback(self, message: Any) -> None:
         if self._task is not None:
@@ -587,6 +645,8 @@ class ArmCommander:
         feedback = task.feedback
         if feedback is None:
             return
+        if not hasattr(feedback, 'progress') and not hasattr(feedback, 'leg_index'):
+            return     # a trajectory's feedback: desired, actual, error
         if hasattr(feedback, 'leg_index'):
             if feedback.leg_index != task.reported:
                 task.reported = feedback.leg_index
@@ -613,9 +673,15 @@ class ArmCommander:
         if task is None or not task.result_future.done():
             raise CommanderError('no finished task')
         response = task.result_future.result()
-        return TaskResult(status=_status_name(response.status),
-                          success=bool(response.result.success),
-                          message=str(response.result.message), result=response.result)
+        result = response.result
+        if hasattr(result, 'error_code'):   # FollowJointTrajectory: an error code and string
+            success = result.error_code == result.SUCCESSFUL \
+                and _status_name(response.status) == 'SUCCEEDED'
+            message = result.error_string or _status_name(response.status)
+        else:
+            success, message = bool(result.success), str(result.message)
+        return TaskResult(status=_status_name(response.status), success=success,
+                          message=message, result=result)
 
     def settle(self) -> None:
         """After a result, hold the goal: lockstep, up to the paced pause; otherwise for

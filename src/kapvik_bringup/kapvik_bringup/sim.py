@@ -26,6 +26,7 @@ from kapvik_bringup.graph import GraphOptions
 from kapvik_bringup.loop_timing import LoopTiming
 from kapvik_bringup.tick_log import LegResult, LegSpec, LoadSummary, total_loads, total_metrics
 from kapvik_bringup.tracking_metrics import RunMetrics
+from kapvik_bringup.trajectory_files import TrajectoryFile
 from kapvik_description import RobotDescription, Route
 from kapvik_description.model import Mission
 from kapvik_dynamics.mismatch import ModelMismatch
@@ -157,20 +158,25 @@ class GoalRun:
     """A goal of `kapvik sim` without a scenario: where the arm starts, and where to."""
 
     start: str | tuple[float, ...]     # a named configuration, or joint positions (rad)
-    kind: str                          # 'configuration', 'joints' or 'pose'
-    target: str | tuple[float, ...]    # the configuration, joint positions (rad), tool point (m)
+    kind: str                          # 'configuration', 'joints', 'pose' or 'follow'
+    target: str | tuple[float, ...]    # the configuration, joint positions (rad), tool point
+    # (m), or the trajectory file's name (follow)
     pitch: float | None = None         # pose: the tool pitch (rad); None: free
+    trajectory: TrajectoryFile | None = None   # follow: the FollowJointTrajectory goal
 
     @property
     def name(self) -> str:
         start = self.start if isinstance(self.start, str) else 'joints'
-        goal = self.target if isinstance(self.target, str) else self.kind
+        goal = self.kind if self.kind != 'configuration' else str(self.target)
         return f'{start}_to_{goal}'
 
     def send(self, arm: ArmCommander) -> None:
         if self.kind == 'configuration':
             assert isinstance(self.target, str)
             arm.move_to_configuration(self.target)
+        elif self.kind == 'follow':
+            assert self.trajectory is not None
+            arm.follow_trajectory(self.trajectory)
         elif self.kind == 'joints':
             arm.move_to_joints([float(value) for value in self.target])
         else:
@@ -216,6 +222,8 @@ def _goal_positions(robot: RobotDescription, goal: GoalRun, result: Any,
     if goal.kind == 'configuration':
         assert isinstance(goal.target, str)
         return list(robot.configuration(goal.target).positions)
+    if goal.trajectory is not None:
+        return goal.trajectory.goal_in(robot.joint_names).tolist()
     given = list(getattr(result, 'goal_positions', []))
     return given if given else list(final)
 

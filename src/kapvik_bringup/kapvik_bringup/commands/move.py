@@ -55,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f'unknown mission {args.mission!r}; known: '
                        f'{", ".join(robot.mission_names) or "none"}')
     isolate_ros_environment()
-    say = _event_printer(args.json)
+    say = event_printer(args.json)
     try:
         with ArmCommander(robot, GraphOptions(mode=args.mode), launch=False,
                           progress=lambda text: say('progress', text=text)) as arm:
@@ -93,7 +93,8 @@ def _send(arm: Any, args: argparse.Namespace, robot: Any) -> None:
         arm.run_mission(args.mission, duration_scale=scale, site=site)
 
 
-def _event_printer(as_json: bool) -> Any:
+def event_printer(as_json: bool) -> Any:
+    """say(event, **fields): JSON lines with --json, else text (progress on stderr)."""
     def say(event: str, **fields: Any) -> None:
         if as_json:
             print(json.dumps({'event': event, **fields}), flush=True)

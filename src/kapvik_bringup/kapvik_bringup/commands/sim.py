@@ -103,6 +103,10 @@ def _add_goal_flags(parser: argparse.ArgumentParser) -> None:
                       help='a goal run to a named configuration, from anywhere')
     goal.add_argument('--to-joints', default=None, metavar='Q1,Q2,Q3,Q4',
                       help='a goal run to joint positions (rad; deg with --deg)')
+    goal.add_argument('--follow', type=pathlib.Path, default=None, metavar='FILE',
+                      help='a goal run: the trajectory of FILE (YAML or CSV, '
+                           'kapvik_bringup.trajectory_files) as a FollowJointTrajectory '
+                           "goal to the controller (joint_trajectory_controller's contract)")
     goal.add_argument('--to-pose', default=None, metavar='X,Y,Z[,PITCH]',
                       help='a goal run of the tool point to X,Y,Z m in arm_base at PITCH '
                            '(rad; deg with --deg; left out: the reachable pitch nearest '
@@ -207,10 +211,11 @@ def _goal_run(args: argparse.Namespace, robot: Any) -> Any:
     from kapvik_bringup.sim import GoalRun
 
     starts = args.start is not None or args.from_joints is not None
-    if args.goal is None and args.to_joints is None and args.to_pose is None:
+    if args.goal is None and args.to_joints is None and args.to_pose is None \
+            and args.follow is None:
         if starts:
-            raise CliError('--from and --from-joints need a goal: --to, --to-joints or '
-                           '--to-pose')
+            raise CliError('--from and --from-joints need a goal: --to, --to-joints, '
+                           '--to-pose or --follow')
         return None
     if args.scenario is not None or args.site is not None:
         raise CliError('a goal run (--to, --to-joints, --to-pose) takes no scenario or --site')
@@ -224,6 +229,11 @@ def _goal_run(args: argparse.Namespace, robot: Any) -> Any:
                            f'{", ".join(robot.configuration_names)}')
     if args.goal is not None:
         return GoalRun(start=start, kind='configuration', target=args.goal)
+    if args.follow is not None:
+        from kapvik_bringup.commands.follow import read_file
+
+        return GoalRun(start=start, kind='follow', target=str(args.follow),
+                       trajectory=read_file(args.follow, args.deg))
     if args.to_joints is not None:
         target = parse_vector(args.to_joints.split(','), robot.dof, '--to-joints',
                               degrees=args.deg)
