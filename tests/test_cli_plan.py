@@ -44,9 +44,9 @@ def test_scenario_json(capsys: pytest.CaptureFixture[str], robot: RobotDescripti
 
 
 def test_pair_in_degrees_with_default_route(capsys: pytest.CaptureFixture[str]) -> None:
-    result = run_json(capsys, 'stowage', 'sample_transfer', '--deg')
+    result = run_json(capsys, 'navigation', 'sample_transfer', '--deg')
     assert result['angle_unit'] == 'deg'
-    assert result['route'] == 'stowage_to_sample_transfer'
+    assert result['route'] == 'navigation_to_sample_transfer'
     assert result['source'].startswith('default route')
     np.testing.assert_allclose(result['via_points'][-1]['positions'], [75.96, -24.76, 54.47, 0])
     assert result['duration'] == sum(segment['duration'] for segment in result['segments'])

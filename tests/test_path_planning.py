@@ -117,7 +117,7 @@ def test_described_pairs_keep_their_routes(robot: RobotDescription,
 
 def test_a_named_pair_without_a_route_is_planned_and_clear(robot: RobotDescription,
                                                            planner: PathPlanner) -> None:
-    result = planner.plan_named('sample_transfer', 'stowage')
+    result = planner.plan_named('navigation', 'sample_transfer')
     assert result.kind in (DIRECT, PLANNED)
     times, q, _, _ = result.plan.sample_at_rate(robot.control.rate)
     assert ClearanceChecker(robot).check(times, q).clear
