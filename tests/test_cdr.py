@@ -75,7 +75,8 @@ def _controller_state(index: int) -> ControllerState:
         reference_acceleration=[], measured_position=values[:1],
         estimated_position=values, estimated_velocity=values,
         position_error=values[:2], velocity_error=[math.nan], torque_command=values,
-        tracking=index % 2 == 0, measurement_stale=index % 3 == 0)
+        tracking=index % 2 == 0, measurement_stale=index % 3 == 0,
+        source=['hold', 'planner', '', 'follow_joint_trajectory'][index % 4])
 
 
 @pytest.mark.parametrize('index', range(12))
@@ -90,5 +91,5 @@ def test_controller_state_bytes_decode_like_rclpy(index):
 def test_only_the_kinds_written_here_get_a_serializer():
     assert serializer_for(Clock) is serialize_clock
     assert serializer_for(PlantStatus) is None     # sequence<boolean>, uint64: rclpy's
-    assert serializer_for(PlannerStatus) is None   # a plain string after the header
+    assert serializer_for(PlannerStatus) is None   # a uint8 after the header
     assert serializer_for(int) is None

@@ -14,6 +14,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/PlantStatus.msg"
   "msg/Payload.msg"
   "msg/JointPower.msg"
+  "msg/ControllerReference.msg"
   "srv/MoveToConfiguration.srv"
   "srv/ListConfigurations.srv"
   "srv/RunSimulation.srv"

@@ -38,7 +38,8 @@ _MAX_LAYOUTS = 64                      # cached name blocks (a bad publisher can
 # field types as rosidl spells them (get_fields_and_field_types)
 HEADER, TIME = 'std_msgs/Header', 'builtin_interfaces/Time'
 STRINGS, DOUBLES, BOOLEAN = 'sequence<string>', 'sequence<double>', 'boolean'
-FLAT_KINDS = frozenset((STRINGS, DOUBLES, BOOLEAN))
+STRING = 'string'
+FLAT_KINDS = frozenset((STRINGS, DOUBLES, BOOLEAN, STRING))
 
 
 def padding(body_offset: int, alignment: int) -> int:
@@ -89,7 +90,8 @@ def string_sequence(texts: tuple[str, ...], body_offset: int) -> bytes:
 
 class FlatSerializer:
     """CDR (little endian) of a message made of a std_msgs/Header, then string sequences,
-    float64 sequences and booleans: sensor_msgs/JointState, kapvik's ControllerState.
+    float64 sequences, booleans and strings: sensor_msgs/JointState, kapvik's
+    ControllerState.
 
     Everything from the header's frame_id up to the first field after the leading string
     sequences depends only on those strings (the frame and the joint names, the same every
@@ -137,6 +139,11 @@ class FlatSerializer:
                 continue
             pad = padding(offset, 4)
             offset += pad
+            if kind == STRING:
+                part = cdr_string(value)
+                parts.append(b'\x00' * pad + part)
+                offset += len(part)
+                continue
             if kind == STRINGS:
                 part = string_sequence(tuple(value), offset)
                 parts.append(b'\x00' * pad + part)

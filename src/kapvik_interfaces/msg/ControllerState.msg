@@ -12,3 +12,4 @@ float64[] velocity_error           # rad/s, qd_d - qd_hat
 float64[] torque_command           # N m at the joint output
 bool tracking                      # true while a trajectory runs, false while holding
 bool measurement_stale             # true when no fresh encoder reading arrived this tick
+string source                      # who owns the reference (ControllerReference's SOURCE_ values)
