@@ -192,10 +192,11 @@ def test_a_lost_reading_is_answered_from_the_prediction(robot, ros_context):
 def test_bad_trajectories_are_rejected_and_the_hold_goes_on(robot, ros_context):
     node, arm, executor = make_graph(robot, ros_context)
     start = np.array(robot.configuration('stowage').positions)
-    good, _ = trajectory_message(robot, start, start + 0.01, 1.0, 0)
+    goal = start + np.array([0.01, -0.01, 0.01, -0.01])   # within the limits: q2 is at one
+    good, _ = trajectory_message(robot, start, goal, 1.0, 0)
 
     def variant(change):
-        msg, _ = trajectory_message(robot, start, start + 0.01, 1.0, 0)
+        msg, _ = trajectory_message(robot, start, goal, 1.0, 0)
         change(msg)
         return msg
 
@@ -233,7 +234,7 @@ def test_bad_trajectories_are_rejected_and_the_hold_goes_on(robot, ros_context):
             setattr(point, field, [values[index] for index in order])
     arm.trajectories.publish(reordered)
     assert spin_until(executor, lambda: node.trajectory is not None, 5.0)
-    assert node.trajectory.goal == pytest.approx(start + 0.01)
+    assert node.trajectory.goal == pytest.approx(goal)
 
 
 def test_gains_change_at_runtime_and_bad_values_are_refused(robot, ros_context):

@@ -8,11 +8,14 @@ Subscribed topics:
   /joint_states (sensor_msgs/JointState): encoder readings, positions with names
     (reliable, volatile, depth 10). A message with the names and no positions is a lost
     reading: the controller answers it from its prediction.
-  /planned_trajectory (trajectory_msgs/JointTrajectory): the reference, header stamp = its
-    start on the node clock (0: now), points with positions and optionally velocities and
-    accelerations, interpolated like joint_trajectory_controller does (linear, cubic or
-    quintic; kapvik_controller.reference) (reliable, transient local, depth 1). The planner
-    sends only its knots. A new trajectory replaces the running one.
+  /planned_trajectory (trajectory_msgs/JointTrajectory): the planner's reference, header
+    stamp = its start on the node clock (0: now), points with positions and optionally
+    velocities and accelerations, interpolated like joint_trajectory_controller does
+    (linear, cubic or quintic; kapvik_controller.reference) (reliable, transient local,
+    depth 1). The planner sends only its knots.
+  /arm_controller/joint_trajectory and the action /arm_controller/follow_joint_trajectory:
+    joint_trajectory_controller's interface (kapvik_controller.trajectory_interface).
+    Whichever trajectory comes last, from any of the three, replaces the running one.
   /plant/payload (kapvik_interfaces/Payload, latched), with `payload_feedforward` only: the
     model includes what the tool carries. Without it the payload is a disturbance the
     estimator and the feedback absorb.
@@ -20,7 +23,9 @@ Published topics:
   /effort_command (sensor_msgs/JointState): names + effort (N m), header stamp = the stamp
     of the reading it answers (reliable, volatile, depth 10).
   /controller/state (kapvik_interfaces/ControllerState): reference, reading, estimate,
-    error and torque of each tick (reliable, volatile, depth 10).
+    error, torque and the reference's owner of each tick (reliable, volatile, depth 10).
+  /arm_controller/controller_state, /arm_controller/reference_owner and the service
+    /arm_controller/query_state: kapvik_controller.trajectory_interface.
 
 Modes (parameter `mode`):
   lockstep: one command per reading, computed and published in the subscription callback
@@ -34,9 +39,9 @@ Modes (parameter `mode`):
     (kapvik_common.realtime.HEAP, started by run_node).
 Before any trajectory the arm holds where it rests; after one it holds the last goal.
 Malformed readings (NaN, inf, wrong length, unknown or missing names, a stamp older than
-the last or further than `future_tolerance` ahead of the clock) and malformed
-trajectories (wrong joint names, wrong lengths, a field in some points and not in others,
-non-finite values, times not increasing, a start further back than
+the last or further than `future_tolerance` ahead of the clock) and trajectories on the
+topics that fail the validation (kapvik_controller.trajectory_validation: joint names,
+sizes, times, values, limits, torques, the scene; the planner's: a start further back than
 `late_trajectory_tolerance`) are rejected, counted (`rejected_readings`,
 `rejected_trajectories`) and logged with a throttle; the node keeps running.
 """
@@ -52,24 +57,25 @@ import numpy.typing as npt
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import JointTrajectory
 
 from kapvik_common import intra_process
 from kapvik_common.joint_state_io import JointStateMessages, read_joint_vector
-from kapvik_common.node_main import run_node
-from kapvik_common.parameters import declare_values
+from kapvik_common.node_main import destroy_waitables, run_node
+from kapvik_common.parameters import declare_parameters, typed_values
 from kapvik_common.qos import LATCHED_QOS, LOOP_QOS
 from kapvik_common.realtime import HEAP, IDLE_GARBAGE
 from kapvik_common.stamps import NANOSECONDS, nanoseconds
-from kapvik_common.trajectory_io import TrajectoryArrays, trajectory_arrays
 from kapvik_controller.control_law import ComputedTorqueController, ControlOutput
 from kapvik_controller.controller_parameters import (
     CONTROLLER_PARAMETERS,
     ESTIMATOR_TUNING,
+    LOOP_PARAMETERS,
     ControllerValues,
 )
 from kapvik_controller.estimator import JointStateEstimator
 from kapvik_controller.reference import InterpolatedTrajectory, Reference
+from kapvik_controller.trajectory_interface import TrajectoryInterface, fallback_hold
+from kapvik_controller.trajectory_validation import TrajectoryValidator, ValidationOptions
 from kapvik_description import load_description
 from kapvik_description.model import Payload
 from kapvik_dynamics.dynamics import ArmDynamics
@@ -91,7 +97,9 @@ class ControllerNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(CONTROLLER_PARAMETERS.node, **kwargs)
         self.robot = robot = load_description()
-        values = declare_values(self, CONTROLLER_PARAMETERS, ControllerValues, robot)
+        parameter_values = declare_parameters(self, CONTROLLER_PARAMETERS, robot)
+        values = typed_values(LOOP_PARAMETERS, {name: parameter_values[name] for name in
+                                                LOOP_PARAMETERS.names}, ControllerValues)
         self.mode = values.mode
         self.rate = values.rate
         self.on_arrival = self.mode == 'lockstep' or values.realtime_trigger == 'arrival'
@@ -100,7 +108,6 @@ class ControllerNode(Node):
         disturbance = values.disturbance_compensation
         mass_scale = values.mass_scale
         self.future_tolerance = values.future_tolerance
-        self.late_trajectory_tolerance = values.late_trajectory_tolerance
         tuning = {keyword: getattr(values, name) for name, keyword in ESTIMATOR_TUNING.items()}
         smoothing = values.friction_smoothing_velocity
         hold_deadband_deg = values.hold_deadband_deg
@@ -114,7 +121,6 @@ class ControllerNode(Node):
             estimator=estimator, friction_compensation=friction,
             disturbance_compensation=disturbance, friction_smoothing_velocity=smoothing,
             hold_deadband=math.radians(hold_deadband_deg))
-        self.trajectory: InterpolatedTrajectory | None = None
         self.rejected_readings = 0
         self.rejected_trajectories = 0
         self.commands_published = 0
@@ -132,8 +138,14 @@ class ControllerNode(Node):
             self, ControllerState, 'controller/state', LOOP_QOS)
         intra_process.create_subscription(self, JointState, 'joint_states', self.on_reading,
                                           LOOP_QOS)
-        self.create_subscription(JointTrajectory, 'planned_trajectory', self.on_trajectory,
-                                 LATCHED_QOS)
+        validator = TrajectoryValidator(robot, ValidationOptions(
+            rate=self.rate, allow_partial_joints_goal=values.allow_partial_joints_goal,
+            allow_nonzero_velocity_at_trajectory_end=(
+                values.allow_nonzero_velocity_at_trajectory_end),
+            reference_jump_tolerance=values.reference_jump_tolerance))
+        self.trajectories = TrajectoryInterface(
+            self, values, parameter_values, validator,
+            lambda time: fallback_hold(self.controller.hold_target), self._reject_trajectory)
         if not self.on_arrival:
             self.timer = self.create_timer(1.0 / self.rate, self.on_timer)
         if values.payload_feedforward:
@@ -175,43 +187,24 @@ class ControllerNode(Node):
             elif parameter.name == 'disturbance_compensation':
                 self.controller.disturbance_compensation = bool(parameter.value)
         self.controller.set_gains(gains['kp'], gains['kv'])
+        self.trajectories.apply_parameters(parameters)
+
+    def destroy_node(self) -> None:
+        destroy_waitables(self)    # the action server, which rclpy's destroy_node leaves
+        super().destroy_node()
 
     # -- inputs ----------------------------------------------------------------------------
-    def on_trajectory(self, msg: JointTrajectory) -> None:
-        try:
-            trajectory = self._trajectory_from(trajectory_arrays(msg))
-            late = self.get_clock().now().nanoseconds / NANOSECONDS - trajectory.start_time
-            if late > self.late_trajectory_tolerance:
-                raise ValueError(f'it started {late:.2f} s ago (> late_trajectory_tolerance '
-                                 f'{self.late_trajectory_tolerance:g} s): holding instead')
-            self.trajectory = trajectory
-        except ValueError as error:
-            self.rejected_trajectories += 1
-            self.get_logger().warning(
-                f'rejected /planned_trajectory ({self.rejected_trajectories} so far): {error}',
-                throttle_duration_sec=LOG_THROTTLE)
-            return
-        self.get_logger().info(
-            f'tracking a trajectory of {self.trajectory.times_from_start.size} points '
-            f'({self.trajectory.interpolation}), '
-            f'{self.trajectory.end_time - self.trajectory.start_time:.2f} s, from '
-            f't = {self.trajectory.start_time:.3f} s')
+    @property
+    def trajectory(self) -> InterpolatedTrajectory | None:
+        """The trajectory the reference follows (None: it holds)."""
+        motion = self.trajectories.follower.motion
+        return None if motion is None else motion.trajectory
 
-    def _trajectory_from(self, received: TrajectoryArrays) -> InterpolatedTrajectory:
-        names = self.robot.joint_names
-        given = list(received.joint_names)
-        if sorted(given) != sorted(names) or len(set(given)) != len(names):
-            raise ValueError(f'joint names {given} do not match the arm {list(names)}')
-        if received.times_ns.size == 0:
-            raise ValueError('the trajectory has no points')
-        order = [given.index(name) for name in names]
-        start_ns = received.stamp_ns
-        start = self.get_clock().now().nanoseconds if start_ns == 0 else start_ns
-        velocities, accelerations = (None if values is None else values[:, order]
-                                     for values in (received.velocities,
-                                                    received.accelerations))
-        return InterpolatedTrajectory(start * 1e-9, received.times,
-                                      received.positions[:, order], velocities, accelerations)
+    def _reject_trajectory(self, topic: str, error: str) -> None:
+        self.rejected_trajectories += 1
+        self.get_logger().warning(
+            f'rejected {topic} ({self.rejected_trajectories} so far): {error}',
+            throttle_duration_sec=LOG_THROTTLE)
 
     def on_reading(self, msg: JointState) -> None:
         stamp_ns = nanoseconds(msg.header.stamp)
@@ -271,7 +264,7 @@ class ControllerNode(Node):
     # -- output ----------------------------------------------------------------------------
     def control(self, stamp: Any, time: float, reading: FloatArray | None) -> None:
         """Run one tick at time (s, node clock) and publish the command stamped `stamp`."""
-        reference = None if self.trajectory is None else self.trajectory.sample(time)
+        reference = self.trajectories.follower.reference(time)
         try:
             output = self.controller.step(reading, reference)
         except ValueError as error:   # a reference of the wrong size cannot come from here
@@ -283,6 +276,7 @@ class ControllerNode(Node):
         self.command_publisher.publish(self.command_messages.make(stamp, effort=output.torque))
         self.commands_published += 1
         self.state_publisher.publish(self._state_message(stamp, reference, reading, output))
+        self.trajectories.after_tick(stamp, time, output)
         if self.mode == 'realtime':   # the command is out: collect only between motions
             HEAP.mark('controller', reference is not None and reference.tracking)
             HEAP.collect_idle(IDLE_GARBAGE)
@@ -314,6 +308,7 @@ class ControllerNode(Node):
         msg.torque_command = output.torque.tolist()
         msg.tracking = bool(reference.tracking)
         msg.measurement_stale = bool(output.stale)
+        msg.source = self.trajectories.follower.source
         return msg
 
 

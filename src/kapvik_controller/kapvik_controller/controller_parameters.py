@@ -1,11 +1,19 @@
 """The parameters of controller_node: the one table its declarations, docs and params file
 come from (kapvik_common.parameters). No rclpy here, so the table loads without ROS.
-Only the gains and the compensation switches may change while the node runs."""
+Only the gains, the compensation switches and the trajectory controller's checks and
+tolerances may change while the node runs.
+
+The trajectory controller's parameters are named as joint_trajectory_controller's (Jazzy):
+`constraints.<joint>.trajectory` and `.goal` for each joint of the description, with dots,
+which a dataclass field cannot have: ControllerValues holds the others (LOOP_PARAMETERS),
+default_tolerances() reads the constraints."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 import math
+from typing import Any
 
 from kapvik_common.parameters import FromDescription, NodeParameters, ParameterSpec
 from kapvik_common.realtime import MODES, REALTIME_PARAMETERS, REALTIME_TRIGGERS, RealtimeValues
@@ -14,8 +22,19 @@ from kapvik_controller.control_law import (
     DEFAULT_FRICTION_SMOOTHING_VELOCITY,
     DEFAULT_HOLD_DEADBAND,
 )
+from kapvik_controller.trajectory_follower import Tolerances
+from kapvik_controller.trajectory_validation import DEFAULT_REFERENCE_JUMP_TOLERANCE
+from kapvik_description import load_description
 
-CONTROLLER_PARAMETERS = NodeParameters('controller_node', 'kapvik_controller', (
+# The node's default tolerances (rad, rad/s, s): the report's motions end within a few
+# hundredths of a degree of the reference with 0.025 deg encoder noise, well inside these.
+DEFAULT_PATH_TOLERANCE = 0.01          # rad (0.57 deg), |q_d - q_hat| while a trajectory runs
+DEFAULT_GOAL_TOLERANCE = 0.005         # rad (0.29 deg) at and after the last point
+DEFAULT_STOPPED_VELOCITY_TOLERANCE = 0.01   # rad/s, JTC's default
+DEFAULT_GOAL_TIME = 1.0                # s after the last point (JTC's 0 waits forever)
+JOINT_NAMES = load_description().joint_names   # the node's robot: the same default file
+
+LOOP_SPECS = (
     ParameterSpec('mode', 'string', 'lockstep',
                   "'lockstep': a command per reading; 'realtime': on the wall clock, see "
                   '`realtime_trigger`', choices=MODES),
@@ -70,7 +89,45 @@ CONTROLLER_PARAMETERS = NodeParameters('controller_node', 'kapvik_controller', (
                   "the model includes the payload the plant publishes on /plant/payload (false: "
                   "the controller's model is the empty arm; the payload is a disturbance)"),
     *REALTIME_PARAMETERS,
-))
+    ParameterSpec('controller_name', 'string', 'arm_controller',
+                  "the trajectory controller's name, as joint_trajectory_controller's: the "
+                  'action <name>/follow_joint_trajectory, the topics <name>/joint_trajectory, '
+                  '<name>/controller_state and <name>/reference_owner, the service '
+                  '<name>/query_state'),
+    ParameterSpec('action_monitor_rate', 'double', 20.0,
+                  'feedback rate of a running FollowJointTrajectory goal (Hz)', (0.1, 1000.0)),
+    ParameterSpec('state_publish_rate', 'double', 20.0,
+                  'rate of <controller_name>/controller_state (Hz; 0: every control tick)',
+                  (0.0, 1000.0)),
+    ParameterSpec('allow_partial_joints_goal', 'bool', False,
+                  'accept trajectories that leave joints out: those hold their reference',
+                  read_only=False),
+    ParameterSpec('allow_nonzero_velocity_at_trajectory_end', 'bool', False,
+                  'accept trajectories whose last point has a velocity', read_only=False),
+    ParameterSpec('reference_jump_tolerance', 'double', DEFAULT_REFERENCE_JUMP_TOLERANCE,
+                  'refuse a trajectory whose reference now lies further than this (rad) from '
+                  'the current reference on some joint (one whose first point lies after now '
+                  'starts from the current reference instead)', (0.0, 1.0), read_only=False),
+)
+CONSTRAINT_SPECS = (
+    ParameterSpec('constraints.stopped_velocity_tolerance', 'double',
+                  DEFAULT_STOPPED_VELOCITY_TOLERANCE,
+                  'a goal is reached when every |qd_hat| is below this too (rad/s; 0: no '
+                  'check)', (0.0, 10.0), read_only=False),
+    ParameterSpec('constraints.goal_time', 'double', DEFAULT_GOAL_TIME,
+                  'time after the last point for the goal tolerance to be met (s; 0: no limit)',
+                  (0.0, 3600.0), read_only=False),
+    *(spec for joint in JOINT_NAMES for spec in (
+        ParameterSpec(f'constraints.{joint}.trajectory', 'double', DEFAULT_PATH_TOLERANCE,
+                      f'path tolerance of {joint}: |reference - estimate| while a trajectory '
+                      'runs (rad; 0: no check)', (0.0, 10.0), read_only=False),
+        ParameterSpec(f'constraints.{joint}.goal', 'double', DEFAULT_GOAL_TOLERANCE,
+                      f'goal tolerance of {joint}: |reference - estimate| from the last point '
+                      'on (rad; 0: no check)', (0.0, 10.0), read_only=False))),
+)
+CONTROLLER_PARAMETERS = NodeParameters('controller_node', 'kapvik_controller',
+                                       LOOP_SPECS + CONSTRAINT_SPECS)
+LOOP_PARAMETERS = NodeParameters('controller_node', 'kapvik_controller', LOOP_SPECS)
 
 
 
@@ -96,6 +153,12 @@ class ControllerValues(RealtimeValues):
     friction_smoothing_velocity: float
     hold_deadband_deg: float
     payload_feedforward: bool
+    controller_name: str
+    action_monitor_rate: float
+    state_publish_rate: float
+    allow_partial_joints_goal: bool
+    allow_nonzero_velocity_at_trajectory_end: bool
+    reference_jump_tolerance: float
 
 
 # The estimator's keyword for each estimator parameter.
@@ -106,3 +169,12 @@ ESTIMATOR_TUNING = {
     'breakaway_disturbance_stddev': 'breakaway_disturbance_stddev',
     'rest_drift': 'rest_drift',
 }
+
+
+def default_tolerances(values: Mapping[str, Any], joint_names: Sequence[str]) -> Tolerances:
+    """The node's default tolerances from its parameter values (the constraints)."""
+    return Tolerances.defaults(
+        [float(values[f'constraints.{joint}.trajectory']) for joint in joint_names],
+        [float(values[f'constraints.{joint}.goal']) for joint in joint_names],
+        float(values['constraints.stopped_velocity_tolerance']),
+        float(values['constraints.goal_time']))

@@ -20,6 +20,7 @@ Typical use::
 
     trajectory = InterpolatedTrajectory(start_time, times, positions, velocities)
     reference = trajectory.sample(t)       # Reference at time t (s, node clock)
+    q, qd, qdd = trajectory.sample_arrays(times)   # the same at many times at once
     reference = hold(measured_positions)   # when no trajectory runs
 """
 
@@ -115,7 +116,8 @@ class InterpolatedTrajectory:
         self.accelerations: FloatArray | None = arrays.get('accelerations')
         self.interpolation = INTERPOLATIONS[len(arrays) - 1]
         self._times = times.tolist()   # Python floats: fast scalar look-ups per tick
-        self._coefficients = self._polynomials()
+        self._table = self._polynomials()
+        self._coefficients = list(self._table)
         zeros = read_only_array(np.zeros(self.dof))
         self._initial = Reference(self.positions[0], zeros, zeros, tracking=False)
         self._final = Reference(self.positions[-1], zeros, zeros, tracking=False)
@@ -159,7 +161,36 @@ class InterpolatedTrajectory:
         return Reference(read_only_array(q), read_only_array(qd), read_only_array(qdd),
                          tracking=True)
 
-    def _polynomials(self) -> list[FloatArray]:
+    def sample_arrays(self, times: npt.ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(q, qd, qdd), each (n, dof): what sample() gives at each of times (n,) s on the
+        node clock, computed for all of them at once (a validation samples thousands)."""
+        tau = np.asarray(times, dtype=float).reshape(-1) - self.start_time
+        knots = self.times_from_start
+        q = np.empty((tau.size, self.dof))
+        qd = np.zeros_like(q)
+        qdd = np.zeros_like(q)
+        before = tau < knots[0] - SAMPLE_TIME_TOLERANCE
+        after = tau > knots[-1] + SAMPLE_TIME_TOLERANCE
+        at_end = ~after & (tau >= knots[-1] - SAMPLE_TIME_TOLERANCE)
+        inside = ~(before | after | at_end)
+        q[before] = self.positions[0]
+        q[after | at_end] = self.positions[-1]
+        for values, last in ((qd, self._last_point.velocities),
+                             (qdd, self._last_point.accelerations)):
+            values[at_end] = last
+        if np.any(inside):
+            local = tau[inside]
+            index = np.minimum(np.searchsorted(knots, local + SAMPLE_TIME_TOLERANCE,
+                                               side='right') - 1, knots.size - 2)
+            s = np.maximum(local - knots[index], 0.0)[:, None]
+            c = np.moveaxis(self._table[index], 1, 0)   # (6, m, dof)
+            q[inside] = c[0] + s * (c[1] + s * (c[2] + s * (c[3] + s * (c[4] + s * c[5]))))
+            qd[inside] = c[1] + s * (2.0 * c[2] + s * (3.0 * c[3] + s * (4.0 * c[4]
+                                                                      + s * 5.0 * c[5])))
+            qdd[inside] = 2.0 * c[2] + s * (6.0 * c[3] + s * (12.0 * c[4] + s * 20.0 * c[5]))
+        return q, qd, qdd
+
+    def _polynomials(self) -> FloatArray:
         """Per interval, (6, dof) coefficients of the polynomial in the time since its start:
         the Hermite interpolant of the fields given (linear, cubic or quintic)."""
         p0, p1 = self.positions[:-1], self.positions[1:]
@@ -186,4 +217,35 @@ class InterpolatedTrajectory:
                         - (a0 - a1) * h ** 2) / (2.0 * h ** 5)
         table = np.stack(c, axis=1)   # (n - 1, 6, dof)
         table.flags.writeable = False
-        return list(table)
+        return table
+
+
+class TrajectoryTimeline:
+    """An InterpolatedTrajectory in its own time (0 at its start_time), shaped as
+    kapvik_planner.trajectory.Trajectory: what kapvik_planner's checks and stops take.
+    Its segments run between the points."""
+
+    def __init__(self, trajectory: InterpolatedTrajectory, joint_names: tuple[str, ...]
+                 ) -> None:
+        if len(joint_names) != trajectory.dof:
+            raise ValueError(f'{trajectory.dof} joints need {trajectory.dof} names, got '
+                             f'{list(joint_names)}')
+        self.trajectory = trajectory
+        self.joint_names = tuple(joint_names)
+        self.segment_boundaries = trajectory.times_from_start
+        self.knot_times = trajectory.times_from_start
+
+    @property
+    def dof(self) -> int:
+        return self.trajectory.dof
+
+    @property
+    def duration(self) -> float:
+        return float(self.segment_boundaries[-1])
+
+    def sample(self, t: npt.ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(q, qd, qdd) at local time(s) t (s), shaped t's shape + (dof,)."""
+        times = np.asarray(t, dtype=float)
+        shape = times.shape + (self.dof,)
+        q, qd, qdd = self.trajectory.sample_arrays(times + self.trajectory.start_time)
+        return q.reshape(shape), qd.reshape(shape), qdd.reshape(shape)
