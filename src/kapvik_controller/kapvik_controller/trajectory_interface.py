@@ -259,7 +259,10 @@ class TrajectoryInterface:
                                  f'{outcome.error_string}')
                 continue
             text = f'FollowJointTrajectory goal {outcome.status}: {outcome.error_string}'
-            (logger.info if outcome.status == 'succeeded' else logger.warning)(text)
+            if outcome.status == 'succeeded':
+                logger.info(text)
+            else:
+                logger.warning(text)
             assert isinstance(outcome.goal, ServerGoalHandle)
             self.server.finish(outcome.goal, outcome.status, FollowJointTrajectory.Result(
                 error_code=outcome.error_code, error_string=outcome.error_string))
