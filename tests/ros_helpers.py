@@ -21,7 +21,8 @@ PURE_TEST_MODULES: frozenset[str] = frozenset({
     'test_mismatch', 'test_mission_sequencer', 'test_motion_monitor', 'test_moveit_config',
     'test_package_layout', 'test_path_planning', 'test_planning', 'test_plant', 'test_plot',
     'test_power', 'test_slope', 'test_sortie', 'test_sparse_trajectory', 'test_sweep_report',
-    'test_sweep_spec', 'test_time_optimal', 'test_trajectory_io', 'test_workspace',
+    'test_sweep_spec', 'test_time_optimal', 'test_trajectory_follower', 'test_trajectory_io',
+    'test_trajectory_validation', 'test_workspace',
 })
 
 

@@ -3,13 +3,16 @@
 <package format="3">
   <name>kapvik_controller</name>
   <version>0.1.0</version>
-  <description>100 Hz computed-torque controller of the Kapvik arm.</description>
+  <description>100 Hz computed-torque controller of the Kapvik arm, with joint_trajectory_controller's interface.</description>
   <maintainer email="maintainers@kapvik-arm.org">Kapvik arm maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>kapvik_common</exec_depend>
   <exec_depend>kapvik_description</exec_depend>
   <exec_depend>kapvik_dynamics</exec_depend>
+  <exec_depend>kapvik_planner</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>control_msgs</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>

@@ -58,3 +58,50 @@ controller_node:
     # realtime: lock the process memory (mlockall), as ros2_control does by default; off here
     #   because tests run many nodes (bool, read-only)
     lock_memory: false
+    # the trajectory controller's name, as joint_trajectory_controller's: the action
+    #   <name>/follow_joint_trajectory, the topics <name>/joint_trajectory, <name>/controller_state
+    #   and <name>/reference_owner, the service <name>/query_state (string, read-only)
+    controller_name: 'arm_controller'
+    # feedback rate of a running FollowJointTrajectory goal (Hz) (double, [0.1, 1000], read-only)
+    action_monitor_rate: 20.0
+    # rate of <controller_name>/controller_state (Hz; 0: every control tick) (double, [0, 1000],
+    #   read-only)
+    state_publish_rate: 20.0
+    # accept trajectories that leave joints out: those hold their reference (bool)
+    allow_partial_joints_goal: false
+    # accept trajectories whose last point has a velocity (bool)
+    allow_nonzero_velocity_at_trajectory_end: false
+    # refuse a trajectory whose reference now lies further than this (rad) from the current
+    #   reference on some joint (one whose first point lies after now starts from the current
+    #   reference instead) (double, [0, 1])
+    reference_jump_tolerance: 0.01
+    # a goal is reached when every |qd_hat| is below this too (rad/s; 0: no check) (double, [0,
+    #   10])
+    constraints.stopped_velocity_tolerance: 0.01
+    # time after the last point for the goal tolerance to be met (s; 0: no limit) (double, [0,
+    #   3600])
+    constraints.goal_time: 1.0
+    # path tolerance of azimuth_joint: |reference - estimate| while a trajectory runs (rad; 0: no
+    #   check) (double, [0, 10])
+    constraints.azimuth_joint.trajectory: 0.01
+    # goal tolerance of azimuth_joint: |reference - estimate| from the last point on (rad; 0: no
+    #   check) (double, [0, 10])
+    constraints.azimuth_joint.goal: 0.005
+    # path tolerance of shoulder_joint: |reference - estimate| while a trajectory runs (rad; 0: no
+    #   check) (double, [0, 10])
+    constraints.shoulder_joint.trajectory: 0.01
+    # goal tolerance of shoulder_joint: |reference - estimate| from the last point on (rad; 0: no
+    #   check) (double, [0, 10])
+    constraints.shoulder_joint.goal: 0.005
+    # path tolerance of elbow_joint: |reference - estimate| while a trajectory runs (rad; 0: no
+    #   check) (double, [0, 10])
+    constraints.elbow_joint.trajectory: 0.01
+    # goal tolerance of elbow_joint: |reference - estimate| from the last point on (rad; 0: no
+    #   check) (double, [0, 10])
+    constraints.elbow_joint.goal: 0.005
+    # path tolerance of wrist_joint: |reference - estimate| while a trajectory runs (rad; 0: no
+    #   check) (double, [0, 10])
+    constraints.wrist_joint.trajectory: 0.01
+    # goal tolerance of wrist_joint: |reference - estimate| from the last point on (rad; 0: no
+    #   check) (double, [0, 10])
+    constraints.wrist_joint.goal: 0.005

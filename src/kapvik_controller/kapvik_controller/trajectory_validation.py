@@ -27,12 +27,10 @@ value against limit). The checks, in order:
    joint torques by inverse dynamics against tau_m G (kapvik_planner.planning's
    check_feasibility, on the description's arm).
 4. The scene (kapvik_planner.clearance): no link on the ground, the deck or the container,
-   the scoop off the deck and the container. The scoop may touch the ground when a point of
-   the trajectory (the current reference put first included) rests it on the ground
-   (within SCOOP_REST_TOLERANCE): the planner's rule, a leg from or to a configuration with
-   the scoop on the ground, for trajectories that name no configurations. A body that is in
-   contact at the start (the estimate of an arm resting on the deck) may stay as deep as it
-   starts, and no deeper.
+   the scoop off the deck and the container. The scoop may touch the ground when it reaches
+   the ground at a point of the trajectory (the current reference put first included): the
+   planner's rule, the scoop may touch on a leg from or to a configuration with the scoop on
+   the ground, for trajectories that name no configurations.
 
 The stop of a cancelled goal decelerates at the plan's accelerations: the largest |qdd| of
 the reference per joint, and at least the description's default fraction of the joint's
@@ -42,7 +40,6 @@ maximum acceleration.
 from __future__ import annotations
 
 from dataclasses import dataclass
-import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -79,7 +76,6 @@ NANOSECONDS = 1_000_000_000
 END_VELOCITY_TOLERANCE = float(np.finfo(np.float32).eps)
 # rad: MoveIt's default trajectory_execution.allowed_start_tolerance, the same idea.
 DEFAULT_REFERENCE_JUMP_TOLERANCE = 0.01
-SCOOP_REST_TOLERANCE = 1e-3   # m: the scoop within this of the ground rests on it
 NO_READING = 'no encoder reading yet: the controller does not know where the arm is'
 
 
@@ -329,25 +325,22 @@ class TrajectoryValidator:
                      q: FloatArray) -> None:
         checker = self.clearance
         assert checker is not None
-        touch = self.scoop_rests_on_ground(trajectory.positions)
+        touch = self.scoop_touches_ground(trajectory.positions)
         report = checker.check(times, q, scoop_may_touch_ground=touch)
-        if report.clear:
-            return
-        start = checker.check(times[:1], q[:1], scoop_may_touch_ground=touch)
-        allowed = {(hit.body, hit.obstacle): hit.depth for hit in start.collisions}
-        for hit in report.collisions:
-            if hit.depth > allowed.get((hit.body, hit.obstacle), -math.inf) + CONTACT_TOLERANCE:
-                raise TrajectoryRefused(INVALID_GOAL, f'clearance: {hit.message} (t from the '
-                                        "trajectory's start)")
+        if not report.clear:
+            raise TrajectoryRefused(INVALID_GOAL, f'clearance: {report.collisions[0].message} '
+                                    "(t from the trajectory's start)")
 
-    def scoop_rests_on_ground(self, positions: FloatArray) -> bool:
-        """True when the scoop rests on the ground at one of the positions (n, dof)."""
+    def scoop_touches_ground(self, positions: FloatArray) -> bool:
+        """True when the scoop reaches the ground at one of the positions (n, dof): its
+        ball within CONTACT_TOLERANCE of the terrain or into it, as at sample_retrieval,
+        whose tool point is on the terrain."""
         checker, robot = self.clearance, self.robot
         if checker is None or robot.scene is None or robot.clearance is None:
             return False
         tool_height = checker.kinematics.frame_poses(np.atleast_2d(positions))[:, -1, 2, 3]
         gap = tool_height - robot.clearance.scoop_radius - robot.scene.ground.height
-        return bool(np.any(np.abs(gap) <= SCOOP_REST_TOLERANCE))
+        return bool(np.any(gap <= CONTACT_TOLERANCE))
 
 
 def _describe(violation: InfeasibleTrajectory, view: _SampledView, prepended: bool) -> str:
