@@ -727,6 +727,7 @@ def test_controller_rejects_and_counts_malformed_trajectories(robot, ros_context
     goal = list(robot.configuration('navigation').positions)
     zeros = [0.0] * len(names)
     nan_row = [math.nan] + zeros[1:]
+    beyond = [goal[0], robot.upper_limits[1] + 0.01] + goal[2:]
     bad = [
         ('unknown joint name', trajectory_msg(names[:-1] + ['gripper_joint'], [0, 10],
                                               [start, goal])),
@@ -743,6 +744,8 @@ def test_controller_rejects_and_counts_malformed_trajectories(robot, ros_context
                                             accelerations=[nan_row, zeros])),
         ('times not increasing', trajectory_msg(names, [0, 10, 10], [start, goal, goal])),
         ('times going back', trajectory_msg(names, [0, 10, 5], [start, goal, goal])),
+        ('beyond a joint limit', trajectory_msg(names, [0, 20], [start, beyond])),
+        ('faster than the joints go', trajectory_msg(names, [0, 10], [start, goal])),
     ]
     with injecting(ros_context, controller, {'planned_trajectory': (JointTrajectory,
                                                                     LATCHED_QOS),
@@ -752,7 +755,7 @@ def test_controller_rejects_and_counts_malformed_trajectories(robot, ros_context
                     lambda: controller.rejected_trajectories)
         assert controller.trajectory is None
         begin = controller.get_clock().now().nanoseconds
-        injector.publish('planned_trajectory', trajectory_msg(names, [0, 10], [start, goal],
+        injector.publish('planned_trajectory', trajectory_msg(names, [0, 20], [start, goal],
                                                               start=time_msg(begin)))
         assert spin_until(executor, lambda: controller.trajectory is not None, 5.0)
         assert controller.trajectory.start_time == pytest.approx(begin * 1e-9)

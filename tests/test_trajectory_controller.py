@@ -180,6 +180,13 @@ def all_joints(robot, position: float) -> list[JointTolerance]:
     return [JointTolerance(name=name, position=position) for name in robot.joint_names]
 
 
+def assert_continues(before: ControllerState, after: ControllerState) -> None:
+    """The reference of the tick after `before` is where its velocity took it, give or take
+    a tick's change of speed: no jump."""
+    step = np.array(after.reference_position) - np.array(before.reference_position)
+    assert np.all(np.abs(step) <= np.abs(before.reference_velocity) * 0.011 + 1e-9), step
+
+
 def states_by_stamp(client: Client) -> dict[int, ControllerState]:
     return {nanoseconds(state.header.stamp): state for state in client.states}
 
@@ -384,8 +391,7 @@ def test_cancel_brings_the_arm_to_rest_and_ends_canceled(graph, robot):
     graph.pause_at(SEND_AT)
     handle = graph.send(motion_goal(robot))
     cancel_at = SEND_AT + 3 * NANOSECONDS
-    graph.arm.run_plant(cancel_at)
-    assert graph.arm.spin_until(lambda: graph.arm.log.reached(cancel_at), 60.0)
+    graph.pause_at(cancel_at)
     future = handle.cancel_goal_async()
     assert graph.arm.spin_until(future.done, 30.0)
     assert len(future.result().goals_canceling) == 1
@@ -399,10 +405,8 @@ def test_cancel_brings_the_arm_to_rest_and_ends_canceled(graph, robot):
     at_cancel = states[cancel_at]
     stopping = [state for state in graph.states if state.source == 'stopping']
     assert stopping and nanoseconds(stopping[0].header.stamp) == cancel_at + 10_000_000
-    # the stop continues the reference smoothly and ends at rest, short of the goal
-    first = stopping[0]
-    step = np.array(first.reference_position) - np.array(at_cancel.reference_position)
-    assert np.all(np.abs(step) <= np.abs(at_cancel.reference_velocity) * 0.011 + 1e-9)
+    # the stop continues the reference and ends at rest, short of the goal
+    assert_continues(at_cancel, stopping[0])
     rest = graph.states[-1]
     assert rest.source == 'stopping' and not np.any(rest.reference_velocity)
     positions, _ = motion_points(robot)
@@ -416,8 +420,7 @@ def test_a_second_goal_replaces_the_first(graph, robot):
     graph.pause_at(SEND_AT)
     first = graph.send(motion_goal(robot))
     switch_at = SEND_AT + 3 * NANOSECONDS
-    graph.arm.run_plant(switch_at)
-    assert graph.arm.spin_until(lambda: graph.arm.log.reached(switch_at), 60.0)
+    graph.pause_at(switch_at)
     back = np.array(robot.configuration('navigation').positions)
     second = graph.send(FollowJointTrajectory.Goal(trajectory=trajectory(
         robot, back[None], np.zeros((1, 4)), times=(6.0,))))
@@ -429,9 +432,7 @@ def test_a_second_goal_replaces_the_first(graph, robot):
     assert graph.result(second).status == GoalStatus.STATUS_SUCCEEDED
     states = graph.states_until(switch_at + 6 * NANOSECONDS)
     # the second starts from the first's reference state at the switch: no jump
-    before, after = states[switch_at], states[switch_at + 10_000_000]
-    step = np.array(after.reference_position) - np.array(before.reference_position)
-    assert np.all(np.abs(step) <= np.abs(before.reference_velocity) * 0.011 + 1e-9)
+    assert_continues(states[switch_at], states[switch_at + 10_000_000])
     np.testing.assert_allclose(states[switch_at + 6 * NANOSECONDS].reference_position, back,
                                rtol=0, atol=1e-12)
 
