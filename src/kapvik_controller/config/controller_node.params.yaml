@@ -24,9 +24,9 @@ controller_node:
     mass_scale: 1.0
     # readings stamped further ahead of the clock (s) are rejected (double, [0, 10], read-only)
     future_tolerance: 0.5
-    # trajectories that started longer ago than this (s) are refused: the reference of now would be
-    #   a jump away from the arm (e.g. the latched trajectory a restarted controller receives)
-    #   (double, [0, 3600], read-only)
+    # planner trajectories that started longer ago than this (s) are refused: the reference of now
+    #   would be a jump away from the arm (e.g. the latched trajectory a restarted controller
+    #   receives) (double, [0, 3600], read-only)
     late_trajectory_tolerance: 0.5
     # estimator: unmodelled acceleration per period in motion (rad/s^2) (double, [1e-06, 10],
     #   read-only)

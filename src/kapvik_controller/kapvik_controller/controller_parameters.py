@@ -61,8 +61,8 @@ LOOP_SPECS = (
     ParameterSpec('future_tolerance', 'double', 0.5,
                   'readings stamped further ahead of the clock (s) are rejected', (0.0, 10.0)),
     ParameterSpec('late_trajectory_tolerance', 'double', 0.5,
-                  'trajectories that started longer ago than this (s) are refused: the '
-                  'reference of now would be a jump away from the arm (e.g. the latched '
+                  'planner trajectories that started longer ago than this (s) are refused: '
+                  'the reference of now would be a jump away from the arm (e.g. the latched '
                   'trajectory a restarted controller receives)', (0.0, 3600.0)),
     ParameterSpec('acceleration_noise', 'double', estimator.DEFAULT_ACCELERATION_NOISE,
                   'estimator: unmodelled acceleration per period in motion (rad/s^2)',

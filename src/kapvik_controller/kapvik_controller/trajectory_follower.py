@@ -302,6 +302,7 @@ class TrajectoryFollower:
         if (goal is not None or source == JOINT_TRAJECTORY) and tolerances is None:
             raise ValueError(f'a {source} trajectory is judged: it needs tolerances')
         ended = self._preempt(source)
+        self.last = None
         self.motion = Motion(trajectory, source, goal, tolerances, stop_accelerations,
                              judging=tolerances is not None)
         self.held = None

@@ -112,7 +112,8 @@ class TrajectoryInterface:
                                  LATCHED_QOS)
         node.create_service(QueryTrajectoryState, f'{name}/query_state', self.on_query,
                             qos_profile=SERVICE_QOS)
-        node.create_timer(1.0 / values.action_monitor_rate, self.publish_feedback)
+        self._monitor_period = 1.0 / values.action_monitor_rate
+        self._feedback_timer: Any = None     # while a goal runs, as JTC's goal_handle_timer_
         self.publish_owner()
 
     # -- parameters ------------------------------------------------------------------------
@@ -197,6 +198,9 @@ class TrajectoryInterface:
         self.finish(self.follower.start(trajectory, source,
                                         stop_accelerations=prepared.stop_accelerations,
                                         **goal))
+        if self.follower.goal is not None and self._feedback_timer is None:
+            self._feedback_timer = self.node.create_timer(self._monitor_period,
+                                                          self.publish_feedback)
         self.publish_owner()
         self.node.get_logger().info(
             f'{source}: tracking a trajectory of {trajectory.times_from_start.size} points '
@@ -286,9 +290,13 @@ class TrajectoryInterface:
         self.owner_publisher.publish(msg)
 
     def publish_feedback(self) -> None:
-        """The running goal's feedback, from the last tick judged."""
+        """The running goal's feedback, from the last tick judged; the timer ends with the
+        goal."""
         follower = self.follower
         goal, sample, motion = follower.goal, follower.last, follower.motion
+        if goal is None and self._feedback_timer is not None:
+            self.node.destroy_timer(self._feedback_timer)
+            self._feedback_timer = None
         if goal is None or sample is None or motion is None:
             return
         assert isinstance(goal, ServerGoalHandle)
