@@ -75,7 +75,6 @@ from kapvik_controller.controller_parameters import (
 from kapvik_controller.estimator import JointStateEstimator
 from kapvik_controller.reference import InterpolatedTrajectory, Reference
 from kapvik_controller.trajectory_interface import TrajectoryInterface, fallback_hold
-from kapvik_controller.trajectory_validation import TrajectoryValidator, ValidationOptions
 from kapvik_description import load_description
 from kapvik_description.model import Payload
 from kapvik_dynamics.dynamics import ArmDynamics
@@ -138,13 +137,8 @@ class ControllerNode(Node):
             self, ControllerState, 'controller/state', LOOP_QOS)
         intra_process.create_subscription(self, JointState, 'joint_states', self.on_reading,
                                           LOOP_QOS)
-        validator = TrajectoryValidator(robot, ValidationOptions(
-            rate=self.rate, allow_partial_joints_goal=values.allow_partial_joints_goal,
-            allow_nonzero_velocity_at_trajectory_end=(
-                values.allow_nonzero_velocity_at_trajectory_end),
-            reference_jump_tolerance=values.reference_jump_tolerance))
         self.trajectories = TrajectoryInterface(
-            self, values, parameter_values, validator,
+            self, robot, values, parameter_values,
             lambda time: fallback_hold(self.controller.hold_target), self._reject_trajectory)
         if not self.on_arrival:
             self.timer = self.create_timer(1.0 / self.rate, self.on_timer)

@@ -45,7 +45,11 @@ from kapvik_common.qos import LATCHED_QOS, SERVICE_QOS
 from kapvik_common.stamps import NANOSECONDS, nanoseconds, time_msg
 from kapvik_common.trajectory_io import TrajectoryArrays, trajectory_arrays
 from kapvik_controller.control_law import ControlOutput
-from kapvik_controller.controller_parameters import CONSTRAINT_SPECS, default_tolerances
+from kapvik_controller.controller_parameters import (
+    CONSTRAINT_SPECS,
+    ControllerValues,
+    default_tolerances,
+)
 from kapvik_controller.goal_server import DeferredActionServer
 from kapvik_controller.reference import Reference, hold
 from kapvik_controller.trajectory_follower import (
@@ -63,7 +67,9 @@ from kapvik_controller.trajectory_validation import (
     PreparedTrajectory,
     TrajectoryRefused,
     TrajectoryValidator,
+    ValidationOptions,
 )
+from kapvik_description.model import RobotDescription
 from kapvik_interfaces.msg import ControllerReference
 
 FloatArray = npt.NDArray[np.float64]
@@ -75,19 +81,23 @@ VALIDATION_OPTIONS = ('allow_partial_joints_goal', 'allow_nonzero_velocity_at_tr
 
 
 class TrajectoryInterface:
-    """The trajectory controller's topics, action and service on node.
+    """The trajectory controller's topics, action and service on node, for robot.
 
     current_reference(time) is the reference the loop tracks at time when the follower has
     none of its own (the control law's hold), None before the first reading; reject(topic,
     error) counts and logs a refused topic trajectory."""
 
-    def __init__(self, node: Node, values: Any, parameter_values: Mapping[str, Any],
-                 validator: TrajectoryValidator,
+    def __init__(self, node: Node, robot: RobotDescription, values: ControllerValues,
+                 parameter_values: Mapping[str, Any],
                  current_reference: Callable[[float], Reference | None],
                  reject: Callable[[str, str], None]) -> None:
         self.node = node
-        self.joint_names = validator.robot.joint_names
-        self.validator = validator
+        self.joint_names = robot.joint_names
+        self.validator = TrajectoryValidator(robot, ValidationOptions(
+            rate=values.rate, allow_partial_joints_goal=values.allow_partial_joints_goal,
+            allow_nonzero_velocity_at_trajectory_end=(
+                values.allow_nonzero_velocity_at_trajectory_end),
+            reference_jump_tolerance=values.reference_jump_tolerance))
         self.follower = TrajectoryFollower(self.joint_names)
         self.defaults = default_tolerances(parameter_values, self.joint_names)
         self.late_trajectory_tolerance = values.late_trajectory_tolerance
