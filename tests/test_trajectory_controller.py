@@ -269,11 +269,9 @@ def test_reference_owner_says_who_moves_the_arm(graph, robot):
     graph.run(motion_goal(robot))
     graph.wait_for_ticks(20)
     owners = graph.owners
-    assert owners[0].source == 'hold' and not owners[0].moving
-    # a second message once the first reading told where the arm holds
-    holding = [owner for owner in owners if owner.source == 'hold' and owner.hold_positions]
-    np.testing.assert_allclose(holding[0].hold_positions,
-                               robot.configuration('navigation').positions, atol=1e-3)
+    # at start-up the law holds the resting arm at its estimate: no point of its own
+    assert [(owner.source, owner.moving, list(owner.hold_positions)) for owner in owners[:-2]] \
+        == [('hold', False, [])]
     moving, done = owners[-2], owners[-1]
     assert (moving.source, moving.moving) == ('follow_joint_trajectory', True)
     assert (done.source, done.moving) == ('follow_joint_trajectory', False)

@@ -104,7 +104,6 @@ class TrajectoryInterface:
         self._current_reference = current_reference
         self._reject = reject
         self._owner_revision = -1
-        self._hold_announced = False     # the law's hold is known from the first tick on
         self._state_period = 0.0 if values.state_publish_rate == 0.0 \
             else 1.0 / values.state_publish_rate
         self._next_state_time = -np.inf
@@ -256,8 +255,7 @@ class TrajectoryInterface:
             outcomes = follower.judge(time, output.reference, output.q_hat, output.qd_hat)
             if outcomes:
                 self.finish(outcomes)
-        if follower.revision != self._owner_revision or not self._hold_announced:
-            self._hold_announced = True
+        if follower.revision != self._owner_revision:
             self.publish_owner()
         if time >= self._next_state_time:
             self._next_state_time = time + self._state_period - 1e-9
@@ -283,12 +281,12 @@ class TrajectoryInterface:
 
     # -- outputs ---------------------------------------------------------------------------
     def publish_owner(self) -> None:
+        """The owner on reference_owner. hold_positions is empty while the control law holds
+        the resting arm at its estimate (before any trajectory): no point of the
+        controller's own, and a planner starts from the configuration it knows instead."""
         owner = self.follower.owner()
         self._owner_revision = self.follower.revision
         positions = owner.hold_positions
-        if positions is None:
-            current = self._current_reference(self._now_ns() * 1e-9)
-            positions = None if current is None else current.positions
         msg = ControllerReference(source=owner.source, joint_names=list(self.joint_names),
                                   hold_positions=[] if positions is None else positions.tolist(),
                                   moving=owner.moving)
