@@ -77,11 +77,56 @@ def test_realtime_a_cancelled_motion_then_stowage_from_where_it_stopped(nudged):
         cancel_half_way_then_stow(arm, nudged)
 
 
+INITIAL = tuple(np.radians([25.0, 40.0, 30.0, -15.0]))   # no named configuration
+
+
+@pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
+def test_from_initial_positions_a_goal_to_stowage_succeeds(robot, mode):
+    with ArmCommander(robot, GraphOptions(mode=mode, start=INITIAL, seed=5)) as arm:
+        result = arm.run(lambda: arm.move_to_configuration('stowage'), 300.0)
+        assert result.success, result.message
+        first = np.array(arm.log.reference_by_stamp[min(arm.log.reference_by_stamp)])
+        metrics = arm.tracking_metrics(robot.configuration('stowage').positions)
+    np.testing.assert_allclose(first, INITIAL, atol=math.radians(0.1))   # held where it was
+    assert all(abs(joint.final_error_deg) < 0.01 for joint in metrics.joints)
+    if mode == 'lockstep':
+        assert within_bounds(metrics), metrics
+
+
+def test_after_a_watchdog_brake_and_a_restarted_controller_stowage_succeeds(nudged,
+                                                                           tmp_path):
+    """Realtime, the controller its own process: killed mid-motion, the plant's watchdog
+    brakes the arm; the planner gives the motion up; a restarted controller holds the arm
+    where it braked, and a goal to stowage starts from there."""
+    options = GraphOptions(mode='realtime', start='stowage', seed=6,
+                           processes=frozenset({'controller'}),
+                           node_overrides={'planner': {'settle_timeout': 1.0}})
+    with ArmCommander(nudged, options, log_dir=tmp_path) as arm:
+        arm.wait_until_ready()
+        arm.move_to_configuration(NUDGE, duration_scale=3.0)          # 12 s
+        plant = arm.nodes['plant']
+        assert arm.spin_until(lambda: plant.plant.positions[0] > math.radians(1.5), 60.0)
+        arm.stop_node('controller', kill=True)
+        assert arm.spin_until(lambda: plant.braking, 30.0)
+        braked = plant.plant.positions.copy()
+        result = arm.wait_for_result(120.0)
+        assert not result.success and 'did not settle' in result.message
+        arm.start_node('controller')
+        assert arm.spin_until(lambda: not plant.braking, 60.0), arm.process_output('controller')
+        result = arm.run(lambda: arm.move_to_configuration('stowage'), 300.0)
+        assert result.success, result.message
+        final = np.array(arm.log.true_by_stamp[max(arm.log.true_by_stamp)][0])
+    assert 0.0 < braked[0] < nudged.configuration(NUDGE).positions[0]
+    np.testing.assert_allclose(final, nudged.configuration('stowage').positions,
+                               atol=math.radians(0.01))
+
+
 @pytest.mark.parametrize('run', [
-    GoalRun(start='stowage', kind='joints', target=tuple(np.radians([30.0, 20.0, 40.0, -10.0]))),
+    GoalRun(start=tuple(np.radians([20.0, 30.0, 40.0, -10.0])), kind='joints',
+            target=tuple(np.radians([-30.0, 10.0, 60.0, -20.0]))),
     GoalRun(start='stowage', kind='pose', target=(0.45, 0.3, 0.1), pitch=math.radians(-36.0)),
     GoalRun(start='navigation', kind='pose', target=(0.3, -0.35, 0.05)),
-], ids=['stowage_to_joints', 'stowage_to_pose', 'navigation_to_free_pitch_pose'])
+], ids=['from_joints_to_joints', 'stowage_to_pose', 'navigation_to_free_pitch_pose'])
 def test_kapvik_sim_goals_track_and_reach(robot, run):
     result = run_goal(robot, run, SimOptions(seed=3))
     assert result.success, result.message

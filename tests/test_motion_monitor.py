@@ -75,10 +75,42 @@ def test_no_rest_says_why(robot: RobotDescription) -> None:
 
     rest = filled(robot, 'stowage', [0.0, 0.2, 0.0, 0.0]).rest(
         300 * MS, rest_window=0.25, tolerance=0.01)
-    assert rest.configuration is None and rest.mean is not None
-    assert rest.reason == ("the arm is not at rest at a named configuration: the nearest, "
-                           "'stowage', is 0.2 rad away on shoulder_joint (at_rest_tolerance "
-                           "0.01 rad)")
+    assert rest.configuration is None and rest.mean is not None and rest.positions is None
+    assert rest.reason == ('the arm rests outside the joint limits: shoulder_joint at 101.5 '
+                           'deg (limits [-90, 90] deg)')
+    moving = filled(robot, 'navigation')
+    moving.add_reading(295 * MS, positions(robot, 'navigation') + [0.0, 0.0, 0.05, 0.0],
+                       WINDOW)
+    rest = moving.rest(300 * MS, rest_window=0.25, tolerance=0.01)
+    assert rest.positions is None and rest.reason.startswith('the arm is not at rest: its '
+                                                             'readings of the last 0.25 s')
+    assert 'elbow_joint' in rest.reason
+
+
+def test_an_arm_at_rest_away_from_every_configuration_rests_at_its_mean(
+        robot: RobotDescription) -> None:
+    offset = np.array([0.1, -0.2, 0.05, 0.0])
+    rest = filled(robot, 'navigation', offset).rest(300 * MS, rest_window=0.25, tolerance=0.01)
+    assert rest.configuration is None and rest.reason == ''
+    np.testing.assert_allclose(rest.positions, positions(robot, 'navigation') + offset)
+    # a joint at its limit, half its readings beyond it: the pose is clipped to the limit
+    at_limit = filled(robot, 'stowage', [0.5, 3e-4, 0.3, 0.0]).rest(
+        300 * MS, rest_window=0.25, tolerance=5e-4)
+    assert at_limit.positions is not None
+    assert at_limit.positions[1] == robot.upper_limits[1]
+
+
+def test_the_pose_the_controller_holds_is_where_the_arm_rests(robot: RobotDescription
+                                                             ) -> None:
+    held = positions(robot, 'navigation') + [0.0, 0.0, 0.004, 0.0]
+    monitor = filled(robot, 'navigation')
+    rest = monitor.rest(300 * MS, rest_window=0.25, tolerance=0.01, held=held)
+    assert rest.configuration is None and rest.positions is held
+    rest = monitor.rest(300 * MS, rest_window=0.25, tolerance=0.001, held=held)
+    assert rest.positions is None and 'where the controller holds it' in rest.reason
+    exact = monitor.rest(300 * MS, rest_window=0.25, tolerance=0.01,
+                         held=positions(robot, 'navigation'))
+    assert exact.configuration == 'navigation'
 
 
 def test_progress_and_preemption() -> None:

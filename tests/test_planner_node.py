@@ -224,7 +224,7 @@ def test_a_request_while_moving_is_rejected_with_the_reason(rig: Rig) -> None:
     assert rig.list().configurations
 
 
-def test_requests_need_a_measurement_and_a_resting_named_configuration(
+def test_requests_need_a_measurement_and_an_arm_at_rest_within_the_limits(
         rig: Rig, robot: RobotDescription) -> None:
     rig.encoder.positions = None
     response = rig.move('navigation')
@@ -234,9 +234,21 @@ def test_requests_need_a_measurement_and_a_resting_named_configuration(
     assert spin_until(rig.executor, lambda: rig.planner._arm.latest is not None, 10.0)
     response = rig.move('navigation')
     assert not response.accepted
-    assert "not at rest at a named configuration: the nearest, 'stowage'" in response.message
-    assert 'shoulder_joint' in response.message
+    assert 'the arm rests outside the joint limits: shoulder_joint' in response.message
     assert rig.list().current_configuration == ''
+
+
+def test_an_arm_at_rest_away_from_every_configuration_moves_from_where_it_rests(
+        rig: Rig, robot: RobotDescription) -> None:
+    resting = np.array(robot.configuration('navigation').positions) + [0.2, -0.1, 0.1, 0.0]
+    rig.encoder.positions = resting
+    assert spin_until(rig.executor, lambda: rig.planner._arm.latest is not None
+                      and np.allclose(rig.planner._arm.latest, resting), 10.0)
+    rig.advance_to(rig.now() + 0.5)   # a rest window of these readings
+    response = rig.move('navigation')
+    assert response.accepted, response.message
+    assert 'rest -> navigation via direct route' in response.message
+    np.testing.assert_allclose(response.trajectory.points[0].positions, resting, atol=1e-12)
 
 
 def test_preempt_finishes_the_segment_then_goes_to_the_new_goal(

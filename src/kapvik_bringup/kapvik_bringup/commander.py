@@ -68,7 +68,7 @@ RECORDED_LOOP_TOPICS = ('/plant/joint_states', '/joint_states', '/effort_command
                         '/controller/state', '/plant/status')
 GRAPH_TIMEOUT = 60.0          # wall s for the graph to come up, a server to answer
 PROCESS_STOP_TIMEOUT = 10.0   # wall s for a node process to end after SIGINT
-REALTIME_READY_TICKS = 50     # realtime: ticks seen before the first goal
+REALTIME_READY_TICKS = 50     # realtime: controller ticks seen before the first goal
 
 
 class CommanderError(RuntimeError):
@@ -457,7 +457,9 @@ class ArmCommander:
         """The planner has seen the arm at rest (at configuration, if given); launched, after
         REALTIME_READY_TICKS ticks of the loop."""
         status = self.planner_status
-        if status is None or (self.launch and self.log.ticks < REALTIME_READY_TICKS):
+        # the controller has answered that many ticks: up, and following /planned_trajectory
+        if status is None or (self.launch and len(self.log.reference_by_stamp)
+                              < REALTIME_READY_TICKS):
             return False
         return status.state == status.IDLE and status.at_rest \
             and configuration in (None, status.current_configuration)

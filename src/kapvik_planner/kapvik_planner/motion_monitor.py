@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import collections
 from dataclasses import dataclass
+import math
 
 import numpy as np
 import numpy.typing as npt
@@ -108,7 +109,9 @@ class MotionMonitor:
              held: FloatArray | None = None) -> Rest:
         """Where the arm rests (now: node clock time, ns). held: the pose the controller
         holds (rad), when known: the arm rests there if every reading of the window is within
-        tolerance of it; unknown: at the named configuration every reading is that near."""
+        tolerance of it. Unknown (a controller that holds its own estimate, before any
+        trajectory): at the named configuration every reading is that near, else at the mean
+        of the readings (within the joint limits) if every one is that near it."""
         if not self.readings:
             return Rest(None, f'no joint state received on {self.topic} yet', None)
         age = (now - self.readings[-1][0]) / NANOSECONDS
@@ -122,15 +125,27 @@ class MotionMonitor:
         distances = {config.name: np.abs(readings - np.asarray(config.positions)).max(axis=0)
                      for config in self.robot.configurations}
         nearest = min(distances, key=lambda name: float(distances[name].max()))
-        worst_joint = int(np.argmax(distances[nearest]))
-        gap = float(distances[nearest][worst_joint])
-        if gap <= tolerance:
+        if float(distances[nearest].max()) <= tolerance:
             return Rest(nearest, '', mean,
                         np.array(self.robot.configuration(nearest).positions))
-        return Rest(None, f'the arm is not at rest at a named configuration: the nearest, '
-                          f'{nearest!r}, is {gap:.4g} rad away on '
-                          f'{self.robot.joint_names[worst_joint]} (at_rest_tolerance '
-                          f'{tolerance:g} rad)', mean)
+        # no pose held and no named configuration: the arm rests where its readings stay
+        spread = np.abs(readings - mean).max(axis=0)
+        worst = int(np.argmax(spread))
+        if spread[worst] > tolerance:
+            return Rest(None, f'the arm is not at rest: its readings of the last '
+                              f'{rest_window:g} s spread {spread[worst]:.4g} rad from their '
+                              f'mean on {self.robot.joint_names[worst]} (at_rest_tolerance '
+                              f'{tolerance:g} rad)', mean)
+        robot = self.robot
+        beyond = np.maximum(robot.lower_limits - mean, mean - robot.upper_limits)
+        worst = int(np.argmax(beyond))
+        if beyond[worst] > tolerance:
+            return Rest(None, f'the arm rests outside the joint limits: '
+                              f'{robot.joint_names[worst]} at {math.degrees(mean[worst]):.4g} '
+                              f'deg (limits [{math.degrees(robot.lower_limits[worst]):.4g}, '
+                              f'{math.degrees(robot.upper_limits[worst]):.4g}] deg)', mean)
+        # a joint at its limit: noise puts half the readings beyond it
+        return Rest(None, '', mean, np.clip(mean, robot.lower_limits, robot.upper_limits))
 
     def _rest_at(self, readings: FloatArray, mean: FloatArray, held: FloatArray,
                  tolerance: float) -> Rest:

@@ -257,9 +257,11 @@ class PlannerNode(Node):
                               self._rest_window_ns)
 
     def _on_reference_owner(self, message: ControllerReference) -> None:
-        """The controller says who moves the arm and where it holds it."""
+        """The controller says who moves the arm and where it holds it (no pose: it holds its
+        own estimate, as a controller does before its first trajectory, after a restart)."""
         if not message.hold_positions:
-            return    # it has no reading yet: nothing held
+            self._held = None
+            return
         try:
             held = read_joint_vector(message, 'hold_positions', self._robot.joint_names,
                                      names_field='joint_names')
@@ -680,8 +682,10 @@ class PlannerNode(Node):
         if motion is None:
             return
         self._motion = None
-        if not outcome.message.startswith('preempted'):   # the controller holds the end
-            self._held = np.array(motion.goal_positions)
+        # settled (or stopped) where the motion ended: the controller holds its end; else
+        # where is unknown until the controller says
+        self._held = np.array(motion.goal_positions) if outcome.success or motion.stopping \
+            else None
         if outcome.success:
             self.get_logger().info(outcome.message)
         else:
