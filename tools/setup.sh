@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # One-command set-up of the Kapvik arm stack on a machine without ROS:
 #   1. a virtual environment (.venv) with the pinned ROS 2 Jazzy wheels and tools;
-#   2. control_msgs (the Jazzy definitions) and kapvik_interfaces built with rosidl
+#   2. control_msgs and tf2_msgs (the Jazzy definitions) and kapvik_interfaces built with rosidl
 #      (CMake) and installed into that venv prefix;
 #   3. every ament_python package under src/ installed into the venv (editable).
 # Each step runs only when its inputs changed (hash stamps in .venv/.kapvik/), so a second
@@ -71,7 +71,7 @@ if ! up_to_date requirements "$requirements_hash"; then
   "$venv/bin/python" "$root/tools/fix_ros_cmake_exports.py"
   echo "$requirements_hash" > "$stamps/requirements"
   # new wheels: rebuild the interfaces against them
-  rm -f "$stamps/control_msgs" "$stamps/kapvik_interfaces"
+  rm -f "$stamps/control_msgs" "$stamps/tf2_msgs" "$stamps/kapvik_interfaces"
 fi
 
 build_interfaces() {  # build_interfaces PACKAGE: rosidl (CMake) into the venv prefix
@@ -90,8 +90,8 @@ build_interfaces() {  # build_interfaces PACKAGE: rosidl (CMake) into the venv p
   fi
 }
 
-# control_msgs: the Jazzy definitions (src/control_msgs/README.md), then our own types.
-for package in control_msgs kapvik_interfaces; do
+# control_msgs and tf2_msgs: the Jazzy definitions (their README.md), then our own types.
+for package in control_msgs tf2_msgs kapvik_interfaces; do
   interfaces_hash=$(hash_of "src/$package" tools/fix_ros_cmake_exports.py)
   if ! up_to_date "$package" "$interfaces_hash"; then
     build_interfaces "$package"

@@ -10,11 +10,14 @@
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>kapvik_common</exec_depend>
   <exec_depend>kapvik_description</exec_depend>
+  <exec_depend>kapvik_encoder_sim</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>kapvik_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>pinocchio</exec_depend>

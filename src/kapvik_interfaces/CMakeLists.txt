@@ -19,6 +19,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/ListConfigurations.srv"
   "srv/RunSimulation.srv"
   "srv/SetPayload.srv"
+  "srv/SetAttitude.srv"
   "srv/MoveToJoints.srv"
   "srv/MoveToPose.srv"
   "srv/RunMission.srv"

@@ -81,6 +81,12 @@ class GraphOptions:
     payload_mass: float | None = None    # kg the plant's tool carries from the start
     sample_mass: float | None = None     # kg a mission's attach puts in the scoop
     publish_loads: bool = False          # the plant's /plant/power and /arm/base_wrench
+    # the rover's attitude on its slope, rad (REP 103 roll about x, then pitch about y)
+    rover_roll: float = 0.0
+    rover_pitch: float = 0.0
+    gravity_source: str | None = None    # the controller's and planner's: 'imu' or 'level'
+    timing: str | None = None            # the planner's: 'lspb' or 'time_optimal'
+    torque_margin: float | None = None   # the planner's time_optimal torque reserve
     # realtime: SCHED_FIFO priority of the loop nodes (and of the commander); 0: none
     realtime_priority: int = 0
     # ROS 2 params files for the nodes; the run's own parameters win over them
@@ -121,7 +127,9 @@ def _plant(options: GraphOptions) -> dict[str, Any]:
     parameters: dict[str, Any] = {
         'mode': options.mode, 'start_on_request': options.lockstep,
         'mass_scale': options.mass_scale, 'friction_scale': options.friction_scale,
-        'publish_loads': options.publish_loads}
+        'publish_loads': options.publish_loads, 'imu_seed': options.seed}
+    if options.rover_roll or options.rover_pitch:
+        parameters.update(rover_roll=options.rover_roll, rover_pitch=options.rover_pitch)
     if isinstance(options.start, str):
         parameters['initial_configuration'] = options.start
     else:
@@ -139,12 +147,14 @@ def _encoder(options: GraphOptions) -> dict[str, Any]:
 
 
 def _controller(options: GraphOptions) -> dict[str, Any]:
-    return {'mode': options.mode, **_given(kp=options.kp, kv=options.kv)}
+    return {'mode': options.mode,
+            **_given(kp=options.kp, kv=options.kv, gravity_source=options.gravity_source)}
 
 
 def _planner(options: GraphOptions) -> dict[str, Any]:
     return {**({'start_delay': LOCKSTEP_START_DELAY} if options.lockstep else {}),
-            **_given(sample_mass=options.sample_mass)}
+            **_given(sample_mass=options.sample_mass, gravity_source=options.gravity_source,
+                     timing=options.timing, torque_margin=options.torque_margin)}
 
 
 def _recorder(options: GraphOptions) -> dict[str, Any]:

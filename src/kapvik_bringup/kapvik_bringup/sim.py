@@ -57,6 +57,12 @@ class SimOptions:
     foxglove_port: int | None = None     # serve the graph to Foxglove on this port (0: any)
     # the plant's /plant/power and /arm/base_wrench every period (always for missions)
     publish_loads: bool = False
+    # the rover on a slope: roll and pitch, rad (kapvik_description.attitude)
+    rover_roll: float = 0.0
+    rover_pitch: float = 0.0
+    gravity_source: str | None = None    # the controller's and planner's (None: 'imu')
+    timing: str | None = None            # the planner's (None: 'lspb')
+    torque_margin: float | None = None   # the planner's time_optimal reserve (None: its own)
     timeout: float = 900.0               # wall s for one scenario
     progress: Callable[[str], None] | None = None
 
@@ -74,6 +80,9 @@ class SimOptions:
             payload_mass=None if mission else self.sample_mass,
             sample_mass=self.sample_mass if mission else None,
             publish_loads=self.publish_loads or mission,
+            rover_roll=self.rover_roll, rover_pitch=self.rover_pitch,
+            gravity_source=self.gravity_source, timing=self.timing,
+            torque_margin=self.torque_margin,
             realtime_priority=self.realtime_priority, params_files=self.params_files,
             run_parameters=None if self.bag is None
             else run_parameters(robot, self, mission=mission))
@@ -113,6 +122,11 @@ def run_parameters(robot: RobotDescription, options: SimOptions, *, mission: boo
                    ) -> dict[str, Any]:
     """What a run was made with (`kapvik sim --json`, the bag's /sim/run_parameters):
     the described values where the options leave them."""
+    from kapvik_planner.planner_parameters import PLANNER_PARAMETERS
+
+    def planner(name: str, value: Any) -> Any:
+        return PLANNER_PARAMETERS[name].default if value is None else value
+
     mismatch = options.mismatch or ModelMismatch.nominal(robot.dof)
     return {'mode': options.mode, 'seed': options.seed, 'mass_scale': options.mass_scale,
             'friction_scale': options.friction_scale,
@@ -121,7 +135,11 @@ def run_parameters(robot: RobotDescription, options: SimOptions, *, mission: boo
             'encoder_noise_deg': math.degrees(robot.encoder_noise_stddev)
             if options.encoder_noise_deg is None else options.encoder_noise_deg,
             'sample_mass': sample_mass(robot, options, mission=mission),
-            'mismatch': mismatch.as_dict(robot.joint_names)}
+            'mismatch': mismatch.as_dict(robot.joint_names),
+            'rover_roll': options.rover_roll, 'rover_pitch': options.rover_pitch,
+            'gravity_source': planner('gravity_source', options.gravity_source),
+            'timing': planner('timing', options.timing),
+            'torque_margin': planner('torque_margin', options.torque_margin)}
 
 
 def sample_mass(robot: RobotDescription, options: SimOptions, *, mission: bool) -> float:

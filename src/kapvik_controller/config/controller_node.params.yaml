@@ -50,6 +50,15 @@ controller_node:
     # the model includes the payload the plant publishes on /plant/payload (false: the controller's
     #   model is the empty arm; the payload is a disturbance) (bool, read-only)
     payload_feedforward: false
+    # where the model's gravity comes from: 'imu': the rover's attitude levelled from /rover/imu
+    #   (sensor_msgs/Imu); 'level': the description's level deck (on a slope, a model mismatch)
+    #   (string, one of 'imu', 'level', read-only)
+    gravity_source: 'imu'
+    # IMU readings averaged for the attitude (integer, [1, 100000], read-only)
+    imu_window: 100
+    # the model is rebuilt when the estimated vertical turns by more than this (deg) from the
+    #   model's (double, [0, 10], read-only)
+    attitude_threshold_deg: 0.1
     # realtime: SCHED_FIFO priority of the process threads (ros2_control: 50); where not permitted,
     #   one warning and the default scheduler; 0: off (integer, [0, 99], read-only)
     realtime_priority: 0

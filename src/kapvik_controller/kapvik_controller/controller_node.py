@@ -16,6 +16,11 @@ Subscribed topics:
   /plant/payload (kapvik_interfaces/Payload, latched), with `payload_feedforward` only: the
     model includes what the tool carries. Without it the payload is a disturbance the
     estimator and the feedback absorb.
+  /rover/imu (sensor_msgs/Imu), with `gravity_source` 'imu' (default): the rover's attitude,
+    levelled from the mean specific force of the last `imu_window` readings
+    (kapvik_dynamics.attitude_estimator); the model's gravity turns with it whenever it has
+    turned by more than `attitude_threshold_deg`. With 'level' the model keeps the
+    description's level deck: on a slope, a model mismatch like any other.
 Published topics:
   /effort_command (sensor_msgs/JointState): names + effort (N m), header stamp = the stamp
     of the reading it answers (reliable, volatile, depth 10).
@@ -51,7 +56,7 @@ import numpy as np
 import numpy.typing as npt
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import Imu, JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from kapvik_common import intra_process
@@ -70,8 +75,9 @@ from kapvik_controller.controller_parameters import (
 )
 from kapvik_controller.estimator import JointStateEstimator
 from kapvik_controller.reference import InterpolatedTrajectory, Reference
-from kapvik_description import load_description
+from kapvik_description import Attitude, load_description
 from kapvik_description.model import Payload
+from kapvik_dynamics.attitude_estimator import AttitudeEstimator
 from kapvik_dynamics.dynamics import ArmDynamics
 from kapvik_interfaces.msg import ControllerState
 from kapvik_interfaces.msg import Payload as PayloadMsg
@@ -138,6 +144,12 @@ class ControllerNode(Node):
             self.timer = self.create_timer(1.0 / self.rate, self.on_timer)
         if values.payload_feedforward:
             self.create_subscription(PayloadMsg, 'plant/payload', self.on_payload, LATCHED_QOS)
+        self.model_robot = robot            # the description with the attitude the IMU gives
+        self.model_payload: Payload | None = None
+        if values.gravity_source == 'imu':
+            self.attitude = AttitudeEstimator(values.imu_window,
+                                              math.radians(values.attitude_threshold_deg))
+            intra_process.create_subscription(self, Imu, 'rover/imu', self.on_imu, LOOP_QOS)
         self.get_logger().info(
             f'{self.mode} computed torque at {self.rate:g} Hz: kp {kp:g}, kv {kv:g}, '
             f'friction compensation {"on" if friction else "off"}, model masses '
@@ -154,13 +166,36 @@ class ControllerNode(Node):
                               inertia_diagonal=(inertia[0], inertia[1], inertia[2]),
                               source='/plant/payload')
         try:
-            dynamics = ArmDynamics(self.robot.with_payload(payload), mass_scale=self.mass_scale)
+            dynamics = ArmDynamics(self.model_robot.with_payload(payload),
+                                   mass_scale=self.mass_scale)
         except ValueError as error:
             self.get_logger().error(f'ignoring /plant/payload: {error}')
             return
         self.controller.set_dynamics(dynamics)
+        self.model_payload = payload
         self.get_logger().info('model payload: ' + (f'{payload.name} ({payload.mass:.4g} kg)'
                                                     if payload else 'none'))
+
+    def on_imu(self, msg: Imu) -> None:
+        """gravity_source 'imu': the model's gravity follows the rover's levelled attitude."""
+        force = msg.linear_acceleration
+        try:
+            attitude = self.attitude.add((force.x, force.y, force.z))
+        except ValueError as error:
+            self.get_logger().warning(f'ignoring /rover/imu: {error}',
+                                      throttle_duration_sec=LOG_THROTTLE)
+            return
+        if attitude is not None:
+            self.use_attitude(attitude)
+
+    def use_attitude(self, attitude: Attitude) -> None:
+        """The model's gravity from this attitude on (the payload it knows is kept)."""
+        self.model_robot = self.robot.with_attitude(attitude)
+        self.controller.set_dynamics(ArmDynamics(
+            self.model_robot.with_payload(self.model_payload), mass_scale=self.mass_scale))
+        self.get_logger().info(
+            f'model attitude: roll {math.degrees(attitude.roll):.3f} deg, pitch '
+            f'{math.degrees(attitude.pitch):.3f} deg (from /rover/imu)')
 
     # -- parameters ------------------------------------------------------------------------
     def _apply_parameters(self, parameters: list[Parameter]) -> None:

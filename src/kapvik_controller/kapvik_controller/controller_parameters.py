@@ -14,6 +14,7 @@ from kapvik_controller.control_law import (
     DEFAULT_FRICTION_SMOOTHING_VELOCITY,
     DEFAULT_HOLD_DEADBAND,
 )
+from kapvik_dynamics.attitude_estimator import GRAVITY_PARAMETERS
 
 CONTROLLER_PARAMETERS = NodeParameters('controller_node', 'kapvik_controller', (
     ParameterSpec('mode', 'string', 'lockstep',
@@ -69,6 +70,7 @@ CONTROLLER_PARAMETERS = NodeParameters('controller_node', 'kapvik_controller', (
     ParameterSpec('payload_feedforward', 'bool', False,
                   "the model includes the payload the plant publishes on /plant/payload (false: "
                   "the controller's model is the empty arm; the payload is a disturbance)"),
+    *GRAVITY_PARAMETERS,
     *REALTIME_PARAMETERS,
 ))
 
@@ -96,6 +98,9 @@ class ControllerValues(RealtimeValues):
     friction_smoothing_velocity: float
     hold_deadband_deg: float
     payload_feedforward: bool
+    gravity_source: str
+    imu_window: int
+    attitude_threshold_deg: float
 
 
 # The estimator's keyword for each estimator parameter.

@@ -237,6 +237,18 @@ plant:
   rate: 1000.0                # Hz, integration step of the simulated arm
   source: "assumed: 10 steps per control period"
 
+# The rover's inertial measurement unit, at rest on the deck: the plant publishes its readings
+# (/rover/imu), and the controller and the planner level the arm's gravity from them. Each
+# sample's white noise is the density times sqrt(rate / 2) (the band up to the output rate's
+# Nyquist frequency); each bias is one constant draw per run of this standard deviation, per axis.
+imu:
+  frame: base_link            # the rover's base frame (REP 105); its axes are arm_base's
+  accelerometer_noise_density: 2.256e-4   # m/s^2/sqrt(Hz): 23 ug/sqrt(Hz) x 9.80665 m/s^2
+  accelerometer_bias: 1.275e-4            # m/s^2: 13 ug
+  gyro_noise_density_deg: 0.008           # deg/s/sqrt(Hz)
+  gyro_bias_deg: 2.222e-3                 # deg/s: 8 deg/h
+  source: "Analog Devices ADIS16470 (an industrial MEMS IMU, the class a small rover carries), data sheet Rev. C: rate noise density 0.008 deg/s/sqrt(Hz) rms, in-run bias stability 8 deg/h (gyroscope) and 13 ug (accelerometer), accelerometer noise density 23 ug/sqrt(Hz) rms (f = 10 Hz to 40 Hz, no filtering); the in-run bias stability taken as the bias of a run (the factory calibration removes the turn-on bias); frame: the IMU at the rover's base frame, axes aligned with the arm base bolted to the deck (assumed)"
+
 # The arm's surroundings, in arm_base (m; z up, x forward): what `kapvik animate` draws and
 # what a planner's clearance check tests against (brief sec. 8). Boxes are axis-aligned.
 scene:

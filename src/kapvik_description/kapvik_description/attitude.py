@@ -49,6 +49,25 @@ class Attitude:
     def from_degrees(cls, roll: float, pitch: float) -> Attitude:
         return cls(math.radians(roll), math.radians(pitch))
 
+    @classmethod
+    def from_slope(cls, slope: float, heading: float) -> Attitude:
+        """The rover on a slope of `slope` rad whose downhill direction is `heading` rad
+        around it (REP 103: from its x axis, forward, towards its y axis, left; 0: nose
+        downhill, pi/2: left side downhill). Gravity in arm_base is then
+        g (sin(slope) cos(heading), sin(slope) sin(heading), -cos(slope)):
+        pitch = asin(sin(slope) cos(heading)), roll = atan2(-sin(slope) sin(heading),
+        cos(slope))."""
+        for name, value in (('slope', slope), ('heading', heading)):
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) \
+                    or not math.isfinite(value):
+                raise ValueError(f'{name} must be a finite number of radians, got {value!r}')
+        if not 0.0 <= slope < 0.5 * math.pi:
+            raise ValueError(f'slope must be in [0, pi/2) rad, got {slope!r}')
+        sin_slope = math.sin(slope)
+        pitch = math.asin(max(-1.0, min(1.0, sin_slope * math.cos(heading))))
+        roll = math.atan2(-sin_slope * math.sin(heading), math.cos(slope))
+        return cls(roll + 0.0, pitch + 0.0)
+
     @property
     def level(self) -> bool:
         return self.roll == 0.0 and self.pitch == 0.0
@@ -66,6 +85,22 @@ class Attitude:
         cos_pitch = math.cos(self.pitch)
         return read_only_array([-math.sin(self.pitch), cos_pitch * math.sin(self.roll),
                                 cos_pitch * math.cos(self.roll)])
+
+    @property
+    def quaternion(self) -> tuple[float, float, float, float]:
+        """(x, y, z, w) of the rover's orientation in the world at yaw 0: R = Ry(pitch) Rx(roll),
+        the product q_y(pitch) q_x(roll) of the half-angle sines and cosines."""
+        sin_roll, cos_roll = math.sin(0.5 * self.roll), math.cos(0.5 * self.roll)
+        sin_pitch, cos_pitch = math.sin(0.5 * self.pitch), math.cos(0.5 * self.pitch)
+        return (cos_pitch * sin_roll + 0.0, sin_pitch * cos_roll + 0.0,
+                -sin_pitch * sin_roll + 0.0, cos_pitch * cos_roll)
+
+    def angle_to(self, other: Attitude) -> float:
+        """The angle between the two attitudes' verticals, rad: how far the gravity of one
+        turns from the other's."""
+        # atan2 of the sine and the cosine: exact near 0, where acos of the cosine is not
+        sine = float(np.linalg.norm(np.cross(self.up, other.up)))
+        return math.atan2(sine, float(np.dot(self.up, other.up)))
 
 
 LEVEL = Attitude()

@@ -259,6 +259,18 @@ class ClearanceSettings:
 
 
 @dataclass(frozen=True)
+class ImuSpec:
+    """The rover's IMU: its frame and noise (white noise densities, a constant bias per run)."""
+
+    frame: str                            # the rover's base frame, axes as the arm base's
+    accelerometer_noise_density: float    # m/s^2/sqrt(Hz)
+    accelerometer_bias: float             # m/s^2, standard deviation of a run's bias per axis
+    gyro_noise_density: float             # rad/s/sqrt(Hz)
+    gyro_bias: float                      # rad/s, standard deviation of a run's bias per axis
+    source: str
+
+
+@dataclass(frozen=True)
 class RobotDescription:
     """The whole robot, immutable. Derived arrays are read-only and cached."""
 
@@ -284,6 +296,7 @@ class RobotDescription:
     payload: Payload | None = None     # carried by the tool now (mass_model adds it); None: empty
     clearance: ClearanceSettings | None = None
     attitude: Attitude = LEVEL         # the rover's roll and pitch: turns gravity in the base
+    imu: ImuSpec | None = None         # None when the file has no `imu` record
 
     # -- lookups -------------------------------------------------------------------------
     @property
@@ -587,6 +600,7 @@ class _Reader:
             missions=self.missions(names),
             routes=routes,
             clearance=self.clearance(),
+            imu=self.imu(),
         )
 
     def planning_defaults(self, dof: int) -> PlanningDefaults:
@@ -790,6 +804,22 @@ class _Reader:
                 start=start, legs=tuple(legs), source=self.text(record, 'source',
                                                                 f'{field}.source')))
         return tuple(result)
+
+    def imu(self) -> ImuSpec | None:
+        record = self.document.get('imu')
+        if record is None:
+            return None
+
+        def density(key: str) -> float:
+            return self.number(record, key, f'imu.{key}', non_negative=True)
+
+        return ImuSpec(
+            frame=self.text(record, 'frame', 'imu.frame'),
+            accelerometer_noise_density=density('accelerometer_noise_density'),
+            accelerometer_bias=density('accelerometer_bias'),
+            gyro_noise_density=math.radians(density('gyro_noise_density_deg')),
+            gyro_bias=math.radians(density('gyro_bias_deg')),
+            source=self.text(record, 'source', 'imu.source'))
 
     def clearance(self) -> ClearanceSettings | None:
         record = self.document.get('clearance')

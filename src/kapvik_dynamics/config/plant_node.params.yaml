@@ -49,6 +49,17 @@ plant_node:
     status_period: 0.1
     # gravity (m/s^2) (double, [0, 20], read-only, from the description: `gravity.acceleration`)
     gravity: 3.71
+    # the rover's roll on its slope (rad, REP 103: about its x axis, right side down positive):
+    #   turns gravity in arm_base; /plant/set_attitude changes it (double, [-1, 1], read-only)
+    rover_roll: 0.0
+    # the rover's pitch (rad, about its y axis after the roll, nose down positive) (double, [-1,
+    #   1], read-only)
+    rover_pitch: 0.0
+    # rate of the rover's IMU on /rover/imu (Hz): at the first tick at or after each 1 / imu_rate,
+    #   at most one per control period; 0: no IMU (double, [0, 1000], read-only)
+    imu_rate: 100.0
+    # seed of the IMU's noise and biases (integer, [0, 2147483647], read-only)
+    imu_seed: 1
     # kg of the described sample the tool carries from the start, as in the scoop (the sample's
     #   centre of mass, inertia in proportion to the mass); 0: empty; /plant/set_payload changes it
     #   (double, [0, 5], read-only)

@@ -16,11 +16,24 @@ Published topics:
   /arm/base_wrench (geometry_msgs/WrenchStamped, frame arm_base): the force and moment the
     arm exerts on the rover deck (Newton-Euler base wrench, payload included, qdd the mean
     over the period), every control period (`publish_loads`).
+  /rover/imu (sensor_msgs/Imu, frame base_link): the rover's IMU at rest on its slope
+    (kapvik_encoder_sim.imu_model: the specific force -g with the noise and biases of the
+    description's `imu` record, no rotation, the orientation its accelerometer levels), at
+    `imu_rate`, published before the joint state of the same tick.
+  /tf_static (tf2_msgs/TFMessage, latched): world -> base_link (the rover's attitude) ->
+    arm_base (kapvik_dynamics.rover_messages), again whenever the attitude changes.
+  /rover/gravity (visualization_msgs/Marker, latched, frame arm_base): an arrow along the
+    gravity the dynamics use, for the live 3D view.
 Subscribed topics:
   /effort_command (sensor_msgs/JointState): joint torques (N m) in `effort`, with names.
 Services:
   /plant/set_payload (kapvik_interfaces/SetPayload): attach a payload to the tool or release
     it; the dynamics include it from the next step on.
+  /plant/set_attitude (kapvik_interfaces/SetAttitude): the rover settled at a new roll and
+    pitch (rad); the dynamics, the IMU and /tf_static take it from the next step on; the
+    answer holds the new gravity vector in arm_base.
+Slope (parameters `rover_roll`, `rover_pitch`): gravity turns in arm_base
+(kapvik_description.attitude); the terrain under the rover stays parallel to its deck.
 Services (lockstep only):
   /plant/start (std_srvs/Trigger): with `start_on_request`: start the clock (a runner first
     waits for its recorder to connect so that the bag holds every tick).
@@ -42,16 +55,19 @@ each publisher's node and gid in the log: rclpy's message info carries no publis
 from __future__ import annotations
 
 from collections.abc import Sequence
+import math
 import time
 from typing import Any
 
 from builtin_interfaces.msg import Time as TimeMsg
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import Vector3, WrenchStamped
 import numpy as np
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
+from tf2_msgs.msg import TFMessage
+from visualization_msgs.msg import Marker
 
 from kapvik_common import intra_process
 from kapvik_common.joint_state_io import JointStateMessages, read_joint_vector
@@ -60,16 +76,18 @@ from kapvik_common.parameters import declare_parameters
 from kapvik_common.qos import LATCHED_QOS, LOOP_QOS
 from kapvik_common.realtime import HEAP, IDLE_GARBAGE
 from kapvik_common.stamps import NANOSECONDS, nanoseconds, time_msg
-from kapvik_description import load_description
+from kapvik_description import Attitude, load_description
 from kapvik_description.model import Payload
 from kapvik_dynamics.dynamics import ArmDynamics
 from kapvik_dynamics.mismatch import ModelMismatch
 from kapvik_dynamics.plant import ArmPlant
 from kapvik_dynamics.plant_parameters import PLANT_PARAMETERS
 from kapvik_dynamics.power import EnergyMeter
+from kapvik_dynamics.rover_messages import RoverImu, gravity_marker, rover_frames
+from kapvik_encoder_sim.imu_model import ImuModel
 from kapvik_interfaces.msg import JointPower, PlantStatus
 from kapvik_interfaces.msg import Payload as PayloadMsg
-from kapvik_interfaces.srv import RunSimulation, SetPayload
+from kapvik_interfaces.srv import RunSimulation, SetAttitude, SetPayload
 
 GRAPH_CHECK_PERIOD = 0.1   # s between counts of the publishers of /effort_command
 
@@ -89,6 +107,7 @@ class PlantNode(Node):
         self.exclusive_command = values['exclusive_command']
         self.publish_loads = values['publish_loads']
         start_name, mismatch = self._build_plant(values)
+        self._build_imu(values)
 
         self.period_ns = round(self.control_period * NANOSECONDS)
         self.tick_ns = 0                 # simulated time of the current tick
@@ -108,6 +127,7 @@ class PlantNode(Node):
 
         self._create_interfaces()
         self.publish_payload(time_msg(0))
+        self.publish_rover(time_msg(0))
         if self.mode == 'lockstep':
             self._start_lockstep()
         else:
@@ -120,7 +140,8 @@ class PlantNode(Node):
             f'masses x{values["mass_scale"]:g}, friction x{values["friction_scale"]:g}'
             + ('' if mismatch.is_nominal else ', per-joint model mismatch')
             + ('' if self.payload is None
-               else f', carrying {self.payload.name} ({self.payload.mass:.4g} kg)'))
+               else f', carrying {self.payload.name} ({self.payload.mass:.4g} kg)')
+            + ('' if self.attitude.level else f', on a slope: {self._attitude_text()}'))
 
     def _build_plant(self, values: dict[str, Any]) -> tuple[str, ModelMismatch]:
         """The true arm (the description with the per-joint mismatch and the payload) and
@@ -138,7 +159,8 @@ class PlantNode(Node):
         else:
             start_name = 'initial_positions'
         mismatch = ModelMismatch.from_parameters(robot.dof, values)
-        self.true_robot = mismatch.apply(robot)
+        self.attitude = Attitude(values['rover_roll'], values['rover_pitch'])
+        self.true_robot = mismatch.apply(robot).with_attitude(self.attitude)
         self.model_scales = {'gravity': values['gravity'], 'mass_scale': values['mass_scale'],
                              'friction_scale': values['friction_scale']}
         self.payload: Payload | None = None
@@ -146,13 +168,36 @@ class PlantNode(Node):
             if robot.sample is None:
                 raise ValueError("payload_mass needs the description's `payload` record")
             self.payload = robot.sample.payload(values['payload_mass'])
-        dynamics = ArmDynamics(self.true_robot.with_payload(self.payload), **self.model_scales)
+        dynamics = self._true_dynamics(self.true_robot, self.payload)
         self.plant = ArmPlant(robot, dynamics, step=values['step'],
                               smooth_step=values['smooth_step'] or None,
                               initial_positions=np.asarray(initial_positions, dtype=float),
                               torque_gains=None if mismatch.is_nominal
                               else mismatch.torque_gains)
         return start_name, mismatch
+
+    def _true_dynamics(self, true_robot: Any, payload: Payload | None) -> ArmDynamics:
+        return ArmDynamics(true_robot.with_payload(payload), **self.model_scales)
+
+    def _build_imu(self, values: dict[str, Any]) -> None:
+        """The rover's IMU at imu_rate (None at 0 or without the description's `imu`)."""
+        rate = values['imu_rate']
+        self.imu: RoverImu | None = None
+        self.imu_period_ns = round(NANOSECONDS / rate) if rate > 0.0 else 0
+        self.next_imu_ns = 0
+        spec = self.robot.imu
+        if rate > 0.0 and spec is None:
+            self.get_logger().warning('imu_rate > 0 but the description has no `imu` record: '
+                                      'no /rover/imu')
+        elif spec is not None and rate > 0.0:
+            model = ImuModel(spec, rate, seed=values['imu_seed'])
+            self.imu = RoverImu(self.robot, model, self.plant.dynamics.gravity_vector)
+
+    def _attitude_text(self) -> str:
+        return (f'roll {math.degrees(self.attitude.roll):.4g} deg, pitch '
+                f'{math.degrees(self.attitude.pitch):.4g} deg, gravity '
+                f'{np.round(self.plant.dynamics.gravity_vector, 4).tolist()} m/s^2 in '
+                f'{self.robot.base_frame}')
 
     def _create_interfaces(self) -> None:
         """The topics and services of both modes."""
@@ -167,6 +212,11 @@ class PlantNode(Node):
         self.create_timer(GRAPH_CHECK_PERIOD, self.check_command_publishers)
         self.payload_publisher = self.create_publisher(PayloadMsg, 'plant/payload', LATCHED_QOS)
         self.create_service(SetPayload, 'plant/set_payload', self.on_set_payload)
+        self.create_service(SetAttitude, 'plant/set_attitude', self.on_set_attitude)
+        # before the joint state of its tick on the bus: a controller has it for that tick
+        self.imu_publisher = intra_process.create_publisher(self, Imu, 'rover/imu', LOOP_QOS)
+        self.frames_publisher = self.create_publisher(TFMessage, 'tf_static', LATCHED_QOS)
+        self.marker_publisher = self.create_publisher(Marker, 'rover/gravity', LATCHED_QOS)
         if self.publish_loads:
             self.power_publisher = intra_process.create_publisher(
                 self, JointPower, 'plant/power', LOOP_QOS)
@@ -285,7 +335,7 @@ class PlantNode(Node):
                               inertia_diagonal=(inertia[0], inertia[1], inertia[2]),
                               source='/plant/set_payload')
         try:
-            dynamics = ArmDynamics(self.true_robot.with_payload(payload), **self.model_scales)
+            dynamics = self._true_dynamics(self.true_robot, payload)
         except ValueError as error:
             response.success = False
             response.message = f'payload refused: {error}'
@@ -293,14 +343,42 @@ class PlantNode(Node):
             return response
         self.plant.set_dynamics(dynamics)
         self.payload = payload
-        stamp = time_msg(self.tick_ns) if self.mode == 'lockstep' \
-            else self.get_clock().now().to_msg()
-        self.publish_payload(stamp)
+        self.publish_payload(self._event_stamp())
         response.success = True
         response.message = (f'carrying {payload.name} ({payload.mass:.4g} kg)' if payload
                             else 'the tool carries nothing')
         self.get_logger().info(f'payload: {response.message}')
         return response
+
+    def on_set_attitude(self, request: SetAttitude.Request, response: SetAttitude.Response
+                        ) -> SetAttitude.Response:
+        try:
+            for name, value in (('rover_roll', request.roll), ('rover_pitch', request.pitch)):
+                PLANT_PARAMETERS[name].check(float(value))
+            attitude = Attitude(float(request.roll), float(request.pitch))
+            true_robot = self.true_robot.with_attitude(attitude)
+            dynamics = self._true_dynamics(true_robot, self.payload)
+        except ValueError as error:
+            response.success = False
+            response.message = f'attitude refused: {error}'
+            self.get_logger().warning(response.message)
+            return response
+        self.attitude, self.true_robot = attitude, true_robot
+        self.plant.set_dynamics(dynamics)
+        if self.imu is not None:
+            self.imu.set_gravity(dynamics.gravity_vector)
+        self.publish_rover(self._event_stamp())
+        response.success = True
+        response.message = self._attitude_text()
+        response.gravity = Vector3(**dict(zip('xyz', dynamics.gravity_vector.tolist(),
+                                              strict=True)))
+        self.get_logger().info(f'attitude: {response.message}')
+        return response
+
+    def _event_stamp(self) -> TimeMsg:
+        """The stamp of a change made by a service: the tick's (lockstep) or now."""
+        return time_msg(self.tick_ns) if self.mode == 'lockstep' \
+            else self.get_clock().now().to_msg()
 
     # -- lockstep --------------------------------------------------------------------------
     def graph_ready(self) -> bool:
@@ -374,6 +452,19 @@ class PlantNode(Node):
         self.period_torque = self.plant.applied_torque
         self.period_start_time = self.plant.time
 
+    def publish_rover(self, stamp: TimeMsg) -> None:
+        """The rover's frames and its gravity arrow (latched), for its attitude now."""
+        self.frames_publisher.publish(rover_frames(self.robot, self.attitude, stamp))
+        self.marker_publisher.publish(gravity_marker(self.robot, self.attitude, stamp))
+
+    def publish_imu(self, stamp: TimeMsg, now_ns: int) -> None:
+        """One IMU reading when its time has come (at most one per call)."""
+        if self.imu is None or now_ns < self.next_imu_ns:
+            return
+        self.imu_publisher.publish(self.imu.message(stamp))
+        periods = (now_ns - self.next_imu_ns) // self.imu_period_ns + 1
+        self.next_imu_ns += periods * self.imu_period_ns
+
     def publish_payload(self, stamp: TimeMsg) -> None:
         message = PayloadMsg(attached=self.payload is not None)
         message.header.stamp = stamp
@@ -413,6 +504,8 @@ class PlantNode(Node):
         self.wrench_publisher.publish(message)
 
     def publish_state(self, stamp: TimeMsg) -> None:
+        now_ns = nanoseconds(stamp)
+        self.publish_imu(stamp, now_ns)
         self.state_publisher.publish(self.state_messages.make(
             stamp, position=self.plant.positions, velocity=self.plant.velocities,
             effort=self.plant.applied_torque))
@@ -420,7 +513,6 @@ class PlantNode(Node):
             self.publish_loads_of_period(stamp)
         # Status on every saturated step or change, else at a low rate: it is per-tick
         # information only while something happens.
-        now_ns = nanoseconds(stamp)
         summary = (tuple(self.saturated), tuple(self.at_limit), self.rejected_commands,
                    self.braking, self.command_publishers, self.command_conflict)
         if (not any(self.saturated) and summary == self.last_status

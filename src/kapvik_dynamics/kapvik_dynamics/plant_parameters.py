@@ -55,6 +55,19 @@ PLANT_PARAMETERS = NodeParameters('plant_node', 'kapvik_dynamics', (
     ParameterSpec('gravity', 'double',
                   FromDescription(lambda robot: robot.gravity, '`gravity.acceleration`'),
                   'gravity (m/s^2)', (0.0, 20.0)),
+    ParameterSpec('rover_roll', 'double', 0.0,
+                  "the rover's roll on its slope (rad, REP 103: about its x axis, right side "
+                  'down positive): turns gravity in arm_base; /plant/set_attitude changes it',
+                  (-1.0, 1.0)),
+    ParameterSpec('rover_pitch', 'double', 0.0,
+                  "the rover's pitch (rad, about its y axis after the roll, nose down "
+                  'positive)', (-1.0, 1.0)),
+    ParameterSpec('imu_rate', 'double', 100.0,
+                  "rate of the rover's IMU on /rover/imu (Hz): at the first tick at or after "
+                  'each 1 / imu_rate, at most one per control period; 0: no IMU',
+                  (0.0, 1000.0)),
+    ParameterSpec('imu_seed', 'integer', 1, "seed of the IMU's noise and biases",
+                  (0, 2 ** 31 - 1)),
     ParameterSpec('payload_mass', 'double', 0.0,
                   "kg of the described sample the tool carries from the start, as in the "
                   "scoop (the sample's centre of mass, inertia in proportion to the mass); "

@@ -28,3 +28,18 @@ planner_node:
     # check every plan against the scene (links and scoop clear of the ground, the deck and the
     #   container) and warn near singularities (bool)
     check_clearance: true
+    # how a path is timed: 'lspb': the route's segment times (report sec. 6); 'time_optimal': the
+    #   fastest timing within the joint speed and torque limits (kapvik_planner.time_optimal)
+    #   (string, one of 'lspb', 'time_optimal')
+    timing: 'lspb'
+    # time_optimal: the fraction of each joint's torque limit kept in reserve (double, [0, 0.9])
+    torque_margin: 0.1
+    # where the model's gravity comes from: 'imu': the rover's attitude levelled from /rover/imu
+    #   (sensor_msgs/Imu); 'level': the description's level deck (on a slope, a model mismatch)
+    #   (string, one of 'imu', 'level', read-only)
+    gravity_source: 'imu'
+    # IMU readings averaged for the attitude (integer, [1, 100000], read-only)
+    imu_window: 100
+    # the model is rebuilt when the estimated vertical turns by more than this (deg) from the
+    #   model's (double, [0, 10], read-only)
+    attitude_threshold_deg: 0.1

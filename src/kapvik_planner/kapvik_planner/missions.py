@@ -7,7 +7,10 @@ the pair when there is one, else the default route between the positions
 (kapvik_planner.planning), checked for clearance against the scene and warned about where
 the moving arm comes near a singularity (planning.check_surroundings). Each leg carries
 the payload in the scoop while it moves: the described sample from the end of the leg
-that attaches it to the end of the leg that releases it.
+that attaches it to the end of the leg that releases it. Its torque limits are checked with
+that payload (planning.torque_model_with_payload), and with the gravity of the robot's
+attitude: a leg that would saturate a motor on the slope with the sample in the scoop is
+refused, naming the joint, the time and the margin.
 
 On request it also predicts each leg's loads, by inverse dynamics of the sampled plan with
 the payload carried: work, peak power and peak motor current per joint, integrated as the
@@ -39,6 +42,7 @@ from kapvik_planner.planning import (
     default_route,
     dynamics_torque_model,
     plan_route,
+    torque_model_with_payload,
 )
 
 FloatArray = npt.NDArray[np.float64]
@@ -176,25 +180,29 @@ def plan_mission(robot: RobotDescription, mission: Mission, *, duration_scale: f
                  with_loads: bool = False) -> MissionPlan:
     """Every leg of the mission planned and checked in order.
 
-    torque_model: for the torque limits (default: dynamics_torque_model(robot)).
+    torque_model: for the torque limits of the empty arm (default: dynamics_torque_model(robot));
+        the legs that carry the sample are checked with its with_payload(sample), where it
+        has one (planning.torque_model_with_payload).
     checker: the scene's clearance checker; None checks neither clearance nor manipulability.
     sample_mass: kg of the sample the legs carry (None: the described mass).
     with_loads: also predict each leg's loads (PlannedLeg.loads).
     Raises ValueError 'leg N (start -> goal): why' for the first leg that fails (infeasible,
     or into the scene), KeyError for an unknown configuration.
     """
-    model = dynamics_torque_model(robot) if torque_model is None else torque_model
+    empty = dynamics_torque_model(robot) if torque_model is None else torque_model
     sample = carried_sample(robot, sample_mass)
+    loaded = torque_model_with_payload(empty, sample)
     carrying = False
     legs = []
     for index, leg in enumerate(resolve_legs(robot, mission)):
+        payload = sample if carrying else None
         try:
-            plan = plan_leg(robot, leg, duration_scale=duration_scale, torque_model=model)
+            plan = plan_leg(robot, leg, duration_scale=duration_scale,
+                            torque_model=loaded if carrying else empty)
             warnings = [] if checker is None else check_surroundings(
                 robot, plan, leg.start, leg.goal, checker)
         except (InfeasibleTrajectory, ValueError) as error:
             raise ValueError(f'leg {index + 1} ({leg.label}): {error}') from None
-        payload = sample if carrying else None
         legs.append(PlannedLeg(
             goal=leg, plan=plan, warnings=tuple(warnings), payload=payload,
             loads=predict_loads(robot, leg, plan, payload, checker) if with_loads else None))

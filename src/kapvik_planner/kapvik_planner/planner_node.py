@@ -26,7 +26,12 @@ Interface (docs/architecture.md, docs/planner.md):
   obstacle) and warned about where the moving arm comes near a singularity (manipulability
   below planning.manipulability_warning), with `check_clearance`;
 - topics `/planned_trajectory` (trajectory_msgs/JointTrajectory) and `/planner/status`
-  (kapvik_interfaces/msg/PlannerStatus), both reliable + transient local, depth 1.
+  (kapvik_interfaces/msg/PlannerStatus), both reliable + transient local, depth 1;
+- the torque model of the feasibility checks takes gravity from `/rover/imu`
+  (sensor_msgs/Imu) with `gravity_source` 'imu' (default): the rover's attitude levelled
+  from the last `imu_window` readings (kapvik_dynamics.attitude_estimator), the model
+  rebuilt when it has turned by more than `attitude_threshold_deg`; the legs of a mission
+  that carry the sample are checked with it in the scoop (kapvik_planner.missions).
 
 /planned_trajectory carries only the knots of the motion (kapvik_planner.trajectory:
 every via point and every blend start and end of any joint), with positions and
@@ -67,7 +72,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.task import Future
 from rclpy.time import Time
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import Imu, JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from kapvik_common import intra_process
@@ -77,7 +82,8 @@ from kapvik_common.parameters import declare_parameters
 from kapvik_common.qos import LATCHED_QOS, LOOP_QOS, SERVICE_QOS
 from kapvik_common.stamps import NANOSECONDS
 from kapvik_common.trajectory_io import TrajectoryArrays, trajectory_message
-from kapvik_description import RobotDescription, load_description
+from kapvik_description import LEVEL, Attitude, RobotDescription, load_description
+from kapvik_dynamics.attitude_estimator import AttitudeEstimator
 from kapvik_interfaces.action import MoveToConfiguration as MoveToConfigurationAction
 from kapvik_interfaces.action import RunMission
 from kapvik_interfaces.msg import NamedConfiguration as NamedConfigurationMsg
@@ -147,8 +153,15 @@ class PlannerNode(Node):
         self._declare_parameters()
         self.add_post_set_parameters_callback(self._cache_parameters)
         self._cache_parameters()
+        self._given_torque_model = torque_model
         self._torque_model = torque_model if torque_model is not None \
             else dynamics_torque_model(self._robot)
+        self.attitude: Attitude = LEVEL   # of the torque model's gravity
+        if self.get_parameter('gravity_source').value == 'imu':
+            self._attitude_estimator = AttitudeEstimator(
+                self.get_parameter('imu_window').value,
+                math.radians(self.get_parameter('attitude_threshold_deg').value))
+            intra_process.create_subscription(self, Imu, 'rover/imu', self._on_imu, LOOP_QOS)
         self.rejected_readings = 0   # malformed /joint_states messages ignored
         self._motion: Motion | None = None
         self._waiters: list[Waiter] = []
@@ -217,6 +230,23 @@ class PlannerNode(Node):
             return
         self._arm.add_reading(self.get_clock().now().nanoseconds, positions,
                               self._rest_window_ns)
+
+    def _on_imu(self, message: Imu) -> None:
+        """gravity_source 'imu': the torque model's gravity follows the rover's attitude."""
+        force = message.linear_acceleration
+        try:
+            attitude = self._attitude_estimator.add((force.x, force.y, force.z))
+        except ValueError as error:
+            self.get_logger().warning(f'ignoring /rover/imu: {error}', throttle_duration_sec=5.0)
+            return
+        if attitude is None:
+            return
+        self.attitude = attitude
+        if self._given_torque_model is None:
+            self._torque_model = dynamics_torque_model(self._robot.with_attitude(attitude))
+        self.get_logger().info(
+            f'torque model attitude: roll {math.degrees(attitude.roll):.3f} deg, pitch '
+            f'{math.degrees(attitude.pitch):.3f} deg (from /rover/imu)')
 
     def _rest(self) -> Rest:
         """Where the arm rests now: a named configuration, or why it is not at one."""

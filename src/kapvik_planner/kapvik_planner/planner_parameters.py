@@ -5,6 +5,9 @@ The tolerances and timings may change while the node runs."""
 from __future__ import annotations
 
 from kapvik_common.parameters import FromDescription, NodeParameters, ParameterSpec
+from kapvik_dynamics.attitude_estimator import GRAVITY_PARAMETERS
+
+TIMINGS = ('lspb', 'time_optimal')
 
 PLANNER_PARAMETERS = NodeParameters('planner_node', 'kapvik_planner', (
     ParameterSpec('configurations', 'string[]',
@@ -36,4 +39,12 @@ PLANNER_PARAMETERS = NodeParameters('planner_node', 'kapvik_planner', (
     ParameterSpec('check_clearance', 'bool', True,
                   'check every plan against the scene (links and scoop clear of the ground, '
                   'the deck and the container) and warn near singularities', read_only=False),
+    ParameterSpec('timing', 'string', 'lspb',
+                  "how a path is timed: 'lspb': the route's segment times (report sec. 6); "
+                  "'time_optimal': the fastest timing within the joint speed and torque "
+                  'limits (kapvik_planner.time_optimal)', choices=TIMINGS, read_only=False),
+    ParameterSpec('torque_margin', 'double', 0.1,
+                  "time_optimal: the fraction of each joint's torque limit kept in reserve",
+                  (0.0, 0.9), read_only=False),
+    *GRAVITY_PARAMETERS,
 ))

@@ -30,12 +30,13 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 import math
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import numpy.typing as npt
 
 from kapvik_description import RobotDescription, Route
+from kapvik_description.model import Payload
 from kapvik_planner.lspb import duration_for_peak_velocity
 from kapvik_planner.trajectory import (
     InfeasibleTrajectory,
@@ -54,6 +55,7 @@ __all__ = [
     'InfeasibleTrajectory', 'Plan', 'TorqueModel', 'check_feasibility', 'check_surroundings',
     'default_route',
     'dynamics_torque_model', 'plan_between', 'plan_route', 'plan_to_configuration',
+    'torque_model_with_payload',
 ]
 
 LIMIT_TOLERANCE = 1e-9        # rad, rad/s, N m: rounding slack on every limit
@@ -125,16 +127,30 @@ class _DynamicsTorqueModel:
     def __init__(self, robot: RobotDescription) -> None:
         from kapvik_dynamics.dynamics import ArmDynamics
 
+        self.robot = robot
         dynamics = ArmDynamics(robot)
         self._one, self.rows = dynamics.inverse_dynamics, dynamics.inverse_dynamics_rows
 
     def __call__(self, q: FloatArray, qd: FloatArray, qdd: FloatArray) -> FloatArray:
         return self._one(q, qd, qdd)
 
+    def with_payload(self, payload: Payload | None) -> _DynamicsTorqueModel:
+        """The same arm (and attitude) with payload in the scoop instead."""
+        return _DynamicsTorqueModel(self.robot.with_payload(payload))
+
 
 def dynamics_torque_model(robot: RobotDescription) -> TorqueModel:
-    """The joint torque a state needs: kapvik_dynamics' inverse dynamics of the arm."""
+    """The joint torque a state needs: kapvik_dynamics' inverse dynamics of the arm (the
+    robot's payload and attitude); its with_payload(payload) is that of another load."""
     return _DynamicsTorqueModel(robot)
+
+
+def torque_model_with_payload(torque_model: TorqueModel, payload: Payload | None
+                              ) -> TorqueModel:
+    """torque_model carrying payload: its with_payload where it has one (dynamics_torque_model
+    does), else the model itself (a model of its own knows what it carries)."""
+    with_payload = getattr(torque_model, 'with_payload', None)
+    return torque_model if with_payload is None else cast(TorqueModel, with_payload(payload))
 
 
 def plan_route(robot: RobotDescription, route: Route, *,
@@ -305,9 +321,11 @@ def check_feasibility(robot: RobotDescription, trajectory: SegmentedTrajectory,
             segment = int(segments[bad[0]])
             in_segment = segments == segment
             worst = int(np.argmax(np.where(in_segment, magnitudes[:, joint], -np.inf)))
+            needed = float(magnitudes[worst, joint])
             violations.append(InfeasibleTrajectory(
-                names[joint], segment, 'torque', float(magnitudes[worst, joint]), float(limit),
-                f'inverse dynamics at t = {times[worst]:.6g} s exceeds tau_m G'))
+                names[joint], segment, 'torque', needed, float(limit),
+                f'inverse dynamics at t = {times[worst]:.6g} s exceeds tau_m G: margin '
+                f'limit - needed = {limit - needed:.4g} N m'))
     violations.sort(key=lambda error: (error.segment, QUANTITY_ORDER.index(error.quantity),
                                        names.index(error.joint)))
     peak_torques = magnitudes.max(axis=0)

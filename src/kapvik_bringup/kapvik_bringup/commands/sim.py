@@ -9,7 +9,14 @@ import pathlib
 import sys
 from typing import Any
 
-from kapvik_bringup.cli_support import CliError, add_common_flags, print_json, robot_from_args
+from kapvik_bringup.cli_support import (
+    TILT_HELP,
+    CliError,
+    add_common_flags,
+    parse_tilt,
+    print_json,
+    robot_from_args,
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -76,8 +83,24 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                              'e.g. a copy of share/<package>/config/<node>.params.yaml); '
                              "repeatable, the later wins; the run's own settings (mode, "
                              'seed, start configuration, the flags given) win over it')
+    _add_slope_and_timing_flags(parser)
     add_common_flags(parser, deg=False)
     parser.set_defaults(handler=run)
+
+
+def _add_slope_and_timing_flags(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('--tilt', metavar='ROLL,PITCH', default=None,
+                        help=f'run on a slope: {TILT_HELP}')
+    parser.add_argument('--deg', action='store_true', help='--tilt in degrees')
+    parser.add_argument('--gravity-source', choices=('imu', 'level'), default=None,
+                        help="where the controller and the planner take gravity from: 'imu' "
+                             "(default: the rover's attitude from /rover/imu) or 'level' (the "
+                             'level deck of the description: on a slope, a model mismatch)')
+    parser.add_argument('--timing', choices=('lspb', 'time_optimal'), default=None,
+                        help="the planner's timing of each path (default: its own, lspb)")
+    parser.add_argument('--margin', type=float, default=None, metavar='M',
+                        help="time_optimal: the fraction of each joint's torque limit kept in "
+                             "reserve, in [0, 0.9] (default: the planner's)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -122,6 +145,7 @@ def run(args: argparse.Namespace) -> int:
     if args.foxglove is not None and not 0 <= args.foxglove <= 65535:
         raise CliError(f'--foxglove PORT must be in [0, 65535], got {args.foxglove}')
 
+    attitude = _attitude(args)
     if not 0 <= args.realtime_priority <= 99:
         raise CliError(f'--realtime-priority must be in [0, 99], got {args.realtime_priority}')
     isolate_ros_environment()
@@ -136,6 +160,10 @@ def run(args: argparse.Namespace) -> int:
                          realtime_priority=args.realtime_priority,
                          foxglove_port=args.foxglove,
                          publish_loads=args.loads,
+                         rover_roll=0.0 if attitude is None else attitude.roll,
+                         rover_pitch=0.0 if attitude is None else attitude.pitch,
+                         gravity_source=args.gravity_source, timing=args.timing,
+                         torque_margin=args.margin,
                          progress=None if args.json else _progress)
     try:
         results = run_scenarios(robot, names, options, out_dir=args.out)
@@ -148,6 +176,26 @@ def run(args: argparse.Namespace) -> int:
         for result in results:
             _print_result(result)
     return 0 if all(result.success for result in results) else 1
+
+
+def _attitude(args: argparse.Namespace) -> Any:
+    """The Attitude of --tilt (None: level), within the plant's range; --margin checked too."""
+    from kapvik_common.parameters import ParameterError
+    from kapvik_dynamics.plant_parameters import PLANT_PARAMETERS
+    from kapvik_planner.planner_parameters import PLANNER_PARAMETERS
+
+    checks = [('--margin', 'torque_margin', PLANNER_PARAMETERS, args.margin)]
+    attitude = parse_tilt(args.tilt, degrees=args.deg)
+    if attitude is not None:
+        checks += [('--tilt', 'rover_roll', PLANT_PARAMETERS, attitude.roll),
+                   ('--tilt', 'rover_pitch', PLANT_PARAMETERS, attitude.pitch)]
+    for flag, name, table, value in checks:
+        try:
+            if value is not None:
+                table[name].check(value)
+        except ParameterError as error:
+            raise CliError(f'{flag}: {error}') from None
+    return attitude
 
 
 def _mismatch(args: argparse.Namespace, robot: Any) -> Any:

@@ -1,0 +1,16 @@
+cmake_minimum_required(VERSION 3.8)
+project(tf2_msgs)
+
+# The ROS 2 Jazzy definition of TFMessage, byte for byte (see README.md): the same package
+# name and fields, so the type hash equals that of ros-jazzy-tf2-msgs.
+find_package(ament_cmake REQUIRED)
+find_package(rosidl_default_generators REQUIRED)
+find_package(geometry_msgs REQUIRED)
+
+rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/TFMessage.msg"
+  DEPENDENCIES geometry_msgs
+)
+
+ament_export_dependencies(rosidl_default_runtime)
+ament_package()
