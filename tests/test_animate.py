@@ -148,3 +148,74 @@ def test_the_scene_agrees_with_the_named_configurations(robot: RobotDescription)
     assert container.lower[1] < transfer[1] < container.upper[1]
     assert transfer[2] > container.upper[2]
     assert scene.ground.height < container.lower[2]
+
+
+# -- the rover on a slope -----------------------------------------------------------------------
+
+def slope_bag(path: pathlib.Path, robot: RobotDescription, attitude, *, frames: bool
+              ) -> pathlib.Path:
+    """The reference run's true states, and the rover's attitude on /tf_static (as the plant
+    publishes it) or on /sim/run_parameters (as the commander does)."""
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import String
+    import yaml
+
+    from bag_helpers import LATCHED, VOLATILE
+    from kapvik_common.stamps import time_msg
+    from kapvik_dynamics.rover_messages import rover_frames
+    from kapvik_recording.bag_reader import iter_raw_messages
+    from kapvik_recording.bag_writer import BagWriter
+
+    with BagWriter(path) as writer:
+        if frames:
+            writer.add_topic('/tf_static', 'tf2_msgs/msg/TFMessage', [LATCHED])
+            writer.write('/tf_static', serialize_message(rover_frames(robot, attitude,
+                                                                      time_msg(0))), 1)
+        else:
+            parameters = {'seed': 1, 'rover_roll': attitude.roll, 'rover_pitch': attitude.pitch}
+            writer.add_topic('/sim/run_parameters', 'std_msgs/msg/String', [LATCHED])
+            writer.write('/sim/run_parameters', serialize_message(String(
+                data=yaml.safe_dump(parameters))), 1)
+        writer.add_topic(animate.TRUE_STATE_TOPIC, 'sensor_msgs/msg/JointState', [VOLATILE])
+        for message in iter_raw_messages(BAG, [animate.TRUE_STATE_TOPIC]):
+            writer.write(animate.TRUE_STATE_TOPIC, message.data, message.log_time_ns,
+                         message.publish_time_ns)
+    return path
+
+
+@pytest.mark.parametrize('frames', [True, False])
+def test_a_run_on_a_slope_is_drawn_tilted_with_gravity_down(
+        tmp_path: pathlib.Path, robot: RobotDescription, frames: bool) -> None:
+    from kapvik_description import Attitude
+
+    attitude = Attitude.from_degrees(-8.0, 14.0)
+    bag = slope_bag(tmp_path / 'slope.mcap', robot, attitude, frames=frames)
+    run = animate.load_arm_run(bag, robot)
+    assert run.attitude.roll == pytest.approx(attitude.roll, abs=1e-12)
+    assert run.attitude.pitch == pytest.approx(attitude.pitch, abs=1e-12)
+    figure = animate.ArmFigure(robot, run, size=(160, 128))
+    q = run.positions[len(run.positions) // 2]
+    figure.show(float(run.time[0]), q)
+    # the arm in the world: arm_base turned by the attitude
+    poses = Kinematics(robot).frame_poses(q)
+    drawn = np.column_stack(figure.skeleton.get_data_3d())
+    np.testing.assert_allclose(drawn, poses[:, :3, 3] @ np.array(attitude.rotation).T,
+                               atol=1e-12)
+    # the ground turned with the deck: its normal is the deck's up
+    ground = np.asarray(figure.axes.collections[0]._faces)[0]
+    normal = np.cross(ground[1] - ground[0], ground[2] - ground[0])
+    np.testing.assert_allclose(normal / np.linalg.norm(normal),
+                               np.array(attitude.rotation)[:, 2], atol=1e-12)
+    assert 'rover roll -8.0 deg, pitch 14.0 deg' in figure.caption.get_text()
+    assert any(text.get_text() == 'g' for text in figure.axes.texts)   # the gravity arrow
+    out = animate.animate_bag(bag, tmp_path / 'slope.gif', robot, fps=FPS, speed=SPEED,
+                              size=(160, 128))
+    assert out.frames == expected_frames(run)
+
+
+def test_a_level_run_is_drawn_in_the_arm_base_without_an_arrow(
+        robot: RobotDescription, run: animate.ArmRun) -> None:
+    assert run.attitude.level     # the reference bag has neither /tf_static nor the tilt
+    figure = animate.ArmFigure(robot, run, size=(160, 128))
+    assert figure.rotation is None and not figure.axes.texts
+    assert 'rover roll' not in animate._caption(run, 0.0, run.positions[0])

@@ -66,6 +66,22 @@ def test_every_topic_is_a_channel_with_its_ros2msg_schema() -> None:
     assert description.static_data == string_message('<robot name="arm"/>')
 
 
+def test_the_rovers_frames_and_gravity_arrow_are_latched_graph_channels() -> None:
+    """The plant's /tf_static (world -> base_link -> arm_base) and /rover/gravity pass
+    through beside the derived /tf: the 3D view shows the rover's tilt and gravity."""
+    channels = table()
+    channels.update([('/plant/joint_states', [JOINT_STATE]),
+                     ('/tf_static', ['tf2_msgs/msg/TFMessage']),
+                     ('/rover/gravity', ['visualization_msgs/msg/Marker']),
+                     ('/rover/imu', ['sensor_msgs/msg/Imu'])],
+                    latched=['/tf_static', '/rover/gravity'])
+    for topic in ('/tf_static', '/rover/gravity'):
+        spec = channels.channels[topic]
+        assert (spec.source, spec.ros_topic, spec.latched) == (Source.GRAPH, topic, True)
+    assert channels.channels['/tf'].source is Source.DERIVED_TF
+    assert not channels.channels['/rover/imu'].latched
+
+
 def test_the_table_follows_the_graph() -> None:
     channels = table(excluded=frozenset({'/rosout'}))
     channels.update([('/joint_states', [JOINT_STATE]), ('/rosout', ['rcl_interfaces/msg/Log'])])
@@ -355,7 +371,9 @@ def test_the_layout_file_is_generated_and_plots_fields_that_exist() -> None:
     walk(layout['content'])
     assert {panel['panelType'] for panel in panels} == {'ThreeDee', 'Plot', 'StateTransitions'}
     arm = next(panel for panel in panels if panel['panelType'] == 'ThreeDee')
-    assert set(arm['config']['topics']) == {DESCRIPTION_TOPIC}
+    assert set(arm['config']['topics']) == {DESCRIPTION_TOPIC, '/rover/gravity'}
+    # the world of the plant's /tf_static: a slope tilts the rover in the view
+    assert (arm['config']['fixedFrame'], arm['config']['followTf']) == ('world', 'arm_base')
     types = {'/controller/state': 'kapvik_interfaces/msg/ControllerState',
              '/plant/joint_states': JOINT_STATE,
              '/planner/status': 'kapvik_interfaces/msg/PlannerStatus'}

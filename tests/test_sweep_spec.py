@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import hashlib
+import math
 import pathlib
 from typing import Any
 
@@ -203,3 +204,28 @@ def test_load_spec_takes_the_names_from_the_description(tmp_path: pathlib.Path) 
     spec = load_spec(path)
     assert spec.scenarios == ('sample_return', 'stowage_to_navigation')
     assert spec.description is None
+
+
+def test_slope_and_heading_become_one_tilt_and_timing_its_flags() -> None:
+    from kapvik_bringup.cli_support import parse_tilt
+    from kapvik_description import Attitude
+
+    spec = parse_spec({'scenarios': [SCENARIOS[0]], 'dimensions': {
+        'slope': [0.0, 20.0], 'heading': [0.0, 135.0], 'timing': ['time_optimal'],
+        'margin': [0.2]}}, SCENARIOS)
+    assert len(spec.runs) == 4
+    for run in spec.runs:
+        arguments = run.sim_arguments()
+        assert arguments[-4:] == ['--timing', 'time_optimal', '--margin', '0.2']
+        [tilt] = [argument for argument in arguments if argument.startswith('--tilt=')]
+        attitude = parse_tilt(tilt.removeprefix('--tilt='))
+        expected = Attitude.from_slope(math.radians(run.slope), math.radians(run.heading))
+        assert (attitude.roll, attitude.pitch) == (expected.roll, expected.pitch)   # bit for bit
+    # a heading alone is the level deck: no flag; the new fields leave old keys alone
+    assert RunParameters(SHORT, heading=90.0).sim_arguments() == RunParameters(
+        SHORT).sim_arguments()
+    assert RunParameters(SHORT).key() == RunParameters(SHORT, slope=None).key()
+    with pytest.raises(SpecError, match=r'dimensions.slope: -5.0 is not in \[0, 90\) deg'):
+        parse_spec({'scenarios': [SCENARIOS[0]], 'dimensions': {'slope': [-5.0]}}, SCENARIOS)
+    with pytest.raises(SpecError, match="dimensions.timing: 'fast' is not one of"):
+        parse_spec({'scenarios': [SCENARIOS[0]], 'dimensions': {'timing': ['fast']}}, SCENARIOS)

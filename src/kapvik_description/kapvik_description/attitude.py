@@ -95,6 +95,15 @@ class Attitude:
         return (cos_pitch * sin_roll + 0.0, sin_pitch * cos_roll + 0.0,
                 -sin_pitch * sin_roll + 0.0, cos_pitch * cos_roll)
 
+    @property
+    def rotation(self) -> FloatArray:
+        """R = Ry(pitch) Rx(roll) (3, 3): arm_base axes in the world's at yaw 0."""
+        sin_roll, cos_roll = math.sin(self.roll), math.cos(self.roll)
+        sin_pitch, cos_pitch = math.sin(self.pitch), math.cos(self.pitch)
+        return read_only_array([[cos_pitch, sin_pitch * sin_roll, sin_pitch * cos_roll],
+                                [0.0, cos_roll, -sin_roll],
+                                [-sin_pitch, cos_pitch * sin_roll, cos_pitch * cos_roll]])
+
     def angle_to(self, other: Attitude) -> float:
         """The angle between the two attitudes' verticals, rad: how far the gravity of one
         turns from the other's."""

@@ -3,7 +3,9 @@
 config/kapvik.foxglove-layout.json is generated from it (`python -m
 kapvik_foxglove_bridge.layout --write`; a test fails when the file is stale) and opened in
 Foxglove with Layouts, Import from file. Panels:
-- a 3D view of the arm: the URDF from /robot_description posed by /tf, in arm_base;
+- a 3D view of the arm: the URDF from /robot_description posed by /tf, in the world frame
+  of the plant's /tf_static (world -> base_link -> arm_base: the rover's tilt on a slope),
+  with the gravity arrow of /rover/gravity;
 - the tracking error q_d - q_hat per joint and the commanded torque per joint
   (/controller/state), the applied torque (/plant/joint_states effort);
 - the planner's state and progress (/planner/status).
@@ -35,11 +37,12 @@ def _plot(title: str, series: list[fl.PlotSeries]) -> fl.PlotPanel:
                                                           legend_display='top'))
 
 
-def build_layout(base_frame: str = 'arm_base') -> fl.Layout:
+def build_layout(base_frame: str = 'arm_base', world_frame: str = 'world') -> fl.Layout:
     arm = fl.ThreeDeePanel(title='arm', config=fl.ThreeDeeConfig(
-        fixed_frame=base_frame, follow_tf=base_frame, follow_mode='follow-none',
+        fixed_frame=world_frame, follow_tf=base_frame, follow_mode='follow-none',
         topics={'/robot_description': fl.BaseRendererUrdfTopicSettings(
-            visible=True, control_mode='transforms')}))
+            visible=True, control_mode='transforms'),
+            '/rover/gravity': fl.BaseRendererRosMarkerTopicSettings(visible=True)}))
     tracking = _plot('tracking error q_d - q_hat (rad)',
                      _per_joint('/controller/state', 'position_error', 'error'))
     torques = _plot('joint torque (N m)',

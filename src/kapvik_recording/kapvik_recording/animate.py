@@ -19,6 +19,12 @@ What is drawn, in arm_base (m):
   a ball in it;
 - the tool point's trail up to the current frame;
 - the deck and the container as boxes, the ground as a plane.
+
+On a slope everything is drawn in the world, turned by the rover's attitude (the terrain
+under the rover parallel to its deck), with an arrow along gravity above the arm base and
+the attitude in the caption. The attitude is the rover frame's on /tf_static (the plant's
+world -> base_link), else the `rover_roll` and `rover_pitch` of /sim/run_parameters, else
+level; a bag without either is drawn as before.
 """
 
 from __future__ import annotations
@@ -33,6 +39,7 @@ import numpy as np
 import numpy.typing as npt
 
 from kapvik_common.cdr import NANOSECONDS
+from kapvik_description.attitude import LEVEL, Attitude, attitude_from_specific_force
 from kapvik_description.model import Box, RobotDescription, Scene
 from kapvik_description.urdf import HOUSING_LENGTH, HOUSING_RADIUS, MATERIALS, TOOL_VISUAL_RADIUS
 from kapvik_dynamics.kinematics import Kinematics
@@ -47,6 +54,10 @@ FloatArray = npt.NDArray[np.float64]
 TRUE_STATE_TOPIC = '/plant/joint_states'
 PAYLOAD_TOPIC = '/plant/payload'
 STATUS_TOPIC = '/planner/status'
+FRAMES_TOPIC = '/tf_static'
+RUN_PARAMETERS_TOPIC = '/sim/run_parameters'
+WORLD_FRAME = 'world'
+GRAVITY_ARROW = (0.4, 0.2)            # m above the arm base: where the arrow starts and ends
 FORMATS = ('.gif', '.mp4')
 DEFAULT_FPS = 10.0
 DEFAULT_SPEED = 10.0
@@ -59,6 +70,7 @@ COLORS = {
     'tube': MATERIALS['tube'], 'housing': MATERIALS['housing'], 'scoop': MATERIALS['scoop'],
     'payload': '0.55 0.35 0.2 1', 'deck': '0.55 0.6 0.65 1', 'ground': '0.82 0.62 0.45 0.45',
     'container': '0.25 0.45 0.7 1', 'skeleton': '0.1 0.1 0.1 1', 'trail': '0.84 0.15 0.16 1',
+    'gravity': '0.55 0.2 0.75 1',
 }
 
 
@@ -92,6 +104,7 @@ class ArmRun:
     legs: tuple[Leg, ...]             # sorted by start; empty without /planner/status
     payload_time: FloatArray          # (M,) s; empty without /plant/payload
     payload_attached: FloatArray      # (M,) 1.0 while the payload is in the scoop
+    attitude: Attitude = LEVEL        # the rover's, on its slope
 
     @property
     def duration(self) -> float:
@@ -153,6 +166,28 @@ def _payload(bag: pathlib.Path) -> tuple[FloatArray, FloatArray]:
     return np.array(times), np.array(attached)
 
 
+def _attitude(bag: pathlib.Path, counts: dict[str, int]) -> Attitude:
+    """The rover's attitude: its frame on /tf_static, else /sim/run_parameters, else level."""
+    if counts.get(FRAMES_TOPIC):
+        for decoded in bag_reader.iter_decoded_messages(bag, [FRAMES_TOPIC]):
+            for transform in decoded.message.transforms:
+                if transform.header.frame_id == WORLD_FRAME:
+                    rotation = transform.transform.rotation
+                    x, y, z, w = rotation.x, rotation.y, rotation.z, rotation.w
+                    # the world's up in the rover frame: R^T e_z, the third row of R
+                    up = (2.0 * (x * z - w * y), 2.0 * (y * z + w * x),
+                          1.0 - 2.0 * (x * x + y * y))
+                    return attitude_from_specific_force(up)
+    if counts.get(RUN_PARAMETERS_TOPIC):
+        import yaml
+
+        for decoded in bag_reader.iter_decoded_messages(bag, [RUN_PARAMETERS_TOPIC]):
+            parameters = yaml.safe_load(decoded.message.data) or {}
+            return Attitude(float(parameters.get('rover_roll', 0.0)),
+                            float(parameters.get('rover_pitch', 0.0)))
+    return LEVEL
+
+
 def load_arm_run(bag: str | pathlib.Path, robot: RobotDescription) -> ArmRun:
     """The true joint states (and status, payload) of a bag; AnimationError without them."""
     bag = pathlib.Path(bag)
@@ -177,7 +212,8 @@ def load_arm_run(bag: str | pathlib.Path, robot: RobotDescription) -> ArmRun:
     return ArmRun(name=name, joint_names=robot.joint_names, time=time[order],
                   positions=positions[order],
                   legs=_legs(bag, name, start) if counts.get(STATUS_TOPIC) else (),
-                  payload_time=payload_time, payload_attached=attached)
+                  payload_time=payload_time, payload_attached=attached,
+                  attitude=_attitude(bag, counts))
 
 
 def frame_times(start: float, end: float, fps: float, speed: float) -> FloatArray:
@@ -297,7 +333,15 @@ class ArmModel:
 
 def _caption(run: ArmRun, moment: float, q: FloatArray) -> str:
     angles = ', '.join(f'{value:7.2f}' for value in np.degrees(q))
-    return f'{run.leg_at(moment)}\nt = {moment:6.1f} s   q = [{angles}] deg'
+    slope = '' if run.attitude.level else (
+        f'\nrover roll {math.degrees(run.attitude.roll):.1f} deg, pitch '
+        f'{math.degrees(run.attitude.pitch):.1f} deg')
+    return f'{run.leg_at(moment)}\nt = {moment:6.1f} s   q = [{angles}] deg{slope}'
+
+
+def _turned(faces: list[FloatArray], rotation: FloatArray | None) -> list[FloatArray]:
+    """Faces in arm_base to the world (rotation None: the level deck, unchanged)."""
+    return faces if rotation is None else [face @ rotation.T for face in faces]
 
 
 class ArmFigure:
@@ -315,6 +359,8 @@ class ArmFigure:
         self.run = run
         self.model = ArmModel(robot)
         self.scene: Scene | None = robot.scene
+        # on a slope the drawing is in the world: arm_base turned by the attitude
+        self.rotation = None if run.attitude.level else np.array(run.attitude.rotation)
         self.figure = Figure(figsize=(size[0] / dpi, size[1] / dpi), dpi=dpi)
         self.canvas = FigureCanvasAgg(self.figure)
         # drawn in a fixed order (ground, deck, container, arm): the camera looks down on
@@ -324,7 +370,8 @@ class ArmFigure:
         self.axes.view_init(elev=view[1], azim=view[0])
         self.caption = self.figure.text(0.02, 0.985, '', va='top', ha='left', fontsize=8,
                                         family='monospace')
-        self.trail_points = np.empty((0, 3)) if trail is None else np.asarray(trail)
+        self.trail_points = np.empty((0, 3)) if trail is None \
+            else _turned([np.asarray(trail)], self.rotation)[0]
 
         order = iter(range(1, 100))
 
@@ -334,7 +381,8 @@ class ArmFigure:
             self.axes.add_collection3d(collection)
             return collection
 
-        self.limits = self._limits(run)
+        self.arm_limits = self._limits(run)   # in arm_base
+        self.limits = self.arm_limits if self.rotation is None else self._world_limits()
         self._draw_scene(polygons)
         self.tubes = [polygons('tube') for _ in self.model.tube_links]
         self.housings = [polygons('housing') for _ in range(robot.dof)]
@@ -359,13 +407,32 @@ class ArmFigure:
         if scene is None:
             return
         deck, container = scene.deck, scene.container
-        (x0, y0, _), (x1, y1, _) = self.limits
+        (x0, y0, _), (x1, y1, _) = self.arm_limits
         height = scene.ground.height
         ground = polygons('ground')
-        ground.set_verts([np.array([(x0, y0, height), (x1, y0, height), (x1, y1, height),
-                                    (x0, y1, height)])])
-        polygons('deck').set_verts(box_faces(deck))
-        polygons('container').set_verts(box_faces(container, open_top=True))
+        ground.set_verts(_turned([np.array([(x0, y0, height), (x1, y0, height),
+                                            (x1, y1, height), (x0, y1, height)])],
+                                 self.rotation))
+        polygons('deck').set_verts(_turned(box_faces(deck), self.rotation))
+        polygons('container').set_verts(_turned(box_faces(container, open_top=True),
+                                                self.rotation))
+        if self.rotation is not None:   # gravity, straight down in the world
+            top, bottom = GRAVITY_ARROW
+            self.axes.quiver(0.0, 0.0, top, 0.0, 0.0, bottom - top, color=_rgba(
+                COLORS['gravity']), arrow_length_ratio=0.35, linewidth=1.5)
+            self.axes.text(0.0, 0.0, top + 0.02, 'g', color=_rgba(COLORS['gravity']),
+                           fontsize=8)
+
+    def _world_limits(self) -> FloatArray:
+        """(2, 3) the world box around the arm_base box turned by the attitude (m), with
+        the gravity arrow."""
+        assert self.rotation is not None
+        corners = np.array([[x, y, z] for x in self.arm_limits[:, 0]
+                            for y in self.arm_limits[:, 1] for z in self.arm_limits[:, 2]])
+        turned = corners @ self.rotation.T
+        low, high = turned.min(axis=0), turned.max(axis=0)
+        high[2] = max(high[2], GRAVITY_ARROW[0] + 0.06)
+        return np.array([low, high])
 
     def _limits(self, run: ArmRun) -> FloatArray:
         """(2, 3) lower and upper corner spanning the scene and the arm's whole run (m)."""
@@ -396,14 +463,15 @@ class ArmFigure:
     def show(self, moment: float, q: FloatArray, frame_index: int | None = None) -> ArmGeometry:
         """Put the arm at q (rad), caption it with the time (s); the geometry drawn."""
         geometry = self.model.geometry(q)
+        rotation = self.rotation
         for collection, faces in zip(self.tubes, geometry.tubes, strict=True):
-            collection.set_verts(faces)
+            collection.set_verts(_turned(faces, rotation))
         for collection, faces in zip(self.housings, geometry.housings, strict=True):
-            collection.set_verts(faces)
-        self.scoop.set_verts(geometry.scoop)
-        self.payload.set_verts(geometry.payload)
+            collection.set_verts(_turned(faces, rotation))
+        self.scoop.set_verts(_turned(geometry.scoop, rotation))
+        self.payload.set_verts(_turned(geometry.payload, rotation))
         self.payload.set_visible(self.run.payload_at(moment))
-        origins = geometry.origins
+        origins = _turned([geometry.origins], rotation)[0]
         self.skeleton.set_data_3d(origins[:, 0], origins[:, 1], origins[:, 2])
         if frame_index is not None and len(self.trail_points):
             trail = self.trail_points[:frame_index + 1]

@@ -54,6 +54,10 @@ class RunParameters:
     mismatch_seed: int | None = None   # None: no per-joint mismatch
     # (node, parameter, value) triples, sorted: a params file for the run's nodes
     node_parameters: tuple[NodeParameter, ...] = ()
+    slope: float | None = None         # deg, the rover's tilt (sim --tilt); None: level
+    heading: float | None = None       # deg, the slope's downhill direction (None: 0)
+    timing: str | None = None          # the planner's (sim --timing); None: its default
+    torque_margin: float | None = None   # time_optimal's reserve (sim --margin)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, 'node_parameters', tuple(sorted(
@@ -169,6 +173,33 @@ class Scalar:
         return [] if value is None else [self.flag, _flag_value(value)]
 
 
+@dataclass(frozen=True)
+class Slope(Scalar):
+    """`slope` or `heading` (deg): the rover on a slope of `slope` deg whose downhill
+    direction is `heading` deg around it, from its x axis (forward) towards its y axis
+    (left): 0 the nose downhill, 90 the left side (Attitude.from_slope). Each is a number
+    per run like any Scalar; the two become one `--tilt=ROLL,PITCH` (rad, bit for bit),
+    written by the `slope` entry; a heading without a slope is the level deck."""
+
+    def value(self, item: Any) -> Any:
+        value = super().value(item)
+        if self.name == 'slope' and not 0.0 <= value < 90.0:
+            raise SpecError(f'dimensions.slope: {item!r} is not in [0, 90) deg')
+        return value
+
+    def arguments(self, run: RunParameters) -> list[str]:
+        if self.name != 'slope' or run.slope is None:
+            return []
+        from kapvik_description.attitude import Attitude
+
+        try:
+            attitude = Attitude.from_slope(math.radians(run.slope),
+                                           math.radians(run.heading or 0.0))
+        except ValueError as error:
+            raise SpecError(f'dimensions.slope: {error}') from None
+        return [f'--tilt={attitude.roll!r},{attitude.pitch!r}']
+
+
 def _flag_value(value: ParameterValue) -> str:
     return repr(value) if isinstance(value, float) else str(value)   # floats bit for bit
 
@@ -272,6 +303,10 @@ DIMENSIONS: Mapping[str, Dimension] = {dimension.name: dimension for dimension i
     Scalar('sample_mass', float, '--sample-mass'),       # kg in the scoop
     Mismatch(),
     NodeParameters(),
+    Slope('slope', float, '--tilt'),                     # deg of tilt, its downhill heading
+    Slope('heading', float, '--tilt'),
+    Scalar('timing', str, '--timing', choices=('lspb', 'time_optimal')),   # the planner's
+    Scalar('margin', float, '--margin', field='torque_margin'),   # time_optimal's reserve
 )}
 # The dimensions a grid's `cases` may set together, one value each.
 SCALAR_DIMENSIONS: Mapping[str, Scalar] = {
