@@ -93,6 +93,8 @@ def test_the_sortie_tracks_on_a_10_deg_slope_with_gravity_from_the_imu(robot, so
     assert (result.parameters['rover_roll'], result.parameters['rover_pitch']) == \
         (attitude.roll, attitude.pitch)
     assert result.parameters['gravity_source'] == 'imu'
+    worst = max(joint.max_error_deg for leg in result.legs for joint in leg.metrics.joints)
+    print(f'sortie at 10 deg of {slope}: worst error {worst:.4f} deg over the legs')
     for leg in result.legs:
         assert leg.metrics.settle_time == pytest.approx(1.0)
         for joint in leg.metrics.joints:
@@ -104,12 +106,12 @@ def test_the_sortie_tracks_on_a_10_deg_slope_with_gravity_from_the_imu(robot, so
         [False, False, True, True, True, False, False]
 
 
-def test_a_level_model_on_the_slope_is_reported_with_its_errors(robot, sorties, capsys):
+def test_a_level_model_on_the_slope_is_reported_with_its_errors(robot, sorties, capfd):
     from kapvik_bringup.cli import main
 
     code = main(['sim', 'stowage_to_sample_retrieval', '--tilt', '0,10', '--deg',
                  '--gravity-source', 'level', '--seed', '3', '--json'])
-    report = json.loads(capsys.readouterr().out)
+    report = json.loads(capfd.readouterr().out)
     assert code in (0, 1) and (code == 0) == report['success']
     assert report['parameters']['gravity_source'] == 'level'
     assert report['parameters']['rover_pitch'] == pytest.approx(math.radians(10.0))

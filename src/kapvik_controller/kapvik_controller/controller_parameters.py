@@ -14,7 +14,7 @@ from kapvik_controller.control_law import (
     DEFAULT_FRICTION_SMOOTHING_VELOCITY,
     DEFAULT_HOLD_DEADBAND,
 )
-from kapvik_dynamics.attitude_estimator import GRAVITY_PARAMETERS
+from kapvik_dynamics.gravity_parameters import GRAVITY_PARAMETERS
 
 CONTROLLER_PARAMETERS = NodeParameters('controller_node', 'kapvik_controller', (
     ParameterSpec('mode', 'string', 'lockstep',

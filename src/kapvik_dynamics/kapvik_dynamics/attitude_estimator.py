@@ -9,8 +9,8 @@ the noise of the mean must not rebuild it at every reading, and on a level deck 
 description's exact level model stays in use. The first change waits for FIRST_CHANGE_AFTER
 readings (or the whole window, if shorter).
 
-GRAVITY_PARAMETERS are the node parameters of a node that takes gravity from the IMU (the
-controller and the planner).
+kapvik_dynamics.gravity_parameters has the node parameters of a node that takes gravity
+from the IMU (the controller and the planner).
 """
 
 from __future__ import annotations
@@ -22,7 +22,6 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from kapvik_common.parameters import ParameterSpec
 from kapvik_description.attitude import LEVEL, Attitude, attitude_from_specific_force
 
 FloatArray = npt.NDArray[np.float64]
@@ -33,18 +32,6 @@ DEFAULT_THRESHOLD_DEG = 0.1       # deg
 # readings before the first change of the model: the mean of 10 is 1/sqrt(10) as noisy as one
 # reading, so that a level deck's first readings never turn the model away from level
 FIRST_CHANGE_AFTER = 10
-
-GRAVITY_PARAMETERS = (
-    ParameterSpec('gravity_source', 'string', 'imu',
-                  "where the model's gravity comes from: 'imu': the rover's attitude "
-                  "levelled from /rover/imu (sensor_msgs/Imu); 'level': the description's "
-                  'level deck (on a slope, a model mismatch)', choices=GRAVITY_SOURCES),
-    ParameterSpec('imu_window', 'integer', DEFAULT_WINDOW,
-                  'IMU readings averaged for the attitude', (1, 100000)),
-    ParameterSpec('attitude_threshold_deg', 'double', DEFAULT_THRESHOLD_DEG,
-                  'the model is rebuilt when the estimated vertical turns by more than this '
-                  "(deg) from the model's", (0.0, 10.0)),
-)
 
 
 class AttitudeEstimator:

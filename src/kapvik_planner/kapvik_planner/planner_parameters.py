@@ -5,7 +5,7 @@ The tolerances and timings may change while the node runs."""
 from __future__ import annotations
 
 from kapvik_common.parameters import FromDescription, NodeParameters, ParameterSpec
-from kapvik_dynamics.attitude_estimator import GRAVITY_PARAMETERS
+from kapvik_dynamics.gravity_parameters import GRAVITY_PARAMETERS
 
 TIMINGS = ('lspb', 'time_optimal')
 
