@@ -84,14 +84,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                              "repeatable, the later wins; the run's own settings (mode, "
                              'seed, start configuration, the flags given) win over it')
     _add_slope_and_timing_flags(parser)
-    add_common_flags(parser, deg=False)
+    add_common_flags(parser, deg=True)   # --deg: --tilt in degrees
     parser.set_defaults(handler=run)
 
 
 def _add_slope_and_timing_flags(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--tilt', metavar='ROLL,PITCH', default=None,
                         help=f'run on a slope: {TILT_HELP}')
-    parser.add_argument('--deg', action='store_true', help='--tilt in degrees')
     parser.add_argument('--gravity-source', choices=('imu', 'level'), default=None,
                         help="where the controller and the planner take gravity from: 'imu' "
                              "(default: the rover's attitude from /rover/imu) or 'level' (the "
