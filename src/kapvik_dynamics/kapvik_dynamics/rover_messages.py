@@ -18,6 +18,7 @@ from typing import Any
 from builtin_interfaces.msg import Time as TimeMsg
 from geometry_msgs.msg import Point, TransformStamped
 import numpy as np
+import numpy.typing as npt
 from sensor_msgs.msg import Imu
 from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import Marker
@@ -35,8 +36,12 @@ def rover_frame(robot: RobotDescription) -> str:
     return DEFAULT_ROVER_FRAME if robot.imu is None else robot.imu.frame
 
 
-def _diagonal(x: float, y: float, z: float) -> list[float]:
-    return [x, 0.0, 0.0, 0.0, y, 0.0, 0.0, 0.0, z]
+def _diagonal(x: float, y: float, z: float) -> npt.NDArray[np.float64]:
+    """A 3x3 covariance row by row, as the float64[9] arrays of sensor_msgs/Imu take without
+    a conversion (shared by every message: nobody changes a published message)."""
+    diagonal = np.diag([x, y, z]).ravel()
+    diagonal.flags.writeable = False
+    return diagonal
 
 
 class RoverImu:

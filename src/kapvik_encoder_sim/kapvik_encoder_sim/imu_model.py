@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from kapvik_description.attitude import Attitude, attitude_from_specific_force
+from kapvik_description.attitude import Attitude
 from kapvik_description.model import ImuSpec
 
 FloatArray = npt.NDArray[np.float64]
@@ -76,20 +76,27 @@ class ImuModel:
         self._generator = np.random.default_rng(seed)
         self.accelerometer_bias = self._generator.normal(0.0, spec.accelerometer_bias, 3)
         self.gyro_bias = self._generator.normal(0.0, spec.gyro_bias, 3)
+        self._accelerometer_bias = self.accelerometer_bias.tolist()
+        self._gyro_bias = self.gyro_bias.tolist()
 
     def measure(self, specific_force: Any, angular_velocity: Any = (0.0, 0.0, 0.0)
                 ) -> ImuReading:
         """One reading of the true specific force (m/s^2) and rate of turn (rad/s), (3,) each."""
-        force = np.asarray(specific_force, dtype=np.float64)
-        rate = np.asarray(angular_velocity, dtype=np.float64)
-        if force.shape != (3,) or rate.shape != (3,) or not (np.all(np.isfinite(force))
-                                                              and np.all(np.isfinite(rate))):
+        force = [float(value) for value in specific_force]
+        rate = [float(value) for value in angular_velocity]
+        if len(force) != 3 or len(rate) != 3 or not all(map(math.isfinite, force + rate)):
             raise ValueError('specific_force and angular_velocity must be 3 finite numbers each')
-        noise = self._generator.normal(0.0, 1.0, 6)
-        measured_force = force + self.accelerometer_bias + self.accelerometer_stddev * noise[:3]
-        measured_rate = rate + self.gyro_bias + self.gyro_stddev * noise[3:]
-        return ImuReading(specific_force=measured_force, angular_velocity=measured_rate,
-                          attitude=attitude_from_specific_force(measured_force))
+        # plain floats: per reading (every control tick) numpy's small-array calls cost more
+        noise = self._generator.normal(0.0, 1.0, 6).tolist()
+        accelerometer, gyro = self.accelerometer_stddev, self.gyro_stddev
+        fx, fy, fz = (truth + bias + accelerometer * draw for truth, bias, draw
+                      in zip(force, self._accelerometer_bias, noise[:3], strict=True))
+        measured_rate = [truth + bias + gyro * draw for truth, bias, draw
+                         in zip(rate, self._gyro_bias, noise[3:], strict=True)]
+        # attitude_from_specific_force's levelling, inline
+        attitude = Attitude(math.atan2(fy, fz), math.atan2(-fx, math.hypot(fy, fz)))
+        return ImuReading(specific_force=np.array((fx, fy, fz)),
+                          angular_velocity=np.array(measured_rate), attitude=attitude)
 
     def orientation_variances(self, gravity: float) -> tuple[float, float, float]:
         """rad^2 of roll, pitch and yaw of one reading's orientation under gravity (m/s^2):
