@@ -25,6 +25,7 @@ from kapvik_controller.control_law import (
 from kapvik_controller.trajectory_follower import Tolerances
 from kapvik_controller.trajectory_validation import DEFAULT_REFERENCE_JUMP_TOLERANCE
 from kapvik_description import load_description
+from kapvik_dynamics.gravity_parameters import GRAVITY_PARAMETERS
 
 # The node's default tolerances (rad, rad/s, s): the report's motions end within a few
 # hundredths of a degree of the reference with 0.025 deg encoder noise, well inside these.
@@ -88,6 +89,7 @@ LOOP_SPECS = (
     ParameterSpec('payload_feedforward', 'bool', False,
                   "the model includes the payload the plant publishes on /plant/payload (false: "
                   "the controller's model is the empty arm; the payload is a disturbance)"),
+    *GRAVITY_PARAMETERS,
     *REALTIME_PARAMETERS,
     ParameterSpec('controller_name', 'string', 'arm_controller',
                   "the trajectory controller's name, as joint_trajectory_controller's: the "
@@ -159,6 +161,9 @@ class ControllerValues(RealtimeValues):
     allow_partial_joints_goal: bool
     allow_nonzero_velocity_at_trajectory_end: bool
     reference_jump_tolerance: float
+    gravity_source: str
+    imu_window: int
+    attitude_threshold_deg: float
 
 
 # The estimator's keyword for each estimator parameter.

@@ -23,6 +23,11 @@ Interface (docs/architecture.md, docs/planner.md, docs/nodes/planner_node.md):
 - service `list_configurations`; topics `/planned_trajectory` (trajectory_msgs/
   JointTrajectory) and `/planner/status` (kapvik_interfaces/PlannerStatus), both reliable +
   transient local, depth 1;
+- the torque model of the feasibility checks takes gravity from `/rover/imu`
+  (sensor_msgs/Imu) with `gravity_source` 'imu' (default): the rover's attitude levelled
+  from the last `imu_window` readings (kapvik_dynamics.attitude_estimator), the model
+  rebuilt when it has turned by more than `attitude_threshold_deg`; the legs of a mission
+  that carry the sample are checked with it in the scoop (kapvik_planner.missions).
 - every plan passes the joint, speed and torque limits and the clearance check against the
   scene (with `check_clearance`), and is warned about near singularities.
 
@@ -71,7 +76,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.task import Future
 from rclpy.time import Time
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import Imu, JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from kapvik_common import intra_process
@@ -81,7 +86,8 @@ from kapvik_common.parameters import declare_parameters
 from kapvik_common.qos import LATCHED_QOS, LOOP_QOS, SERVICE_QOS
 from kapvik_common.stamps import NANOSECONDS
 from kapvik_common.trajectory_io import TrajectoryArrays, trajectory_message
-from kapvik_description import RobotDescription, load_description
+from kapvik_description import LEVEL, Attitude, RobotDescription, load_description
+from kapvik_dynamics.attitude_estimator import AttitudeEstimator
 from kapvik_interfaces import action, srv
 from kapvik_interfaces.msg import ControllerReference, PlannerStatus
 from kapvik_interfaces.msg import NamedConfiguration as NamedConfigurationMsg
@@ -164,8 +170,15 @@ class PlannerNode(Node):
         self._declare_parameters()
         self.add_post_set_parameters_callback(self._cache_parameters)
         self._cache_parameters()
+        self._given_torque_model = torque_model
         self._torque_model = torque_model if torque_model is not None \
             else dynamics_torque_model(self._robot)
+        self.attitude: Attitude = LEVEL   # of the torque model's gravity
+        if self.get_parameter('gravity_source').value == 'imu':
+            self._attitude_estimator = AttitudeEstimator(
+                self.get_parameter('imu_window').value,
+                math.radians(self.get_parameter('attitude_threshold_deg').value))
+            intra_process.create_subscription(self, Imu, 'rover/imu', self._on_imu, LOOP_QOS)
         self.rejected_readings = 0   # malformed /joint_states messages ignored
         self._motion: Motion | None = None
         self._waiters: list[Waiter] = []
@@ -275,6 +288,24 @@ class PlannerNode(Node):
                                         f'from {message.source}', np.zeros(0)))
         if not message.moving:
             self._held = held
+
+    def _on_imu(self, message: Imu) -> None:
+        """gravity_source 'imu': the torque model's gravity follows the rover's attitude."""
+        force = message.linear_acceleration
+        try:
+            attitude = self._attitude_estimator.add((force.x, force.y, force.z))
+        except ValueError as error:
+            self.get_logger().warning(f'ignoring /rover/imu: {error}', throttle_duration_sec=5.0)
+            return
+        if attitude is None:
+            return
+        self.attitude = attitude
+        if self._given_torque_model is None:
+            self._torque_model = dynamics_torque_model(self._robot.with_attitude(attitude))
+            self._motions = MotionPlanner(self._robot, self._torque_model, self._clearance)
+        self.get_logger().info(
+            f'torque model attitude: roll {math.degrees(attitude.roll):.3f} deg, pitch '
+            f'{math.degrees(attitude.pitch):.3f} deg (from /rover/imu)')
 
     def _rest(self) -> Rest:
         """Where the arm rests now (see the module docstring), or why it is not at rest."""
