@@ -144,7 +144,7 @@ def synthetic_run(store: Any, robot: Any, ticks: int, period_ns: int = 10_000_00
             reference_acceleration=a_d, measured_position=q_enc, estimated_position=q_enc,
             estimated_velocity=v_d + rng.normal(0.0, 1e-3, 4), position_error=q_d - q_enc,
             velocity_error=np.zeros(4), torque_command=command, tracking=True,
-            measurement_stale=False), ns
+            measurement_stale=False, source='planner'), ns
         yield '/plant/status', 'kapvik_interfaces/msg/PlantStatus', types[
             'kapvik_interfaces/msg/PlantStatus'](
             header=header, joint_names=names, saturated=np.abs(command) > limits,

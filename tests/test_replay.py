@@ -112,8 +112,10 @@ def test_replay_into_a_fresh_recorder_reproduces_the_bag(ros_context: Any,
     # steady receive time (the replay's own pacing clock) of each true state, by stamp
     listener, received_at = steady_receiver(ros_context, '/plant/joint_states')
     # it starts once the recorder subscribes to every topic (no guessing a start delay)
-    replay = replay_node(ros_context, source, rate=4.0, start_delay=0.2, wait_for_subscribers=1)
-    assert '/tf' not in replay.publishers_by_topic   # tf2_msgs has no Python package here
+    # all but /tf, which the recorder derives from the true states (and ignores from others)
+    replay = replay_node(ros_context, source, rate=4.0, start_delay=0.2, wait_for_subscribers=1,
+                         topics=[topic for topic in written if topic != '/tf'])
+    assert '/tf' not in replay.publishers_by_topic
     executor = events_executor(ros_context)
     executor.add_node(recorder)
     executor.add_node(listener)
