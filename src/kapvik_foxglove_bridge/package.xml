@@ -11,6 +11,7 @@
   <exec_depend>kapvik_description</exec_depend>
   <exec_depend>kapvik_recording</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>python3-mcap-ros2-support</exec_depend>
   <!-- foxglove-sdk (PyPI, pinned in requirements/runtime.txt): no rosdep key -->
   <exec_depend>python3-foxglove-sdk-pip</exec_depend>
 

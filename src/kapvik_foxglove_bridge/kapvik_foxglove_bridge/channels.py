@@ -16,6 +16,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 import enum
+from typing import TypeVar
 
 from kapvik_common.cdr import CDR_LITTLE_ENDIAN, cdr_string
 from kapvik_recording import mcap_schema
@@ -25,6 +26,7 @@ SCHEMA_ENCODING = mcap_schema.SCHEMA_ENCODING   # 'ros2msg'
 MESSAGE_ENCODING = 'cdr'
 DESCRIPTION_TOPIC = '/robot_description'
 DESCRIPTION_TYPE = 'std_msgs/msg/String'
+Spec = TypeVar('Spec')
 
 
 class Source(enum.Enum):
@@ -79,6 +81,14 @@ def leads_with_stamp(type_name: str) -> bool:
 def string_message(text: str) -> bytes:
     """A std_msgs/String as CDR (little endian): its one field, a string."""
     return CDR_LITTLE_ENDIAN + cdr_string(text)
+
+
+def differences(old: Mapping[str, Spec], new: Mapping[str, Spec]
+                ) -> tuple[tuple[Spec, ...], tuple[Spec, ...]]:
+    """(added, removed) from old to new, by name: a spec that changed is in both."""
+    added = tuple(spec for name, spec in new.items() if old.get(name) != spec)
+    removed = tuple(spec for name, spec in old.items() if new.get(name) != spec)
+    return added, removed
 
 
 def is_hidden(topic: str) -> bool:
@@ -162,10 +172,7 @@ class ChannelTable:
         publishers are all transient local. A channel whose type or source changed is
         removed and added again."""
         desired = self.desired(graph, latched)
-        removed = tuple(spec for topic, spec in self.channels.items()
-                        if desired.get(topic) != spec)
-        added = tuple(spec for topic, spec in desired.items()
-                      if self.channels.get(topic) != spec)
+        added, removed = differences(self.channels, desired)
         self.channels = desired
         return TableChanges(added=added, removed=removed)
 
