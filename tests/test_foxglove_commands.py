@@ -249,3 +249,21 @@ def test_a_client_publisher_matches_the_topics_endpoints() -> None:
     assert qos([], [volatile, (False, False)]) == commands.PublisherQos(True, False, 10)
     assert qos([], []) == commands.PublisherQos(True, False, 10)
 
+
+# -- the graph's bridge, and kapvik sim's flag ------------------------------------------------
+
+def test_the_bridge_of_a_graph_takes_commands_only_when_asked(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    from kapvik_bringup.cli import main
+    from kapvik_bringup.graph import GraphOptions, node_parameters
+
+    def bridge(**options: Any) -> dict[str, Any]:
+        return node_parameters('foxglove_bridge', GraphOptions(foxglove_port=0, **options))
+
+    # lockstep: the simulated time (for the protocol's `time`); realtime: the wall clock
+    assert bridge() == {'use_sim_time': True, 'port': 0}
+    assert bridge(mode='realtime') == {'use_sim_time': False, 'port': 0}
+    assert bridge(foxglove_commands=True) == {'use_sim_time': True, 'port': 0,
+                                              'allow_commands': True}
+    assert main(['sim', 'stowage_to_navigation', '--foxglove-commands']) == 2
+    assert '--foxglove-commands needs --foxglove' in capsys.readouterr().err

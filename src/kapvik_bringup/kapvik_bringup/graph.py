@@ -72,6 +72,8 @@ class GraphOptions:
     bag: pathlib.Path | None = None      # record the graph to this MCAP bag
     lean_bag: bool = False               # leave derivable topics out of the bag
     foxglove_port: int | None = None     # serve the graph to Foxglove on this port (0: any)
+    # the bridge offers its command capabilities: any client that reaches it moves the arm
+    foxglove_commands: bool = False
     mass_scale: float = 1.0              # the plant vs the controller's model
     friction_scale: float = 1.0
     mismatch: ModelMismatch | None = None   # per-joint plant factors
@@ -155,7 +157,8 @@ def _recorder(options: GraphOptions) -> dict[str, Any]:
 
 
 def _bridge(options: GraphOptions) -> dict[str, Any]:
-    return _given(port=options.foxglove_port)
+    return {**_given(port=options.foxglove_port),
+            **({'allow_commands': True} if options.foxglove_commands else {})}
 
 
 def _given(**values: Any) -> dict[str, Any]:
@@ -166,10 +169,10 @@ ROLE_PARAMETERS: dict[str, Callable[[GraphOptions], dict[str, Any]]] = {
     'description': lambda options: {}, 'plant': _plant, 'encoder': _encoder,
     'controller': _controller, 'planner': _planner, 'recorder': _recorder,
     'foxglove_bridge': _bridge}
-# Nodes that never read a clock: the plant owns it, the description node publishes once,
-# the bridge takes the messages' stamps (a /clock reader outside the bus would send the
-# lockstep /clock over DDS).
-OWN_CLOCK_ROLES = ('plant', 'description', 'foxglove_bridge')
+# Nodes that never read a clock: the plant owns it, the description node publishes once.
+# (The bridge reads it in lockstep to send Foxglove the simulated time; in this process its
+# clock follows the bus like the loop's.)
+OWN_CLOCK_ROLES = ('plant', 'description')
 
 
 def node_parameters(role: str, options: GraphOptions) -> dict[str, Any]:

@@ -59,6 +59,7 @@ class SimOptions:
     # ROS 2 params files for the nodes; the run's own parameters win over them
     params_files: tuple[pathlib.Path, ...] = ()
     foxglove_port: int | None = None     # serve the graph to Foxglove on this port (0: any)
+    foxglove_commands: bool = False      # ... and let its clients command the arm
     # the plant's /plant/power and /arm/base_wrench every period (always for missions)
     publish_loads: bool = False
     timeout: float = 900.0               # wall s for one scenario
@@ -74,7 +75,8 @@ class SimOptions:
         return GraphOptions(
             mode=self.mode, seed=self.seed, start=start, processes=self.processes,
             intra_process=self.intra_process, bag=self.bag, lean_bag=self.lean_bag,
-            foxglove_port=self.foxglove_port, mass_scale=self.mass_scale,
+            foxglove_port=self.foxglove_port, foxglove_commands=self.foxglove_commands,
+            mass_scale=self.mass_scale,
             friction_scale=self.friction_scale, mismatch=self.mismatch, kp=self.kp,
             kv=self.kv, encoder_noise_deg=self.encoder_noise_deg,
             payload_mass=None if mission else self.sample_mass,

@@ -231,6 +231,15 @@ def create_subscription(node: Node, msg_type: Any, topic: str,
     return subscription
 
 
+def follow_bus_clock(node: Node) -> None:
+    """A node under use_sim_time whose loop endpoints come later, or never (the Foxglove
+    bridge's clock): its clock follows the Context's bus now, and its own /clock reader
+    counts as one of the bus's, so that the /clock of the graph stays off DDS."""
+    bus = IntraProcessBus.of(node.context)
+    if bus is not None:
+        bus._join(node)
+
+
 def destroy_subscription(node: Node, subscription: Subscription,
                          callback: Callable[[Any], None]) -> None:
     bus = IntraProcessBus.of(node.context)

@@ -25,3 +25,11 @@ foxglove_bridge:
     # robot description YAML for the kinematics and the URDF served while no node publishes
     #   /robot_description; '': the installed one (string, read-only)
     description: ''
+    # offer the protocol's command capabilities: services (call any service of the graph: move the
+    #   arm), parameters and parametersSubscribe (read and set any node's parameters),
+    #   clientPublish (publish to any topic). Anyone who reaches the port may then command the arm:
+    #   the protocol has no authentication (bool, read-only)
+    allow_commands: false
+    # wall s a service call or a parameter request from a client waits for the graph to answer
+    #   (double, [0.1, 600], read-only)
+    command_timeout: 5.0

@@ -18,13 +18,25 @@ has no guard conditions to wake it sooner). A late client of a latched channel
 (/robot_description, /planner/status) gets the channel's last message again.
 
 Log times come from the messages, so that Foxglove's timeline is the graph's clock (the
-simulated time of a lockstep run) without the bridge reading /clock: a message's own stamp
-when its type starts with a std_msgs/Header or a builtin_interfaces/Time (/clock, /rosout),
-else the newest stamp forwarded so far, else the node clock. Leave use_sim_time false: its
-/clock subscription would take a lockstep graph's /clock off the intra-process bus.
+simulated time of a lockstep run): a message's own stamp when its type starts with a
+std_msgs/Header or a builtin_interfaces/Time (/clock, /rosout), else the newest stamp
+forwarded so far, else the node clock. Under use_sim_time (a lockstep graph gives it) the
+server also has the protocol's `time` capability and broadcasts the node's clock, the
+graph's simulated time, so that Foxglove's current time is the simulation's (as
+foxglove_bridge does from /clock); in realtime it has none and Foxglove uses the wall clock.
+In one process with the graph the node's clock follows the intra-process bus, whose /clock
+then stays off DDS.
 
-Published topics: none. Subscribed topics: those a client watches (and tf_source for /tf).
-Parameters (all read-only): kapvik_foxglove_bridge.bridge_parameters, the one table of them.
+Commands (`allow_commands`, off by default): the capabilities `services`, `parameters`,
+`parametersSubscribe` and `clientPublish`, as foxglove_bridge offers them
+(kapvik_foxglove_bridge.ros_commands): a client can then call any service of the graph,
+set any node's parameters and publish to any topic, so move the arm. The protocol has no
+authentication: anyone who reaches the port can.
+
+Published topics: those clients publish to (allow_commands). Subscribed topics: those a
+client watches (and tf_source for /tf), /parameter_events while a client watches a
+parameter. Parameters (all read-only): kapvik_foxglove_bridge.bridge_parameters, the one
+table of them.
 """
 
 from __future__ import annotations
@@ -35,7 +47,7 @@ import queue
 from typing import Any
 
 import foxglove
-from foxglove.websocket import ServerListener
+from foxglove.websocket import Capability, ServerListener
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -54,10 +66,13 @@ from kapvik_foxglove_bridge.channels import (
     Source,
     Subscribers,
 )
+from kapvik_foxglove_bridge.commands import CLIENT_ENCODINGS, ServiceSpec
+from kapvik_foxglove_bridge.ros_commands import Job, RosCommands
 from kapvik_recording import mcap_schema
 from kapvik_recording.tf_cdr import TfSerializer
 
-REQUEST_PERIOD = 0.02   # wall s: how soon a client's (un)subscription reaches ROS
+REQUEST_PERIOD = 0.02   # wall s: how soon a client's request reaches ROS (and time is sent)
+COMMAND_CAPABILITIES = (Capability.Services, Capability.Parameters, Capability.ClientPublish)
 
 
 def _absolute(topic: str) -> str:
@@ -65,16 +80,59 @@ def _absolute(topic: str) -> str:
 
 
 class _Listener(ServerListener):
-    """The server's callbacks (its threads): queue each request for the node's thread."""
+    """The server's callbacks (its threads): a subscription is queued for the node's thread;
+    the commands go to RosCommands (None: not offered), which waits for the node where a
+    request needs an answer."""
 
-    def __init__(self, requests: queue.SimpleQueue[tuple[bool, int, str]]) -> None:
-        self.requests = requests
+    def __init__(self, subscribe: Callable[[bool, int, str], Job],
+                 jobs: queue.SimpleQueue[Job], commands: RosCommands | None) -> None:
+        self.subscribe = subscribe
+        self.jobs = jobs
+        self.commands = commands
 
     def on_subscribe(self, client: Any, channel: Any) -> None:
-        self.requests.put((True, int(client.id), str(channel.topic)))
+        self.jobs.put(self.subscribe(True, int(client.id), str(channel.topic)))
 
     def on_unsubscribe(self, client: Any, channel: Any) -> None:
-        self.requests.put((False, int(client.id), str(channel.topic)))
+        self.jobs.put(self.subscribe(False, int(client.id), str(channel.topic)))
+
+    def on_client_advertise(self, client: Any, channel: Any) -> None:
+        if self.commands is not None:
+            self.commands.advertise(int(client.id), channel)
+
+    def on_client_unadvertise(self, client: Any, client_channel_id: int) -> None:
+        if self.commands is not None:
+            self.commands.unadvertise(int(client.id), client_channel_id)
+
+    def on_message_data(self, client: Any, client_channel_id: int, data: bytes) -> None:
+        if self.commands is not None:
+            self.commands.message(int(client.id), client_channel_id, data)
+
+    def on_get_parameters(self, client: Any, param_names: list[str],
+                          request_id: str | None = None) -> list[foxglove.Parameter]:
+        return self._answer(lambda commands: commands.get_parameters(param_names))
+
+    def on_set_parameters(self, client: Any, parameters: list[foxglove.Parameter],
+                          request_id: str | None = None) -> list[foxglove.Parameter]:
+        return self._answer(lambda commands: commands.set_parameters(parameters, request_id))
+
+    def on_parameters_subscribe(self, param_names: list[str]) -> None:
+        if self.commands is not None:
+            self.commands.subscribe_parameters(param_names)
+
+    def on_parameters_unsubscribe(self, param_names: list[str]) -> None:
+        if self.commands is not None:
+            self.commands.unsubscribe_parameters(param_names)
+
+    def _answer(self, request: Callable[[RosCommands], list[foxglove.Parameter]]
+                ) -> list[foxglove.Parameter]:
+        if self.commands is None:
+            return []
+        try:
+            return request(self.commands)
+        except (ValueError, TimeoutError) as error:   # the SDK would only log it
+            self.commands.warn(f'a parameter request failed: {error}')
+            return []
 
 
 class FoxgloveBridgeNode(Node):
@@ -93,7 +151,14 @@ class FoxgloveBridgeNode(Node):
         self.subscribers = Subscribers()
         self._tf = TfSerializer(robot)
         self._now = self.get_clock().now
-        self._requests: queue.SimpleQueue[tuple[bool, int, str]] = queue.SimpleQueue()
+        # what the server's threads ask of the node, done on its thread by apply_requests
+        self._jobs: queue.SimpleQueue[Job] = queue.SimpleQueue()
+        self.commands = RosCommands(self, lambda: self.server, self._jobs,
+                                    values['command_timeout']) \
+            if values['allow_commands'] else None
+        self.sim_time = bool(self.get_parameter('use_sim_time').value)
+        if self.sim_time:   # in a lockstep process: the clock of the bus, /clock off DDS
+            intra_process.follow_bus_clock(self)
         # a private context: the channels of this bridge reach this server only
         self._sdk_context = foxglove.Context()
         self._channels: dict[str, Any] = {}            # topic -> foxglove.Channel
@@ -107,14 +172,20 @@ class FoxgloveBridgeNode(Node):
         self.request_timer = self.create_timer(REQUEST_PERIOD, self.apply_requests,
                                                clock=wall_clock)
         # last: nothing after it can fail and leave a server running (a busy port raises)
+        capabilities = [*(COMMAND_CAPABILITIES if self.commands is not None else ()),
+                        *((Capability.Time,) if self.sim_time else ())]
         self.server = foxglove.start_server(
             name='kapvik_foxglove_bridge', host=values['host'], port=values['port'],
-            context=self._sdk_context, server_listener=_Listener(self._requests),
-            supported_encodings=[MESSAGE_ENCODING])
+            context=self._sdk_context, capabilities=capabilities,
+            server_listener=_Listener(self._subscription_job, self._jobs, self.commands),
+            supported_encodings=list(CLIENT_ENCODINGS) if self.commands is not None
+            else [MESSAGE_ENCODING])
         self.port = int(self.server.port)
         self.get_logger().info(f'Foxglove WebSocket server on ws://{values["host"]}:'
                                f'{self.port} (open it in Foxglove: Open connection, '
-                               'Foxglove WebSocket)')
+                               'Foxglove WebSocket)' + (
+                                   '; commands allowed: any client that reaches it can '
+                                   'move the arm' if self.commands is not None else ''))
         self.discover()
 
     # -- channels ----------------------------------------------------------------------------
@@ -139,6 +210,29 @@ class FoxgloveBridgeNode(Node):
             self.get_logger().warning(f'not advertising {topic}: {reason}')
             self.table.skipped.pop(topic)
             self.table.excluded = self.table.excluded | {topic}   # said once
+        if self.commands is not None:
+            self._discover_services(self.commands)
+
+    def _discover_services(self, commands: RosCommands) -> None:
+        added, removed = commands.discover_services()
+        if removed:
+            self.server.remove_services([spec.name for spec in removed])
+        for spec in added:
+            try:
+                self.server.add_services([self._service(commands, spec)])
+            except (RuntimeError, ValueError, TypeError) as error:   # the SDK refuses it
+                self.get_logger().warning(f'not advertising service {spec.name}: {error}')
+
+    @staticmethod
+    def _service(commands: RosCommands, spec: ServiceSpec) -> foxglove.Service:
+        def schema(name: str, text: str) -> foxglove.MessageSchema:
+            return foxglove.MessageSchema(encoding=MESSAGE_ENCODING, schema=foxglove.Schema(
+                name=name, encoding=SCHEMA_ENCODING, data=text.encode()))
+
+        return foxglove.Service(spec.name, schema=foxglove.ServiceSchema(
+            spec.type_name, request=schema(spec.request_type, spec.request_schema),
+            response=schema(spec.response_type, spec.response_schema)),
+            handler=commands.handler(spec))
 
     def _advertise(self, spec: ChannelSpec) -> None:
         schema = foxglove.Schema(name=spec.type_name, encoding=SCHEMA_ENCODING,
@@ -155,24 +249,38 @@ class FoxgloveBridgeNode(Node):
         if channel is not None:
             channel.close()   # the server unadvertises it (and reports unsubscriptions)
 
-    # -- subscriptions -----------------------------------------------------------------------
+    # -- the server's requests ---------------------------------------------------------------
     def apply_requests(self) -> None:
-        """Apply the (un)subscriptions the server queued: ROS follows the first and last."""
+        """Do what the server's threads queued (subscriptions, commands); send the time."""
         while True:
             try:
-                subscribe, client, topic = self._requests.get_nowait()
+                job = self._jobs.get_nowait()
             except queue.Empty:
-                return
-            spec = self.table.channels.get(topic)
-            if spec is None or topic not in self._channels:
-                continue   # a channel removed meanwhile
-            if subscribe:
-                if self.subscribers.subscribe(topic, client):
-                    self._start_ros(spec)
-                else:
-                    self._resend_latched(spec)
-            elif self.subscribers.unsubscribe(topic, client):
-                self._stop_ros(topic)
+                break
+            try:
+                job()
+            except Exception as error:   # a client's request must not end the bridge
+                self.get_logger().error(f'a client request failed: {error!r}')
+        if self.sim_time:   # every period, so that a new client has it at once
+            now = self._now().nanoseconds
+            if now > 0:
+                self.server.broadcast_time(now)
+
+    def _subscription_job(self, subscribe: bool, client: int, topic: str) -> Job:
+        return functools.partial(self._apply_subscription, subscribe, client, topic)
+
+    def _apply_subscription(self, subscribe: bool, client: int, topic: str) -> None:
+        """A client's (un)subscription: ROS follows the first and the last."""
+        spec = self.table.channels.get(topic)
+        if spec is None or topic not in self._channels:
+            return   # a channel removed meanwhile
+        if subscribe:
+            if self.subscribers.subscribe(topic, client):
+                self._start_ros(spec)
+            else:
+                self._resend_latched(spec)
+        elif self.subscribers.unsubscribe(topic, client):
+            self._stop_ros(topic)
 
     def _resend_latched(self, spec: ChannelSpec) -> None:
         """A late client of a latched channel: the last message again (to every client of
@@ -252,6 +360,8 @@ class FoxgloveBridgeNode(Node):
     # -- shutdown ----------------------------------------------------------------------------
     def destroy_node(self) -> None:
         self.server.stop()
+        if self.commands is not None:
+            self.commands.destroy()
         for topic in list(self._ros):
             self._stop_ros(topic)
         for channel in self._channels.values():

@@ -1,6 +1,6 @@
 """The parameters of foxglove_bridge: the one table its declarations, docs and params file
 come from (kapvik_common.parameters). No rclpy here, so the table loads without ROS.
-All are read-only: the server and its channel rules are set up once."""
+All are read-only: the server, its channel rules and its capabilities are set up once."""
 
 from __future__ import annotations
 
@@ -28,4 +28,11 @@ BRIDGE_PARAMETERS = NodeParameters('foxglove_bridge', 'kapvik_foxglove_bridge', 
     ParameterSpec('description', 'string', '', "robot description YAML for the kinematics "
                   "and the URDF served while no node publishes /robot_description; '': the "
                   'installed one'),
+    ParameterSpec('allow_commands', 'bool', False, "offer the protocol's command "
+                  'capabilities: services (call any service of the graph: move the arm), '
+                  "parameters and parametersSubscribe (read and set any node's parameters), "
+                  'clientPublish (publish to any topic). Anyone who reaches the port may then '
+                  'command the arm: the protocol has no authentication'),
+    ParameterSpec('command_timeout', 'double', 5.0, 'wall s a service call or a parameter '
+                  'request from a client waits for the graph to answer', (0.1, 600.0)),
 ))

@@ -80,6 +80,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         metavar='PORT',
                         help='serve the graph live to Foxglove on ws://127.0.0.1:PORT '
                              '(default port 8765; 0: any free port); see --mode realtime')
+    parser.add_argument('--foxglove-commands', action='store_true',
+                        help="with --foxglove: offer Foxglove's command capabilities (call "
+                             'services, set parameters, publish topics): anyone who reaches '
+                             'the port can then move the arm (the protocol has no '
+                             'authentication)')
     parser.add_argument('--params-file', dest='params_files', action='append', default=[],
                         type=pathlib.Path, metavar='FILE',
                         help='ROS 2 params file for the nodes (keys: node names or /**; '
@@ -134,6 +139,7 @@ def run(args: argparse.Namespace) -> int:
                          params_files=_params_files(args.params_files),
                          realtime_priority=args.realtime_priority,
                          foxglove_port=args.foxglove,
+                         foxglove_commands=args.foxglove_commands,
                          publish_loads=args.loads, site=_site(args),
                          progress=None if args.json else _progress)
     try:
@@ -182,6 +188,8 @@ def _check_flags(args: argparse.Namespace, robot: Any, names: list[str]) -> None
         raise CliError(f'{args.bag} exists; choose another --bag path')
     if args.foxglove is not None and not 0 <= args.foxglove <= 65535:
         raise CliError(f'--foxglove PORT must be in [0, 65535], got {args.foxglove}')
+    if args.foxglove_commands and args.foxglove is None:
+        raise CliError('--foxglove-commands needs --foxglove')
 
     if not 0 <= args.realtime_priority <= 99:
         raise CliError(f'--realtime-priority must be in [0, 99], got {args.realtime_priority}')
