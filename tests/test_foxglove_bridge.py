@@ -633,7 +633,7 @@ def test_lockstep_foxglove_drives_the_arm(tmp_path: pathlib.Path,
     move_to_configuration call the arm follows, a trajectory a client publishes that it
     follows too, the controller's gains set and read back and their changes pushed."""
     from description_helpers import NUDGE, nudge_description
-    from kapvik_bringup.commander import READY_TIME_NS, ArmCommander, GraphOptions
+    from kapvik_bringup.commander import ArmCommander, GraphOptions
     from kapvik_description import load_description
 
     path = nudge_description(tmp_path / 'kapvik.yaml')
@@ -643,25 +643,33 @@ def test_lockstep_foxglove_drives_the_arm(tmp_path: pathlib.Path,
                            node_overrides={'foxglove_bridge': {'discovery_period': 0.1}})
     with ArmCommander(robot, options) as arm, ClientThread() as clients:
         arm.wait_until_ready()
-        bridge = arm.nodes['foxglove_bridge']
-        watcher, commander = (through(arm, clients, connect(bridge.port)) for _ in range(2))
-        through(arm, clients, wait_for(lambda: '/move_to_configuration' in commander.services
-                                       and TRAJECTORY_TOPIC in commander.channels,
-                                       'the services and channels'))
-        assert set(watcher.server_info['capabilities']) == COMMAND_CAPABILITIES | {'time'}
-        # the server's time is the simulation's: paused at the commander's ready point
-        through(arm, clients, wait_for(lambda: watcher.times[-1:] == [READY_TIME_NS],
-                                       'the time of the paused simulation'))
-        assert arm.log.latest_true_ns == READY_TIME_NS
-
-        pause = move_through_a_service(arm, clients, commander, robot, NUDGE)
-        through(arm, clients, wait_for(lambda: watcher.times[-1:] == [pause],
-                                       'the time of the paused simulation'))
-        assert watcher.times == sorted(watcher.times) and watcher.times[0] == READY_TIME_NS
-        follow_a_published_trajectory(arm, clients, commander, robot, NUDGE)
-        set_the_gains(arm, clients, watcher, commander)
-        through(arm, clients, disconnect(watcher, commander))
+        drive_the_arm(arm, clients, robot, NUDGE)
+    # websockets leaves weak proxies to its closed connections in reference cycles: gone
+    # now that the clients are (the next test's search for leftover nodes would trip on them)
     gc.collect()
+
+
+def drive_the_arm(arm: Any, clients: ClientThread, robot: Any, configuration: str) -> None:
+    from kapvik_bringup.commander import READY_TIME_NS
+
+    bridge = arm.nodes['foxglove_bridge']
+    watcher, commander = (through(arm, clients, connect(bridge.port)) for _ in range(2))
+    through(arm, clients, wait_for(lambda: '/move_to_configuration' in commander.services
+                                   and TRAJECTORY_TOPIC in commander.channels,
+                                   'the services and channels'))
+    assert set(watcher.server_info['capabilities']) == COMMAND_CAPABILITIES | {'time'}
+    # the server's time is the simulation's: paused at the commander's ready point
+    through(arm, clients, wait_for(lambda: watcher.times[-1:] == [READY_TIME_NS],
+                                   'the time of the paused simulation'))
+    assert arm.log.latest_true_ns == READY_TIME_NS
+
+    pause = move_through_a_service(arm, clients, commander, robot, configuration)
+    through(arm, clients, wait_for(lambda: watcher.times[-1:] == [pause],
+                                   'the time of the paused simulation'))
+    assert watcher.times == sorted(watcher.times) and watcher.times[0] == READY_TIME_NS
+    follow_a_published_trajectory(arm, clients, commander, robot, configuration)
+    set_the_gains(arm, clients, watcher, commander)
+    through(arm, clients, disconnect(watcher, commander))
 
 
 def true_positions(arm: Any) -> np.ndarray:
