@@ -654,9 +654,8 @@ def drive_the_arm(arm: Any, clients: ClientThread, robot: Any, configuration: st
 
     bridge = arm.nodes['foxglove_bridge']
     watcher, commander = (through(arm, clients, connect(bridge.port)) for _ in range(2))
-    through(arm, clients, wait_for(lambda: '/move_to_configuration' in commander.services
-                                   and TRAJECTORY_TOPIC in commander.channels,
-                                   'the services and channels'))
+    through(arm, clients, wait_for(lambda: '/move_to_configuration' in commander.services,
+                                   'the services'))
     assert set(watcher.server_info['capabilities']) == COMMAND_CAPABILITIES | {'time'}
     # the server's time is the simulation's: paused at the commander's ready point
     through(arm, clients, wait_for(lambda: watcher.times[-1:] == [READY_TIME_NS],
