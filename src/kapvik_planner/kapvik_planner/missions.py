@@ -30,6 +30,7 @@ import numpy as np
 import numpy.typing as npt
 
 from kapvik_description import RobotDescription
+from kapvik_description.attitude import Attitude
 from kapvik_description.model import Mission, Payload
 from kapvik_dynamics.dynamics import ArmDynamics
 from kapvik_dynamics.power import EnergyMeter
@@ -46,10 +47,13 @@ from kapvik_planner.planning import (
     plan_route,
     torque_model_with_payload,
 )
+from kapvik_planner.timing import LSPB, Timing, timed_reference
+from kapvik_planner.trajectory import Trajectory, sample_at_rate
 
 FloatArray = npt.NDArray[np.float64]
 
 WRENCH_RATE = 10.0    # Hz at which the base wrench is predicted
+LSPB_TIMING = Timing()
 SITE_POSES = (SITE_RETRIEVAL, SITE_SCOOP)   # a site's poses rest the scoop on the ground
 
 __all__ = ['LegGoal', 'LegLoads', 'MissionPlan', 'PlannedLeg', 'carried_sample', 'plan_leg',
@@ -98,10 +102,16 @@ class PlannedLeg:
     warnings: tuple[str, ...]     # near-singularity warnings (empty: none)
     payload: Payload | None       # carried while the leg moves (None: an empty scoop)
     loads: LegLoads | None        # None unless plan_mission was asked to predict them
+    reference: Trajectory | None = None   # the time-optimal timing (None: the plan's LSPB)
 
     @property
     def name(self) -> str:
         return self.goal.name
+
+    @property
+    def trajectory(self) -> Trajectory:
+        """What the controller follows: the plan's LSPB or its time-optimal timing."""
+        return self.plan.trajectory if self.reference is None else self.reference
 
 
 @dataclass(frozen=True, eq=False)
@@ -114,7 +124,7 @@ class MissionPlan:
     @property
     def durations(self) -> tuple[float, ...]:
         """s, the planned duration of each leg."""
-        return tuple(leg.plan.duration for leg in self.legs)
+        return tuple(leg.trajectory.duration for leg in self.legs)
 
     @property
     def duration(self) -> float:
@@ -174,12 +184,14 @@ def plan_leg(robot: RobotDescription, leg: LegGoal, *, duration_scale: float = 1
     return plan_route(robot, route, duration_scale=duration_scale, torque_model=torque_model)
 
 
-def predict_loads(robot: RobotDescription, leg: LegGoal, plan: Plan, payload: Payload | None,
-                  checker: ClearanceChecker | None = None) -> LegLoads:
-    """The loads inverse dynamics predicts along the plan sampled at the control rate, the
-    payload in the scoop; the base wrench at WRENCH_RATE."""
+def predict_loads(robot: RobotDescription, leg: LegGoal, plan: Plan | Trajectory,
+                  payload: Payload | None, checker: ClearanceChecker | None = None
+                  ) -> LegLoads:
+    """The loads inverse dynamics predicts along the plan (or a trajectory) sampled at the
+    control rate, the payload in the scoop; the base wrench at WRENCH_RATE."""
     dynamics = ArmDynamics(robot.with_payload(payload))
-    times, q, qd, qdd = plan.sample_at_rate(robot.control.rate)
+    trajectory = plan.trajectory if isinstance(plan, Plan) else plan
+    times, (q, qd, qdd) = sample_at_rate(trajectory, robot.control.rate)
     torque = dynamics.inverse_dynamics_rows(q, qd, qdd)
     meter = EnergyMeter(robot)
     meter.add_periods(torque[:-1], q[:-1], q[1:], qd[1:])
@@ -203,7 +215,8 @@ def plan_mission(robot: RobotDescription, mission: Mission, *, duration_scale: f
                  torque_model: TorqueModel | None = None,
                  checker: ClearanceChecker | None = None, sample_mass: float | None = None,
                  with_loads: bool = False, site: SiteGoal | None = None,
-                 paths: PathPlanner | None = None) -> MissionPlan:
+                 paths: PathPlanner | None = None, timing: Timing = LSPB_TIMING,
+                 attitude: Attitude | None = None) -> MissionPlan:
     """Every leg of the mission planned and checked in order.
 
     torque_model: for the torque limits of the empty arm (default: dynamics_torque_model(robot));
@@ -214,6 +227,8 @@ def plan_mission(robot: RobotDescription, mission: Mission, *, duration_scale: f
     with_loads: also predict each leg's loads (PlannedLeg.loads).
     site: a sample site's poses for the described sample_retrieval and scoop.
     paths: plans the legs without a described route (default: the default route).
+    timing: LSPB, or each leg's path timed time-optimally (kapvik_planner.timing) with the
+        payload it carries on the rover's attitude (None: the robot's own).
     Raises ValueError 'leg N (start -> goal): why' for the first leg that fails (infeasible,
     or into the scene), KeyError for an unknown configuration.
     """
@@ -224,17 +239,24 @@ def plan_mission(robot: RobotDescription, mission: Mission, *, duration_scale: f
     legs = []
     for index, leg in enumerate(resolve_legs(robot, mission, site)):
         payload = sample if carrying else None
+        model = loaded if carrying else empty
         try:
-            plan = plan_leg(robot, leg, duration_scale=duration_scale,
-                            torque_model=loaded if carrying else empty, paths=paths)
+            plan = plan_leg(robot, leg, duration_scale=duration_scale, torque_model=model,
+                            paths=paths)
             warnings = [] if checker is None else check_surroundings(
                 robot, plan, leg.start, leg.goal, checker,
                 scoop_may_touch_ground=_scoop_may_touch(checker, leg))
+            reference = None if timing.kind == LSPB else timed_reference(
+                robot, plan, timing, torque_model=model, payload=payload, attitude=attitude,
+                checker=checker, scoop_may_touch_ground=checker is not None
+                and _scoop_may_touch(checker, leg))
         except (InfeasibleTrajectory, ValueError) as error:
             raise ValueError(f'leg {index + 1} ({leg.label}): {error}') from None
         legs.append(PlannedLeg(
             goal=leg, plan=plan, warnings=tuple(warnings), payload=payload,
-            loads=predict_loads(robot, leg, plan, payload, checker) if with_loads else None))
+            loads=predict_loads(robot, leg, plan if reference is None else reference,
+                                payload, checker) if with_loads else None,
+            reference=reference))
         if leg.payload_event is not None:
             carrying = leg.payload_event == 'attach'
     return MissionPlan(mission=mission, legs=tuple(legs))

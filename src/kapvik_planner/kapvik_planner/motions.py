@@ -19,6 +19,7 @@ Pure Python and numpy; SI units and radians.
 from __future__ import annotations
 
 from collections.abc import Sequence
+import dataclasses
 from dataclasses import dataclass
 import math
 
@@ -26,6 +27,8 @@ import numpy as np
 import numpy.typing as npt
 
 from kapvik_description import RobotDescription
+from kapvik_description.attitude import Attitude
+from kapvik_description.model import Payload
 from kapvik_planner.clearance import CONTACT_TOLERANCE, ClearanceChecker
 from kapvik_planner.goals import IN_COLLISION, GoalError, GoalResolver, PoseSolution
 from kapvik_planner.path_planning import DESCRIBED, PathPlan, PathPlanner
@@ -35,11 +38,15 @@ from kapvik_planner.planning import (
     check_surroundings,
     default_route,
     plan_route,
+    torque_model_with_payload,
 )
+from kapvik_planner.timing import LSPB, Timing, timed_reference
+from kapvik_planner.trajectory import Trajectory
 
 FloatArray = npt.NDArray[np.float64]
 
 SAME_POSITIONS = 1e-9    # rad: a start this close to a named configuration is at it
+LSPB_TIMING = Timing()
 DEFAULT_ROUTE = 'default'
 
 __all__ = ['DEFAULT_ROUTE', 'Goal', 'MotionPlan', 'MotionPlanner']
@@ -57,26 +64,35 @@ class Goal:
 
 @dataclass(frozen=True, eq=False)
 class MotionPlan:
-    """A motion's validated plan, how its route was found and its warnings."""
+    """A motion's validated plan, how its route was found, its warnings, and the reference
+    the controller follows (the plan's LSPB, or its time-optimal timing)."""
 
     plan: Plan
     kind: str                         # described, direct, planned or default
     start: str                        # the start's name (a configuration, or 'rest')
     warnings: tuple[str, ...]
+    reference: Trajectory | None = None   # None: the plan's own trajectory
+    timing: str = LSPB
+
+    @property
+    def trajectory(self) -> Trajectory:
+        return self.plan.trajectory if self.reference is None else self.reference
 
     @property
     def summary(self) -> str:
+        timed = '' if self.timing == LSPB else f', {self.timing.replace("_", "-")}'
         return f'{self.start} -> {self.plan.route.goal} via {self.kind} route ' \
-               f'{self.plan.route.name}'
+               f'{self.plan.route.name}{timed}'
 
 
 class MotionPlanner:
     """Resolves goals and plans motions for one robot (see the module docstring)."""
 
     def __init__(self, robot: RobotDescription, torque_model: TorqueModel,
-                 checker: ClearanceChecker | None) -> None:
+                 checker: ClearanceChecker | None, attitude: Attitude | None = None) -> None:
         self.robot = robot
         self.torque_model = torque_model
+        self.attitude = attitude            # the torque model's (None: the robot's own)
         self.checker = checker
         self.paths = None if checker is None else PathPlanner(
             robot, checker=checker, torque_model=torque_model)
@@ -168,10 +184,26 @@ class MotionPlanner:
 
     # -- plans ---------------------------------------------------------------------------
     def plan(self, start_q: FloatArray, goal: Goal, *, duration_scale: float = 1.0,
-             check_clearance: bool = True) -> MotionPlan:
+             check_clearance: bool = True, timing: Timing = LSPB_TIMING,
+             payload: Payload | None = None) -> MotionPlan:
         """A validated plan from rest at start_q to rest at the goal (see the module
-        docstring); ValueError (GoalError, PathPlanningError, ClearanceError,
-        InfeasibleTrajectory) with the reason of a refusal."""
+        docstring), timed as timing says with the payload the arm carries; ValueError
+        (GoalError, PathPlanningError, ClearanceError, InfeasibleTrajectory) with the reason
+        of a refusal."""
+        planned = self._route_plan(start_q, goal, duration_scale, check_clearance)
+        if timing.kind == LSPB:
+            return planned
+        torque_model = torque_model_with_payload(self.torque_model, payload)
+        reference = timed_reference(
+            self.robot, planned.plan, timing, torque_model=torque_model, payload=payload,
+            attitude=self.attitude, checker=self.checker if check_clearance else None,
+            scoop_may_touch_ground=self.scoop_may_touch_ground(start_q, planned.start
+                                                               if planned.start != 'rest'
+                                                               else None, goal))
+        return dataclasses.replace(planned, reference=reference, timing=timing.kind)
+
+    def _route_plan(self, start_q: FloatArray, goal: Goal, duration_scale: float,
+                    check_clearance: bool) -> MotionPlan:
         if not (math.isfinite(duration_scale) and duration_scale > 0.0):
             raise ValueError(f'duration_scale must be a positive finite number, got '
                              f'{duration_scale}')

@@ -87,6 +87,7 @@ from kapvik_common.qos import LATCHED_QOS, LOOP_QOS, SERVICE_QOS
 from kapvik_common.stamps import NANOSECONDS
 from kapvik_common.trajectory_io import TrajectoryArrays, trajectory_message
 from kapvik_description import LEVEL, Attitude, RobotDescription, load_description
+from kapvik_description.model import Payload
 from kapvik_dynamics.attitude_estimator import AttitudeEstimator
 from kapvik_interfaces import action, srv
 from kapvik_interfaces.msg import ControllerReference, PlannerStatus
@@ -96,9 +97,9 @@ from kapvik_planner.action_server import CancellableActionServer
 from kapvik_planner.clearance import ClearanceChecker
 from kapvik_planner.goals import OutOfReach
 from kapvik_planner.mission_sequencer import MissionSequencer, check_mission_start
-from kapvik_planner.missions import MissionPlan, carried_sample, plan_mission
+from kapvik_planner.missions import MissionPlan, PlannedLeg, carried_sample, plan_mission
 from kapvik_planner.motion_monitor import MotionMonitor, Outcome, Rest, preempted, progress
-from kapvik_planner.motions import Goal, MotionPlanner
+from kapvik_planner.motions import Goal, MotionPlan, MotionPlanner
 from kapvik_planner.planner_parameters import PLANNER_PARAMETERS
 from kapvik_planner.planning import (
     InfeasibleTrajectory,
@@ -107,7 +108,15 @@ from kapvik_planner.planning import (
     dynamics_torque_model,
 )
 from kapvik_planner.stopping import StoppingTrajectory
-from kapvik_planner.trajectory import LspbTrajectory, SplicedTrajectory, Trajectory, knot_points
+from kapvik_planner.time_optimal import TimeOptimalTrajectory, knot_points_with_accelerations
+from kapvik_planner.timing import Timing
+from kapvik_planner.trajectory import (
+    LspbTrajectory,
+    SplicedTrajectory,
+    Trajectory,
+    knot_points,
+    sample_at_rate,
+)
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -185,6 +194,7 @@ class PlannerNode(Node):
         self._clearance = ClearanceChecker(self._robot) \
             if self._robot.scene is not None and self._robot.clearance is not None else None
         self._motions = MotionPlanner(self._robot, self._torque_model, self._clearance)
+        self._carrying: Payload | None = None   # what the plant says the tool carries
         # where the controller holds the arm (its reference), when it has said; else the end
         # of this planner's last motion
         self._held: FloatArray | None = None
@@ -204,6 +214,7 @@ class PlannerNode(Node):
         self._arm = MotionMonitor(self._robot, self._joint_state_subscription.topic_name)
         self.create_subscription(ControllerReference, 'arm_controller/reference_owner',
                                  self._on_reference_owner, LATCHED_QOS)
+        self.create_subscription(PayloadMsg, 'plant/payload', self._on_payload, LATCHED_QOS)
         self._create_goal_interfaces()
         self._mission_client = ActionClient(self, action.RunMission, 'run_mission')
         self._payload_client = self.create_client(srv.SetPayload, 'plant/set_payload')
@@ -302,10 +313,18 @@ class PlannerNode(Node):
         self.attitude = attitude
         if self._given_torque_model is None:
             self._torque_model = dynamics_torque_model(self._robot.with_attitude(attitude))
-            self._motions = MotionPlanner(self._robot, self._torque_model, self._clearance)
+            self._motions = MotionPlanner(self._robot, self._torque_model, self._clearance,
+                                          attitude)
         self.get_logger().info(
             f'torque model attitude: roll {math.degrees(attitude.roll):.3f} deg, pitch '
             f'{math.degrees(attitude.pitch):.3f} deg (from /rover/imu)')
+
+    def _on_payload(self, message: PayloadMsg) -> None:
+        """What the tool carries: the torque checks and a time-optimal timing carry it too."""
+        self._carrying = None if not message.attached else Payload(
+            name=message.name, mass=float(message.mass),
+            center_of_mass=_triple(message.center_of_mass),
+            inertia_diagonal=_triple(message.inertia_diagonal), source='/plant/payload')
 
     def _rest(self) -> Rest:
         """Where the arm rests now (see the module docstring), or why it is not at rest."""
@@ -342,7 +361,8 @@ class PlannerNode(Node):
         return response
 
     def _request_motion(self, resolve: Any, duration_scale: float, preempt: bool,
-                        prepared: Plan | None = None, feedback_type: Any = None) -> Request:
+                        prepared: PlannedLeg | None = None, feedback_type: Any = None
+                        ) -> Request:
         """Resolve the goal (resolve(): a Goal), plan and start a motion; the Request says
         how it went. prepared: a plan made and checked before (a mission's leg), used when
         it starts where the arm rests."""
@@ -373,7 +393,7 @@ class PlannerNode(Node):
         return Request(motion, message, trajectory, goal)
 
     def _plan(self, goal: Goal, duration_scale: float, preempt: bool,
-              prepared: Plan | None = None) -> tuple[Trajectory, str, Time]:
+              prepared: PlannedLeg | None = None) -> tuple[Trajectory, str, Time]:
         """The reference of a request, a one-line summary and its start time on the node clock.
 
         Raises ValueError (or InfeasibleTrajectory) with the reason of a rejection.
@@ -394,18 +414,27 @@ class PlannerNode(Node):
         rest = self._rest()
         if rest.positions is None:
             raise ValueError(rest.reason)
-        if prepared is not None and _starts_at(prepared, rest.positions):
-            plan, summary = prepared, f'{prepared.route.start} -> {prepared.route.goal} via ' \
-                                      f'route {prepared.route.name}'
+        if prepared is not None and _starts_at(prepared.plan, rest.positions):
+            route = prepared.plan.route
+            reference, summary = prepared.trajectory, \
+                f'{route.start} -> {route.goal} via route {route.name}'
         else:
-            planned = self._motions.plan(rest.positions, goal, duration_scale=duration_scale,
-                                         check_clearance=self.get_parameter(
-                                             'check_clearance').value)
+            planned = self._plan_from(rest.positions, goal, duration_scale)
             for warning in planned.warnings:
                 self.get_logger().warning(warning)
-            plan, summary = planned.plan, planned.summary
+            reference, summary = planned.trajectory, planned.summary
         start_time = self.get_clock().now() + _seconds(self._number('start_delay'))
-        return plan.trajectory, summary, start_time
+        return reference, summary, start_time
+
+    def _timing(self) -> Timing:
+        return Timing(self.get_parameter('timing').value, self._number('torque_margin'))
+
+    def _plan_from(self, start: FloatArray, goal: Goal, duration_scale: float) -> MotionPlan:
+        """The motion from rest at start, timed as the `timing` parameter says, with what the
+        tool carries."""
+        return self._motions.plan(start, goal, duration_scale=duration_scale,
+                                  check_clearance=self.get_parameter('check_clearance').value,
+                                  timing=self._timing(), payload=self._carrying)
 
     def _plan_preemption(self, running: Motion, goal: Goal, duration_scale: float
                          ) -> tuple[Trajectory, str, Time]:
@@ -424,19 +453,23 @@ class PlannerNode(Node):
         via_point = lead.sample(lead_end)[0]
         follow = None
         if not np.allclose(via_point, goal.positions, rtol=0.0, atol=1e-12):
-            follow = self._motions.plan(via_point, goal, duration_scale=duration_scale,
-                                        check_clearance=self.get_parameter(
-                                            'check_clearance').value).plan.trajectory
+            follow = self._plan_from(via_point, goal, duration_scale).trajectory
         reference = SplicedTrajectory(lead=lead, lead_start=lead_start, lead_end=lead_end,
                                       follow=follow)
         return reference, (f'preempting the motion to {running.goal!r} at its via point in '
                            f'{lead_end - lead_start:.3g} s, then to {goal.name!r}'), start_time
 
     def _knots(self, reference: Trajectory, start: Time) -> TrajectoryArrays:
-        """The reference's knots, positions and velocities, as /planned_trajectory carries
-        them."""
+        """The reference's knots, as /planned_trajectory carries them: positions and
+        velocities (an LSPB's constant accelerations between them, which a cubic reproduces);
+        a time-optimal timing's (its pieces are cubics in time) with their accelerations too,
+        which a quintic through them reproduces."""
+        names = self._robot.joint_names
+        if _has_time_optimal(reference):
+            times, q, qd, qdd = knot_points_with_accelerations(reference)
+            return TrajectoryArrays(start.nanoseconds, '', names, times, q, qd, qdd)
         times, q, qd = knot_points(reference)
-        return TrajectoryArrays(start.nanoseconds, '', self._robot.joint_names, times, q, qd)
+        return TrajectoryArrays(start.nanoseconds, '', names, times, q, qd)
 
     def _on_list_request(self, request: srv.ListConfigurations.Request,
                          response: srv.ListConfigurations.Response
@@ -500,8 +533,12 @@ class PlannerNode(Node):
             reference = reference.follow if reference.follow is not None else reference.lead
         if isinstance(reference, LspbTrajectory):
             return np.asarray(reference.accelerations, dtype=float).max(axis=0)
-        return np.asarray(self._robot.max_accelerations) \
+        default = np.asarray(self._robot.max_accelerations) \
             * self._robot.planning.default_acceleration_scale
+        if isinstance(reference, TimeOptimalTrajectory):   # as hard as it accelerates
+            _, samples = sample_at_rate(reference, self._robot.control.rate)
+            return np.maximum(np.abs(samples[2]).max(axis=0), default)
+        return default
 
     def _stop(self, motion: Motion) -> None:
         """Replace the motion's reference by one that brings every joint to rest from its
@@ -591,7 +628,7 @@ class PlannerNode(Node):
             goal = Goal(name=leg.goal.goal, positions=leg.goal.goal_positions,
                         configuration=self._motions.configuration_at(leg.goal.goal_positions))
             asked = self._request_motion(lambda goal=goal: goal, duration_scale, False,
-                                         prepared=leg.plan)
+                                         prepared=leg)
             motion = asked.motion
             if motion is None:
                 return False, run.start_failed(asked.message)
@@ -632,6 +669,7 @@ class PlannerNode(Node):
                                  f'scene, got {site}')
             site_goal = self._motions.goals.site_goal(site[0], site[1])
         plan = plan_mission(self._robot, mission, duration_scale=duration_scale,
+                            timing=self._timing(), attitude=self.attitude,
                             torque_model=self._torque_model, checker=checker, site=site_goal,
                             paths=self._motions.paths if checker is not None else None)
         for leg in plan.legs:
@@ -747,6 +785,19 @@ class PlannerNode(Node):
             status.progress, status.remaining = progress(motion.elapsed(now),
                                                          motion.reference.duration)
         self._status_publisher.publish(status)
+
+
+def _triple(values: Any) -> tuple[float, float, float]:
+    x, y, z = (float(value) for value in values)
+    return x, y, z
+
+
+def _has_time_optimal(reference: Trajectory) -> bool:
+    """A time-optimal timing, or a splice or stop of one."""
+    if isinstance(reference, TimeOptimalTrajectory):
+        return True
+    parts = [getattr(reference, name, None) for name in ('lead', 'follow', 'reference')]
+    return any(part is not None and _has_time_optimal(part) for part in parts)
 
 
 def _starts_at(plan: Plan, positions: FloatArray) -> bool:

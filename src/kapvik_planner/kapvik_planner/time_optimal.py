@@ -62,6 +62,7 @@ from kapvik_planner.trajectory import (
     InfeasibleTrajectory,
     NanosecondArray,
     Samples,
+    Trajectory,
     ViaPointSegments,
     knot_points,
     sample_times,
@@ -265,12 +266,13 @@ class TimeOptimalTrajectory(ViaPointSegments):
         return q.reshape(shape), qd.reshape(shape), qdd.reshape(shape)
 
 
-def knot_points_with_accelerations(trajectory: TimeOptimalTrajectory
+def knot_points_with_accelerations(trajectory: Trajectory
                                    ) -> tuple[NanosecondArray, FloatArray, FloatArray,
                                               FloatArray]:
     """(times in ns, q, qd, qdd) at the trajectory's knots: trajectory.knot_points' times,
     positions and velocities, with the accelerations at the same times. A quintic Hermite
-    through consecutive points is the trajectory itself (its pieces are cubics)."""
+    through consecutive points is a time-optimal timing itself (its pieces are cubics), and
+    a stop or splice of one up to its knots."""
     times_ns, q, qd = knot_points(trajectory)
     _, _, qdd = trajectory.sample(times_ns / 1e9)
     return times_ns, q, qd, np.where(qd == 0.0, 0.0, qdd)

@@ -22,16 +22,25 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from kapvik_bringup.cli_support import (
+    TILT_HELP,
     CliError,
     add_common_flags,
     angle_out,
     format_vector,
+    parse_tilt,
     print_json,
     robot_from_args,
 )
 from kapvik_bringup.commands import plan_goals
 from kapvik_description import RobotDescription
-from kapvik_planner.planning import InfeasibleTrajectory, Plan, plan_between, plan_route
+from kapvik_planner.planning import (
+    InfeasibleTrajectory,
+    Plan,
+    check_feasibility,
+    dynamics_torque_model,
+    plan_between,
+    plan_route,
+)
 
 if TYPE_CHECKING:
     from kapvik_planner.missions import PlannedLeg
@@ -59,9 +68,54 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument('--csv', metavar='PATH', default=None,
                         help='write t, q, qd, qdd per joint sampled at the control rate '
                              '(s, rad; deg with --deg)')
+    parser.add_argument('--timing', choices=('lspb', 'time_optimal'), default='lspb',
+                        help="lspb: the route's own segment times (default); time_optimal: "
+                             'the fastest timing of its via points within the speed limits and '
+                             '(1 - --margin) of the motor torques (toppra)')
+    parser.add_argument('--margin', type=float, default=0.1, metavar='M',
+                        help='time_optimal: the fraction of each torque limit kept in reserve '
+                             '(default 0.1)')
+    parser.add_argument('--tilt', metavar='ROLL,PITCH', default=None,
+                        help=f'plan on a slope: {TILT_HELP}')
     plan_goals.add_arguments(parser)
     add_common_flags(parser)
     parser.set_defaults(handler=run)
+
+
+def timing_of(args: argparse.Namespace) -> tuple[Any, Any]:
+    """(Timing, Attitude) of --timing, --margin and --tilt; CliError if out of range."""
+    from kapvik_description.attitude import LEVEL
+    from kapvik_planner.timing import Timing
+
+    try:
+        timing = Timing(args.timing, args.margin)
+    except ValueError as error:
+        raise CliError(str(error)) from None
+    return timing, parse_tilt(args.tilt, degrees=args.deg) or LEVEL
+
+
+def time_optimal_summary(robot: RobotDescription, plan: Plan, args: argparse.Namespace
+                         ) -> dict[str, Any] | None:
+    """--timing time_optimal: the retimed reference of the plan, checked, as plain data."""
+    from kapvik_planner.timing import LSPB, timed_reference
+
+    timing, attitude = timing_of(args)
+    if timing.kind == LSPB:
+        return None
+    tilted = robot.with_attitude(attitude)
+    try:
+        reference = timed_reference(tilted, plan, timing,
+                                    torque_model=dynamics_torque_model(tilted),
+                                    attitude=attitude)
+    except (InfeasibleTrajectory, ValueError) as error:
+        raise CliError(str(error)) from None
+    _, peaks = check_feasibility(tilted, reference, dynamics_torque_model(tilted))
+    return {'duration': reference.duration, 'lspb_duration': plan.duration,
+            'torque_margin': timing.torque_margin,
+            'attitude_deg': [math.degrees(attitude.roll), math.degrees(attitude.pitch)],
+            'peak_torque_fraction': dict(zip(robot.joint_names,
+                                             (peaks / robot.torque_limits).tolist(),
+                                             strict=True))}
 
 
 def make_plan(robot: RobotDescription, args: argparse.Namespace) -> Plan:
@@ -137,8 +191,8 @@ def write_csv(path: str, robot: RobotDescription, plan: Plan, degrees: bool) -> 
     return len(times)
 
 
-def mission_summary(robot: RobotDescription, name: str, duration_scale: float
-                    ) -> dict[str, Any]:
+def mission_summary(robot: RobotDescription, name: str, duration_scale: float,
+                    timing: Any = None, attitude: Any = None) -> dict[str, Any]:
     """Every leg of the mission planned and checked (feasibility, clearance) as the planner
     node checks it, with the model's loads along it (kapvik_planner.missions)."""
     from kapvik_planner.clearance import ClearanceChecker
@@ -149,9 +203,11 @@ def mission_summary(robot: RobotDescription, name: str, duration_scale: float
     except KeyError as error:
         raise CliError(error.args[0]) from None
     checker = ClearanceChecker(robot) if robot.scene and robot.clearance else None
+    tilted = robot.with_attitude(attitude)
     try:
-        planned = plan_mission(robot, mission, duration_scale=duration_scale, checker=checker,
-                               with_loads=True)
+        planned = plan_mission(tilted, mission, duration_scale=duration_scale,
+                               checker=checker, with_loads=True, timing=timing,
+                               attitude=attitude)
     except KeyError as error:
         raise CliError(error.args[0]) from None
     except (InfeasibleTrajectory, ValueError) as error:
@@ -171,7 +227,7 @@ def leg_summary(names: list[str], leg: PlannedLeg) -> dict[str, Any]:
         return dict(zip(names, np.asarray(values, dtype=float).tolist(), strict=True))
 
     return {
-        'leg': leg.name, 'route': leg.plan.route.name, 'duration': leg.plan.duration,
+        'leg': leg.name, 'route': leg.plan.route.name, 'duration': leg.trajectory.duration,
         'payload_event': leg.goal.payload_event,
         'payload_mass_kg': leg.payload.mass if leg.payload is not None else 0.0,
         'positive_work_j': per_joint(loads.positive_work),
@@ -271,7 +327,7 @@ def run(args: argparse.Namespace) -> int:
     if args.mission is not None:
         if args.scenario or args.start or args.goal:
             raise CliError('give --mission NAME alone')
-        result = mission_summary(robot, args.mission, args.duration_scale)
+        result = mission_summary(robot, args.mission, args.duration_scale, *timing_of(args))
         if args.json:
             print_json(result)
         else:
@@ -280,12 +336,19 @@ def run(args: argparse.Namespace) -> int:
     plan = make_plan(robot, args)
     result = summary(robot, plan, args.deg)
     rows = write_csv(args.csv, robot, plan, args.deg) if args.csv else None
+    result['time_optimal'] = time_optimal_summary(robot, plan, args)
     if args.json:
         if rows is not None:
             result['csv'] = {'path': args.csv, 'rows': rows}
         print_json(result)
         return 0
     print_plan(robot, plan, result)
+    timed = result['time_optimal']
+    if timed is not None:
+        fractions = ', '.join(f'{name} {value:.2f}'
+                              for name, value in timed['peak_torque_fraction'].items())
+        print(f'time-optimal (margin {timed["torque_margin"]:g}): {timed["duration"]:.2f} s '
+              f'against {timed["lspb_duration"]:g} s; peak torque / limit: {fractions}')
     if rows is not None:
         print(f'wrote {rows} samples at {robot.control.rate:g} Hz to {args.csv}')
     return 0
