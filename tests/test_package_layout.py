@@ -38,7 +38,8 @@ PURE_CORES = (
     'kapvik_dynamics.power', 'kapvik_dynamics.mismatch', 'kapvik_planner.clearance',
     'kapvik_planner.stopping', 'kapvik_description.generated', 'kapvik_description.moveit_config',
     'kapvik_planner.path_planning', 'kapvik_planner.goals', 'kapvik_planner.workspace',
-    'kapvik_description.attitude', 'kapvik_planner.time_optimal', 'kapvik_planner.missions',
+    'kapvik_description.attitude', 'kapvik_planner.time_optimal', 'kapvik_planner.timing',
+    'kapvik_planner.missions',
     'kapvik_planner.mission_sequencer', 'kapvik_planner.motion_monitor', 'kapvik_planner.motions',
 )
 # What a pure core must not reach: the node runtime and everything above it, and ROS.
