@@ -21,9 +21,9 @@ PURE_TEST_MODULES: frozenset[str] = frozenset({
     'test_manipulability', 'test_mass_model_urdf', 'test_mismatch', 'test_mission_sequencer',
     'test_mission_slope', 'test_motion_monitor', 'test_motions', 'test_moveit_config',
     'test_package_layout', 'test_path_planning', 'test_planning', 'test_plant', 'test_plot',
-    'test_power', 'test_slope', 'test_sortie', 'test_sparse_trajectory', 'test_sweep_report',
-    'test_sweep_spec', 'test_tf2_msgs', 'test_time_optimal', 'test_timing',
-    'test_trajectory_files', 'test_trajectory_follower', 'test_trajectory_io',
+    'test_power', 'test_slope', 'test_sortie', 'test_sparse_trajectory', 'test_sweep_envelope',
+    'test_sweep_report', 'test_sweep_spec', 'test_tf2_msgs', 'test_time_optimal',
+    'test_timing', 'test_trajectory_files', 'test_trajectory_follower', 'test_trajectory_io',
     'test_trajectory_validation', 'test_workspace',
 })
 

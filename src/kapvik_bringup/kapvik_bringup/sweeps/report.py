@@ -1,6 +1,7 @@
 """A sweep's report: summary.md (the worst and percentile errors per scenario and joint,
 and, with `--by`, the worst per combination of results columns) and max_error.png (max
-error per joint against each swept parameter). A mission's row counts like a scenario's:
+error per joint against each swept parameter); swept in slope, the sortie's envelope too
+(kapvik_bringup.sweeps.envelope). A mission's row counts like a scenario's:
 its errors are those over the whole sortie. matplotlib is imported by the plot only."""
 
 from __future__ import annotations
@@ -177,6 +178,13 @@ def write_report(folder: pathlib.Path, by: Sequence[str] = ()) -> str:
     parameters = swept_parameters(completed)
     if parameters:
         plot_max_error(completed, parameters, folder / MAX_ERROR_PNG)
+    finals = final_rows(rows)
+    if any(row['parameters'].get('slope') is not None for row in finals):
+        from kapvik_bringup.sweeps.envelope import write_envelope
+        from kapvik_description import load_description
+
+        text += '\nThe envelope in slope and heading (envelope.md):\n\n' + write_envelope(
+            folder, finals, load_description().torque_limits.tolist())
     return text
 
 
