@@ -198,3 +198,22 @@ def test_bad_goals_are_refused_and_leave_the_graph_and_the_bag_untouched(robot, 
     assert counts['/planned_trajectory'] == 1
     assert counts['/sim/goal'] == len(refusals) + 1
     assert abs(counts['/controller/state'] - counts['/plant/joint_states']) <= 1
+
+
+def test_kapvik_sim_follows_a_trajectory_file_within_the_report_bounds(robot, tmp_path):
+    """The report scenario as the CSV `kapvik plan --csv` writes, sent by `kapvik sim
+    --follow` as a FollowJointTrajectory goal to the controller."""
+    from kapvik_bringup.commands.plan import write_csv
+    from kapvik_bringup.trajectory_files import read_trajectory_file
+    from kapvik_planner.planning import plan_route
+
+    path = tmp_path / 's2n.csv'
+    write_csv(str(path), robot, plan_route(robot, robot.scenario('stowage_to_navigation')),
+              False)
+    trajectory = read_trajectory_file(path)
+    result = run_goal(robot, GoalRun(start='stowage', kind='follow', target=str(path),
+                                     trajectory=trajectory), SimOptions(seed=1))
+    assert result.success, result.message
+    assert within_bounds(result.metrics), result.metrics
+    np.testing.assert_allclose(result.goal_positions,
+                               robot.configuration('navigation').positions, atol=1e-9)
