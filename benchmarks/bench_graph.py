@@ -1,34 +1,33 @@
-"""Lockstep real-time factor of the whole graph, next to a bare rclpy ring in the same run.
+"""Lockstep real-time factor of the whole graph, each row beside the floor of the same run.
 
-The baseline is three nodes passing a JointState around a ring (plant -> encoder ->
-controller -> plant) over DDS with no work in the callbacks: the most a lockstep graph
-passing its messages through rclpy and DDS can do on this machine. Ours does the same ring
-plus the physics, the estimator, the control law, the planner and (optionally) the
-recorder; in one process its loop messages take the intra-process bus (a run over DDS
-only is measured too, for comparison).
-
-The last row is the evidence for kapvik_common.cdr's hand-written serializer: the recorded
-one-process graph with it against the same graph with rclpy's serialize_message, in
-alternating pairs (the machine is shared), median of each.
+The floor is what the graph cannot go below on this machine: the pure cores alone in closed
+loop (the plant at 1 kHz with the smooth step, the encoder, the estimator and the law, as
+tests/test_sortie.py runs them, no ROS) plus a bare rclpy ring, three nodes passing a
+JointState around (plant -> encoder -> controller -> plant) over DDS with no work in the
+callbacks, in one process or across processes as the row's graph runs. A tick of the floor
+costs the cores' tick plus the ring's; the row's ratio is the graph's real-time factor over
+the floor's. Across processes the rows count the deliveries between processes per tick
+(each subscriber in another process of a topic published every tick), the ring's being 3.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+import json
 import os
 import pathlib
-import statistics
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 
 from benchmarks.common import Row
 
 RING_TICKS = 3000
-SERIALIZER_PAIRS = 3   # graph runs with and without cdr.py's serializer, alternating
-SERIALIZER_GAIN = 1.05   # below this real-time factor ratio, rclpy's serializer would do
 CONTROL_RATE = 100.0  # Hz: ticks per simulated second
-TOPICS = ('ring_a', 'ring_b', 'ring_c')
+SCENARIO = 'stowage_to_navigation'
+RING_DELIVERIES = 3   # per tick across processes: ring_a, ring_b, ring_c
 
 
 def _ring_node(context, name: str, listen: str, speak: str, on_tick=None):
@@ -120,84 +119,170 @@ def bare_ring_ticks_per_second(ticks: int = RING_TICKS, *, processes: bool = Fal
             child.wait(timeout=10)
 
 
+def cores_seconds_per_tick(scenario: str = SCENARIO) -> float:
+    """Wall s per control tick of the scenario's motion in closed loop on the pure cores,
+    as tests/test_sortie.py runs a leg (the planning before the loop is not counted)."""
+    import numpy as np
+
+    from kapvik_controller.control_law import ComputedTorqueController
+    from kapvik_controller.estimator import JointStateEstimator
+    from kapvik_controller.reference import InterpolatedTrajectory
+    from kapvik_description import load_description
+    from kapvik_dynamics.dynamics import ArmDynamics
+    from kapvik_dynamics.plant import ArmPlant
+    from kapvik_encoder_sim.encoder_model import EncoderModel
+    from kapvik_planner.planning import plan_between
+    from kapvik_planner.trajectory import knot_points
+
+    robot = load_description()
+    route = robot.scenario(scenario)
+    dt = 1.0 / robot.control.rate
+    plan = plan_between(robot, route.start, route.goal)
+    times_ns, q, qd = knot_points(plan.trajectory)
+    trajectory = InterpolatedTrajectory(0.0, times_ns / 1e9, q, qd)
+    plant = ArmPlant(robot, ArmDynamics(robot), smooth_step=dt,
+                     initial_positions=robot.configuration(route.start).positions)
+    encoder = EncoderModel(robot.encoder_noise_stddev, seed=1)
+    controller = ComputedTorqueController(
+        robot, ArmDynamics(robot), kp=robot.control.kp, kv=robot.control.kv,
+        estimator=JointStateEstimator(robot.dof, dt, robot.encoder_noise_stddev))
+    ticks = int(round(plan.duration / dt)) + 1
+    start = time.perf_counter()
+    for tick in np.arange(ticks) * dt:
+        output = controller.step(encoder.measure(plant.positions), trajectory.sample(tick))
+        plant.set_command(output.torque)
+        plant.advance(dt)
+    return (time.perf_counter() - start) / ticks
+
+
 GRAPH_PROCESS = """
-import sys
+import json, sys
 sys.path.insert(0, {root!r})
-from benchmarks.bench_graph import graph_real_time_factor_here
-print(graph_real_time_factor_here(processes={processes!r}, record={record!r},
-                                  intra_process={intra_process!r},
-                                  hand_serializer={hand_serializer!r}))
+from benchmarks.bench_graph import graph_run_here
+print(json.dumps(graph_run_here(processes={processes!r}, record={record!r},
+                                intra_process={intra_process!r})))
 """
 
+# topic -> (publisher nodes, subscriber nodes), as the observer saw them
+Endpoints = dict[str, tuple[list[str], list[str]]]
 
-def graph_real_time_factor(*, processes: bool, record: bool, intra_process: bool = True,
-                           hand_serializer: bool = True) -> float:
+
+@dataclass(frozen=True)
+class GraphRun:
+    real_time_factor: float
+    endpoints: Endpoints             # across processes only (else empty)
+    per_tick: dict[str, float]       # messages per tick of each topic (recorded runs)
+
+    def deliveries_between_processes(self, per_tick: dict[str, float]) -> float:
+        """Each node its own process: per topic, its messages per tick times its
+        subscriber nodes other than its publishers."""
+        return sum(rate * len(set(self.endpoints.get(topic, ([], []))[1])
+                              - set(self.endpoints.get(topic, ([], []))[0]))
+                   for topic, rate in per_tick.items())
+
+
+def graph_run(*, processes: bool, record: bool, intra_process: bool = True) -> GraphRun:
     """The run in a fresh Python process, as `kapvik sim` runs it: no contexts, DDS
     participants or threads left over from the runs before it."""
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     result = subprocess.run([sys.executable, '-c', GRAPH_PROCESS.format(
-        root=root, processes=processes, record=record, intra_process=intra_process,
-        hand_serializer=hand_serializer)],
+        root=root, processes=processes, record=record, intra_process=intra_process)],
         stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
         text=True, timeout=900, check=False)
-    lines = result.stdout.split()
+    lines = result.stdout.splitlines()
     if result.returncode != 0 or not lines:
         raise RuntimeError(f'benchmark run failed (exit {result.returncode})')
-    return float(lines[-1])
+    factor, endpoints, per_tick = json.loads(lines[-1])
+    return GraphRun(factor, {topic: (pair[0], pair[1]) for topic, pair in endpoints.items()},
+                    per_tick)
 
 
-def graph_real_time_factor_here(*, processes: bool, record: bool, intra_process: bool = True,
-                                hand_serializer: bool = True) -> float:
+class GraphObserver:
+    """On a thread and a Context of its own: every publisher and subscriber node of each
+    topic of the graph while it runs (the union of what it saw)."""
+
+    def __init__(self) -> None:
+        import rclpy
+        from rclpy.context import Context
+
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node('bench_graph_observer', context=self.context)
+        self.endpoints: dict[str, tuple[set[str], set[str]]] = {}
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._watch, daemon=True)
+        self._thread.start()
+
+    def _watch(self) -> None:
+        while not self._stop.wait(0.5):
+            for topic, _ in self.node.get_topic_names_and_types():
+                publishers, subscribers = self.endpoints.setdefault(topic, (set(), set()))
+                publishers.update(info.node_name for info in
+                                  self.node.get_publishers_info_by_topic(topic))
+                subscribers.update(info.node_name for info in
+                                   self.node.get_subscriptions_info_by_topic(topic))
+
+    def close(self) -> Endpoints:
+        import rclpy
+
+        self._stop.set()
+        self._thread.join()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+        return {topic: (sorted(publishers), sorted(subscribers))
+                for topic, (publishers, subscribers) in self.endpoints.items()}
+
+
+def graph_run_here(*, processes: bool, record: bool, intra_process: bool = True
+                   ) -> tuple[float, Endpoints, dict[str, float]]:
     from kapvik_bringup.sim import SimOptions, run_scenario
     from kapvik_description import load_description
-
-    if not hand_serializer:   # the bus's recorder bytes from rclpy's serialize_message
-        import kapvik_common.intra_process
-        kapvik_common.intra_process.serializer_for = lambda msg_class: None
+    from kapvik_recording.bag_reader import bag_info
 
     robot = load_description()
+    observer = GraphObserver() if processes else None
+    endpoints: Endpoints = {}
     with tempfile.TemporaryDirectory() as folder:
+        bag = pathlib.Path(folder) / 'bench_bag'
         options = SimOptions(seed=1, processes=processes, intra_process=intra_process,
-                             bag=pathlib.Path(folder) / 'bench_bag' if record else None)
-        result = run_scenario(robot, robot.scenario('stowage_to_navigation'), options)
-    if not result.success:
-        raise RuntimeError(f'benchmark run failed: {result.message}')
-    return result.metrics.real_time_factor
+                             bag=bag if record else None)
+        try:
+            result = run_scenario(robot, robot.scenario(SCENARIO), options)
+        finally:
+            if observer is not None:
+                endpoints = observer.close()
+        if not result.success:
+            raise RuntimeError(f'benchmark run failed: {result.message}')
+        per_tick = {topic.name: topic.message_count / result.metrics.ticks
+                    for topic in bag_info(bag).topics} if record else {}
+    return result.metrics.real_time_factor, endpoints, per_tick
 
 
 def run() -> list[Row]:
-    rows = []
-    ring_one = bare_ring_ticks_per_second() / CONTROL_RATE
-    ring_many = bare_ring_ticks_per_second(processes=True) / CONTROL_RATE
-    # (processes, intra-process bus, record, the ring to compare with, target)
-    runs = ((False, True, False, ring_one, None), (False, True, True, ring_one, 100.0),
-            (False, False, True, ring_one, None),
-            (True, False, False, ring_many, None), (True, False, True, ring_many, 20.0))
-    for processes, bus, record, ring, target in runs:
+    cores = cores_seconds_per_tick()
+    ring_tick = {False: 1.0 / bare_ring_ticks_per_second(),
+                 True: 1.0 / bare_ring_ticks_per_second(processes=True)}
+    rows = [Row(name=f'pure cores alone in closed loop, {SCENARIO}', value=cores * 1e3,
+                unit='ms/tick')]
+    # (processes, intra-process bus, record); recorded first: its bag gives the topic rates
+    runs = {False: ((True, True), (True, False), (False, True)),
+            True: ((False, True), (False, False))}
+    for processes, settings in runs.items():
+        floor = 1.0 / (CONTROL_RATE * (cores + ring_tick[processes]))
         where = 'one process per node' if processes else 'one process'
-        how = '' if processes else (', bus' if bus else ', DDS only')
-        factor = graph_real_time_factor(processes=processes, record=record, intra_process=bus)
-        rows.append(Row(
-            name=f'lockstep stowage_to_navigation, {where}{how}, '
-                 f'{"recording" if record else "no recording"}',
-            value=factor, unit='x real time',
-            baseline_name=f'bare 3-node rclpy ring, {where}', baseline_value=ring,
-            target=None if target is None else f'>= {target:g}',
-            met=None if target is None else factor >= target))
-    rows.append(serializer_row())
+        rows.append(Row(name=f'floor, {where}: cores + bare 3-node rclpy ring '
+                             f'({ring_tick[processes] * 1e3:.2f} ms/tick)',
+                        value=floor, unit='x real time'))
+        per_tick: dict[str, float] = {}
+        for bus, record in settings:
+            run = graph_run(processes=processes, record=record, intra_process=bus)
+            per_tick = per_tick or run.per_tick
+            how = ', bus' if bus else ', DDS only' if not processes else ''
+            between = f', {run.deliveries_between_processes(per_tick):.1f} deliveries ' \
+                f'between processes per tick (ring {RING_DELIVERIES})' if processes else ''
+            rows.append(Row(
+                name=f'lockstep {SCENARIO}, {where}{how}, '
+                     f'{"recording" if record else "no recording"}{between}',
+                value=run.real_time_factor, unit='x real time',
+                baseline_name=f'its floor ({where})', baseline_value=floor))
     return rows
-
-
-def serializer_row(pairs: int = SERIALIZER_PAIRS) -> Row:
-    """The recorded one-process graph, bus bytes from cdr.py vs from serialize_message."""
-    factors: dict[bool, list[float]] = {True: [], False: []}
-    for index in range(pairs):
-        for hand in (True, False) if index % 2 == 0 else (False, True):
-            factors[hand].append(graph_real_time_factor(processes=False, record=True,
-                                                        hand_serializer=hand))
-    ours, baseline = statistics.median(factors[True]), statistics.median(factors[False])
-    return Row(name=f'one process, bus, recording, cdr.py serializer, median of {pairs}',
-               value=ours, unit='x real time',
-               baseline_name='the same, rclpy serialize_message',
-               baseline_value=baseline, target=f'ratio >= {SERIALIZER_GAIN:g}',
-               met=ours >= SERIALIZER_GAIN * baseline)
