@@ -8,7 +8,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
 
-.PHONY: setup demo test lint bench bags colcon urdf moveit docs clean distclean
+.PHONY: setup demo test test-fast lint bench bags colcon urdf moveit docs clean distclean
 
 setup:
 	@bash tools/setup.sh
@@ -19,9 +19,19 @@ demo: setup
 	$(VENV)/bin/kapvik plot $(OUT)/bags --out $(OUT)/plots
 	$(VENV)/bin/kapvik animate $(OUT)/bags --out $(OUT)/plots
 
+# The suite in parallel (pytest-xdist): one worker per core, each on a ROS domain of its own;
+# the tests that share a fixture of their module on one worker, the longest first
+# (tests/conftest.py). TEST_WORKERS=0 runs it in this one process.
+TEST_WORKERS ?= auto
+PARALLEL = -n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder
+
 # Lint and types first, then the tests (CI runs this target through .ci/run).
 test: setup lint
-	$(PYTHON) -m pytest tests
+	$(PYTHON) -m pytest tests $(PARALLEL)
+
+# The tests of the pure cores alone (tests/ros_helpers.py PURE_TEST_MODULES), without ROS.
+test-fast: setup
+	$(PYTHON) -m pytest tests --pure $(PARALLEL)
 
 # Static checks (config in pyproject.toml): ruff on every Python file, mypy on the packages
 # (strict on the pure cores), benchmarks/ and tools/.

@@ -1,5 +1,6 @@
 """Shared fixtures: the robot description and an isolated ROS 2 context per test; the run's
-own ROS domain; no ROS context in the tests of the pure cores."""
+own ROS domain (one per pytest-xdist worker); no ROS context in the tests of the pure cores;
+the order and the groups of a parallel run."""
 
 from __future__ import annotations
 
@@ -31,15 +32,19 @@ _domain_reservation = contextlib.ExitStack()
 
 
 def claim_test_domain_id() -> str:
-    """KAPVIK_TEST_DOMAIN_ID if set, else a domain no other run on this host holds."""
+    """KAPVIK_TEST_DOMAIN_ID if set (plus the xdist worker's number: gw0 keeps it, gw1 the
+    next...), else a domain no other run on this host holds."""
     forced = os.environ.get('KAPVIK_TEST_DOMAIN_ID')
     if forced:
-        return forced
+        worker = os.environ.get('PYTEST_XDIST_WORKER', 'gw0')
+        return str(int(forced) + int(worker.removeprefix('gw')))
     return str(_domain_reservation.enter_context(domain_coordinator.domain_id()))
 
 
 # Isolation: discovery stays on this host, and this pytest process holds a domain of its own,
-# so that parallel runs never cross-talk. The nodes it spawns as processes inherit it.
+# so that parallel runs never cross-talk. Each pytest-xdist worker is a pytest process of its
+# own and imports this file: one domain per worker. The nodes it spawns as processes inherit
+# it.
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ['ROS_DOMAIN_ID'] = claim_test_domain_id()
 install_context_guard()
@@ -70,6 +75,74 @@ def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> 
         return (yield)
     with no_ros_context(item.nodeid):
         return (yield)
+
+
+# -- a parallel run (make test: pytest-xdist, --dist loadgroup) -----------------------------
+
+# The longest tests and groups, longest first (wall s on the 2-core machine, `--durations`):
+# they start first, so that the run does not end waiting for one of them. Node id prefixes.
+LONGEST_FIRST = (
+    'test_colcon.py',                                          # colcon build, then 9 nodes
+    'test_multi_host.py',
+    'test_graph_integration.py',                               # the report scenarios
+    'test_sortie.py::test_the_sortie_tracks',                  # three 505 s sorties, cores
+    'test_sweep.py',
+    'test_faults.py',
+    'test_realtime.py',
+    'test_mission.py',
+    'test_commander.py',
+)
+
+
+def _rank(item: pytest.Item) -> int:
+    nodeid = item.nodeid.removeprefix('tests/')
+    return next((rank for rank, prefix in enumerate(LONGEST_FIRST)
+                 if nodeid.startswith(prefix)), len(LONGEST_FIRST))
+
+
+def _shares_a_module_fixture(item: pytest.Item) -> bool:
+    """The item uses a fixture of its own module that outlives a test (module, class or
+    session scope: a graph run, a build), which another worker would compute again."""
+    info = getattr(item, '_fixtureinfo', None)
+    module = item.nodeid.split('::')[0]
+    return info is not None and any(
+        definition.scope != 'function' and definition.baseid == module
+        for definitions in info.name2fixturedefs.values() for definition in definitions)
+
+
+@pytest.hookimpl(tryfirst=True)   # before xdist's, which reads the groups
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Longest first; the tests that share a fixture of their module in one xdist group,
+    so that one worker computes it once (the others never need it); the pure tests (those of
+    PURE_TEST_MODULES without a ros_context) marked `pure` (make test-fast)."""
+    items.sort(key=_rank)
+    for item in items:
+        if is_pure(item) and 'ros_context' not in getattr(item, 'fixturenames', ()):
+            item.add_marker(pytest.mark.pure)
+        if _shares_a_module_fixture(item):
+            item.add_marker(pytest.mark.xdist_group(item.path.stem))
+    if config.getoption('pure'):
+        config.hook.pytest_deselected(
+            items=[item for item in items if not item.get_closest_marker('pure')])
+        items[:] = [item for item in items if item.get_closest_marker('pure')]
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption('--pure', action='store_true',
+                     help='only the tests of the pure cores, without ROS (make test-fast)')
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line('markers', 'pure: a test of a pure core, without ROS')
+
+
+def pytest_ignore_collect(collection_path: pathlib.Path, config: pytest.Config) -> bool | None:
+    """--pure: the other test modules are not even imported."""
+    if config.getoption('pure') and collection_path.suffix == '.py' \
+            and collection_path.name.startswith('test_') \
+            and collection_path.stem not in PURE_TEST_MODULES:
+        return True
+    return None
 
 
 @pytest.fixture(scope='session')

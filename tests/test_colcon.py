@@ -61,7 +61,10 @@ class OutputWatcher:
 
 @pytest.fixture(scope='module')
 def colcon_install() -> pathlib.Path:
+    # A -j in MAKEFLAGS: colcon then gives ninja no -l<cores>, which on a machine busy with
+    # the rest of a parallel suite would run one compile at a time.
     build = subprocess.run(['bash', str(ROOT / 'tools' / 'colcon_build.sh')], cwd=ROOT,
+                           env=dict(os.environ, MAKEFLAGS='-j4'),
                            capture_output=True, text=True, timeout=600)
     assert build.returncode == 0, build.stdout[-3000:] + build.stderr[-3000:]
     assert (INSTALL / 'setup.bash').is_file()

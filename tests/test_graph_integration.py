@@ -13,6 +13,7 @@ import pathlib
 import numpy as np
 import pytest
 
+from description_helpers import NUDGE, nudged_robot
 from kapvik_bringup.sim import SimOptions, run_scenario
 from kapvik_recording.bag_reader import bag_info, read_topic_series
 
@@ -79,14 +80,26 @@ def test_measured_encoder_noise_is_the_reports_sigma(runs, robot, name):
     assert math.degrees(np.std(noise)) == pytest.approx(SIGMA_DEG, rel=0.05)
 
 
+NUDGE_SCENARIO = f'stowage_to_{NUDGE}'
+
+
+def nudged(tmp_path, monkeypatch):
+    """The description with the 4 s nudge, for this process's nodes and its node processes
+    (KAPVIK_DESCRIPTION)."""
+    robot = nudged_robot(tmp_path / 'kapvik.yaml')
+    monkeypatch.setenv('KAPVIK_DESCRIPTION', robot.source_path)
+    return robot
+
+
 GRAPH_NODE_NAMES = {'description_node', 'plant_node', 'encoder_node', 'planner_node',
                     'controller_node', 'recorder_node', 'kapvik_commander'}
 
 
-def test_a_finished_run_leaves_nothing_in_the_graph(robot, ros_context):
+def test_a_finished_run_leaves_nothing_in_the_graph(ros_context, tmp_path, monkeypatch):
     """Every node of a run goes from the DDS graph with it. A node left standing (kept by
     its executor, or by an action server that destroy_node leaves alone) would serve its
-    latched trajectory to the next run, or offer it a phantom action server."""
+    latched trajectory to the next run, or offer it a phantom action server. Any motion
+    ends the same way: the short nudge of a description written for the test."""
     from rclpy.node import Node
 
     from ros_helpers import events_executor, spin_until
@@ -101,7 +114,8 @@ def test_a_finished_run_leaves_nothing_in_the_graph(robot, ros_context):
         seen.update(names)
         return names
 
-    result = run_scenario(robot, robot.scenario('stowage_to_sample_retrieval'),
+    robot = nudged(tmp_path, monkeypatch)
+    result = run_scenario(robot, robot.scenario(NUDGE_SCENARIO),
                           SimOptions(seed=1, progress=lambda text: graph_of_the_run()))
     assert result.success, result.message
     assert seen >= {'planner_node', 'controller_node'}    # the observer did see the graph
@@ -118,25 +132,39 @@ def test_tracking_holds_with_the_plant_perturbed(robot, scale):
     check_tracking(result, robot)
 
 
-def test_lockstep_runs_are_reproducible(robot, tmp_path):
-    scenario = robot.scenario('sample_retrieval_to_sample_transfer')
+def test_lockstep_runs_are_reproducible(runs, robot, tmp_path, monkeypatch):
+    """A report scenario run again with the seed of the module's run gives its bag bit for
+    bit; another seed gives other readings from the first tick on, so a short motion shows
+    that (the nudge of a description written for the test)."""
+    def record(robot, scenario, seed, bag):
+        run_scenario(robot, robot.scenario(scenario), SimOptions(seed=seed, bag=bag))
+        return series_of(robot, bag)
 
-    def record(seed, name):
-        bag = tmp_path / name
-        run_scenario(robot, scenario, SimOptions(seed=seed, bag=bag))
+    def series_of(robot, bag):
         series = read_topic_series(bag, '/plant/joint_states', ['position', 'effort'],
                                    robot.joint_names)
         return series.stamp, series['position'], series['effort']
 
-    first, again, other = record(7, 'a'), record(7, 'b'), record(8, 'c')
+    name = 'sample_retrieval_to_sample_transfer'
+    first = series_of(robot, runs[name].bag)
+    again = record(robot, name, 1, tmp_path / 'again')
     for left, right in zip(first, again, strict=True):
         np.testing.assert_array_equal(left, right)
-    assert first[1].shape != other[1].shape or not np.array_equal(first[1], other[1])
+    nudge = nudged(tmp_path, monkeypatch)
+    seven, eight = (record(nudge, NUDGE_SCENARIO, seed, tmp_path / f'seed{seed}')
+                    for seed in (7, 8))
+    count = min(len(seven[0]), len(eight[0]))
+    np.testing.assert_array_equal(seven[0][:count], eight[0][:count])   # the same ticks
+    assert not np.array_equal(seven[1][:count], eight[1][:count])       # other readings
 
 
-def test_graph_with_one_process_per_node(robot, tmp_path):
-    """Each node as its own process, started from its installed executable."""
-    result = run_scenario(robot, robot.scenario('sample_retrieval_to_sample_transfer'),
+def test_graph_with_one_process_per_node(tmp_path, monkeypatch):
+    """Each node as its own process, started from its installed executable. The wiring is
+    what is checked (the report scenarios run in one process above): the short nudge of a
+    description written for the test, which every node process reads from
+    KAPVIK_DESCRIPTION."""
+    robot = nudged(tmp_path, monkeypatch)
+    result = run_scenario(robot, robot.scenario(NUDGE_SCENARIO),
                           SimOptions(seed=3, processes=True, bag=tmp_path / 'bag'))
     check_tracking(result, robot)
     # The other processes run on until they get SIGINT: the bag may hold a few more ticks,

@@ -113,12 +113,14 @@ def test_kapvik_plan_mission_predicts_each_legs_loads(
 
 def test_the_reference_bag_plots_power_energy_loads_and_payload(
         robot: RobotDescription, tmp_path: pathlib.Path) -> None:
+    """The loads figure of the recorded sortie (the other figures of plot_bag, the same for
+    any bag, are test_plot's), and the payload in the scoop where the mission puts it."""
     from kapvik_recording import plot
 
     bag = pathlib.Path(__file__).parent.parent / 'bags' / 'sample_return'
-    written = plot.plot_bag(bag, tmp_path, robot)
-    assert tmp_path / 'sample_return_loads.png' in written
     run = plot.load_run(bag, robot)
+    assert plot.plot_loads(bag, run, robot, tmp_path) == tmp_path / 'sample_return_loads.png'
+    assert (tmp_path / 'sample_return_loads.png').stat().st_size > 20_000
     spans = plot._payload_spans(bag, run.origin)
     # in the scoop from the scoop leg's end to the dump leg's end: legs 3 to 5
     assert len(spans) == 1

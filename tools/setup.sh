@@ -5,7 +5,10 @@
 #      (CMake) and installed into that venv prefix;
 #   3. every ament_python package under src/ installed into the venv (editable).
 # Each step runs only when its inputs changed (hash stamps in .venv/.kapvik/), so a second
-# run takes a second or two. `--bench` also installs requirements/bench.txt (Robotics
+# run takes a second or two. Wheels are installed with uv (the version pinned in
+# requirements/build.txt, bootstrapped into the venv), pip where uv cannot be had
+# (KAPVIK_NO_UV=1 forces pip); the two rosidl builds and the editable installs, which
+# write different files of the prefix, run at the same time. `--bench` also installs requirements/bench.txt (Robotics
 # Toolbox for Python, a baseline of `make bench` only).
 set -euo pipefail
 
@@ -51,6 +54,20 @@ fi
 mkdir -p "$stamps"
 pip=("$venv/bin/python" -m pip --disable-pip-version-check -q)
 
+# uv resolves and installs the pinned wheels several times faster than pip (in parallel,
+# from its own cache); bootstrapped into the venv at the pinned version. Without it, pip.
+uv_version=$(sed -n 's/^uv==//p' "$root/requirements/build.txt")
+installer=("${pip[@]}" install)
+if [ "${KAPVIK_NO_UV:-0}" != 1 ]; then
+  uv_found=$("$venv/bin/uv" --version 2>/dev/null | cut -d' ' -f2 || true)
+  if [ "$uv_found" != "$uv_version" ]; then
+    "${pip[@]}" install "uv==$uv_version" || log "no uv $uv_version: installing with pip"
+  fi
+  if [ -x "$venv/bin/uv" ]; then
+    installer=("$venv/bin/uv" pip install -q --python "$venv/bin/python")
+  fi
+fi
+
 # AMENT_PREFIX_PATH: the wheels' bootstrapper sets LD_LIBRARY_PATH but not this; a .pth
 # that runs before it (alphabetical order) makes every venv python and console script
 # find the ament index (rosidl type support, our packages) without an activate step.
@@ -62,10 +79,10 @@ EOF
 requirements_hash=$(hash_of requirements/runtime.txt requirements/build.txt requirements/test.txt)
 if ! up_to_date requirements "$requirements_hash"; then
   log 'installing pinned requirements (ROS 2 Jazzy wheels, pin, mcap, numpy, pytest)'
-  "${pip[@]}" install -r "$root/requirements/runtime.txt" -r "$root/requirements/build.txt" \
+  "${installer[@]}" -r "$root/requirements/runtime.txt" -r "$root/requirements/build.txt" \
     -r "$root/requirements/test.txt"
   if ! command -v cmake >/dev/null || ! command -v ninja >/dev/null; then
-    "${pip[@]}" install cmake ninja
+    "${installer[@]}" cmake ninja
   fi
   # The wheels' CMake exports name their build host's Python and numpy include folders.
   "$venv/bin/python" "$root/tools/fix_ros_cmake_exports.py"
@@ -74,7 +91,7 @@ if ! up_to_date requirements "$requirements_hash"; then
   rm -f "$stamps/control_msgs" "$stamps/kapvik_interfaces"
 fi
 
-build_interfaces() {  # build_interfaces PACKAGE: rosidl (CMake) into the venv prefix
+build_interfaces() {  # build_interfaces PACKAGE HASH: rosidl (CMake) into the venv prefix
   local package=$1 build=$root/build/$1
   log "building $package (rosidl) into the venv prefix"
   rm -rf "$build"
@@ -83,44 +100,62 @@ build_interfaces() {  # build_interfaces PACKAGE: rosidl (CMake) into the venv p
         cmake -S "$root/src/$package" -B "$build" -G Ninja \
           -DCMAKE_PREFIX_PATH="$venv" -DCMAKE_INSTALL_PREFIX="$venv" \
           -DPython3_EXECUTABLE="$venv/bin/python" -DBUILD_TESTING=OFF \
-        && cmake --build "$build" && cmake --install "$build") > "$build.log" 2>&1; then
+        && cmake --build "$build" \
+        && flock "$install_lock" cmake --install "$build") > "$build.log" 2>&1; then
     tail -n 40 "$build.log" >&2
     echo "[setup] error: $package failed to build; full log: $build.log" >&2
-    exit 1
+    return 1
   fi
+  echo "$2" > "$stamps/$package"
 }
-
-# control_msgs: the Jazzy definitions (src/control_msgs/README.md), then our own types.
-for package in control_msgs kapvik_interfaces; do
-  interfaces_hash=$(hash_of "src/$package" tools/fix_ros_cmake_exports.py)
-  if ! up_to_date "$package" "$interfaces_hash"; then
-    build_interfaces "$package"
-    echo "$interfaces_hash" > "$stamps/$package"
-  fi
-done
 
 # Editable installs: code changes need no reinstall; only packaging files do.
 packages=(kapvik_common kapvik_description kapvik_dynamics kapvik_encoder_sim kapvik_planner
           kapvik_controller kapvik_recording kapvik_foxglove_bridge kapvik_bringup)
+
+install_packages() {  # install_packages HASH: pip's editable installs (setup.py develop)
+  log "installing ${packages[*]}"
+  local args=() package script
+  for package in "${packages[@]}"; do args+=(-e "$root/src/$package"); done
+  # pip, not uv: the develop layout puts console scripts where `ros2 run` looks
+  # (<prefix>/lib/<pkg>/<exe>, setup.cfg's script_dir); link them into bin/ too so they
+  # are on the venv's PATH.
+  flock "$install_lock" "${pip[@]}" install --no-deps --no-build-isolation "${args[@]}" \
+    || return 1
+  for package in "${packages[@]}"; do
+    for script in "$venv/lib/$package"/*; do
+      [ -f "$script" ] && ln -sf "../lib/$package/$(basename "$script")" "$venv/bin/"
+    done
+  done
+  echo "$1" > "$stamps/packages"
+}
+
+# control_msgs (the Jazzy definitions, src/control_msgs/README.md), our own types and the
+# editable installs are independent of each other: each runs as a job of its own, their
+# writes into the prefix (cmake --install, pip) one at a time under install_lock.
+install_lock=$stamps/install.lock
+jobs_started=()
+for package in control_msgs kapvik_interfaces; do
+  interfaces_hash=$(hash_of "src/$package" tools/fix_ros_cmake_exports.py)
+  if ! up_to_date "$package" "$interfaces_hash"; then
+    build_interfaces "$package" "$interfaces_hash" &
+    jobs_started+=($!)
+  fi
+done
 packaging_files=()
 for package in "${packages[@]}"; do
   packaging_files+=("src/$package/setup.py" "src/$package/setup.cfg" "src/$package/package.xml")
 done
 packages_hash=$(hash_of "${packaging_files[@]}")
 if ! up_to_date packages "$packages_hash"; then
-  log "installing ${packages[*]}"
-  args=()
-  for package in "${packages[@]}"; do args+=(-e "$root/src/$package"); done
-  "${pip[@]}" install --no-deps --no-build-isolation "${args[@]}"
-  # setup.cfg puts console scripts where `ros2 run` looks (<prefix>/lib/<pkg>/<exe>);
-  # link them into bin/ too so they are on the venv's PATH.
-  for package in "${packages[@]}"; do
-    for script in "$venv/lib/$package"/*; do
-      [ -f "$script" ] && ln -sf "../lib/$package/$(basename "$script")" "$venv/bin/"
-    done
-  done
-  echo "$packages_hash" > "$stamps/packages"
+  install_packages "$packages_hash" &
+  jobs_started+=($!)
 fi
+failed=0
+for job in "${jobs_started[@]}"; do
+  wait "$job" || failed=1
+done
+[ "$failed" = 0 ] || exit 1
 if $with_bench; then
   bench_hash=$(hash_of requirements)
   if ! up_to_date bench "$bench_hash"; then
@@ -128,7 +163,7 @@ if $with_bench; then
     constraints=$stamps/constraints.txt
     grep -h -v -e '^#' -e '^$' "$root/requirements/runtime.txt" \
       "$root/requirements/test.txt" > "$constraints"
-    "${pip[@]}" install -r "$root/requirements/bench.txt" -c "$constraints"
+    "${installer[@]}" -r "$root/requirements/bench.txt" -c "$constraints"
     echo "$bench_hash" > "$stamps/bench"
   fi
 fi
