@@ -6,9 +6,14 @@ the SingleThreadedExecutor in this rclpy) in a spin_once loop with a timeout
 (kapvik_common.executors.spin_until): its spin() without a timeout never runs timers or
 messages from other processes and ignores SIGINT.
 
-A SIGINT (Ctrl-C, or the commander ending a graph of processes) stops the node through
-rclpy's handler, which shuts the context down; the Python handler under it only takes
-note, so no KeyboardInterrupt is raised inside a callback.
+A SIGINT (Ctrl-C, or the commander ending a graph of processes) only sets a flag, which
+the spin loop sees between two spin steps (at most SPIN_TIMEOUT later): no
+KeyboardInterrupt inside a callback, and the context is shut down by end_nodes after the
+executor is. rclpy's own SIGINT handler is not installed: it shuts the context down at
+once, from another thread, and an EventsExecutor in the middle of registering a node's
+callbacks then (the first spin step after the node is up) is left holding some it never
+removes, and aborts the process at exit ("Destroying callback manager with callbacks
+remaining": its entity update fails half-way on the shut-down context).
 
 Two kinds of node spin on the SingleThreadedExecutor instead:
 - a node that keeps coroutines waiting (an action server's execute callback awaiting the
@@ -27,6 +32,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 import signal
 import sys
+import threading
 from typing import Any
 
 from kapvik_common.executors import destroy_waitables, end_nodes, spin_until
@@ -82,21 +88,21 @@ def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None,
 
     waits_on_tasks: the node keeps coroutines waiting (see the module docstring).
 
-    A SIGINT may come at any point, also while the executor is made: rclpy's SIGINT handler
-    shuts the context down (no KeyboardInterrupt), and whatever is made on it then fails
-    with RCLError ("the given context is not valid"). Such a failure is a stop, not an error.
+    A SIGINT may come at any point of start-up: before rclpy.init, while the node is made
+    (the node is made in full, then ended), while it spins. A shutdown of the context by
+    someone else (ExternalShutdownException, an RCLError on the shut-down context) is a
+    stop too, not an error.
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.experimental import EventsExecutor
+    from rclpy.signals import SignalHandlerOptions
 
-    # rclpy's SIGINT handler shuts the context down and then calls the handler it found: with
-    # Python's default that raises KeyboardInterrupt in whatever callback runs, which the
-    # EventsExecutor logs as FATAL. Ours only notes it; the context's shutdown is the stop.
-    signalled: list[int] = []
-    signal.signal(signal.SIGINT, lambda signum, frame: signalled.append(signum))
-    rclpy.init(args=None if args is None else list(args))  # rclpy wants a list
-    if signalled:   # before rclpy had a handler: nobody else saw it
+    stop = threading.Event()
+    signal.signal(signal.SIGINT, lambda signum, frame: stop.set())
+    rclpy.init(args=None if args is None else list(args),  # rclpy wants a list
+               signal_handler_options=SignalHandlerOptions.NO)
+    if stop.is_set():
         rclpy.try_shutdown()
         return 0
     # The SingleThreadedExecutor is made before the node, so that it stands by the time the
@@ -113,7 +119,7 @@ def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None,
         return 0
     except (ValueError, RuntimeError, KeyError, OSError) as error:  # a bad parameter or file
         _shutdown(executor)
-        if not rclpy.ok():   # rclpy's SIGINT handler shut the context down under it: a stop
+        if not rclpy.ok():   # the context was shut down under it: a stop
             rclpy.try_shutdown()
             return 0
         print(f'{getattr(node_factory, "__name__", "node")}: error: {error}', file=sys.stderr)
@@ -126,7 +132,7 @@ def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None,
             executor = _single_threaded_executor() if getattr(node, 'wall_clock_loop', False) \
                 else EventsExecutor()
         start_realtime(node)
-        spin_nodes(executor, [node])
+        spin_nodes(executor, [node], until=stop.is_set)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:   # RCLError included
