@@ -146,6 +146,29 @@ def apply_realtime(settings: RealtimeSettings, *,
     return report
 
 
+def fifo_refusal(priority: int = ROS2_CONTROL_PRIORITY) -> str | None:
+    """Why this process may not put a thread on SCHED_FIFO at priority, or None if it may.
+
+    Tried, not guessed from the uid: root in a container may lack CAP_SYS_NICE, a user may
+    have an RLIMIT_RTPRIO, a cgroup may have no realtime budget. A thread of its own tries
+    and goes back to the default scheduler, so no thread of the caller changes."""
+    refusal: list[str | None] = []
+
+    def probe() -> None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        except OSError as error:
+            refusal.append(error.strerror or str(error))
+            return
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        refusal.append(None)
+
+    thread = threading.Thread(target=probe, name='kapvik-fifo-probe')
+    thread.start()
+    thread.join()
+    return refusal[0] if refusal else 'the probe thread failed'
+
+
 def _mlockall() -> None:
     libc = ctypes.CDLL(ctypes.util.find_library('c'), use_errno=True)
     if libc.mlockall(MCL_CURRENT | MCL_FUTURE) != 0:

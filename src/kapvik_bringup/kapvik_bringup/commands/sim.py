@@ -24,11 +24,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help='lockstep: simulated /clock, as fast as the graph allows '
                              '(default); realtime: wall clock')
     parser.add_argument('--processes', action='store_true',
-                        help='run each node in its own process')
-    parser.add_argument('--realtime-priority', type=int, default=0, metavar='N',
-                        help='realtime: SCHED_FIFO priority N (1-99; ros2_control uses 50) '
-                             'for the plant, encoder, controller and the runner where '
-                             'permitted, else a warning (default 0: off)')
+                        help='run each node in its own process (always in realtime: in one '
+                             "process the planner, recorder and runner share the loop's "
+                             'thread)')
+    parser.add_argument('--realtime-priority', type=int, default=None, metavar='N',
+                        help='realtime: SCHED_FIFO priority N (1-99) for the plant, '
+                             "encoder, controller and the runner (default: ros2_control's "
+                             '50 where the process may, said in one line; 0: off)')
     parser.add_argument('--no-intra-process', dest='intra_process', action='store_false',
                         help='one process: pass the loop messages through DDS too, not the '
                              'intra-process bus (slower; for comparison)')
@@ -122,10 +124,14 @@ def run(args: argparse.Namespace) -> int:
     if args.foxglove is not None and not 0 <= args.foxglove <= 65535:
         raise CliError(f'--foxglove PORT must be in [0, 65535], got {args.foxglove}')
 
-    if not 0 <= args.realtime_priority <= 99:
-        raise CliError(f'--realtime-priority must be in [0, 99], got {args.realtime_priority}')
+    priority = _realtime_priority(args)
+    processes = args.processes or args.mode == 'realtime'
+    if processes and not args.processes:
+        print('kapvik: realtime: one process per node (in one process the planner, the '
+              "recorder and the runner would run on the loop's thread and delay its ticks)",
+              file=sys.stderr)
     isolate_ros_environment()
-    options = SimOptions(seed=args.seed, mode=args.mode, processes=args.processes,
+    options = SimOptions(seed=args.seed, mode=args.mode, processes=processes,
                          intra_process=args.intra_process,
                          bag=args.bag, mass_scale=args.mass_scale,
                          friction_scale=args.friction_scale, lean_bag=args.lean,
@@ -133,7 +139,7 @@ def run(args: argparse.Namespace) -> int:
                          encoder_noise_deg=args.encoder_noise_deg,
                          sample_mass=args.sample_mass,
                          params_files=_params_files(args.params_files),
-                         realtime_priority=args.realtime_priority,
+                         realtime_priority=priority,
                          foxglove_port=args.foxglove,
                          publish_loads=args.loads,
                          progress=None if args.json else _progress)
@@ -148,6 +154,30 @@ def run(args: argparse.Namespace) -> int:
         for result in results:
             _print_result(result)
     return 0 if all(result.success for result in results) else 1
+
+
+def _realtime_priority(args: argparse.Namespace) -> int:
+    """The loop's SCHED_FIFO priority: the flag's; in realtime without it, ros2_control's
+    where this process may (one line says so), else 0 (one line says what that costs)."""
+    from kapvik_common.realtime import ROS2_CONTROL_PRIORITY, fifo_refusal
+
+    if args.realtime_priority is not None:
+        if not 0 <= args.realtime_priority <= 99:
+            raise CliError(f'--realtime-priority must be in [0, 99], '
+                           f'got {args.realtime_priority}')
+        return int(args.realtime_priority)
+    if args.mode != 'realtime':
+        return 0
+    refusal = fifo_refusal(ROS2_CONTROL_PRIORITY)
+    if refusal is None:
+        print(f'kapvik: realtime: the loop nodes on SCHED_FIFO priority '
+              f'{ROS2_CONTROL_PRIORITY} (--realtime-priority 0: off)', file=sys.stderr)
+        return ROS2_CONTROL_PRIORITY
+    print(f'kapvik: realtime: SCHED_FIFO not permitted ({refusal}): the loop runs on the '
+          'default scheduler, and other busy processes stretch its control periods (give '
+          f'the process CAP_SYS_NICE or an RLIMIT_RTPRIO of {ROS2_CONTROL_PRIORITY})',
+          file=sys.stderr)
+    return 0
 
 
 def _mismatch(args: argparse.Namespace, robot: Any) -> Any:
