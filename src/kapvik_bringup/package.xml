@@ -19,6 +19,7 @@
   <exec_depend>kapvik_foxglove_bridge</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>kapvik_interfaces</exec_depend>

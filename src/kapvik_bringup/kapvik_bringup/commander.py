@@ -320,7 +320,8 @@ class ArmCommander:
         publisher.publish(String(data=yaml.safe_dump(dict(parameters), sort_keys=False)))
 
     def _wait_for_connections(self) -> None:
-        if 'recorder' in self.options.selected_roles() and self.launch:
+        roles = self.options.selected_roles()
+        if 'recorder' in roles and self.launch:
             self._wait(self._recorder_connected,
                        'the recorder to subscribe to the control loop')
         if self._paced:
@@ -328,6 +329,18 @@ class ArmCommander:
             self._wait(lambda: all(subscription.get_publisher_count() > 0
                                    for subscription in self._loop_subscriptions),
                        'the plant and the controller to connect to the commander')
+        elif self.launch and 'plant' in roles:
+            self._start_realtime_plant()
+
+    def _start_realtime_plant(self) -> None:
+        """The launched realtime plant waits braked (start_on_request) until the recorder
+        has every loop topic: its first tick is then the bag's first."""
+        from std_srvs.srv import Trigger
+
+        client = self._client('plant/start', Trigger)
+        self._wait(client.service_is_ready, 'the plant')
+        future = client.call_async(Trigger.Request())
+        self._wait(future.done, 'the plant to answer /plant/start')
 
     def _recorder_connected(self) -> bool:
         topics = RECORDED_LOOP_TOPICS + ((RUN_PARAMETERS_TOPIC,)

@@ -119,7 +119,8 @@ class GraphOptions:
 
 def _plant(options: GraphOptions) -> dict[str, Any]:
     parameters: dict[str, Any] = {
-        'mode': options.mode, 'start_on_request': options.lockstep,
+        # the runner starts the clock once the graph (and its recorder) is connected
+        'mode': options.mode, 'start_on_request': True,
         'mass_scale': options.mass_scale, 'friction_scale': options.friction_scale,
         'publish_loads': options.publish_loads}
     if isinstance(options.start, str):

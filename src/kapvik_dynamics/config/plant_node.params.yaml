@@ -43,7 +43,8 @@ plant_node:
     tool_mass_factor: 1.0
     # true / described rotor inertia Jm (double, [0.1, 10], read-only)
     rotor_inertia_factor: 1.0
-    # lockstep: wait for a /plant/start call before the first tick (bool, read-only)
+    # wait for a /plant/start call before the first tick (realtime: braked, publishing nothing
+    #   until then) (bool, read-only)
     start_on_request: false
     # longest interval between /plant/status messages (s) (double, [0, 10], read-only)
     status_period: 0.1

@@ -21,9 +21,10 @@ Subscribed topics:
 Services:
   /plant/set_payload (kapvik_interfaces/SetPayload): attach a payload to the tool or release
     it; the dynamics include it from the next step on.
-Services (lockstep only):
   /plant/start (std_srvs/Trigger): with `start_on_request`: start the clock (a runner first
-    waits for its recorder to connect so that the bag holds every tick).
+    waits for its recorder to connect so that the bag holds every tick). Realtime: until
+    then the plant holds braked and does not tick (it publishes no state).
+Services (lockstep only):
   /plant/run (kapvik_interfaces/RunSimulation): start the clock if needed and run until the
     tick stamped `pause_at`, then pause (zero: run on). A runner pauses to send a goal at
     a known simulated time, which makes whole lockstep runs reproducible.
@@ -191,6 +192,9 @@ class PlantNode(Node):
         self.plant.brake()
         self.last_command_wall = time.monotonic()
         self.last_advance_wall = time.monotonic()
+        self.started = self.start_requested
+        if not self.started:
+            self.create_service(Trigger, 'plant/start', self.on_start_request)
         self.create_timer(self.control_period, self.realtime_tick)
 
     # -- commands --------------------------------------------------------------------------
@@ -348,6 +352,10 @@ class PlantNode(Node):
     # -- realtime --------------------------------------------------------------------------
     def realtime_tick(self) -> None:
         now = time.monotonic()
+        if not self.started:   # start_on_request: braked, no tick before /plant/start
+            self.started = self.start_requested
+            self.last_command_wall = self.last_advance_wall = now
+            return
         silent = now - self.last_command_wall
         if not self.braking and self.command_timeout > 0.0 and silent > self.command_timeout:
             self.braking = True

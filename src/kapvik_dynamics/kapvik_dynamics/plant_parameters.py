@@ -49,7 +49,8 @@ PLANT_PARAMETERS = NodeParameters('plant_node', 'kapvik_dynamics', (
     ParameterSpec('rotor_inertia_factor', 'double', 1.0, 'true / described rotor inertia Jm',
                   (0.1, 10.0)),
     ParameterSpec('start_on_request', 'bool', False,
-                  'lockstep: wait for a /plant/start call before the first tick'),
+                  'wait for a /plant/start call before the first tick (realtime: braked, '
+                  'publishing nothing until then)'),
     ParameterSpec('status_period', 'double', 0.1,
                   'longest interval between /plant/status messages (s)', (0.0, 10.0)),
     ParameterSpec('gravity', 'double',
