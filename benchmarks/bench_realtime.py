@@ -1,18 +1,23 @@
-"""The realtime graph holding 100 Hz, on a quiet machine and with a CPU hog (issue 16).
+"""The realtime graph holding 100 Hz, on a quiet machine and with a CPU hog (issues 16, 25).
 
-Two runs of `kapvik sim sample_retrieval_to_sample_transfer --mode realtime --processes
---json --realtime-priority 50` (a 71 s motion, one process per node), each in a fresh
-process: one as the machine is, one with a process the benchmark starts and stops itself
-busy on CPU 0. Per run, from the runner's view of the loop (kapvik_bringup.loop_timing)
-and the true tracking error after 1 s: the control period p50 / p99 / max, the reading ->
-command latency p50 / p99, the control periods without a command, the watchdog brakes,
-and the true error max and RMS over the joints.
+Runs of `kapvik sim sample_retrieval_to_sample_transfer --mode realtime --json --bag B` (a
+71 s motion, one process per node, SCHED_FIFO at ros2_control's 50 by default where
+permitted), each in a fresh process: one as the machine is, HOG_RUNS with a process the
+benchmark starts and stops itself busy on CPU 0. Per run, from the runner's view of the loop
+(kapvik_bringup.loop_timing) and the true tracking error after 1 s: the control period p50 /
+p99 / max, the reading -> command latency p50 / p99, the control periods without a command,
+the watchdog brakes, and the true error max and RMS over the joints; from the bag: the
+longest gap in the /effort_command stamps beside the plant's own longest tick gap (which of
+the two a gap is: the loop's, or the recorder's), how late each loop topic starts after the
+first /plant/joint_states, and the messages the recorder lost (the bag's custom_data).
 
-The targets (issue 16): with the hog, period p99 <= 11 ms, no gap >= 30 ms, no watchdog
-brake, true error within 0.075 deg (3 sigma) after 1 s; quiet, period p99 <= 10.5 ms. The
-machines here are shared, so "quiet" is the machine as the others leave it.
+The targets (issues 16 and 25): with the hog, period p99 <= 11 ms, no gap >= 30 ms in the
+runner's view nor in the bag's command stamps, no watchdog brake, true error within
+0.075 deg (3 sigma) after 1 s, every loop topic in the bag from the first tick, no message
+lost; quiet, period p99 <= 10.5 ms. The machines here are shared, so "quiet" is the machine
+as the others leave it.
 
-The baselines, measured just before each run in the same conditions: a bare 100 Hz loop
+The baselines, measured just before the runs in the same conditions: a bare 100 Hz loop
 on SCHED_FIFO at the same priority with a frozen heap, BARE_SECONDS long, in two kinds:
 an rclpy timer on the SingleThreadedExecutor doing nothing (what the plant's tick is,
 kapvik_common.node_main's wall_clock_loop) and a plain
@@ -29,14 +34,17 @@ import os
 import pathlib
 import subprocess
 import sys
+import tempfile
 from typing import Any
 
 from benchmarks.common import Row, time_per_call
 from kapvik_common.realtime import ROS2_CONTROL_PRIORITY
 
 SCENARIO = 'sample_retrieval_to_sample_transfer'
-PRIORITY = ROS2_CONTROL_PRIORITY
+PRIORITY = ROS2_CONTROL_PRIORITY   # the bare loops'; kapvik sim's default where permitted
 HOG_CPU = 0
+HOG_RUNS = 5
+LOOP_TOPICS = ('/plant/joint_states', '/joint_states', '/effort_command', '/controller/state')
 ERROR_BOUND_DEG = 0.075  # 3 sigma of one encoder reading
 HOG = 'while True: pass'
 BARE_SECONDS = 30.0
@@ -57,17 +65,44 @@ def cpu_hog(cpu: int) -> Iterator[None]:
 
 
 def realtime_run() -> dict[str, Any]:
-    """One `kapvik sim --mode realtime --json` run in its own process; its JSON row."""
+    """One `kapvik sim --mode realtime --json --bag` run in its own process: its JSON row,
+    with the bag's figures under 'bag' (bag_figures)."""
     kapvik = pathlib.Path(sys.prefix) / 'bin' / 'kapvik'
-    command = [str(kapvik), 'sim', SCENARIO, '--mode', 'realtime', '--processes', '--json',
-               '--realtime-priority', str(PRIORITY)]
-    result = subprocess.run(command, stdin=subprocess.DEVNULL, capture_output=True, text=True,
-                            timeout=600, check=False)
-    if not result.stdout.strip():
-        raise RuntimeError(f'kapvik sim failed (exit {result.returncode}): '
-                           f'{result.stderr[-2000:]}')
-    row: dict[str, Any] = json.loads(result.stdout)
+    with tempfile.TemporaryDirectory() as folder:
+        bag = pathlib.Path(folder) / 'bag'
+        command = [str(kapvik), 'sim', SCENARIO, '--mode', 'realtime', '--json',
+                   '--bag', str(bag)]
+        result = subprocess.run(command, stdin=subprocess.DEVNULL, capture_output=True,
+                                text=True, timeout=600, check=False)
+        if not result.stdout.strip():
+            raise RuntimeError(f'kapvik sim failed (exit {result.returncode}): '
+                               f'{result.stderr[-2000:]}')
+        row: dict[str, Any] = json.loads(result.stdout)
+        row['bag'] = bag_figures(bag)
     return row
+
+
+def bag_figures(bag: pathlib.Path) -> dict[str, Any]:
+    """The longest gap between /effort_command stamps (ms), how late each loop topic starts
+    after the first /plant/joint_states (ms), the messages the recorder lost."""
+    import numpy as np
+    import yaml
+
+    from kapvik_recording import mcap_schema
+    from kapvik_recording.bag_reader import iter_raw_messages
+
+    stamps: dict[str, list[int]] = {topic: [] for topic in LOOP_TOPICS}
+    for message in iter_raw_messages(bag, list(LOOP_TOPICS)):
+        stamp = mcap_schema.header_stamp_ns(message.data)
+        if stamp is not None:
+            stamps[message.topic].append(stamp)
+    first = stamps['/plant/joint_states'][0]
+    metadata = yaml.safe_load((bag / 'metadata.yaml').read_text())
+    custom = metadata['rosbag2_bagfile_information'].get('custom_data') or {}
+    return {'command_gap_max_ms': float(np.diff(stamps['/effort_command']).max() / 1e6),
+            'late_ms': {topic: (values[0] - first) / 1e6 if values else float('inf')
+                        for topic, values in stamps.items()},
+            'messages_lost': int(custom.get('messages_lost', -1))}
 
 
 def bare_loop_periods(kind: str, seconds: float) -> list[int]:
@@ -142,6 +177,16 @@ def rows_of(label: str, row: dict[str, Any], *, hog: bool,
             met=loop['period_max_ms'] < 30.0 if hog else None),
         Row(prefix + 'the longest gap ends at (after the first command)',
             loop['period_max_at_s'], 's'),
+        Row(prefix + "the bag's longest /effort_command stamp gap",
+            row['bag']['command_gap_max_ms'], 'ms',
+            baseline_name="the plant's longest tick gap", baseline_value=loop[
+                'plant_period_max_ms'], target='< 30 ms' if hog else None,
+            met=row['bag']['command_gap_max_ms'] < 30.0 if hog else None),
+        Row(prefix + 'the latest loop topic of the bag starts after the first tick',
+            max(row['bag']['late_ms'].values()), 'ms', target='0 ms',
+            met=max(row['bag']['late_ms'].values()) == 0.0),
+        Row(prefix + 'messages the recorder lost', row['bag']['messages_lost'], 'messages',
+            target='0', met=row['bag']['messages_lost'] == 0),
         Row(prefix + 'the floor: period p99 of a bare sleep loop', bare['sleep'][0], 'ms',
             baseline_name=BARE_KINDS['sleep'] + ', max', baseline_value=bare['sleep'][1]),
         Row(prefix + 'reading -> command latency p50', loop['latency_p50_ms'], 'ms'),
@@ -184,10 +229,11 @@ def message_row() -> Row:
 
 def run() -> list[Row]:
     rows = [message_row()]
-    for hog in (False, True):
-        with cpu_hog(HOG_CPU) if hog else contextlib.nullcontext():
-            bare = {kind: bare_loop(kind) for kind in BARE_KINDS}
-            row = realtime_run()
-        rows += rows_of(f'with a CPU hog on CPU {HOG_CPU}' if hog else 'quiet', row, hog=hog,
-                        bare=bare)
+    bare = {kind: bare_loop(kind) for kind in BARE_KINDS}
+    rows += rows_of('quiet', realtime_run(), hog=False, bare=bare)
+    with cpu_hog(HOG_CPU):
+        bare = {kind: bare_loop(kind) for kind in BARE_KINDS}
+        for index in range(HOG_RUNS):
+            rows += rows_of(f'with a CPU hog on CPU {HOG_CPU}, run {index + 1}',
+                            realtime_run(), hog=True, bare=bare)
     return rows

@@ -404,3 +404,113 @@ def test_sigkill_leaves_readable_finished_chunks(ros_context: Any, tmp_path: pat
                       for tick in range(300)]
     info = bag_reader.bag_info(bag)
     assert not info.complete and info.topic('/joint_states').message_count == 300
+
+
+# -- stalls and losses ------------------------------------------------------------------------
+
+def test_a_recorder_stalled_for_one_and_a_half_seconds_loses_nothing(
+        ros_context: Any, tmp_path: pathlib.Path, robot: Any) -> None:
+    """100 Hz on the loop's QoS (reliable, a history of 10 at the publisher) from another
+    participant while the recorder's executor is stuck in one write for 1.5 s: DDS takes
+    the messages into the recorder's history (queue_depth) on its own threads, none is
+    lost, and the status and the bag's metadata say so."""
+    import threading
+
+    import rclpy
+    from rclpy.context import Context
+    from sensor_msgs.msg import JointState
+    import yaml
+
+    from kapvik_common.qos import LOOP_QOS
+
+    bag = tmp_path / 'stalled'
+    node = recorder(ros_context, bag, topics=['/joint_states'], derive_tf=False)
+    write = node.writer.write
+    stalled: list[bool] = []
+
+    def write_stalling_once(topic: str, *args: Any) -> None:
+        if topic == '/joint_states' and node.writer.topics[topic].message_count == 20 \
+                and not stalled:
+            stalled.append(True)
+            time.sleep(1.5)
+        write(topic, *args)
+
+    node.writer.write = write_stalling_once
+    executor = events_executor(ros_context)
+    executor.add_node(node)
+    other = Context()
+    rclpy.init(context=other)
+    publisher_node = rclpy.create_node('stall_publisher', context=other)
+    publisher = publisher_node.create_publisher(JointState, '/joint_states', LOOP_QOS)
+    count = 300
+
+    def publish() -> None:
+        for tick in range(count):
+            publisher.publish(joint_state(robot, tick, np.zeros(4)))
+            time.sleep(0.01)
+
+    thread = threading.Thread(target=publish)
+    try:
+        assert spin_until(executor, lambda: node.ready(['/joint_states'])
+                          and publisher.get_subscription_count() > 0, 20.0)
+        thread.start()
+        assert spin_until(executor, lambda: node.writer.topics['/joint_states'].message_count
+                          == count, 30.0), node.writer.topics['/joint_states'].message_count
+        thread.join()
+        assert stalled and node.messages_lost == 0
+    finally:
+        if thread.is_alive():
+            thread.join()
+        executor.remove_node(node)
+        node.destroy_node()
+        publisher_node.destroy_node()
+        rclpy.try_shutdown(context=other)
+    stamps = [item[1] for item in read_with_mcap_ros2(bag)['/joint_states']]
+    assert stamps == sorted(stamps) and len(set(stamps)) == count
+    custom = yaml.safe_load((bag / 'metadata.yaml').read_text())[
+        'rosbag2_bagfile_information']['custom_data']
+    assert custom == {'messages_lost': '0'}
+
+
+def test_lost_messages_are_counted_in_the_status_and_the_bag(
+        ros_context: Any, tmp_path: pathlib.Path, robot: Any) -> None:
+    """What the message_lost event of a subscription reports (DDS dropped messages before
+    the recorder took them): counted per topic, WARN on /recorder/status, in the bag."""
+    from types import SimpleNamespace
+
+    from diagnostic_msgs.msg import DiagnosticStatus
+    import yaml
+
+    from kapvik_common.qos import LATCHED_QOS
+
+    graph = Graph(ros_context)
+    bag = tmp_path / 'lossy'
+    node = recorder(ros_context, bag, topics=['/joint_states'], derive_tf=False)
+    statuses: list[Any] = []
+    probe = graph.node.create_subscription(DiagnosticStatus, '/recorder/status',
+                                           statuses.append, LATCHED_QOS)
+    executor = events_executor(ros_context)
+    executor.add_node(graph.node)
+    executor.add_node(node)
+    try:
+        assert spin_until(executor, lambda: node.ready(['/joint_states']), 10.0)
+        graph.publish(graph.measured, joint_state(robot, 0, np.zeros(4)))
+        assert spin_until(executor, lambda: node.writer.message_count == 1, 10.0)
+        node.on_message_lost('/joint_states', SimpleNamespace(total_count=3,
+                                                              total_count_change=3))
+        node.publish_status()
+        assert spin_until(executor, lambda: any(status.level == DiagnosticStatus.WARN
+                                                for status in statuses), 10.0)
+    finally:
+        graph.node.destroy_subscription(probe)
+        executor.remove_node(node)
+        node.destroy_node()
+        graph.node.destroy_node()
+    last = statuses[-1]
+    values = {item.key: item.value for item in last.values}
+    assert values['messages'] == '1' and values['messages_lost'] == '3'
+    assert values['lost:/joint_states'] == '3' and values['connected'] == '/joint_states'
+    assert last.message == '1 messages on 1 topics, 3 lost'
+    custom = yaml.safe_load((bag / 'metadata.yaml').read_text())[
+        'rosbag2_bagfile_information']['custom_data']
+    assert custom == {'messages_lost': '3', 'lost:/joint_states': '3'}

@@ -278,6 +278,7 @@ class BagWriter:
         self._start_ns: int | None = None
         self._end_ns: int | None = None
         self._closed = False
+        self.custom_data: dict[str, str] = {}   # rosbag2's custom_data, written at close
 
     # -- topics ------------------------------------------------------------------------------
     def add_topic(self, name: str, type_name: str,
@@ -383,7 +384,7 @@ class BagWriter:
             'relative_file_paths': [relative],
             'files': [{'path': relative, 'starting_time': {'nanoseconds_since_epoch': start},
                        'duration': {'nanoseconds': duration}, 'message_count': count}],
-            'custom_data': None,
+            'custom_data': dict(self.custom_data) or None,
             'ros_distro': self.ros_distro,
         }
 

@@ -21,9 +21,18 @@ The joint positions are read from the CDR bytes and the TFMessage is written str
 CDR in its fixed layout (kapvik_recording.tf_cdr.TfSerializer: no rclpy decode, no generic
 encoder), because in lockstep every microsecond spent here per tick slows the whole graph.
 
-Published topics: none.
+Published topics:
+  /recorder/status (diagnostic_msgs/DiagnosticStatus, latched): every `flush_period` and
+    at close: the messages written, the messages lost (rclpy's message_lost events of its
+    subscriptions: what DDS dropped before the recorder took it), per topic `count:<topic>`
+    and `lost:<topic>`, and `connected`, the recorded topics with a matched publisher.
+    WARN once a message was lost. The bag's metadata (custom_data) keeps the losses too:
+    `messages_lost` and `lost:<topic>`.
 Subscribed topics: every discovered topic (or `topics`), rediscovered every
   `discovery_period`; hidden topics (a name part starting with '_') only when listed.
+  Each with a history of `queue_depth` messages: DDS receives into it on its own thread,
+  so a recorder busy for a while (a chunk compressed, a disk stall) takes up what
+  arrived meanwhile; at 100 Hz the default holds 10 s.
 Parameters (all read-only): kapvik_recording.recorder_parameters, the one table of them.
 
 Shutdown: SIGINT and SIGTERM finish the bag (summary, metadata); see main().
@@ -40,8 +49,10 @@ import threading
 import time
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import (
     DurabilityPolicy,
@@ -53,6 +64,7 @@ from rclpy.qos import (
 
 from kapvik_common import intra_process
 from kapvik_common.parameters import declare_values
+from kapvik_common.qos import LATCHED_QOS
 from kapvik_description import load_description
 from kapvik_recording import mcap_schema
 from kapvik_recording.bag_writer import INFINITE_DURATION_NS, BagError, BagWriter, QosProfile
@@ -70,6 +82,7 @@ _DURABILITY = {DurabilityPolicy.SYSTEM_DEFAULT: 'system_default',
                DurabilityPolicy.TRANSIENT_LOCAL: 'transient_local',
                DurabilityPolicy.VOLATILE: 'volatile', DurabilityPolicy.UNKNOWN: 'unknown',
                DurabilityPolicy.BEST_AVAILABLE: 'best_available'}
+STATUS_TOPIC = '/recorder/status'
 _LIVELINESS = {LivelinessPolicy.SYSTEM_DEFAULT: 'system_default',
                LivelinessPolicy.AUTOMATIC: 'automatic',
                LivelinessPolicy.MANUAL_BY_TOPIC: 'manual_by_topic',
@@ -157,8 +170,9 @@ class RecorderNode(Node):
         description = values.description
 
         self.selected = tuple(_absolute(topic) for topic in topics)
-        self.excluded = frozenset(_absolute(topic) for topic in exclude)
+        self.excluded = frozenset(_absolute(topic) for topic in exclude) | {STATUS_TOPIC}
         self.recording: dict[str, Any] = {}
+        self.lost: dict[str, int] = {}       # per topic: messages DDS reported lost
         self.skipped: set[str] = set()
         self._tf = TfSerializer(load_description(description or None)) if self.derive_tf \
             else None
@@ -171,6 +185,8 @@ class RecorderNode(Node):
         self.discovery_timer = self.create_timer(discovery_period, self.discover,
                                                  clock=wall_clock)
         self.flush_timer = self.create_timer(flush_period, self.flush, clock=wall_clock)
+        self.status_publisher = self.create_publisher(DiagnosticStatus, STATUS_TOPIC,
+                                                      LATCHED_QOS)
         self.get_logger().info(f'recording to {self.writer.mcap_path} ({compression}); '
                                f'topics: {", ".join(self.selected) or "all"}')
         self.discover()
@@ -212,9 +228,11 @@ class RecorderNode(Node):
         handler = self.on_true_state if topic == self.tf_source and self._tf is not None \
             else self.on_message
         callback = functools.partial(handler, topic, has_header)
+        events = SubscriptionEventCallbacks(
+            message_lost=functools.partial(self.on_message_lost, topic))
         self.recording[topic] = intra_process.create_subscription(
             self, message_class, topic, callback, request_qos(offers, self.queue_depth),
-            raw=True)
+            raw=True, event_callbacks=events)
         latched = ' (transient local)' if all(
             offer.durability == 'transient_local' for offer in offers) else ''
         self.get_logger().info(f'recording {topic} [{type_name}]{latched}')
@@ -231,6 +249,35 @@ class RecorderNode(Node):
         """Finish the open chunk, so that a crash loses at most flush_period of data."""
         if not self.writer.closed:
             self.writer.flush()
+            self.publish_status()
+
+    def on_message_lost(self, topic: str, info: Any) -> None:
+        self.lost[topic] = self.lost.get(topic, 0) + int(info.total_count_change)
+        self.get_logger().warning(f'{topic}: {info.total_count_change} messages lost',
+                                  throttle_duration_sec=1.0)
+
+    @property
+    def messages_lost(self) -> int:
+        return sum(self.lost.values())
+
+    def publish_status(self) -> None:
+        """/recorder/status: written, lost and connected (see the module docstring)."""
+        counts = {name: topic.message_count for name, topic in self.writer.topics.items()}
+        connected = sorted(topic for topic, subscription in self.recording.items()
+                           if subscription.get_publisher_count() > 0)
+        lost = self.messages_lost
+        values = [KeyValue(key='messages', value=str(self.writer.message_count)),
+                  KeyValue(key='messages_lost', value=str(lost)),
+                  KeyValue(key='connected', value=','.join(connected))]
+        values += [KeyValue(key=f'count:{topic}', value=str(count))
+                   for topic, count in counts.items()]
+        values += [KeyValue(key=f'lost:{topic}', value=str(count))
+                   for topic, count in self.lost.items()]
+        self.status_publisher.publish(DiagnosticStatus(
+            level=DiagnosticStatus.WARN if lost else DiagnosticStatus.OK,
+            name=self.get_fully_qualified_name(), hardware_id=str(self.writer.mcap_path),
+            message=f'{self.writer.message_count} messages on {len(counts)} topics, '
+                    f'{lost} lost', values=values))
 
     def on_message(self, topic: str, has_header: bool, data: bytes) -> None:
         self._record(topic, has_header, data)
@@ -272,6 +319,9 @@ class RecorderNode(Node):
         """Finish the bag (summary, rosbag2 metadata); idempotent."""
         if self.writer.closed:
             return
+        self.writer.custom_data.update(
+            {'messages_lost': str(self.messages_lost)}
+            | {f'lost:{topic}': str(count) for topic, count in self.lost.items()})
         self.writer.close()
         counts = ', '.join(f'{name} {topic.message_count}'
                            for name, topic in self.writer.topics.items())
@@ -297,8 +347,8 @@ def drain(executor: Any, node: RecorderNode, quiet: float = 0.05, limit: float =
 def main(args: Sequence[str] | None = None) -> int:
     """Record until SIGINT or SIGTERM, then finish the bag.
 
-    Unlike node_main.run_node, rclpy's signal handlers are not installed: they interrupt
-    whatever Python is doing, which could be the middle of a bag write. Here SIGINT and
+    As in node_main.run_node, rclpy's signal handlers are not installed: they shut the
+    context down under whatever runs, which could be the middle of a bag write. SIGINT and
     SIGTERM only set a flag; the spin loop (node_main.spin_nodes, 0.1 s steps) sees it,
     the messages already received are recorded (drain), the bag is closed with its
     summary, and the process exits 0.
