@@ -7,9 +7,11 @@ from __future__ import annotations
 from collections.abc import Iterator
 import contextlib
 import gc
+import json
 import os
 import pathlib
 import sys
+import tempfile
 
 import domain_coordinator
 import pytest
@@ -52,6 +54,9 @@ install_context_guard()
 
 def pytest_unconfigure(config: pytest.Config) -> None:
     _domain_reservation.close()
+    path = os.environ.get(GROUPS_FILE)
+    if path and not hasattr(config, 'workerinput'):
+        pathlib.Path(path).unlink(missing_ok=True)
 
 
 def is_pure(item_or_module: pytest.Item | pytest.Collector) -> bool:
@@ -83,15 +88,25 @@ def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> 
 # they start first, so that the run does not end waiting for one of them. Node id prefixes.
 LONGEST_FIRST = (
     'test_colcon.py',                                          # colcon build, then 9 nodes
-    'test_multi_host.py',
     'test_graph_integration.py',                               # the report scenarios
+    'test_multi_host.py',
     'test_sortie.py::test_the_sortie_tracks',                  # three 505 s sorties, cores
     'test_sweep.py',
     'test_faults.py',
+    'test_control_law.py::test_closed_loop',
+    'test_sortie.py',
     'test_realtime.py',
     'test_mission.py',
+    'test_path_planning.py',
+    'test_plot.py',
     'test_commander.py',
 )
+# Which worker runs what. pytest-xdist's own loadgroup marks a group with an `@group` suffix
+# it writes into item._nodeid, which this pytest no longer takes for the node id: its
+# groups never form. Here the workers write each grouped test's group into a file of the
+# run (its path in this variable, set by the controller before it starts them), and the
+# controller's scheduler (pytest_xdist_make_scheduler) makes one unit of work of a group.
+GROUPS_FILE = 'KAPVIK_XDIST_GROUPS'
 
 
 def _rank(item: pytest.Item) -> int:
@@ -110,21 +125,24 @@ def _shares_a_module_fixture(item: pytest.Item) -> bool:
         for definitions in info.name2fixturedefs.values() for definition in definitions)
 
 
-@pytest.hookimpl(tryfirst=True)   # before xdist's, which reads the groups
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Longest first; the tests that share a fixture of their module in one xdist group,
-    so that one worker computes it once (the others never need it); the pure tests (those of
+    """Longest first; the tests that share a fixture of their module in one group, so that
+    one worker computes it once (the others never need it); the pure tests (those of
     PURE_TEST_MODULES without a ros_context) marked `pure` (make test-fast)."""
     items.sort(key=_rank)
+    groups = {item.nodeid: item.path.stem for item in items if _shares_a_module_fixture(item)}
     for item in items:
         if is_pure(item) and 'ros_context' not in getattr(item, 'fixturenames', ()):
             item.add_marker(pytest.mark.pure)
-        if _shares_a_module_fixture(item):
-            item.add_marker(pytest.mark.xdist_group(item.path.stem))
     if config.getoption('pure'):
         config.hook.pytest_deselected(
             items=[item for item in items if not item.get_closest_marker('pure')])
         items[:] = [item for item in items if item.get_closest_marker('pure')]
+    path = os.environ.get(GROUPS_FILE)
+    if path and hasattr(config, 'workerinput'):   # every worker writes the same groups
+        written = pathlib.Path(f'{path}.{os.getpid()}')
+        written.write_text(json.dumps(groups))
+        written.replace(path)
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
@@ -134,6 +152,28 @@ def pytest_addoption(parser: pytest.Parser) -> None:
 
 def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line('markers', 'pure: a test of a pure core, without ROS')
+    if not hasattr(config, 'workerinput') and config.getoption('numprocesses', None):
+        os.environ[GROUPS_FILE] = str(pathlib.Path(tempfile.gettempdir())
+                                      / f'kapvik-xdist-groups-{os.getpid()}.json')
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_xdist_make_scheduler(config: pytest.Config, log: object) -> object:
+    """--dist loadgroup: LoadScopeScheduling with one scope per group, else per test."""
+    if config.getoption('dist') != 'loadgroup':
+        return None
+    from xdist.scheduler import LoadScopeScheduling
+
+    groups: dict[str, str] = {}
+
+    class GroupScheduling(LoadScopeScheduling):   # type: ignore[misc]
+        def _split_scope(self, nodeid: str) -> str:
+            if not groups:
+                groups.update(json.loads(pathlib.Path(os.environ[GROUPS_FILE]).read_text())
+                              or {'': ''})
+            return groups.get(nodeid, nodeid)
+
+    return GroupScheduling(config, log)
 
 
 def pytest_ignore_collect(collection_path: pathlib.Path, config: pytest.Config) -> bool | None:
