@@ -25,9 +25,16 @@ demo: setup
 TEST_WORKERS ?= auto
 PARALLEL = -n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder
 
-# Lint and types first, then the tests (CI runs this target through .ci/run).
-test: setup lint
-	$(PYTHON) -m pytest tests $(PARALLEL)
+# The tests, and lint and types beside them (the tests leave a core idle while they wait on
+# realtime runs and node processes): lint's lines come as `[lint] ...` when it is through,
+# pytest's summary last. CI runs this target through .ci/run.
+LINT_RC = $(VENV)/.kapvik/lint.rc
+test: setup
+	@( $(MAKE) --no-print-directory lint 2>&1 | sed -u 's/^/[lint] /'; \
+	   echo $${PIPESTATUS[0]} > $(LINT_RC) ) & \
+	$(PYTHON) -m pytest tests $(PARALLEL); tests=$$?; wait; \
+	[ "$$(cat $(LINT_RC))" = 0 ] || { echo 'make test: lint failed ([lint] lines above)'; exit 1; }; \
+	exit $$tests
 
 # The tests of the pure cores alone (tests/ros_helpers.py PURE_TEST_MODULES), without ROS.
 test-fast: setup
