@@ -32,7 +32,7 @@ LINT_RC = $(VENV)/.kapvik/lint.rc
 test: setup
 	@( $(MAKE) --no-print-directory lint 2>&1 | sed -u 's/^/[lint] /'; \
 	   echo $${PIPESTATUS[0]} > $(LINT_RC) ) & \
-	$(PYTHON) -m pytest tests $(PARALLEL); tests=$$?; wait; \
+	$(PYTHON) -m pytest tests $(PARALLEL) --durations=10; tests=$$?; wait; \
 	[ "$$(cat $(LINT_RC))" = 0 ] || { echo 'make test: lint failed ([lint] lines above)'; exit 1; }; \
 	exit $$tests
 
