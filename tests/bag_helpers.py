@@ -28,7 +28,7 @@ from ros_helpers import events_executor, spin_until
 REPOSITORY = pathlib.Path(__file__).resolve().parents[1]
 INTERFACES_MSG = REPOSITORY / 'src' / 'kapvik_interfaces' / 'msg'
 MCAP_CHECK_SOURCE = REPOSITORY / 'tools' / 'mcap_check'
-GO_WORK = REPOSITORY / 'build' / 'go'   # module and build caches: git-ignored, in the repo
+GO_WORK = REPOSITORY / 'build' / 'go'   # modules, temporary files: git-ignored, in the repo
 LATCHED = QosProfile(history='unknown', depth=0, durability='transient_local')
 VOLATILE = QosProfile(history='unknown', depth=0)
 
@@ -275,12 +275,17 @@ def record_live_graph(context: Any, bag: pathlib.Path, robot: Any, ticks: int = 
 # -- tools/mcap_check ---------------------------------------------------------------------------
 
 def go_environment() -> dict[str, str]:
-    """The environment of a Go build that writes nothing outside the repository: module
-    cache, build cache, temporary files and Go's user configuration (telemetry) under
-    build/go; never a toolchain download."""
+    """The environment of a Go build: the module cache, temporary files and Go's user
+    configuration (telemetry) under build/go; never a toolchain download. The build cache
+    is Go's own (content-addressed, safe to share between builds): in one of build/go the
+    standard library was compiled again by every fresh clone, most of a minute of CPU in
+    each test run."""
     for name in ('tmp', 'config'):
         (GO_WORK / name).mkdir(parents=True, exist_ok=True)
-    return dict(os.environ, GOPATH=str(GO_WORK), GOCACHE=str(GO_WORK / 'cache'),
+    shared = subprocess.run(['go', 'env', 'GOCACHE'], capture_output=True, text=True,
+                            timeout=60, stdin=subprocess.DEVNULL).stdout.strip()
+    return dict(os.environ, GOPATH=str(GO_WORK),
+                GOCACHE=shared if shared.startswith('/') else str(GO_WORK / 'cache'),
                 GOTMPDIR=str(GO_WORK / 'tmp'), XDG_CONFIG_HOME=str(GO_WORK / 'config'),
                 GOFLAGS='-modcacherw -buildvcs=false', GOTOOLCHAIN='local')
 
