@@ -8,7 +8,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
 
-.PHONY: setup demo test lint bench bags colcon urdf moveit docs clean distclean
+.PHONY: setup demo test test-fast lint bench bags colcon urdf moveit docs clean distclean
 
 setup:
 	@bash tools/setup.sh
@@ -19,9 +19,26 @@ demo: setup
 	$(VENV)/bin/kapvik plot $(OUT)/bags --out $(OUT)/plots
 	$(VENV)/bin/kapvik animate $(OUT)/bags --out $(OUT)/plots
 
-# Lint and types first, then the tests (CI runs this target through .ci/run).
-test: setup lint
-	$(PYTHON) -m pytest tests
+# The suite in parallel (pytest-xdist): one worker per core, each on a ROS domain of its own;
+# the tests that share a fixture of their module on one worker, the longest first
+# (tests/conftest.py). TEST_WORKERS=0 runs it in this one process.
+TEST_WORKERS ?= auto
+PARALLEL = -n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder
+
+# The tests, and lint and types beside them (the tests leave a core idle while they wait on
+# realtime runs and node processes): lint's lines come as `[lint] ...` when it is through,
+# pytest's summary last. CI runs this target through .ci/run.
+LINT_RC = $(VENV)/.kapvik/lint.rc
+test: setup
+	@( $(MAKE) --no-print-directory lint 2>&1 | sed -u 's/^/[lint] /'; \
+	   echo $${PIPESTATUS[0]} > $(LINT_RC) ) & \
+	$(PYTHON) -m pytest tests $(PARALLEL) --durations=10; tests=$$?; wait; \
+	[ "$$(cat $(LINT_RC))" = 0 ] || { echo 'make test: lint failed ([lint] lines above)'; exit 1; }; \
+	exit $$tests
+
+# The tests of the pure cores alone (tests/ros_helpers.py PURE_TEST_MODULES), without ROS.
+test-fast: setup
+	$(PYTHON) -m pytest tests --pure $(PARALLEL)
 
 # Static checks (config in pyproject.toml): ruff on every Python file, mypy on the packages
 # (strict on the pure cores), benchmarks/ and tools/.

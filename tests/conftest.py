@@ -1,14 +1,17 @@
 """Shared fixtures: the robot description and an isolated ROS 2 context per test; the run's
-own ROS domain; no ROS context in the tests of the pure cores."""
+own ROS domain (one per pytest-xdist worker); no ROS context in the tests of the pure cores;
+the order and the groups of a parallel run."""
 
 from __future__ import annotations
 
 from collections.abc import Iterator
 import contextlib
 import gc
+import json
 import os
 import pathlib
 import sys
+import tempfile
 
 import domain_coordinator
 import pytest
@@ -31,15 +34,19 @@ _domain_reservation = contextlib.ExitStack()
 
 
 def claim_test_domain_id() -> str:
-    """KAPVIK_TEST_DOMAIN_ID if set, else a domain no other run on this host holds."""
+    """KAPVIK_TEST_DOMAIN_ID if set (plus the xdist worker's number: gw0 keeps it, gw1 the
+    next...), else a domain no other run on this host holds."""
     forced = os.environ.get('KAPVIK_TEST_DOMAIN_ID')
     if forced:
-        return forced
+        worker = os.environ.get('PYTEST_XDIST_WORKER', 'gw0')
+        return str(int(forced) + int(worker.removeprefix('gw')))
     return str(_domain_reservation.enter_context(domain_coordinator.domain_id()))
 
 
 # Isolation: discovery stays on this host, and this pytest process holds a domain of its own,
-# so that parallel runs never cross-talk. The nodes it spawns as processes inherit it.
+# so that parallel runs never cross-talk. Each pytest-xdist worker is a pytest process of its
+# own and imports this file: one domain per worker. The nodes it spawns as processes inherit
+# it.
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ['ROS_DOMAIN_ID'] = claim_test_domain_id()
 install_context_guard()
@@ -47,6 +54,9 @@ install_context_guard()
 
 def pytest_unconfigure(config: pytest.Config) -> None:
     _domain_reservation.close()
+    path = os.environ.get(GROUPS_FILE)
+    if path and not hasattr(config, 'workerinput'):
+        pathlib.Path(path).unlink(missing_ok=True)
 
 
 def is_pure(item_or_module: pytest.Item | pytest.Collector) -> bool:
@@ -70,6 +80,109 @@ def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> 
         return (yield)
     with no_ros_context(item.nodeid):
         return (yield)
+
+
+# -- a parallel run (make test: pytest-xdist, --dist loadgroup) -----------------------------
+
+# The longest tests and groups, longest first (wall s on the 2-core machine, `--durations`):
+# they start first, so that the run does not end waiting for one of them. Node id prefixes.
+LONGEST_FIRST = (
+    'test_colcon.py',                                          # colcon build, then 9 nodes
+    'test_graph_integration.py',                               # the report scenarios
+    'test_multi_host.py',
+    'test_sortie.py::test_the_sortie_tracks',                  # three 505 s sorties, cores
+    'test_sweep.py',
+    'test_faults.py',
+    'test_control_law.py::test_closed_loop',
+    'test_sortie.py',
+    'test_realtime.py',
+    'test_mission.py',
+    'test_path_planning.py',
+    'test_plot.py',
+    'test_commander.py',
+)
+# Which worker runs what. pytest-xdist's own loadgroup marks a group with an `@group` suffix
+# it writes into item._nodeid, which this pytest no longer takes for the node id: its
+# groups never form. Here the workers write each grouped test's group into a file of the
+# run (its path in this variable, set by the controller before it starts them), and the
+# controller's scheduler (pytest_xdist_make_scheduler) makes one unit of work of a group.
+GROUPS_FILE = 'KAPVIK_XDIST_GROUPS'
+
+
+def _rank(item: pytest.Item) -> int:
+    nodeid = item.nodeid.removeprefix('tests/')
+    return next((rank for rank, prefix in enumerate(LONGEST_FIRST)
+                 if nodeid.startswith(prefix)), len(LONGEST_FIRST))
+
+
+def _shares_a_module_fixture(item: pytest.Item) -> bool:
+    """The item uses a fixture of its own module that outlives a test (module, class or
+    session scope: a graph run, a build), which another worker would compute again."""
+    info = getattr(item, '_fixtureinfo', None)
+    module = item.nodeid.split('::')[0]
+    return info is not None and any(
+        definition.scope != 'function' and definition.baseid == module
+        for definitions in info.name2fixturedefs.values() for definition in definitions)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Longest first; the tests that share a fixture of their module in one group, so that
+    one worker computes it once (the others never need it); the pure tests (those of
+    PURE_TEST_MODULES without a ros_context) marked `pure` (make test-fast)."""
+    items.sort(key=_rank)
+    groups = {item.nodeid: item.path.stem for item in items if _shares_a_module_fixture(item)}
+    for item in items:
+        if is_pure(item) and 'ros_context' not in getattr(item, 'fixturenames', ()):
+            item.add_marker(pytest.mark.pure)
+    if config.getoption('pure'):
+        config.hook.pytest_deselected(
+            items=[item for item in items if not item.get_closest_marker('pure')])
+        items[:] = [item for item in items if item.get_closest_marker('pure')]
+    path = os.environ.get(GROUPS_FILE)
+    if path and hasattr(config, 'workerinput'):   # every worker writes the same groups
+        written = pathlib.Path(f'{path}.{os.getpid()}')
+        written.write_text(json.dumps(groups))
+        written.replace(path)
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption('--pure', action='store_true',
+                     help='only the tests of the pure cores, without ROS (make test-fast)')
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line('markers', 'pure: a test of a pure core, without ROS')
+    if not hasattr(config, 'workerinput') and config.getoption('numprocesses', None):
+        os.environ[GROUPS_FILE] = str(pathlib.Path(tempfile.gettempdir())
+                                      / f'kapvik-xdist-groups-{os.getpid()}.json')
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_xdist_make_scheduler(config: pytest.Config, log: object) -> object:
+    """--dist loadgroup: LoadScopeScheduling with one scope per group, else per test."""
+    if config.getoption('dist') != 'loadgroup':
+        return None
+    from xdist.scheduler import LoadScopeScheduling
+
+    groups: dict[str, str] = {}
+
+    class GroupScheduling(LoadScopeScheduling):   # type: ignore[misc]
+        def _split_scope(self, nodeid: str) -> str:
+            if not groups:
+                groups.update(json.loads(pathlib.Path(os.environ[GROUPS_FILE]).read_text())
+                              or {'': ''})
+            return groups.get(nodeid, nodeid)
+
+    return GroupScheduling(config, log)
+
+
+def pytest_ignore_collect(collection_path: pathlib.Path, config: pytest.Config) -> bool | None:
+    """--pure: the other test modules are not even imported."""
+    if config.getoption('pure') and collection_path.suffix == '.py' \
+            and collection_path.name.startswith('test_') \
+            and collection_path.stem not in PURE_TEST_MODULES:
+        return True
+    return None
 
 
 @pytest.fixture(scope='session')
