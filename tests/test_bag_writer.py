@@ -178,6 +178,37 @@ def test_round_trip_through_independent_readers(tmp_path: pathlib.Path, robot: A
     assert on_disk['version'] == 9 and on_disk['message_count'] == sum(written.values())
 
 
+def test_series_decoded_by_rclpy_equal_mcap_ros2s_and_several_topics_read_in_one_pass(
+        tmp_path: pathlib.Path, robot: Any) -> None:
+    bag = tmp_path / 'run'
+    write_synthetic_bag(bag, robot, ticks=40)
+    requests = {'/plant/joint_states': ('position', 'velocity', 'effort'),
+                '/controller/state': ('reference_position', 'torque_command', 'tracking')}
+    together = bag_reader.read_topics_series(bag, requests, robot.joint_names)
+    for topic, fields in requests.items():
+        alone = bag_reader.read_topic_series(bag, topic, fields, robot.joint_names)
+        assert len(together[topic]) == len(alone) == 40
+        for name in fields:
+            np.testing.assert_array_equal(together[topic][name], alone[name])
+        by_mcap_ros2 = [item.message for item in bag_reader.iter_decoded_messages(bag, [topic])]
+        for name in fields:
+            rows = np.array([np.asarray(getattr(message, name), dtype=float)
+                             for message in by_mcap_ros2])
+            np.testing.assert_array_equal(alone[name], rows)
+    native = next(bag_reader.iter_decoded_messages(bag, ['/controller/state'], native=True))
+    assert type(native.message).__module__.startswith('kapvik_interfaces.msg')
+
+
+def test_a_schema_other_than_the_installed_types_is_decoded_from_the_bag() -> None:
+    definition = mcap_schema.cached_message_definition('sensor_msgs/msg/JointState')
+    assert bag_reader._native_type('sensor_msgs/msg/JointState', definition.encode()) \
+        is not None
+    older = definition.replace('float64[] effort', 'float64[] torque')
+    assert older != definition
+    assert bag_reader._native_type('sensor_msgs/msg/JointState', older.encode()) is None
+    assert bag_reader._native_type('no_such_msgs/msg/Thing', b'int32 a') is None
+
+
 @pytest.mark.parametrize('compression', ['lz4', 'none'])
 def test_single_file_bag(tmp_path: pathlib.Path, compression: str) -> None:
     from rosbags.rosbag2 import Reader

@@ -77,17 +77,20 @@ def test_realtime_a_cancelled_motion_then_stowage_from_where_it_stopped(nudged):
         cancel_half_way_then_stow(arm, nudged)
 
 
-INITIAL = tuple(np.radians([25.0, 40.0, 30.0, -15.0]))   # no named configuration
+# No named configuration: far from stowage in lockstep; in realtime (wall time) near it
+INITIAL = {'lockstep': tuple(np.radians([25.0, 40.0, 30.0, -15.0])),
+           'realtime': tuple(np.radians([6.0, 84.0, 4.0, -4.0]))}
 
 
-@pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
+@pytest.mark.parametrize('mode', sorted(INITIAL))
 def test_from_initial_positions_a_goal_to_stowage_succeeds(robot, mode):
-    with ArmCommander(robot, GraphOptions(mode=mode, start=INITIAL, seed=5)) as arm:
+    initial = INITIAL[mode]
+    with ArmCommander(robot, GraphOptions(mode=mode, start=initial, seed=5)) as arm:
         result = arm.run(lambda: arm.move_to_configuration('stowage'), 300.0)
         assert result.success, result.message
         first = np.array(arm.log.reference_by_stamp[min(arm.log.reference_by_stamp)])
         metrics = arm.tracking_metrics(robot.configuration('stowage').positions)
-    np.testing.assert_allclose(first, INITIAL, atol=math.radians(0.1))   # held where it was
+    np.testing.assert_allclose(first, initial, atol=math.radians(0.1))   # held where it was
     assert all(abs(joint.final_error_deg) < 0.01 for joint in metrics.joints)
     if mode == 'lockstep':
         assert within_bounds(metrics), metrics
@@ -140,15 +143,18 @@ def test_kapvik_sim_goals_track_and_reach(robot, run):
         np.testing.assert_allclose(result.goal_positions, run.target, rtol=0.0, atol=1e-12)
 
 
-SITES = [(0.62, 0.12), (0.45, 0.42), (0.55, -0.3)]
+# The first with the report's LSPB timing, the others time-optimal (minutes less of graph,
+# the motions nearer the motors' torques)
+SITES = [((0.62, 0.12), 'lspb'), ((0.45, 0.42), 'time_optimal'),
+         ((0.55, -0.3), 'time_optimal')]
 
 
-@pytest.mark.parametrize('site', SITES)
-def test_the_sample_legs_fetch_the_sample_at_a_site(nudged, site, tmp_path):
+@pytest.mark.parametrize('site, timing', SITES)
+def test_the_sample_legs_fetch_the_sample_at_a_site(nudged, site, timing, tmp_path):
     """The sortie's legs from the container to the sample and back (the test description's
     fetch_sample: sample_return's other legs are the described ones, run by test_sortie)."""
     result = run_mission(nudged, nudged.mission(FETCH),
-                         SimOptions(seed=2, site=site, bag=tmp_path / 'bag'))
+                         SimOptions(seed=2, site=site, bag=tmp_path / 'bag', timing=timing))
     assert result.success, result.message
     for leg in result.legs:
         assert within_bounds(leg.metrics), (leg.name, leg.metrics)
@@ -200,20 +206,21 @@ def test_bad_goals_are_refused_and_leave_the_graph_and_the_bag_untouched(robot, 
     assert abs(counts['/controller/state'] - counts['/plant/joint_states']) <= 1
 
 
-def test_kapvik_sim_follows_a_trajectory_file_within_the_report_bounds(robot, tmp_path):
-    """The report scenario as the CSV `kapvik plan --csv` writes, sent by `kapvik sim
-    --follow` as a FollowJointTrajectory goal to the controller."""
+def test_kapvik_sim_follows_a_trajectory_file_within_the_report_bounds(nudged, tmp_path):
+    """A scenario as the CSV `kapvik plan --csv` writes, sent by `kapvik sim --follow` as a
+    FollowJointTrajectory goal to the controller (the report scenario's knots sent so are
+    tests/test_trajectory_controller.py's)."""
     from kapvik_bringup.commands.plan import write_csv
     from kapvik_bringup.trajectory_files import read_trajectory_file
     from kapvik_planner.planning import plan_route
 
-    path = tmp_path / 's2n.csv'
-    write_csv(str(path), robot, plan_route(robot, robot.scenario('stowage_to_navigation')),
+    path = tmp_path / 'nudge.csv'
+    write_csv(str(path), nudged, plan_route(nudged, nudged.scenario(f'stowage_to_{NUDGE}')),
               False)
     trajectory = read_trajectory_file(path)
-    result = run_goal(robot, GoalRun(start='stowage', kind='follow', target=str(path),
-                                     trajectory=trajectory), SimOptions(seed=1))
+    result = run_goal(nudged, GoalRun(start='stowage', kind='follow', target=str(path),
+                                      trajectory=trajectory), SimOptions(seed=1))
     assert result.success, result.message
     assert within_bounds(result.metrics), result.metrics
     np.testing.assert_allclose(result.goal_positions,
-                               robot.configuration('navigation').positions, atol=1e-9)
+                               nudged.configuration(NUDGE).positions, atol=1e-9)

@@ -4,13 +4,17 @@ The acceptance runs (issue 24): the sample-return sortie in lockstep at 10 deg o
 at 10 deg of roll, the controller and the planner taking gravity from /rover/imu and the
 sample unknown to the controller (no payload feedforward): every leg within the tracking
 bounds of tests/test_sortie.py (0.075 deg at every tick from 1 s after the leg's start, RMS
-0.0125 deg). Each sortie takes minutes of wall time here, so each case runs once.
+0.0125 deg), and no saturation. The sorties are timed time-optimally within 10 % of the
+motor torques (the planner's toppra timing, with the sample it carries and the slope): the
+hardest motions the planner makes, in under a third of the LSPB sortie's time on the same
+slope. The LSPB sortie's tracking is tests/test_sortie.py's (on the cores, level and
+perturbed) and the reference bag's.
 
 The level model on the slope (--gravity-source level) is reported with its errors in the
-JSON, not asserted within bounds. It runs on the report's scenario stowage_to_sample_retrieval,
-the sortie's first leg by the same route and from the same start: what it shows (a model
-that ignores the slope, its errors in the JSON next to those of the IMU's model on the same
-motion) needs no sortie of its own.
+JSON, not asserted within bounds. It runs on the report's scenario stowage_to_sample_retrieval
+timed as the sortie's first leg (the same route from the same start): what it shows (a
+model that ignores the slope, its errors in the JSON next to those of the IMU's model on the
+same motion) needs no sortie of its own.
 """
 
 from __future__ import annotations
@@ -23,9 +27,11 @@ import pytest
 from kapvik_bringup.graph import GraphOptions, node_parameters
 from kapvik_bringup.sim import SimOptions, run_mission, run_parameters
 from kapvik_description import Attitude
+from kapvik_planner.missions import plan_mission
 
 MAX_ERROR_DEG = 0.075
 RMS_ERROR_DEG = 0.0125
+MARGIN = 0.1
 SLOPES = {'pitch': Attitude.from_degrees(0.0, 10.0), 'roll': Attitude.from_degrees(10.0, 0.0)}
 
 
@@ -76,10 +82,11 @@ def test_bad_slope_and_timing_flags_are_refused_before_any_graph(capsys, argumen
 
 @pytest.fixture(scope='module')
 def sorties(robot):
-    """The sortie once per slope, lockstep, gravity from the IMU (the default)."""
+    """The time-optimal sortie once per slope, lockstep, gravity from the IMU (the default)."""
     mission = robot.mission('sample_return')
     return {name: run_mission(robot, mission, SimOptions(
-        seed=3, rover_roll=attitude.roll, rover_pitch=attitude.pitch))
+        seed=3, rover_roll=attitude.roll, rover_pitch=attitude.pitch,
+        timing='time_optimal', torque_margin=MARGIN))
         for name, attitude in SLOPES.items()}
 
 
@@ -93,6 +100,10 @@ def test_the_sortie_tracks_on_a_10_deg_slope_with_gravity_from_the_imu(robot, so
     assert (result.parameters['rover_roll'], result.parameters['rover_pitch']) == \
         (attitude.roll, attitude.pitch)
     assert result.parameters['gravity_source'] == 'imu'
+    assert (result.parameters['timing'], result.parameters['torque_margin']) == \
+        ('time_optimal', MARGIN)
+    lspb = plan_mission(robot.with_attitude(attitude), robot.mission('sample_return'))
+    assert result.metrics.sim_duration < lspb.duration / 3
     worst = max(joint.max_error_deg for leg in result.legs for joint in leg.metrics.joints)
     print(f'sortie at 10 deg of {slope}: worst error {worst:.4f} deg over the legs')
     for leg in result.legs:
@@ -110,7 +121,8 @@ def test_a_level_model_on_the_slope_is_reported_with_its_errors(robot, sorties, 
     from kapvik_bringup.cli import main
 
     code = main(['sim', 'stowage_to_sample_retrieval', '--tilt', '0,10', '--deg',
-                 '--gravity-source', 'level', '--seed', '3', '--json'])
+                 '--gravity-source', 'level', '--timing', 'time_optimal',
+                 '--margin', str(MARGIN), '--seed', '3', '--json'])
     report = json.loads(capfd.readouterr().out)
     assert code in (0, 1) and (code == 0) == report['success']
     assert report['parameters']['gravity_source'] == 'level'

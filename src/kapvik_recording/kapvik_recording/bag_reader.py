@@ -1,8 +1,11 @@
 """Reading bags: topics and counts (`kapvik bag info`), raw messages (replay), arrays (plots).
 
-Pure Python (no rclpy): the `mcap` library reads the file, mcap-ros2-support's decoder turns
-CDR into objects using the schema stored in the bag, so a bag is readable without the
-message packages installed.
+The `mcap` library reads the file, mcap-ros2-support's decoder turns CDR into objects using
+the schema stored in the bag, so a bag is readable without the message packages installed.
+The arrays for plots and checks (read_topic_series, read_trajectories) are decoded by rclpy's
+deserialize_message where the type installed here has the bag's very definition: it is C,
+and a bag of the sortie decodes several times faster so; any other schema goes through
+mcap-ros2-support.
 
 A bag is an `.mcap` file or a rosbag2 folder (metadata.yaml and/or .mcap files). A file
 without a summary (its recorder was killed) is read record by record up to the last
@@ -11,9 +14,12 @@ complete record: every finished chunk is recovered.
 
 from __future__ import annotations
 
+import array
 from collections.abc import Container, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
+import functools
 import heapq
+import importlib
 import pathlib
 import struct
 from typing import IO, Any
@@ -425,23 +431,55 @@ class DecodedMessage:
     message: Any            # an mcap_ros2 dynamic object: fields as attributes
 
 
-def iter_decoded_messages(path: str | pathlib.Path, topics: Sequence[str] | None = None
-                          ) -> Iterator[DecodedMessage]:
-    """iter_raw_messages(), decoded with the schemas stored in the bag."""
+def iter_decoded_messages(path: str | pathlib.Path, topics: Sequence[str] | None = None,
+                          native: bool = False) -> Iterator[DecodedMessage]:
+    """iter_raw_messages(), decoded with the schemas stored in the bag. native: as rclpy's
+    message objects where the installed type has the bag's definition (its float sequences
+    then come as array('d'))."""
     selected = list(topics) if topics else None
-    yield from heapq.merge(*(_decoded_file_messages(file_path, selected)
+    yield from heapq.merge(*(_decoded_file_messages(file_path, selected, native)
                              for file_path in mcap_files(path)),
                            key=lambda item: item.log_time_ns)
 
 
-def _decoded_file_messages(path: pathlib.Path, topics: Sequence[str] | None
-                           ) -> Iterator[DecodedMessage]:
+@functools.lru_cache(maxsize=256)
+def _native_type(schema_name: str, definition: bytes) -> Any:
+    """The installed message class of a ros2msg schema whose definition it shares, or None
+    (not installed here, or recorded with another version of the type)."""
+    from kapvik_recording.mcap_schema import SchemaError, cached_message_definition
+
+    package, kind, name = (schema_name.split('/') + ['', ''])[:3]
+    try:
+        if cached_message_definition(schema_name).encode() != definition:
+            return None
+        return getattr(importlib.import_module(f'{package}.{kind}'), name)
+    except (SchemaError, ImportError, AttributeError, ValueError):
+        return None
+
+
+def _native_decoder(channel: Channel, schema: Schema | None) -> Any:
+    if schema is None or schema.encoding != 'ros2msg' or channel.message_encoding != 'cdr':
+        return None
+    message_type = _native_type(schema.name, bytes(schema.data))
+    if message_type is None:
+        return None
+    from rclpy.serialization import deserialize_message
+
+    return lambda data: deserialize_message(data, message_type)
+
+
+def _decoded_file_messages(path: pathlib.Path, topics: Sequence[str] | None,
+                           native: bool = False) -> Iterator[DecodedMessage]:
     # imported here: a slow import that `bag info` and replay, which never decode, skip
     from mcap_ros2.decoder import DecoderFactory
 
     factory = DecoderFactory()   # one per file: it keys its decoders by schema id
+    natives: dict[int, Any] = {}
     for schema, channel, message in _file_messages(path, topics):
-        decoder = factory.decoder_for(channel.message_encoding, schema)
+        if native and channel.id not in natives:
+            natives[channel.id] = _native_decoder(channel, schema)
+        decoder = natives.get(channel.id) or factory.decoder_for(channel.message_encoding,
+                                                                 schema)
         if schema is None or decoder is None:
             raise BagReadError(
                 f'{path}: no ros2msg schema to decode {channel.topic} '
@@ -493,35 +531,59 @@ def _stamp_seconds(message: Any) -> float | None:
 def read_topic_series(path: str | pathlib.Path, topic: str, fields: Sequence[str],
                       joint_names: Sequence[str] | None = None) -> TopicSeries:
     """Numeric fields of every message of one topic (per-joint arrays or scalars)."""
-    log_times: list[float] = []
-    stamps: list[float] = []
-    rows: dict[str, list[Any]] = {name: [] for name in fields}
-    names: tuple[str, ...] | None = tuple(joint_names) if joint_names is not None else None
-    type_name = ''
-    for decoded in iter_decoded_messages(path, [topic]):
+    return read_topics_series(path, {topic: fields}, joint_names)[topic]
+
+
+def read_topics_series(path: str | pathlib.Path, requests: Mapping[str, Sequence[str]],
+                       joint_names: Sequence[str] | None = None) -> dict[str, TopicSeries]:
+    """read_topic_series() of several topics (topic: its fields) in one pass over the bag."""
+    collectors = {topic: _SeriesCollector(topic, fields, joint_names)
+                  for topic, fields in requests.items()}
+    for decoded in iter_decoded_messages(path, list(requests), native=True):
+        collectors[decoded.topic].add(decoded)
+    return {topic: collector.series(path) for topic, collector in collectors.items()}
+
+
+class _SeriesCollector:
+    """One topic's rows, gathered message by message."""
+
+    def __init__(self, topic: str, fields: Sequence[str],
+                 joint_names: Sequence[str] | None) -> None:
+        self.topic = topic
+        self.log_times: list[float] = []
+        self.stamps: list[float] = []
+        self.rows: dict[str, list[Any]] = {name: [] for name in fields}
+        self.names: tuple[str, ...] | None = \
+            tuple(joint_names) if joint_names is not None else None
+        self.type_name = ''
+
+    def add(self, decoded: DecodedMessage) -> None:
         message = decoded.message
-        type_name = decoded.type
+        self.type_name = decoded.type
         message_names = next((tuple(getattr(message, attribute))
                               for attribute in _JOINT_NAME_FIELDS
                               if hasattr(message, attribute)), None)
-        if names is None:
-            names = message_names or ()
-        log_times.append(decoded.log_time_ns / NANOSECONDS)
+        if self.names is None:
+            self.names = message_names or ()
+        self.log_times.append(decoded.log_time_ns / NANOSECONDS)
         stamp = _stamp_seconds(message)
-        stamps.append(decoded.log_time_ns / NANOSECONDS if stamp is None else stamp)
-        for name in fields:
+        self.stamps.append(decoded.log_time_ns / NANOSECONDS if stamp is None else stamp)
+        for name, values in self.rows.items():
             if not hasattr(message, name):
-                raise BagReadError(f'{topic} ({decoded.type}) has no field {name!r}')
-            rows[name].append(_row(getattr(message, name), message_names, names))
-    if not log_times:
-        raise BagReadError(f'{path}: no message on {topic}')
-    arrays = {name: _stack(values, name, topic) for name, values in rows.items()}
-    return TopicSeries(topic=topic, type=type_name, joint_names=names or (),
-                       log_time=np.array(log_times), stamp=np.array(stamps), fields=arrays)
+                raise BagReadError(f'{self.topic} ({decoded.type}) has no field {name!r}')
+            values.append(_row(getattr(message, name), message_names, self.names))
+
+    def series(self, path: str | pathlib.Path) -> TopicSeries:
+        if not self.log_times:
+            raise BagReadError(f'{path}: no message on {self.topic}')
+        arrays = {name: _stack(values, name, self.topic) for name, values in self.rows.items()}
+        return TopicSeries(topic=self.topic, type=self.type_name,
+                           joint_names=self.names or (), log_time=np.array(self.log_times),
+                           stamp=np.array(self.stamps), fields=arrays)
 
 
 def _row(value: Any, message_names: tuple[str, ...] | None, names: tuple[str, ...]) -> Any:
-    if isinstance(value, (list, tuple, np.ndarray)):
+    if isinstance(value, (list, tuple, np.ndarray, array.array)):
         values = np.asarray(value, dtype=float)
         if message_names is None or not names or len(values) != len(message_names):
             return values
@@ -560,7 +622,7 @@ def read_trajectories(path: str | pathlib.Path, topic: str = '/planned_trajector
                       ) -> tuple[TrajectorySample, ...]:
     """Every trajectory published on the topic (usually one per motion)."""
     result = []
-    for decoded in iter_decoded_messages(path, [topic]):
+    for decoded in iter_decoded_messages(path, [topic], native=True):
         message = decoded.message
         start = _stamp_seconds(message) or 0.0
         names = tuple(message.joint_names)

@@ -80,11 +80,15 @@ class RunData:
         return [index for index, value in enumerate(travel) if value > MOVING_THRESHOLD]
 
 
-def _series(bag: pathlib.Path, topics: set[str], topic: str, fields: Sequence[str],
-            joint_names: Sequence[str]) -> bag_reader.TopicSeries | None:
-    if topic not in topics:
-        return None
-    return bag_reader.read_topic_series(bag, topic, fields, joint_names)
+# The topics a run's figures plot and their fields
+PLOTTED_FIELDS: dict[str, tuple[str, ...]] = {
+    '/controller/state': ('reference_position', 'reference_velocity',
+                          'reference_acceleration', 'measured_position',
+                          'estimated_velocity', 'torque_command'),
+    '/plant/joint_states': ('position', 'velocity', 'effort'),
+    '/joint_states': ('position',),
+    '/plant/status': ('saturated',),
+}
 
 
 def load_run(bag: str | pathlib.Path, robot: RobotDescription) -> RunData:
@@ -93,13 +97,9 @@ def load_run(bag: str | pathlib.Path, robot: RobotDescription) -> RunData:
     info = bag_reader.bag_info(bag)
     topics = {topic.name for topic in info.topics if topic.message_count}
     names = robot.joint_names
-    controller = _series(bag, topics, '/controller/state', (
-        'reference_position', 'reference_velocity', 'reference_acceleration',
-        'measured_position', 'estimated_velocity', 'torque_command'), names)
-    plant = _series(bag, topics, '/plant/joint_states', ('position', 'velocity', 'effort'),
-                    names)
-    measured = _series(bag, topics, '/joint_states', ('position',), names)
-    status = _series(bag, topics, '/plant/status', ('saturated',), names)
+    read = bag_reader.read_topics_series(bag, {
+        topic: fields for topic, fields in PLOTTED_FIELDS.items() if topic in topics}, names)
+    controller, plant, measured, status = (read.get(topic) for topic in PLOTTED_FIELDS)
 
     reference: dict[str, Curve | None] = {'position': None, 'velocity': None,
                                           'acceleration': None}
