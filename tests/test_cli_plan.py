@@ -166,7 +166,7 @@ def test_to_pose_text_with_a_free_pitch(capsys: pytest.CaptureFixture[str]) -> N
     (['--from', 'stowage', '--to', '0,0,0,0.5'], 'wrist_joint at 28.6479 deg is outside'),
     (['--from', 'stowage', '--to', '0,-1.5707963,1.9198621,0'], 'into the ground'),
     (['--from', 'stowage', '--to-pose', '2,0,0,0'], 'out of reach'),
-    (['--from', 'stowage', '--to-pose', '2,0'], 'needs x,y,z or x,y,z,pitch'),
+    (['--from', 'stowage', '--to-pose', '2,0'], 'takes X,Y,Z or X,Y,Z,PITCH'),
     (['--from', 'stowage', '--to', 'navigation', '--to-pose', '0.5,0,0'], 'not both'),
     (['stowage', 'navigation', '--to', 'navigation'], 'instead of FROM TO'),
 ])

@@ -57,6 +57,19 @@ TILT_HELP = ('the attitude of the rover, ROLL,PITCH (REP 103: roll about x, then
              'radians, degrees with --deg; a negative first value as --tilt=-5,0)')
 
 
+def parse_pose(text: str, flag: str, *, degrees: bool = False
+               ) -> tuple[tuple[float, float, float], float | None]:
+    """X,Y,Z (m) or X,Y,Z,PITCH (rad; deg with degrees): the tool point and its pitch (None:
+    free)."""
+    values = text.split(',')
+    if len(values) not in (3, 4):
+        raise CliError(f'{flag} takes X,Y,Z or X,Y,Z,PITCH, got {text!r}')
+    x, y, z = (float(value) for value in parse_vector(values[:3], 3, flag))
+    pitch = None if len(values) == 3 \
+        else float(parse_vector(values[3:], 1, f'{flag} pitch', degrees=degrees)[0])
+    return (x, y, z), pitch
+
+
 def parse_tilt(text: str | None, *, degrees: bool = False) -> Attitude | None:
     """--tilt ROLL,PITCH as an Attitude (None: not given)."""
     if text is None:

@@ -7,7 +7,8 @@ from __future__ import annotations
 import argparse
 import pathlib
 
-from kapvik_bringup.cli_support import CliError, add_common_flags, robot_from_args
+from kapvik_bringup.cli_support import CliError, robot_from_args
+from kapvik_bringup.commands.move import add_running_graph_flags, send_to_running_graph
 from kapvik_bringup.trajectory_files import TrajectoryFile
 
 DESCRIPTION = ('Join the running graph, send FILE (a trajectory: see '
@@ -20,31 +21,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser('follow', description=DESCRIPTION,
                                    help='follow a trajectory file on a running graph')
     parser.add_argument('file', type=pathlib.Path, help='the trajectory (.yaml or .csv)')
-    parser.add_argument('--mode', choices=('lockstep', 'realtime'), default='realtime',
-                        help="the graph's mode (default realtime)")
-    parser.add_argument('--timeout', type=float, default=900.0,
-                        help='wall s to wait for the graph and the result (default 900)')
-    add_common_flags(parser, deg=True)
+    add_running_graph_flags(parser, "the graph's mode (default realtime)")
     parser.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from kapvik_bringup.commander import ArmCommander, CommanderError, GraphOptions
-    from kapvik_bringup.commands.move import event_printer
-    from kapvik_bringup.graph import isolate_ros_environment
-
     robot = robot_from_args(args)
     trajectory = read_file(args.file, args.deg)
-    isolate_ros_environment()
-    say = event_printer(args.json)
-    try:
-        with ArmCommander(robot, GraphOptions(mode=args.mode), launch=False,
-                          progress=lambda text: say('progress', text=text)) as arm:
-            arm.follow_trajectory(trajectory)
-            say('accepted')
-            result = arm.wait_for_result(args.timeout)
-    except CommanderError as error:
-        raise CliError(str(error)) from None
+    result, say = send_to_running_graph(
+        args, robot, lambda arm: arm.follow_trajectory(trajectory), wait_until_ready=False)
     say('result', status=result.status, success=result.success, message=result.message,
         error_code=int(getattr(result.result, 'error_code', 0)))
     return 0 if result.success else 1

@@ -4,11 +4,18 @@ through the commander, and print how it ended. The graph's own `ros2 action send
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 import json
 import sys
 from typing import Any
 
-from kapvik_bringup.cli_support import CliError, add_common_flags, parse_vector, robot_from_args
+from kapvik_bringup.cli_support import (
+    CliError,
+    add_common_flags,
+    parse_pose,
+    parse_vector,
+    robot_from_args,
+)
 
 DESCRIPTION = ('Join the running graph (ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE as any '
                'ROS 2 program), wait until the planner has seen the arm at rest, send the '
@@ -34,19 +41,43 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help='stretch the planned segment times (default 1)')
     parser.add_argument('--preempt', action='store_true',
                         help='replace a running motion instead of being refused')
-    parser.add_argument('--mode', choices=('lockstep', 'realtime'), default='realtime',
-                        help="the graph's mode; lockstep: start a plant that waits for "
-                             '/plant/run (default realtime)')
-    parser.add_argument('--timeout', type=float, default=900.0,
-                        help='wall s to wait for the graph and the result (default 900)')
-    add_common_flags(parser, deg=True)
+    add_running_graph_flags(parser, "the graph's mode; lockstep: start a plant that waits for "
+                                    '/plant/run (default realtime)')
     parser.set_defaults(handler=run)
 
 
-def run(args: argparse.Namespace) -> int:
+def add_running_graph_flags(parser: argparse.ArgumentParser, mode_help: str) -> None:
+    """--mode, --timeout and the common flags of a command that joins a running graph."""
+    parser.add_argument('--mode', choices=('lockstep', 'realtime'), default='realtime',
+                        help=mode_help)
+    parser.add_argument('--timeout', type=float, default=900.0,
+                        help='wall s to wait for the graph and the result (default 900)')
+    add_common_flags(parser, deg=True)
+
+
+def send_to_running_graph(args: argparse.Namespace, robot: Any,
+                          send: Callable[[Any], None], wait_until_ready: bool = True) -> Any:
+    """Join the running graph, wait until it is ready (wait_until_ready), send(arm), print
+    the events; the task's result. CliError when the graph is not there."""
     from kapvik_bringup.commander import ArmCommander, CommanderError, GraphOptions
     from kapvik_bringup.graph import isolate_ros_environment
 
+    isolate_ros_environment()
+    say = event_printer(args.json)
+    try:
+        with ArmCommander(robot, GraphOptions(mode=args.mode), launch=False,
+                          progress=lambda text: say('progress', text=text)) as arm:
+            if wait_until_ready:
+                arm.wait_until_ready(timeout=args.timeout)
+                say('ready')
+            send(arm)
+            say('accepted')
+            return arm.wait_for_result(args.timeout), say
+    except CommanderError as error:
+        raise CliError(str(error)) from None
+
+
+def run(args: argparse.Namespace) -> int:
     robot = robot_from_args(args)
     if args.to is not None and args.to not in robot.configuration_names:
         raise CliError(f'unknown configuration {args.to!r}; known: '
@@ -54,18 +85,7 @@ def run(args: argparse.Namespace) -> int:
     if args.mission is not None and args.mission not in robot.mission_names:
         raise CliError(f'unknown mission {args.mission!r}; known: '
                        f'{", ".join(robot.mission_names) or "none"}')
-    isolate_ros_environment()
-    say = event_printer(args.json)
-    try:
-        with ArmCommander(robot, GraphOptions(mode=args.mode), launch=False,
-                          progress=lambda text: say('progress', text=text)) as arm:
-            arm.wait_until_ready(timeout=args.timeout)
-            say('ready')
-            _send(arm, args, robot)
-            say('accepted')
-            result = arm.wait_for_result(args.timeout)
-    except CommanderError as error:
-        raise CliError(str(error)) from None
+    result, say = send_to_running_graph(args, robot, lambda arm: _send(arm, args, robot))
     say('result', status=result.status, success=result.success, message=result.message)
     return 0 if result.success else 1
 
@@ -80,13 +100,8 @@ def _send(arm: Any, args: argparse.Namespace, robot: Any) -> None:
                                  degrees=args.deg)
         arm.move_to_joints(positions.tolist(), duration_scale=scale, preempt=args.preempt)
     elif args.pose is not None:
-        values = args.pose.split(',')
-        if len(values) not in (3, 4):
-            raise CliError(f'--pose takes X,Y,Z or X,Y,Z,PITCH, got {args.pose!r}')
-        pitch = None if len(values) == 3 \
-            else float(parse_vector(values[3:], 1, '--pose pitch', degrees=args.deg)[0])
-        arm.move_to_pose(parse_vector(values[:3], 3, '--pose').tolist(), pitch,
-                         duration_scale=scale, preempt=args.preempt)
+        position, pitch = parse_pose(args.pose, '--pose', degrees=args.deg)
+        arm.move_to_pose(list(position), pitch, duration_scale=scale, preempt=args.preempt)
     else:
         site = None if args.site is None \
             else parse_vector(args.site.split(','), 2, '--site').tolist()

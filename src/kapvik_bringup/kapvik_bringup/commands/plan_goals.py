@@ -18,7 +18,13 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from kapvik_bringup.cli_support import CliError, angle_out, format_vector, parse_vector
+from kapvik_bringup.cli_support import (
+    CliError,
+    angle_out,
+    format_vector,
+    parse_pose,
+    parse_vector,
+)
 from kapvik_description import RobotDescription
 
 FloatArray = npt.NDArray[np.float64]
@@ -56,18 +62,6 @@ def configuration_argument(robot: RobotDescription, text: str, degrees: bool, fl
     return 'joints', values
 
 
-def pose_argument(text: str, degrees: bool) -> tuple[FloatArray, float | None]:
-    """(tool point m, pitch rad or None) of x,y,z[,pitch]."""
-    parts = text.split(',')
-    if len(parts) not in (3, 4):
-        raise CliError(f'--to-pose needs x,y,z or x,y,z,pitch, got {text!r}')
-    position = parse_vector(parts[:3], 3, '--to-pose')
-    pitch = None
-    if len(parts) == 4:
-        pitch = float(parse_vector(parts[3:], 1, '--to-pose pitch', degrees=degrees)[0])
-    return position, pitch
-
-
 def resolve_ends(robot: RobotDescription, args: argparse.Namespace, resolver: Any
                  ) -> tuple[str, FloatArray, str, FloatArray, dict[str, Any] | None]:
     """(start name, start q, goal name, goal q, the IK choice of a pose goal or None)."""
@@ -81,8 +75,8 @@ def resolve_ends(robot: RobotDescription, args: argparse.Namespace, resolver: An
         if goal == 'joints':
             goal_q = resolver.joint_goal(goal_q, name='--to')
         return start, start_q, goal, goal_q, None
-    position, pitch = pose_argument(args.to_pose, degrees)
-    solution = resolver.pose_goal(position, pitch, current=start_q)
+    position, pitch = parse_pose(args.to_pose, '--to-pose', degrees=degrees)
+    solution = resolver.pose_goal(np.array(position), pitch, current=start_q)
     ik = {'position': list(solution.pose.position),
           'pitch': float(angle_out(solution.pose.pitch, degrees)), 'pitch_free': pitch is None,
           'branch': solution.branch, 'positions': angle_out(solution.positions, degrees),

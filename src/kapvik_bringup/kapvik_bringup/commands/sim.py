@@ -14,6 +14,7 @@ from kapvik_bringup.cli_support import (
     TILT_HELP,
     CliError,
     add_common_flags,
+    parse_pose,
     parse_tilt,
     parse_vector,
     print_json,
@@ -273,13 +274,8 @@ def _goal_run(args: argparse.Namespace, robot: Any) -> Any:
         target = parse_vector(args.to_joints.split(','), robot.dof, '--to-joints',
                               degrees=args.deg)
         return GoalRun(start=start, kind='joints', target=tuple(target.tolist()))
-    values = args.to_pose.split(',')
-    if len(values) not in (3, 4):
-        raise CliError(f'--to-pose takes X,Y,Z or X,Y,Z,PITCH, got {args.to_pose!r}')
-    position = parse_vector(values[:3], 3, '--to-pose')
-    pitch = None if len(values) == 3 else float(parse_vector(values[3:], 1, '--to-pose pitch',
-                                                             degrees=args.deg)[0])
-    return GoalRun(start=start, kind='pose', target=tuple(position.tolist()), pitch=pitch)
+    position, pitch = parse_pose(args.to_pose, '--to-pose', degrees=args.deg)
+    return GoalRun(start=start, kind='pose', target=position, pitch=pitch)
 
 
 def _site(args: argparse.Namespace) -> tuple[float, float] | None:
