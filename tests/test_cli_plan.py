@@ -177,3 +177,18 @@ def test_bad_goal_requests_exit_2_with_one_line(capsys: pytest.CaptureFixture[st
     assert captured.out == ''
     lines = captured.err.strip().splitlines()
     assert len(lines) == 1 and message in lines[0]
+
+
+def test_a_missions_peak_torques_are_those_of_the_timing_it_follows(
+        capsys: pytest.CaptureFixture[str], robot: RobotDescription) -> None:
+    """Time-optimal drives some joint to (1 - margin) of its limit, the LSPB sortie to a
+    fraction of it: each leg's peak torque is of the trajectory the controller follows."""
+    def largest_fraction(*flags: str) -> float:
+        result = run_json(capsys, '--mission', 'sample_return', *flags)
+        return max(max(torque / limit for torque, limit in zip(
+            leg['peak_torque_nm'].values(), robot.torque_limits, strict=True))
+            for leg in result['legs'])
+
+    fastest = largest_fraction('--timing', 'time_optimal', '--margin', '0.2')
+    assert 0.75 <= fastest <= 0.8 + 1e-6
+    assert largest_fraction() < 0.2

@@ -56,11 +56,21 @@ def test_the_largest_feasible_slope_per_heading_stops_at_the_first_failure():
                                                        LIMITS), 'lspb', 0.0))
 
 
+def test_a_heading_a_timing_was_not_swept_at_is_no_slope_of_zero():
+    grid = [row(slope, heading) for slope in (0.0, 10.0) for heading in (0.0, 90.0)]
+    grid += [row(slope, 0.0, 'time_optimal', 0.1) for slope in (0.0, 10.0)]
+    runs = envelope_runs(grid, LIMITS)
+    assert math.isnan(max_feasible_slope(runs, 'time_optimal m=0.1', 90.0))
+    assert max_feasible_slope(runs, 'time_optimal m=0.1', 0.0) == 10.0
+    assert '| time_optimal m=0.1 | 10 | - | >= 10 deg at every heading |' in envelope_table(runs)
+
+
 def test_the_table_and_the_plots_are_written(tmp_path):
     text = write_envelope(tmp_path, rows(), LIMITS)
     assert (tmp_path / ENVELOPE_MD).read_text().endswith(text)
     assert '| lspb | 20 | 3/4 | 0.0200 | 0.500 | 0.100 | 60.0-60.0 | 480.0-480.0 |' in text
-    assert '| lspb | 30 | 10 | 20 | 30 | 10 deg |' in text
+    assert '| lspb | 30 | 10 | 20 | 30 | 10 deg at 90 deg |' in text
+    assert '| time_optimal m=0.1 | 30 | 30 | 30 | 30 | >= 30 deg at every heading |' in text
     assert (tmp_path / ENVELOPE_POLAR_PNG).stat().st_size > 0
     assert (tmp_path / ENERGY_TIME_PNG).stat().st_size > 0
     assert envelope_table([]).startswith('| timing |')

@@ -87,6 +87,7 @@ class LegLoads:
     net_work: FloatArray          # J per joint
     peak_power: FloatArray        # W per joint, largest |tau qd|
     peak_current: FloatArray      # A per joint
+    peak_torque: FloatArray       # N m per joint, largest |tau| (friction, motor inertia in)
     peak_base_force: float        # N, largest |force| on the deck
     peak_base_moment: float       # N m, largest |moment| about the base origin
     min_clearance: float | None   # m, least distance to the scene (None: no checker)
@@ -206,6 +207,7 @@ def predict_loads(robot: RobotDescription, leg: LegGoal, plan: Plan | Trajectory
     return LegLoads(
         positive_work=meter.positive_work, net_work=meter.net_work,
         peak_power=meter.peak_power, peak_current=meter.peak_current,
+        peak_torque=np.abs(torque).max(axis=0),
         peak_base_force=float(np.linalg.norm(wrenches[:, :3], axis=1).max()),
         peak_base_moment=float(np.linalg.norm(wrenches[:, 3:], axis=1).max()),
         min_clearance=clearance, min_manipulability=manipulability)

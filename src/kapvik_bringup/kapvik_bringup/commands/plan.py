@@ -234,7 +234,7 @@ def leg_summary(names: list[str], leg: PlannedLeg) -> dict[str, Any]:
         'net_work_j': per_joint(loads.net_work),
         'peak_power_w': per_joint(loads.peak_power),
         'peak_current_a': per_joint(loads.peak_current),
-        'peak_torque_nm': per_joint(leg.plan.peak_torques),
+        'peak_torque_nm': per_joint(loads.peak_torque),
         'peak_base_force_n': loads.peak_base_force,
         'peak_base_moment_nm': loads.peak_base_moment,
         'min_clearance_m': loads.min_clearance,

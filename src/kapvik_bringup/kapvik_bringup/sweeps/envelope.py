@@ -71,16 +71,41 @@ def envelope_runs(rows: Iterable[Mapping[str, Any]], torque_limits: Sequence[flo
 
 
 def max_feasible_slope(runs: Sequence[EnvelopeRun], timing: str, heading: float) -> float:
-    """deg: the largest slope up to which every swept slope of that heading is feasible."""
-    slopes = sorted({run.slope for run in runs if run.timing == timing})
+    """deg: the largest slope up to which every swept slope of that heading is feasible (the
+    level runs of any heading count for each); NaN where the heading was not swept."""
+    swept = {run.slope for run in runs if run.timing == timing
+             and (run.heading == heading or run.slope == 0.0)}
+    if not any(run.timing == timing and run.heading == heading for run in runs):
+        return math.nan
     by_slope = {run.slope: run.feasible for run in runs
                 if run.timing == timing and (run.heading == heading or run.slope == 0.0)}
     best = math.nan
-    for slope in slopes:
+    for slope in sorted(swept):
         if not by_slope.get(slope, False):
             break
         best = slope
     return best
+
+
+def swept_headings(runs: Sequence[EnvelopeRun], timing: str) -> list[float]:
+    """The headings a timing was swept at off the level."""
+    return sorted({run.heading for run in runs if run.timing == timing and run.slope > 0.0})
+
+
+def worst_heading(runs: Sequence[EnvelopeRun], timing: str) -> str:
+    """'S deg at H deg' (or 'at every heading'): the maximum feasible slope where it is least,
+    with '>= ' where that is the largest slope swept (no limit found)."""
+    headings = swept_headings(runs, timing)
+    slopes = {heading: max_feasible_slope(runs, timing, heading) for heading in headings}
+    known = [slope for slope in slopes.values() if math.isfinite(slope)]
+    if not known:
+        return '-'
+    least = min(known)
+    steepest = max(run.slope for run in runs if run.timing == timing)
+    where = [heading for heading, slope in slopes.items() if slope == least]
+    at = 'at every heading' if len(where) == len(headings) \
+        else 'at ' + ', '.join(f'{heading:g}' for heading in where) + ' deg'
+    return f'{">= " if least == steepest else ""}{least:g} deg {at}'
 
 
 def envelope_table(runs: Sequence[EnvelopeRun]) -> str:
@@ -99,12 +124,15 @@ def envelope_table(runs: Sequence[EnvelopeRun]) -> str:
                 f'{_worst(done, "max_error_deg", 4)} | {_worst(done, "torque_fraction", 3)} | '
                 f'{_worst(done, "peak_current", 3)} | {_span(done, "energy", 1)} | '
                 f'{_span(done, "time", 1)} |')
-    lines += ['', '| timing | ' + ' | '.join(f'{heading:g} deg' for heading in headings)
-              + ' | worst heading |', '|---|' + '---|' * (len(headings) + 1)]
+    lines += ['', 'The largest feasible slope (deg) per downhill heading (0: the nose '
+              'downhill, 90: the left side; -: not swept):', '',
+              '| timing | ' + ' | '.join(f'{heading:g} deg' for heading in headings)
+              + ' | in the worst heading |', '|---|' + '---|' * (len(headings) + 1)]
     for timing in timings:
         slopes = [max_feasible_slope(runs, timing, heading) for heading in headings]
-        lines.append(f'| {timing} | ' + ' | '.join(f'{slope:g}' for slope in slopes)
-                     + f' | {min(slopes):g} deg |')
+        lines.append(f'| {timing} | ' + ' | '.join(
+            f'{slope:g}' if math.isfinite(slope) else '-' for slope in slopes)
+            + f' | {worst_heading(runs, timing)} |')
     return '\n'.join(lines) + '\n'
 
 
@@ -138,11 +166,11 @@ def plot_polar(runs: Sequence[EnvelopeRun], path: pathlib.Path) -> None:
     from matplotlib.projections.polar import PolarAxes
     import matplotlib.pyplot as plt
 
-    headings = sorted({run.heading for run in runs})
     figure = plt.figure(figsize=(5.5, 5.0))
     axis = figure.add_subplot(projection='polar')
     assert isinstance(axis, PolarAxes)
     for timing in sorted({run.timing for run in runs}):
+        headings = swept_headings(runs, timing)
         slopes = [max_feasible_slope(runs, timing, heading) for heading in headings]
         angles = [math.radians(heading) for heading in headings]
         axis.plot(angles + angles[:1], slopes + slopes[:1], marker='o', label=timing)
