@@ -3,9 +3,8 @@
 The `mcap` library reads the file, mcap-ros2-support's decoder turns CDR into objects using
 the schema stored in the bag, so a bag is readable without the message packages installed.
 The arrays for plots and checks (read_topic_series, read_trajectories) are decoded by rclpy's
-deserialize_message where the type installed here has the bag's very definition: it is C,
-and a bag of the sortie decodes several times faster so; any other schema goes through
-mcap-ros2-support.
+deserialize_message (C) where the type installed here has the bag's very definition; any
+other schema goes through mcap-ros2-support.
 
 A bag is an `.mcap` file or a rosbag2 folder (metadata.yaml and/or .mcap files). A file
 without a summary (its recorder was killed) is read record by record up to the last
@@ -428,7 +427,7 @@ class DecodedMessage:
     type: str
     log_time_ns: int
     publish_time_ns: int
-    message: Any            # an mcap_ros2 dynamic object: fields as attributes
+    message: Any            # fields as attributes: mcap_ros2's object, or rclpy's (native)
 
 
 def iter_decoded_messages(path: str | pathlib.Path, topics: Sequence[str] | None = None,
