@@ -6,8 +6,12 @@ tests/test_sortie.py runs them, no ROS) plus a bare rclpy ring, three nodes pass
 JointState around (plant -> encoder -> controller -> plant) over DDS with no work in the
 callbacks, in one process or across processes as the row's graph runs. A tick of the floor
 costs the cores' tick plus the ring's; the row's ratio is the graph's real-time factor over
-the floor's. Across processes the rows count the deliveries between processes per tick
-(each subscriber in another process of a topic published every tick), the ring's being 3.
+the floor's. Each row's floor is measured right before and right after its graph run (the
+mean of the two ticks), so that a shared machine whose load changes during the bench
+loads a row and its floor alike; the floor rows give the cores and the ring over all of a
+mode's measurements. Across processes the rows count the deliveries between processes per
+tick (each subscriber in another process of a topic published every tick), the ring's
+being 3.
 """
 
 from __future__ import annotations
@@ -258,31 +262,46 @@ def graph_run_here(*, processes: bool, record: bool, intra_process: bool = True
     return result.metrics.real_time_factor, endpoints, per_tick
 
 
+def floor_seconds_per_tick(processes: bool) -> tuple[float, float]:
+    """(the cores', the bare ring's) wall s per tick, measured now."""
+    return cores_seconds_per_tick(), 1.0 / bare_ring_ticks_per_second(processes=processes)
+
+
+def graph_rows(processes: bool, settings: tuple[tuple[bool, bool], ...]) -> list[Row]:
+    """The floor row and a row per (bus, record) setting of one mode, each graph run
+    between two measurements of its floor."""
+    where = 'one process per node' if processes else 'one process'
+    floors: list[tuple[float, float]] = []
+    rows: list[Row] = []
+    per_tick: dict[str, float] = {}
+    for bus, record in settings:
+        before = floor_seconds_per_tick(processes)
+        run = graph_run(processes=processes, record=record, intra_process=bus)
+        after = floor_seconds_per_tick(processes)
+        floors += [before, after]
+        floor = 2.0 / (CONTROL_RATE * (sum(before) + sum(after)))
+        per_tick = per_tick or run.per_tick
+        how = ', bus' if bus else ', DDS only' if not processes else ''
+        between = f', {run.deliveries_between_processes(per_tick):.1f} deliveries ' \
+            f'between processes per tick (ring {RING_DELIVERIES})' if processes else ''
+        rows.append(Row(
+            name=f'lockstep {SCENARIO}, {where}{how}, '
+                 f'{"recording" if record else "no recording"}{between}',
+            value=run.real_time_factor, unit='x real time',
+            baseline_name=f'its floor ({where}, measured around it)', baseline_value=floor))
+    cores = sum(core for core, _ in floors) / len(floors)
+    ring = sum(ring for _, ring in floors) / len(floors)
+    return [Row(name=f'floor, {where}: cores ({cores * 1e3:.2f} ms/tick) + bare 3-node rclpy '
+                     f'ring ({ring * 1e3:.2f} ms/tick), mean of {len(floors)}',
+                value=1.0 / (CONTROL_RATE * (cores + ring)), unit='x real time'), *rows]
+
+
 def run() -> list[Row]:
-    cores = cores_seconds_per_tick()
-    ring_tick = {False: 1.0 / bare_ring_ticks_per_second(),
-                 True: 1.0 / bare_ring_ticks_per_second(processes=True)}
-    rows = [Row(name=f'pure cores alone in closed loop, {SCENARIO}', value=cores * 1e3,
-                unit='ms/tick')]
-    # (processes, intra-process bus, record); recorded first: its bag gives the topic rates
+    # (bus, record) per mode; recorded first: its bag gives the topic rates
     runs = {False: ((True, True), (True, False), (False, True)),
             True: ((False, True), (False, False))}
+    rows = [Row(name=f'pure cores alone in closed loop, {SCENARIO}',
+                value=cores_seconds_per_tick() * 1e3, unit='ms/tick')]
     for processes, settings in runs.items():
-        floor = 1.0 / (CONTROL_RATE * (cores + ring_tick[processes]))
-        where = 'one process per node' if processes else 'one process'
-        rows.append(Row(name=f'floor, {where}: cores + bare 3-node rclpy ring '
-                             f'({ring_tick[processes] * 1e3:.2f} ms/tick)',
-                        value=floor, unit='x real time'))
-        per_tick: dict[str, float] = {}
-        for bus, record in settings:
-            run = graph_run(processes=processes, record=record, intra_process=bus)
-            per_tick = per_tick or run.per_tick
-            how = ', bus' if bus else ', DDS only' if not processes else ''
-            between = f', {run.deliveries_between_processes(per_tick):.1f} deliveries ' \
-                f'between processes per tick (ring {RING_DELIVERIES})' if processes else ''
-            rows.append(Row(
-                name=f'lockstep {SCENARIO}, {where}{how}, '
-                     f'{"recording" if record else "no recording"}{between}',
-                value=run.real_time_factor, unit='x real time',
-                baseline_name=f'its floor ({where})', baseline_value=floor))
+        rows += graph_rows(processes, settings)
     return rows
