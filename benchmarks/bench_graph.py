@@ -169,6 +169,8 @@ print(json.dumps(graph_run_here(processes={processes!r}, record={record!r},
 
 # topic -> (publisher nodes, subscriber nodes), as the observer saw them
 Endpoints = dict[str, tuple[list[str], list[str]]]
+# what the graph says for an endpoint whose node it has not discovered yet: not a node
+UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'
 
 
 @dataclass(frozen=True)
@@ -233,7 +235,7 @@ class GraphObserver:
         self._thread.join()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
-        return {topic: (sorted(publishers), sorted(subscribers))
+        return {topic: (sorted(publishers - {UNKNOWN_NODE}), sorted(subscribers - {UNKNOWN_NODE}))
                 for topic, (publishers, subscribers) in self.endpoints.items()}
 
 
