@@ -77,7 +77,9 @@ import os, sys; os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
 EOF
 
 requirements_hash=$(hash_of requirements/runtime.txt requirements/build.txt requirements/test.txt)
+requirements_changed=0
 if ! up_to_date requirements "$requirements_hash"; then
+  requirements_changed=1
   log 'installing pinned requirements (ROS 2 Jazzy wheels, pin, mcap, numpy, pytest)'
   "${installer[@]}" -r "$root/requirements/runtime.txt" -r "$root/requirements/build.txt" \
     -r "$root/requirements/test.txt"
@@ -156,6 +158,13 @@ for job in "${jobs_started[@]}"; do
   wait "$job" || failed=1
 done
 [ "$failed" = 0 ] || exit 1
+# Bytecode for everything installed, once: uv installs wheels without .pyc files, and with
+# PYTHONDONTWRITEBYTECODE set (as in CI) every node process would compile numpy, scipy and
+# rclpy again at its start. compileall skips what is compiled already.
+if [ "${#jobs_started[@]}" -gt 0 ] || [ "$requirements_changed" = 1 ]; then
+  log 'compiling bytecode (the venv and src/)'
+  "$venv/bin/python" -m compileall -q -j 0 "$site" "$root/src" > /dev/null || true
+fi
 if $with_bench; then
   bench_hash=$(hash_of requirements)
   if ! up_to_date bench "$bench_hash"; then
