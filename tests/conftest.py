@@ -90,7 +90,12 @@ LONGEST_FIRST = (
     'test_colcon.py',                                          # colcon build, then 9 nodes
     'test_graph_integration.py',                               # the report scenarios
     'test_multi_host.py',
+    'test_goals_graph.py::test_after_a_watchdog',              # realtime, two motions
+    'test_goals_graph.py::test_the_sample_legs',               # three site fetches
+    'test_sim_slope.py',                                       # two sorties on a slope
     'test_sortie.py::test_the_sortie_tracks',                  # three 505 s sorties, cores
+    'test_goals_graph.py::test_realtime',
+    'test_goals_graph.py::test_from_initial_positions',
     'test_sweep.py',
     'test_faults.py',
     'test_control_law.py::test_closed_loop',
@@ -100,6 +105,7 @@ LONGEST_FIRST = (
     'test_path_planning.py',
     'test_plot.py',
     'test_commander.py',
+    'test_trajectory_controller.py',
 )
 # Which worker runs what. pytest-xdist's own loadgroup marks a group with an `@group` suffix
 # it writes into item._nodeid, which this pytest no longer takes for the node id: its
