@@ -73,15 +73,13 @@ def envelope_runs(rows: Iterable[Mapping[str, Any]], torque_limits: Sequence[flo
 def max_feasible_slope(runs: Sequence[EnvelopeRun], timing: str, heading: float) -> float:
     """deg: the largest slope up to which every swept slope of that heading is feasible (the
     level runs of any heading count for each); NaN where the heading was not swept."""
-    swept = {run.slope for run in runs if run.timing == timing
-             and (run.heading == heading or run.slope == 0.0)}
     if not any(run.timing == timing and run.heading == heading for run in runs):
         return math.nan
     by_slope = {run.slope: run.feasible for run in runs
                 if run.timing == timing and (run.heading == heading or run.slope == 0.0)}
     best = math.nan
-    for slope in sorted(swept):
-        if not by_slope.get(slope, False):
+    for slope in sorted(by_slope):
+        if not by_slope[slope]:
             break
         best = slope
     return best
