@@ -8,7 +8,11 @@ import argparse
 import pathlib
 
 from kapvik_bringup.cli_support import CliError, robot_from_args
-from kapvik_bringup.commands.move import add_running_graph_flags, send_to_running_graph
+from kapvik_bringup.commands.move import (
+    add_running_graph_flags,
+    event_printer,
+    send_to_running_graph,
+)
 from kapvik_bringup.trajectory_files import TrajectoryFile
 
 DESCRIPTION = ('Join the running graph, send FILE (a trajectory: see '
@@ -28,8 +32,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     robot = robot_from_args(args)
     trajectory = read_file(args.file, args.deg)
-    result, say = send_to_running_graph(
-        args, robot, lambda arm: arm.follow_trajectory(trajectory), wait_until_ready=False)
+    say = event_printer(args.json)
+    result = send_to_running_graph(args, robot, lambda arm: arm.follow_trajectory(trajectory),
+                                   say, wait_until_ready=False)
     say('result', status=result.status, success=result.success, message=result.message,
         error_code=int(getattr(result.result, 'error_code', 0)))
     return 0 if result.success else 1

@@ -56,14 +56,14 @@ def add_running_graph_flags(parser: argparse.ArgumentParser, mode_help: str) -> 
 
 
 def send_to_running_graph(args: argparse.Namespace, robot: Any,
-                          send: Callable[[Any], None], wait_until_ready: bool = True) -> Any:
-    """Join the running graph, wait until it is ready (wait_until_ready), send(arm), print
-    the events; the task's result. CliError when the graph is not there."""
+                          send: Callable[[Any], None], say: Callable[..., None],
+                          wait_until_ready: bool = True) -> Any:
+    """Join the running graph, wait until it is ready (wait_until_ready), send(arm), tell
+    say() the events; the task's result. CliError when the graph is not there."""
     from kapvik_bringup.commander import ArmCommander, CommanderError, GraphOptions
     from kapvik_bringup.graph import isolate_ros_environment
 
     isolate_ros_environment()
-    say = event_printer(args.json)
     try:
         with ArmCommander(robot, GraphOptions(mode=args.mode), launch=False,
                           progress=lambda text: say('progress', text=text)) as arm:
@@ -72,7 +72,7 @@ def send_to_running_graph(args: argparse.Namespace, robot: Any,
                 say('ready')
             send(arm)
             say('accepted')
-            return arm.wait_for_result(args.timeout), say
+            return arm.wait_for_result(args.timeout)
     except CommanderError as error:
         raise CliError(str(error)) from None
 
@@ -85,7 +85,8 @@ def run(args: argparse.Namespace) -> int:
     if args.mission is not None and args.mission not in robot.mission_names:
         raise CliError(f'unknown mission {args.mission!r}; known: '
                        f'{", ".join(robot.mission_names) or "none"}')
-    result, say = send_to_running_graph(args, robot, lambda arm: _send(arm, args, robot))
+    say = event_printer(args.json)
+    result = send_to_running_graph(args, robot, lambda arm: _send(arm, args, robot), say)
     say('result', status=result.status, success=result.success, message=result.message)
     return 0 if result.success else 1
 
