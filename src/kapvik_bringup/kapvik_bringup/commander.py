@@ -343,8 +343,9 @@ class ArmCommander:
             create_subscription(node, ControllerState, 'controller/state',
                                 log.on_controller_state, qos),
             create_subscription(node, PlantStatus, 'plant/status', log.on_plant_status, qos))
-        create_subscription(node, JointState, 'joint_states', log.on_reading, qos)
-        create_subscription(node, JointState, 'effort_command', log.on_command, qos)
+        if not self.options.lockstep:   # their arrival times are the realtime loop's timing
+            create_subscription(node, JointState, 'joint_states', log.on_reading, qos)
+            create_subscription(node, JointState, 'effort_command', log.on_command, qos)
         if self.options.publish_loads:
             create_subscription(node, JointPower, 'plant/power', log.on_power, qos)
             create_subscription(node, WrenchStamped, 'arm/base_wrench', log.on_wrench, qos)

@@ -180,10 +180,12 @@ ROLE_PARAMETERS: dict[str, Callable[[GraphOptions], dict[str, Any]]] = {
     'description': lambda options: {}, 'plant': _plant, 'encoder': _encoder,
     'controller': _controller, 'planner': _planner, 'recorder': _recorder,
     'foxglove_bridge': _bridge}
-# Nodes that never read a clock: the plant owns it, the description node publishes once.
-# (The bridge reads it in lockstep to send Foxglove the simulated time; in this process its
-# clock follows the bus like the loop's.)
-OWN_CLOCK_ROLES = ('plant', 'description')
+# Nodes that never read the simulated clock: the plant owns it, the description node
+# publishes once, the lockstep encoder stamps each reading with its true state's stamp (so
+# no /clock reaches them: between processes, a delivery per tick less). (The bridge reads it
+# in lockstep to send Foxglove the simulated time; in this process its clock follows the bus
+# like the loop's.)
+OWN_CLOCK_ROLES = ('plant', 'description', 'encoder')
 
 
 def node_parameters(role: str, options: GraphOptions) -> dict[str, Any]:
