@@ -188,10 +188,17 @@ ROLE_PARAMETERS: dict[str, Callable[[GraphOptions], dict[str, Any]]] = {
 OWN_CLOCK_ROLES = ('plant', 'description', 'encoder')
 
 
+# Lockstep nodes that read /joint_states every tick: in a process of their own their clock
+# follows its stamps (no /clock between processes); in this process the bus sets it.
+STAMP_CLOCK_ROLES = ('controller', 'planner')
+
+
 def node_parameters(role: str, options: GraphOptions) -> dict[str, Any]:
     """The parameters the node of role gets in a graph run with options."""
+    stamp_clock = options.lockstep and role in STAMP_CLOCK_ROLES and options.in_own_process(role)
     parameters: dict[str, Any] = {
-        'use_sim_time': options.lockstep and role not in OWN_CLOCK_ROLES,
+        'use_sim_time': options.lockstep and role not in OWN_CLOCK_ROLES and not stamp_clock,
+        **({'clock_from_stamps': True} if stamp_clock else {}),
         **ROLE_PARAMETERS[role](options)}
     if role in LOOP_ROLES and not options.lockstep and options.realtime_priority > 0:
         parameters['realtime_priority'] = options.realtime_priority

@@ -41,8 +41,9 @@ from rclpy.qos import QoSProfile
 from rclpy.serialization import serialize_message
 from rclpy.subscription import Subscription
 from rclpy.time_source import CLOCK_TOPIC, TimeSource
+from rosgraph_msgs.msg import Clock
 
-from kapvik_common.cdr import serializer_for
+from kapvik_common.cdr import NANOSECONDS, serializer_for
 
 GRAPH_REFRESH = 0.25   # s of wall time between checks for subscribers outside the bus
 ROUND = 32             # messages delivered per executor task at most
@@ -238,6 +239,25 @@ def follow_bus_clock(node: Node) -> None:
     bus = IntraProcessBus.of(node.context)
     if bus is not None:
         bus._join(node)
+
+
+class StampClock:
+    """A lockstep node's clock set from the stamps of the readings it takes, as /clock would
+    set it, without a /clock subscription (parameter `clock_from_stamps`, for a node in a
+    process of its own: between processes, a /clock delivery and an executor wake per tick
+    less). Time only goes forward: an older stamp leaves the clock where it is."""
+
+    def __init__(self, node: Node) -> None:
+        self._source = TimeSource()   # no node: it never subscribes to /clock itself
+        self._source.ros_time_is_active = True
+        self._source.attach_clock(cast(ROSClock, node.get_clock()))
+        self._latest_ns = -1
+
+    def follow(self, stamp: Any) -> None:
+        stamp_ns = int(stamp.sec) * NANOSECONDS + int(stamp.nanosec)
+        if stamp_ns > self._latest_ns:
+            self._latest_ns = stamp_ns
+            self._source.clock_callback(Clock(clock=stamp))
 
 
 def destroy_subscription(node: Node, subscription: Subscription,

@@ -135,6 +135,7 @@ class ControllerNode(Node):
         self._latest_used = True
         self._zeros = np.zeros(robot.dof)
 
+        self.stamp_clock = intra_process.StampClock(self) if values.clock_from_stamps else None
         self.command_publisher = intra_process.create_publisher(
             self, JointState, 'effort_command', LOOP_QOS)
         self.command_messages = JointStateMessages(
@@ -236,6 +237,8 @@ class ControllerNode(Node):
             throttle_duration_sec=LOG_THROTTLE)
 
     def on_reading(self, msg: JointState) -> None:
+        if self.stamp_clock is not None:
+            self.stamp_clock.follow(msg.header.stamp)
         stamp_ns = nanoseconds(msg.header.stamp)
         try:
             reading = self._reading_from(msg, stamp_ns)

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import math
 from typing import Any
 
+from kapvik_common.clock_parameters import CLOCK_PARAMETERS
 from kapvik_common.parameters import FromDescription, NodeParameters, ParameterSpec
 from kapvik_common.realtime import MODES, REALTIME_PARAMETERS, REALTIME_TRIGGERS, RealtimeValues
 from kapvik_controller import estimator
@@ -90,6 +91,7 @@ LOOP_SPECS = (
                   "the model includes the payload the plant publishes on /plant/payload (false: "
                   "the controller's model is the empty arm; the payload is a disturbance)"),
     *GRAVITY_PARAMETERS,
+    *CLOCK_PARAMETERS,
     *REALTIME_PARAMETERS,
     ParameterSpec('controller_name', 'string', 'arm_controller',
                   "the trajectory controller's name, as joint_trajectory_controller's: the "
@@ -164,6 +166,7 @@ class ControllerValues(RealtimeValues):
     gravity_source: str
     imu_window: int
     attitude_threshold_deg: float
+    clock_from_stamps: bool
 
 
 # The estimator's keyword for each estimator parameter.

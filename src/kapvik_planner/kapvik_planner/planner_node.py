@@ -202,6 +202,8 @@ class PlannerNode(Node):
         self._rejected = 0
 
         topic = self.get_parameter('joint_state_topic').value
+        self._stamp_clock = intra_process.StampClock(self) \
+            if self.get_parameter('clock_from_stamps').value else None
         self._trajectory_publisher = self.create_publisher(
             JointTrajectory, 'planned_trajectory', LATCHED_QOS)
         self._status_publisher = self.create_publisher(PlannerStatus, 'planner/status',
@@ -268,6 +270,8 @@ class PlannerNode(Node):
 
     # -- measurements ----------------------------------------------------------------------
     def _on_joint_state(self, message: JointState) -> None:
+        if self._stamp_clock is not None:
+            self._stamp_clock.follow(message.header.stamp)
         if message.name and not message.position:
             return   # a lost reading (encoder dropout): nothing to learn from it
         try:

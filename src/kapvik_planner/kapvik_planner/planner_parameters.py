@@ -4,6 +4,7 @@ The tolerances and timings may change while the node runs."""
 
 from __future__ import annotations
 
+from kapvik_common.clock_parameters import CLOCK_PARAMETERS
 from kapvik_common.parameters import FromDescription, NodeParameters, ParameterSpec
 from kapvik_dynamics.gravity_parameters import GRAVITY_PARAMETERS
 
@@ -47,4 +48,5 @@ PLANNER_PARAMETERS = NodeParameters('planner_node', 'kapvik_planner', (
                   "time_optimal: the fraction of each joint's torque limit kept in reserve",
                   (0.0, 0.9), read_only=False),
     *GRAVITY_PARAMETERS,
+    *CLOCK_PARAMETERS,
 ))

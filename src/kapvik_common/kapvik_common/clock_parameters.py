@@ -1,0 +1,14 @@
+"""The parameter of a lockstep node whose clock may follow the loop's stamps instead of
+/clock (the controller and the planner share it; kapvik_common.intra_process.StampClock
+does the following). No rclpy here, so the tables load without ROS."""
+
+from __future__ import annotations
+
+from kapvik_common.parameters import ParameterSpec
+
+CLOCK_PARAMETERS = (
+    ParameterSpec('clock_from_stamps', 'bool', False,
+                  'lockstep with use_sim_time false: the node clock is the stamp of the '
+                  'latest /joint_states reading, where /clock would have set it (no /clock '
+                  'subscription: between processes, a delivery and a wake per tick less)'),
+)
