@@ -343,7 +343,11 @@ class ArmCommander:
             create_subscription(node, ControllerState, 'controller/state',
                                 log.on_controller_state, qos),
             create_subscription(node, PlantStatus, 'plant/status', log.on_plant_status, qos))
-        if not self.options.lockstep:   # their arrival times are the realtime loop's timing
+        # Their arrival times are the realtime loop's timing. A lockstep commander with the
+        # loop in this process keeps them too: they are part of the bus's delivery rounds,
+        # which set where the executor runs its other work (the planner's monitor timer), and
+        # so of a mission's figures.
+        if not self.options.lockstep or not self._loop_in_other_processes():
             create_subscription(node, JointState, 'joint_states', log.on_reading, qos)
             create_subscription(node, JointState, 'effort_command', log.on_command, qos)
         if self.options.publish_loads:
@@ -360,6 +364,12 @@ class ArmCommander:
 
         # made before the recorder is waited for, so that the bag has every goal
         self._goal_publisher = node.create_publisher(String, GOAL_TOPIC, LATCHED_QOS)
+
+    def _loop_in_other_processes(self) -> bool:
+        """The encoder and the controller run elsewhere (their own processes, or a graph
+        this commander joined)."""
+        return not self.launch or all(self.options.in_own_process(role)
+                                      for role in ('encoder', 'controller'))
 
     def _on_planner_status(self, msg: Any) -> None:
         self.planner_status = msg
