@@ -50,9 +50,6 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-import toppra
-import toppra.algorithm
-import toppra.constraint
 
 from kapvik_description.arrays import read_only_array
 from kapvik_description.attitude import LEVEL, Attitude
@@ -308,6 +305,12 @@ def _toppra_speeds(model: _ArmModel, start: FloatArray, goal: FloatArray,
                    ) -> tuple[FloatArray, FloatArray] | None:
     """toppra's largest path speeds sd_i on a uniform grid of the segment, or None when no
     timing exists (the bound cannot even hold the arm somewhere along it)."""
+    # Imported here: toppra imports scipy.interpolate and matplotlib.pyplot, most of a planner
+    # process's start-up, and only a time-optimal plan needs it.
+    import toppra
+    import toppra.algorithm
+    import toppra.constraint
+
     distance = goal - start
     dof = start.size
     path = toppra.PolynomialPath(np.column_stack((start, distance)))   # a + s (b - a)
