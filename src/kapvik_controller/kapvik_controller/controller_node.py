@@ -69,7 +69,7 @@ from kapvik_common.node_main import destroy_waitables, run_node
 from kapvik_common.parameters import declare_parameters, typed_values
 from kapvik_common.qos import LATCHED_QOS, LOOP_QOS
 from kapvik_common.realtime import HEAP, IDLE_GARBAGE
-from kapvik_common.stamps import NANOSECONDS, nanoseconds
+from kapvik_common.stamps import NANOSECONDS, clock_reader, nanoseconds
 from kapvik_controller.control_law import ComputedTorqueController, ControlOutput
 from kapvik_controller.controller_parameters import (
     CONTROLLER_PARAMETERS,
@@ -136,6 +136,7 @@ class ControllerNode(Node):
         self._zeros = np.zeros(robot.dof)
 
         self.stamp_clock = intra_process.StampClock(self) if values.clock_from_stamps else None
+        self._now_ns = clock_reader(self.get_clock())
         self.command_publisher = intra_process.create_publisher(
             self, JointState, 'effort_command', LOOP_QOS)
         self.command_messages = JointStateMessages(
@@ -270,7 +271,7 @@ class ControllerNode(Node):
         if last is not None and (stamp_ns < last or (stamp_ns == last and self.on_arrival)):
             raise ValueError(f'stamp {stamp_ns / NANOSECONDS:.3f} s is not after the last '
                              f'reading {last / NANOSECONDS:.3f} s')
-        now_ns = self.get_clock().now().nanoseconds
+        now_ns = self._now_ns()
         if stamp_ns > now_ns + self.future_tolerance * NANOSECONDS:
             raise ValueError(f'stamp {stamp_ns / NANOSECONDS:.3f} s is ahead of the clock '
                              f'{now_ns / NANOSECONDS:.3f} s')

@@ -84,7 +84,7 @@ from kapvik_common.joint_state_io import read_joint_vector
 from kapvik_common.node_main import destroy_waitables, run_node
 from kapvik_common.parameters import declare_parameters
 from kapvik_common.qos import LATCHED_QOS, LOOP_QOS, SERVICE_QOS
-from kapvik_common.stamps import NANOSECONDS
+from kapvik_common.stamps import NANOSECONDS, clock_reader
 from kapvik_common.trajectory_io import TrajectoryArrays, trajectory_message
 from kapvik_description import LEVEL, Attitude, RobotDescription, load_description
 from kapvik_description.model import Payload
@@ -204,6 +204,7 @@ class PlannerNode(Node):
         topic = self.get_parameter('joint_state_topic').value
         self._stamp_clock = intra_process.StampClock(self) \
             if self.get_parameter('clock_from_stamps').value else None
+        self._now_ns = clock_reader(self.get_clock())
         self._trajectory_publisher = self.create_publisher(
             JointTrajectory, 'planned_trajectory', LATCHED_QOS)
         self._status_publisher = self.create_publisher(PlannerStatus, 'planner/status',
@@ -281,7 +282,7 @@ class PlannerNode(Node):
             self.get_logger().warning(f'ignoring a joint state: {error}',
                                       throttle_duration_sec=5.0)
             return
-        self._arm.add_reading(self.get_clock().now().nanoseconds, positions,
+        self._arm.add_reading(self._now_ns(), positions,
                               self._rest_window_ns)
 
     def _on_reference_owner(self, message: ControllerReference) -> None:

@@ -65,6 +65,7 @@ from rclpy.qos import (
 from kapvik_common import intra_process
 from kapvik_common.parameters import declare_values
 from kapvik_common.qos import LATCHED_QOS
+from kapvik_common.stamps import clock_reader
 from kapvik_description import load_description
 from kapvik_recording import mcap_schema
 from kapvik_recording.bag_writer import INFINITE_DURATION_NS, BagError, BagWriter, QosProfile
@@ -178,7 +179,7 @@ class RecorderNode(Node):
             else None
         self.writer = BagWriter(output or default_output(), compression=compression,
                                 chunk_size=chunk_size)
-        self._now = self.get_clock().now   # the node clock: sim time under use_sim_time
+        self._now_ns = clock_reader(self.get_clock())   # sim time under use_sim_time
         if self._tf is not None:
             self.writer.add_topic(TF_TOPIC, TF_TYPE, [TF_QOS])
         wall_clock = Clock(clock_type=ClockType.STEADY_TIME)
@@ -292,7 +293,7 @@ class RecorderNode(Node):
         """Write one received message; (log time, publish time), or None if not written."""
         if self.writer.closed:
             return None
-        log_time = self._now().nanoseconds
+        log_time = self._now_ns()
         stamp = mcap_schema.header_stamp_ns(data) if has_header else None
         publish_time = log_time if stamp is None else stamp
         try:
