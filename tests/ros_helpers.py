@@ -17,6 +17,7 @@ PURE_TEST_MODULES: frozenset[str] = frozenset({
     'test_bag_writer', 'test_base_wrench', 'test_cdr', 'test_clearance', 'test_code_shape',
     'test_control_law', 'test_control_msgs', 'test_description', 'test_docs', 'test_domain',
     'test_dynamics', 'test_encoder', 'test_estimator', 'test_foxglove_commands', 'test_goals',
+    'test_graph_parameters',
     'test_imu_model', 'test_joint_state_io', 'test_kinematics', 'test_lspb',
     'test_manipulability', 'test_mass_model_urdf', 'test_mismatch', 'test_mission_sequencer',
     'test_mission_slope', 'test_motion_monitor', 'test_motions', 'test_moveit_config',

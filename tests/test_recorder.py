@@ -255,35 +255,42 @@ def test_bad_true_state_is_recorded_without_tf(ros_context: Any, tmp_path: pathl
     assert [item[1] for item in by_mcap['/tf']] == [100_000_000_000, 100_020_000_000]
 
 
+# Under use_sim_time the node's TimeSource reads /clock; with clock_from_stamps (a lockstep
+# recorder in a process of its own) the /clock it records sets its clock, and it has no
+# other /clock subscription.
+@pytest.mark.parametrize('clock', ['use_sim_time', 'clock_from_stamps'])
 def test_log_time_is_sim_time_under_use_sim_time(ros_context: Any, tmp_path: pathlib.Path,
-                                                 robot: Any) -> None:
+                                                 robot: Any, clock: str) -> None:
     import rclpy
     from rclpy.qos import QoSProfile
     from rosgraph_msgs.msg import Clock
 
     graph = Graph(ros_context)
-    clock = graph.node.create_publisher(Clock, '/clock', QoSProfile(depth=10))
-    node = recorder(ros_context, tmp_path / 'sim.mcap', topics=['/joint_states'],
-                    derive_tf=False, use_sim_time=True)
+    clock_publisher = graph.node.create_publisher(Clock, '/clock', QoSProfile(depth=10))
+    topics = ['/joint_states'] + (['/clock'] if clock == 'clock_from_stamps' else [])
+    node = recorder(ros_context, tmp_path / 'sim.mcap', topics=topics, derive_tf=False,
+                    **{clock: True})
     executor = events_executor(ros_context)
     executor.add_node(graph.node)
     executor.add_node(node)
     try:
-        assert spin_until(executor, lambda: node.ready(['/joint_states'])
-                          and clock.get_subscription_count() >= 1, 10.0)
+        assert spin_until(executor, lambda: node.ready(topics)
+                          and clock_publisher.get_subscription_count() >= 1, 10.0)
+        assert clock_publisher.get_subscription_count() == 1
         for tick in range(3):
             now = rclpy.time.Time(seconds=42.0 + tick * 0.01).to_msg()
-            clock.publish(Clock(clock=now))
+            clock_publisher.publish(Clock(clock=now))
             assert spin_until(executor, lambda now=now: node.get_clock().now().nanoseconds
                               == now.sec * 1_000_000_000 + now.nanosec, 5.0)
             graph.publish(graph.measured, joint_state(robot, tick, np.zeros(4)))
-            assert spin_until(executor, lambda tick=tick: node.writer.message_count == tick + 1,
-                              5.0)
+            assert spin_until(executor, lambda tick=tick: node.writer.message_count
+                              == len(topics) * (tick + 1), 5.0)
     finally:
         executor.remove_node(node)
         node.destroy_node()
         graph.node.destroy_node()
-    log_times = [raw.log_time_ns for raw in bag_reader.iter_raw_messages(tmp_path / 'sim.mcap')]
+    log_times = [raw.log_time_ns for raw in bag_reader.iter_raw_messages(tmp_path / 'sim.mcap')
+                 if raw.topic == '/joint_states']
     assert log_times == [42_000_000_000, 42_010_000_000, 42_020_000_000]
 
 

@@ -188,14 +188,21 @@ ROLE_PARAMETERS: dict[str, Callable[[GraphOptions], dict[str, Any]]] = {
 OWN_CLOCK_ROLES = ('plant', 'description', 'encoder')
 
 
-# Lockstep nodes that read /joint_states every tick: in a process of their own their clock
-# follows its stamps (no /clock between processes); in this process the bus sets it.
-STAMP_CLOCK_ROLES = ('controller', 'planner')
+# Lockstep nodes whose clock, in a process of their own, follows the loop messages they take
+# (no /clock of their own between processes; in this process the bus sets it): the
+# controller and the planner read /joint_states every tick, the recorder records /clock
+# (unless a lean bag leaves it out).
+STAMP_CLOCK_ROLES = ('controller', 'planner', 'recorder')
+
+
+def _stamp_clock(role: str, options: GraphOptions) -> bool:
+    return (options.lockstep and role in STAMP_CLOCK_ROLES and options.in_own_process(role)
+            and not (role == 'recorder' and options.lean_bag))
 
 
 def node_parameters(role: str, options: GraphOptions) -> dict[str, Any]:
     """The parameters the node of role gets in a graph run with options."""
-    stamp_clock = options.lockstep and role in STAMP_CLOCK_ROLES and options.in_own_process(role)
+    stamp_clock = _stamp_clock(role, options)
     parameters: dict[str, Any] = {
         'use_sim_time': options.lockstep and role not in OWN_CLOCK_ROLES and not stamp_clock,
         **({'clock_from_stamps': True} if stamp_clock else {}),

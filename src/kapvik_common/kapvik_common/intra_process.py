@@ -34,6 +34,7 @@ import time
 from typing import Any, cast
 import weakref
 
+from builtin_interfaces.msg import Time as TimeMsg
 from rclpy.clock import ROSClock
 from rclpy.node import Node
 from rclpy.publisher import Publisher
@@ -258,6 +259,12 @@ class StampClock:
         if stamp_ns > self._latest_ns:
             self._latest_ns = stamp_ns
             self._source.clock_callback(Clock(clock=stamp))
+
+    def follow_ns(self, stamp_ns: int | None) -> None:
+        """follow() for a time in integer nanoseconds (None: nothing to follow)."""
+        if stamp_ns is not None and stamp_ns > self._latest_ns:
+            sec, nanosec = divmod(stamp_ns, NANOSECONDS)
+            self.follow(TimeMsg(sec=sec, nanosec=nanosec))
 
 
 def destroy_subscription(node: Node, subscription: Subscription,

@@ -43,7 +43,8 @@ planner_node:
     # the model is rebuilt when the estimated vertical turns by more than this (deg) from the
     #   model's (double, [0, 10], read-only)
     attitude_threshold_deg: 0.1
-    # lockstep with use_sim_time false: the node clock is the stamp of the latest /joint_states
-    #   reading, where /clock would have set it (no /clock subscription: between processes, a
-    #   delivery and a wake per tick less) (bool, read-only)
+    # lockstep with use_sim_time false: the node clock follows the loop messages it takes (the
+    #   controller's and planner's: the stamp of the latest /joint_states reading; the recorder's:
+    #   the /clock it records), where /clock would have set it (no /clock subscription of its own:
+    #   between processes, a delivery and a wake per tick less) (bool, read-only)
     clock_from_stamps: false

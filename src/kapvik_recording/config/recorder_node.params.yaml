@@ -28,3 +28,8 @@ recorder_node:
     tf_source: '/plant/joint_states'
     # robot description YAML for the kinematics; '': the installed one (string, read-only)
     description: ''
+    # lockstep with use_sim_time false: the node clock follows the loop messages it takes (the
+    #   controller's and planner's: the stamp of the latest /joint_states reading; the recorder's:
+    #   the /clock it records), where /clock would have set it (no /clock subscription of its own:
+    #   between processes, a delivery and a wake per tick less) (bool, read-only)
+    clock_from_stamps: false

@@ -72,6 +72,8 @@ from kapvik_recording.bag_writer import INFINITE_DURATION_NS, BagError, BagWrite
 from kapvik_recording.recorder_parameters import RECORDER_PARAMETERS, RecorderValues
 from kapvik_recording.tf_cdr import TF_QOS, TF_TOPIC, TF_TYPE, TfSerializer
 
+CLOCK_TOPIC = '/clock'
+
 _HISTORY = {HistoryPolicy.SYSTEM_DEFAULT: 'system_default', HistoryPolicy.KEEP_LAST: 'keep_last',
             HistoryPolicy.KEEP_ALL: 'keep_all', HistoryPolicy.UNKNOWN: 'unknown'}
 _RELIABILITY = {ReliabilityPolicy.SYSTEM_DEFAULT: 'system_default',
@@ -180,6 +182,10 @@ class RecorderNode(Node):
         self.writer = BagWriter(output or default_output(), compression=compression,
                                 chunk_size=chunk_size)
         self._now_ns = clock_reader(self.get_clock())   # sim time under use_sim_time
+        # clock_from_stamps: the /clock it records sets the node clock, without a second
+        # /clock subscription (the TimeSource's) next to the recording one
+        self._stamp_clock = intra_process.StampClock(self) if values.clock_from_stamps \
+            else None
         if self._tf is not None:
             self.writer.add_topic(TF_TOPIC, TF_TYPE, [TF_QOS])
         wall_clock = Clock(clock_type=ClockType.STEADY_TIME)
@@ -293,6 +299,8 @@ class RecorderNode(Node):
         """Write one received message; (log time, publish time), or None if not written."""
         if self.writer.closed:
             return None
+        if topic == CLOCK_TOPIC and self._stamp_clock is not None:
+            self._stamp_clock.follow_ns(mcap_schema.header_stamp_ns(data))   # Time, first
         log_time = self._now_ns()
         stamp = mcap_schema.header_stamp_ns(data) if has_header else None
         publish_time = log_time if stamp is None else stamp

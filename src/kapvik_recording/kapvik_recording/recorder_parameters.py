@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from kapvik_common.clock_parameters import CLOCK_PARAMETERS
 from kapvik_common.parameters import NodeParameters, ParameterSpec
 from kapvik_recording.bag_writer import COMPRESSIONS, DEFAULT_CHUNK_SIZE
 
@@ -33,6 +34,7 @@ RECORDER_PARAMETERS = NodeParameters('recorder_node', 'kapvik_recording', (
                   'true joint states the /tf channel is derived from'),
     ParameterSpec('description', 'string', '',
                   "robot description YAML for the kinematics; '': the installed one"),
+    *CLOCK_PARAMETERS,
 ))
 
 
@@ -51,3 +53,4 @@ class RecorderValues:
     derive_tf: bool
     tf_source: str
     description: str
+    clock_from_stamps: bool
