@@ -10,6 +10,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
 
 from kapvik_common.joint_state_io import joint_state_msg
 from kapvik_common.qos import LOOP_QOS
@@ -188,3 +189,34 @@ def test_lockstep_pauses_at_the_requested_time_and_resumes(robot, ros_context):
     count = len(ring.states)
     spin_until(executor, lambda: False, 0.5)
     assert len(ring.states) <= count + 1
+
+
+def _request_start(executor, node):
+    client = node.create_client(Trigger, 'plant/start')
+    assert spin_until(executor, client.service_is_ready, 10.0)
+    future = client.call_async(Trigger.Request())
+    assert spin_until(executor, future.done, 10.0)
+    node.destroy_client(client)
+    return future.result()
+
+
+def test_realtime_start_request_waits_for_the_ring_before_the_first_tick(robot, ros_context):
+    """The first tick only once the encoder and the controller are connected: a bag or a
+    runner sees the loop answer every state from the first one."""
+    overrides = [Parameter('mode', value='realtime'), Parameter('start_on_request', value=True)]
+    plant = PlantNode(context=ros_context, parameter_overrides=overrides)
+    watcher = Node('start_watcher', context=ros_context)
+    states: list[JointState] = []
+    watcher.create_subscription(JointState, 'plant/joint_states', states.append, LOOP_QOS)
+    executor = events_executor(ros_context)
+    executor.add_node(plant)
+    executor.add_node(watcher)
+    assert _request_start(executor, watcher).success
+    spin_until(executor, lambda: False, 0.5)
+    assert states == [] and not plant.started       # requested, but no ring to answer
+    ring = FakeRing(robot, ros_context)
+    executor.add_node(ring)
+    assert spin_until(executor, lambda: len(ring.states) >= 5, 20.0)
+    first = nanoseconds(ring.states[0].header.stamp)
+    assert nanoseconds(states[0].header.stamp) == first   # the ring had the first tick
+    assert spin_until(executor, lambda: ring.last_answered_ns >= first, 10.0)

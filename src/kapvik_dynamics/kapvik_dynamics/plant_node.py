@@ -33,8 +33,9 @@ Services:
     pitch (rad); the dynamics, the IMU and /tf_static take it from the next step on; the
     answer holds the new gravity vector in arm_base.
   /plant/start (std_srvs/Trigger): with `start_on_request`: start the clock (a runner first
-    waits for its recorder to connect so that the bag holds every tick). Realtime: until
-    then the plant holds braked and does not tick (it publishes no state).
+    waits for its recorder to connect so that the bag holds every tick) once the encoder and
+    the controller are connected, in both modes. Realtime: until then the plant holds
+    braked and does not tick (it publishes no state).
 Slope (parameters `rover_roll`, `rover_pitch`): gravity turns in arm_base
 (kapvik_description.attitude); the terrain under the rover stays parallel to its deck.
 Services (lockstep only):
@@ -431,7 +432,8 @@ class PlantNode(Node):
     def realtime_tick(self) -> None:
         now = time.monotonic()
         if not self.started:   # start_on_request: braked, no tick before /plant/start
-            self.started = self.start_requested
+            # and the ring connected: the encoder and the controller answer the first tick
+            self.started = self.start_requested and self.graph_ready()
             self.last_command_wall = self.last_advance_wall = now
             return
         silent = now - self.last_command_wall
