@@ -96,8 +96,12 @@ def test_a_frame_draws_the_arm_where_forward_kinematics_puts_it(
 
 def test_the_payload_is_drawn_only_while_attached(robot: RobotDescription,
                                                   run: animate.ArmRun) -> None:
-    assert not run.payload_time.size      # no reference bag has /plant/payload yet
+    # the report scenario's bag: /plant/payload says the scoop is empty all along
+    assert run.payload_time.size and not run.payload_attached.any()
     start = float(run.time[0])
+    empty = animate.ArmFigure(robot, run, size=(160, 128))
+    empty.show(start + 15.0, run.positions[0])
+    assert not empty.payload.get_visible()
     with_payload = dataclasses.replace(run, payload_time=np.array([start + 10.0, start + 20.0]),
                                        payload_attached=np.array([1.0, 0.0]))
     figure = animate.ArmFigure(robot, with_payload, size=(160, 128))

@@ -5,8 +5,52 @@ rosbag2_bagfile_information:
     nanoseconds: 97500000000
   starting_time:
     nanoseconds_since_epoch: 0
-  message_count: 40085
+  message_count: 51797
   topics_with_message_count:
+  - topic_metadata:
+      name: /arm_controller/controller_state
+      type: control_msgs/msg/JointTrajectoryControllerState
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: volatile
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_51d8dd89cc624cbe9daaeeb4d80d6de9b86168ffdc3be41fefc0953e3c26e480
+    message_count: 1950
+  - topic_metadata:
+      name: /arm_controller/reference_owner
+      type: kapvik_interfaces/msg/ControllerReference
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: transient_local
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_c1707ee2ac7d9a09f219fac300e5a1bb3eb82a9205a38ec6abe0cf5bc5cdb5cc
+    message_count: 3
   - topic_metadata:
       name: /controller/state
       type: kapvik_interfaces/msg/ControllerState
@@ -27,7 +71,7 @@ rosbag2_bagfile_information:
           sec: 9223372036
           nsec: 854775807
         avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_356d4acc4a69a0da8754c8a5a10b845344489da1d22e0335ed80e5633be5ed90
+      type_description_hash: RIHS01_83b909f7275daed132def8599a2a0e826cfa7fdc52eb827298f6f65069d4b976
     message_count: 9751
   - topic_metadata:
       name: /effort_command
@@ -115,8 +159,8 @@ rosbag2_bagfile_information:
           sec: 9223372036
           nsec: 854775807
         avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_4aa271443b804a4ccde94096213425278899d366f7d81ef32608aaaf52e19af3
-    message_count: 101
+      type_description_hash: RIHS01_d64d989cdc94b20590b9367d5978a51e24705085483da5a4c53577fcdf547ea2
+    message_count: 105
   - topic_metadata:
       name: /plant/joint_states
       type: sensor_msgs/msg/JointState
@@ -139,6 +183,28 @@ rosbag2_bagfile_information:
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
     message_count: 9751
+  - topic_metadata:
+      name: /plant/payload
+      type: kapvik_interfaces/msg/Payload
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: transient_local
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_fe3fa97a781e43a1df122d2ab6bfb029a9b2194159242932dd1411655466dddc
+    message_count: 1
   - topic_metadata:
       name: /plant/status
       type: kapvik_interfaces/msg/PlantStatus
@@ -163,6 +229,94 @@ rosbag2_bagfile_information:
     message_count: 977
   - topic_metadata:
       name: /robot_description
+      type: std_msgs/msg/String
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: transient_local
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
+    message_count: 1
+  - topic_metadata:
+      name: /rover/gravity
+      type: visualization_msgs/msg/Marker
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: transient_local
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_45b13ccf791f225962bf74e746f9644518855d783a6f42ba0cc14fde2b4f3ce0
+    message_count: 1
+  - topic_metadata:
+      name: /rover/imu
+      type: sensor_msgs/msg/Imu
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: volatile
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b
+    message_count: 9751
+  - topic_metadata:
+      name: /tf_static
+      type: tf2_msgs/msg/TFMessage
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: transient_local
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087
+    message_count: 1
+  - topic_metadata:
+      name: /sim/goal
       type: std_msgs/msg/String
       serialization_format: cdr
       offered_qos_profiles:
@@ -215,6 +369,7 @@ rosbag2_bagfile_information:
       nanoseconds_since_epoch: 0
     duration:
       nanoseconds: 97500000000
-    message_count: 40085
-  custom_data: null
+    message_count: 51797
+  custom_data:
+    messages_lost: '0'
   ros_distro: jazzy
