@@ -199,6 +199,29 @@ def test_series_decoded_by_rclpy_equal_mcap_ros2s_and_several_topics_read_in_one
     assert type(native.message).__module__.startswith('kapvik_interfaces.msg')
 
 
+def test_series_of_messages_written_out_of_log_time_order_come_in_log_time_order(
+        tmp_path: pathlib.Path, robot: Any) -> None:
+    """read_topics_series reads in the file's order and sorts each topic itself: the same
+    rows as the reader's log time order (ties kept in the order of writing)."""
+    from builtin_interfaces.msg import Time
+    from rclpy.serialization import serialize_message
+
+    from kapvik_common.joint_state_io import joint_state_msg
+
+    path = tmp_path / 'shuffled.mcap'
+    log_times = [30, 10, 20, 20, 0]
+    with BagWriter(path) as writer:
+        writer.add_topic('/plant/joint_states', 'sensor_msgs/msg/JointState')
+        for index, log_time in enumerate(log_times):
+            message = joint_state_msg(robot.joint_names, Time(), position=[float(index)] * 4)
+            writer.write('/plant/joint_states', serialize_message(message), log_time)
+    series = bag_reader.read_topic_series(path, '/plant/joint_states', ['position'])
+    ordered = list(bag_reader.iter_decoded_messages(path, native=True))
+    assert [round(time * 1e9) for time in series.log_time] == [0, 10, 20, 20, 30]
+    assert series['position'][:, 0].tolist() == [4.0, 1.0, 2.0, 3.0, 0.0]
+    assert [item.message.position[0] for item in ordered] == [4.0, 1.0, 2.0, 3.0, 0.0]
+
+
 def test_a_schema_other_than_the_installed_types_is_decoded_from_the_bag() -> None:
     definition = mcap_schema.cached_message_definition('sensor_msgs/msg/JointState')
     assert bag_reader._native_type('sensor_msgs/msg/JointState', definition.encode()) \

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import functools
 import heapq
 import importlib
+import itertools
 import pathlib
 import struct
 from typing import IO, Any
@@ -179,14 +180,17 @@ def _scan(stream: IO[bytes]) -> _FileScan:
     return scan
 
 
-def _file_messages(path: pathlib.Path, topics: Sequence[str] | None
+def _file_messages(path: pathlib.Path, topics: Sequence[str] | None, ordered: bool = True
                    ) -> Iterator[tuple[Schema | None, Channel, Message]]:
-    """(schema, channel, message) of one file in log time order."""
+    """(schema, channel, message) of one file in log time order; not ordered: in the order
+    of the file (the order of writing; a caller that sorts itself skips the reader's heap
+    of every message, a third of its reading time)."""
     with open(path, 'rb') as stream:
         summary = _summary(stream)
         if summary is not None:
             stream.seek(0)
-            yield from SeekingReader(stream).iter_messages(topics=topics, log_time_order=True)
+            yield from SeekingReader(stream).iter_messages(topics=topics,
+                                                           log_time_order=ordered)
             return
         # No summary: read what is there; sort, as log time order is what callers expect.
         schemas: dict[int, Schema] = {}
@@ -431,14 +435,18 @@ class DecodedMessage:
 
 
 def iter_decoded_messages(path: str | pathlib.Path, topics: Sequence[str] | None = None,
-                          native: bool = False) -> Iterator[DecodedMessage]:
+                          native: bool = False, ordered: bool = True
+                          ) -> Iterator[DecodedMessage]:
     """iter_raw_messages(), decoded with the schemas stored in the bag. native: as rclpy's
     message objects where the installed type has the bag's definition (its float sequences
-    then come as array('d'))."""
+    then come as array('d')). Not ordered: file by file, each in the order of writing."""
     selected = list(topics) if topics else None
-    yield from heapq.merge(*(_decoded_file_messages(file_path, selected, native)
-                             for file_path in mcap_files(path)),
-                           key=lambda item: item.log_time_ns)
+    files = [_decoded_file_messages(file_path, selected, native, ordered)
+             for file_path in mcap_files(path)]
+    if not ordered:
+        yield from itertools.chain.from_iterable(files)
+        return
+    yield from heapq.merge(*files, key=lambda item: item.log_time_ns)
 
 
 @functools.lru_cache(maxsize=256)
@@ -468,13 +476,14 @@ def _native_decoder(channel: Channel, schema: Schema | None) -> Any:
 
 
 def _decoded_file_messages(path: pathlib.Path, topics: Sequence[str] | None,
-                           native: bool = False) -> Iterator[DecodedMessage]:
+                           native: bool = False, ordered: bool = True
+                           ) -> Iterator[DecodedMessage]:
     # imported here: a slow import that `bag info` and replay, which never decode, skip
     from mcap_ros2.decoder import DecoderFactory
 
     factory = DecoderFactory()   # one per file: it keys its decoders by schema id
     natives: dict[int, Any] = {}
-    for schema, channel, message in _file_messages(path, topics):
+    for schema, channel, message in _file_messages(path, topics, ordered):
         if native and channel.id not in natives:
             natives[channel.id] = _native_decoder(channel, schema)
         decoder = natives.get(channel.id) or factory.decoder_for(channel.message_encoding,
@@ -538,8 +547,8 @@ def read_topics_series(path: str | pathlib.Path, requests: Mapping[str, Sequence
     """read_topic_series() of several topics (topic: its fields) in one pass over the bag."""
     collectors = {topic: _SeriesCollector(topic, fields, joint_names)
                   for topic, fields in requests.items()}
-    for decoded in iter_decoded_messages(path, list(requests), native=True):
-        collectors[decoded.topic].add(decoded)
+    for decoded in iter_decoded_messages(path, list(requests), native=True, ordered=False):
+        collectors[decoded.topic].add(decoded)   # each topic sorted by log time at the end
     return {topic: collector.series(path) for topic, collector in collectors.items()}
 
 
@@ -575,10 +584,13 @@ class _SeriesCollector:
     def series(self, path: str | pathlib.Path) -> TopicSeries:
         if not self.log_times:
             raise BagReadError(f'{path}: no message on {self.topic}')
-        arrays = {name: _stack(values, name, self.topic) for name, values in self.rows.items()}
+        log_time = np.array(self.log_times)
+        order = np.argsort(log_time, kind='stable')   # as the reader's log time order
+        arrays = {name: _stack(values, name, self.topic)[order]
+                  for name, values in self.rows.items()}
         return TopicSeries(topic=self.topic, type=self.type_name,
-                           joint_names=self.names or (), log_time=np.array(self.log_times),
-                           stamp=np.array(self.stamps), fields=arrays)
+                           joint_names=self.names or (), log_time=log_time[order],
+                           stamp=np.array(self.stamps)[order], fields=arrays)
 
 
 def _row(value: Any, message_names: tuple[str, ...] | None, names: tuple[str, ...]) -> Any:
