@@ -117,7 +117,9 @@ class InterpolatedTrajectory:
         self.interpolation = INTERPOLATIONS[len(arrays) - 1]
         self._times = times.tolist()   # Python floats: fast scalar look-ups per tick
         self._table = self._polynomials()
-        self._coefficients = list(self._table)
+        self._degree = 2 * len(arrays) - 1
+        self._state_shape = (3, self.dof)
+        self._state_matrices = list(_state_matrices(self._table, self._degree))
         zeros = read_only_array(np.zeros(self.dof))
         self._initial = Reference(self.positions[0], zeros, zeros, tracking=False)
         self._final = Reference(self.positions[-1], zeros, zeros, tracking=False)
@@ -154,12 +156,15 @@ class InterpolatedTrajectory:
         index = min(bisect.bisect_right(times, tau + SAMPLE_TIME_TOLERANCE) - 1,
                     len(times) - 2)
         s = max(tau - times[index], 0.0)
-        c = self._coefficients[index]   # (6, dof): q = sum c[k] s^k
-        q = c[0] + s * (c[1] + s * (c[2] + s * (c[3] + s * (c[4] + s * c[5]))))
-        qd = c[1] + s * (2.0 * c[2] + s * (3.0 * c[3] + s * (4.0 * c[4] + s * 5.0 * c[5])))
-        qdd = 2.0 * c[2] + s * (6.0 * c[3] + s * (12.0 * c[4] + s * 20.0 * c[5]))
-        return Reference(read_only_array(q), read_only_array(qd), read_only_array(qdd),
-                         tracking=True)
+        # (q, qd, qdd) stacked = the interval's matrix times (1, s, ..., s^degree): one
+        # product instead of a Horner scheme of small array operations
+        powers = [1.0, s]
+        for _ in range(self._degree - 1):
+            powers.append(powers[-1] * s)
+        state = self._state_matrices[index].dot(np.array(powers)).reshape(
+            self._state_shape)
+        state.flags.writeable = False
+        return Reference(state[0], state[1], state[2], tracking=True)
 
     def sample_arrays(self, times: npt.ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(q, qd, qdd), each (n, dof): what sample() gives at each of times (n,) s on the
@@ -218,6 +223,21 @@ class InterpolatedTrajectory:
         table = np.stack(c, axis=1)   # (n - 1, 6, dof)
         table.flags.writeable = False
         return table
+
+
+def _state_matrices(table: FloatArray, degree: int) -> FloatArray:
+    """Per interval, the (3 dof, degree + 1) matrix that maps (1, s, ..., s^degree) to
+    (q, qd, qdd) stacked, from the (6, dof) coefficients of q in s (table: (n - 1, 6, dof)).
+    Row blocks: q = sum c[k] s^k, qd = sum k c[k] s^(k-1), qdd = sum k (k-1) c[k] s^(k-2)."""
+    intervals, _, dof = table.shape
+    matrices = np.zeros((intervals, 3, dof, degree + 1))
+    for power in range(degree + 1):
+        matrices[:, 0, :, power] = table[:, power]
+        if power + 1 <= degree:
+            matrices[:, 1, :, power] = (power + 1) * table[:, power + 1]
+        if power + 2 <= degree:
+            matrices[:, 2, :, power] = (power + 1) * (power + 2) * table[:, power + 2]
+    return matrices.reshape(intervals, 3 * dof, degree + 1)
 
 
 class TrajectoryTimeline:
