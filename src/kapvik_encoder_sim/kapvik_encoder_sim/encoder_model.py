@@ -25,10 +25,16 @@ import math
 import numpy as np
 import numpy.typing as npt
 
+from kapvik_description.arrays import all_finite
+
 FloatArray = npt.NDArray[np.float64]
 
 DEFAULT_TRUNCATE_SIGMA = 3.0
 MIN_TRUNCATE_SIGMA = 0.5    # below this, redrawing until a sample falls inside gets slow
+# Standard normal samples drawn per call to the Generator: the stream is the same whatever
+# the batch (the Generator draws sample by sample), and a reading then costs a slice, not a
+# draw of its own.
+NOISE_BATCH = 4096
 
 
 class EncoderModel:
@@ -65,19 +71,32 @@ class EncoderModel:
         noise_seed, dropout_seed = np.random.SeedSequence(seed).spawn(2)
         self._noise = np.random.Generator(np.random.PCG64(noise_seed))
         self._dropout = np.random.Generator(np.random.PCG64(dropout_seed))
+        self._batch: FloatArray = np.zeros(0)   # drawn from _noise, not yet used from _used
+        self._used = 0
         self.readings = 0    # measure() calls that returned a reading
         self.dropouts = 0    # measure() calls that returned None
 
     def noise(self, count: int) -> FloatArray:
         """count samples of the reading noise (rad), truncated if configured."""
-        samples = self._noise.standard_normal(count)
-        if self.truncate_sigma is not None:
-            outside = np.abs(samples) > self.truncate_sigma
+        samples = self._standard_normal(count)
+        bound = self.truncate_sigma
+        if bound is not None and max(map(abs, samples.tolist()), default=0.0) > bound:
+            outside = np.abs(samples) > bound
             while outside.any():  # rare at 3 sigma: 0.27 % of the samples
-                samples[outside] = self._noise.standard_normal(int(outside.sum()))
-                outside = np.abs(samples) > self.truncate_sigma
+                samples[outside] = self._standard_normal(int(outside.sum()))
+                outside = np.abs(samples) > bound
         samples *= self.noise_stddev
         return samples
+
+    def _standard_normal(self, count: int) -> FloatArray:
+        """The next count samples of the noise stream (a copy: the caller may write it)."""
+        start, end = self._used, self._used + count
+        if end > self._batch.size:
+            self._batch = np.concatenate((self._batch[start:], self._noise.standard_normal(
+                max(NOISE_BATCH, count))))
+            start, end = 0, count
+        self._used = end
+        return self._batch[start:end].copy()
 
     def measure(self, true_positions: npt.ArrayLike) -> FloatArray | None:
         """One reading (rad) of the true positions (rad), or None when it is lost."""
@@ -85,7 +104,7 @@ class EncoderModel:
         if truth.ndim != 1 or truth.size == 0:
             raise ValueError(f'true positions must be a non-empty 1-D vector, '
                              f'got shape {truth.shape}')
-        if not np.all(np.isfinite(truth)):
+        if not all_finite(truth):
             raise ValueError(f'true positions must be finite, got {truth.tolist()}')
         # Draw the noise before deciding on a dropout, so that the noise stream is the same
         # whatever the dropout probability.
