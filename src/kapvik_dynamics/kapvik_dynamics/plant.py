@@ -141,6 +141,7 @@ class ArmPlant:
         self._hold_negative = self._kernel.friction_negative.tolist()
         self._lower = self.lower.tolist()
         self._upper = self.upper.tolist()
+        self._torque_limits = self.torque_limits.tolist()
         # the friction mode, changed only by events (breakaway, stop, hard stop, brake)
         self._set_mode([rate == 0.0 for rate in self._qd.tolist()],
                        self._kernel.coulomb(self._qd))
@@ -172,10 +173,14 @@ class ArmPlant:
     def set_command(self, torque: Any) -> BoolArray:
         """Hold this joint torque (N m) from now on; returns which joints were saturated."""
         torque = as_vector(torque, 'torque', self.dof)
-        saturated: BoolArray = np.abs(torque) > self.torque_limits
-        if saturated.any():
+        if all(-limit <= value <= limit for value, limit
+               in zip(torque.tolist(), self._torque_limits, strict=True)):
+            saturated: BoolArray = np.zeros(self.dof, dtype=bool)
+            self._tau = torque.copy()
+        else:
+            saturated = np.abs(torque) > self.torque_limits
             self.saturation_count += 1
-        self._tau = np.clip(torque, -self.torque_limits, self.torque_limits)
+            self._tau = np.clip(torque, -self.torque_limits, self.torque_limits)
         if self._torque_gains is not None:
             self._tau = self._tau * self._torque_gains
         self._tau_net = self._tau - self._friction
@@ -247,6 +252,9 @@ class ArmPlant:
 
     # -- one step --------------------------------------------------------------------------
     def _at_limit(self) -> BoolArray:
+        if all(low < value < high for low, value, high
+               in zip(self._lower, self._q.tolist(), self._upper, strict=True)):
+            return np.zeros(self.dof, dtype=bool)   # the usual case, without array compares
         return (self._q <= self.lower) | (self._q >= self.upper)
 
     def _set_mode(self, locked: list[bool], friction: FloatArray) -> None:
@@ -254,6 +262,7 @@ class ArmPlant:
         self._locked = locked
         self._locked_joints = [index for index, flag in enumerate(locked) if flag]
         self._friction = friction
+        self._friction_list = friction.tolist()
         self._tau_net = self._tau - friction
         self._accelerate = self._kernel.accelerator(tuple(locked))
 
@@ -323,9 +332,7 @@ class ArmPlant:
         q_next, qd_next = self._rk4(a1, self._smooth)
         # no sliding joint with friction passed through rest (friction * qd < 0, the test
         # of _integrate_step) and no joint crossed a stop
-        if (self._friction * qd_next).min() < 0.0 or not all(
-                low <= value <= high for low, value, high
-                in zip(self._lower, q_next.tolist(), self._upper, strict=True)):
+        if self._passed_rest(qd_next) or not self._within_stops(q_next):
             return False
         # and friction still holds every locked joint at the block's end (their q and qd
         # = 0 are unchanged, bit for bit: qdd = 0 exactly): no breakaway, the mode holds
@@ -343,20 +350,28 @@ class ArmPlant:
         # a sliding joint whose velocity changed sign passed through rest: it stops there
         # and the next step decides whether it sticks or reverses (friction * qd < 0 only
         # where there is friction to switch sign)
-        slip = self._friction * qd_next
-        if slip.min() < 0.0:
-            stopped = slip < 0.0
+        if self._passed_rest(qd_next):
+            stopped = self._friction * qd_next < 0.0
             qd_next[stopped] = 0.0
             self._lock(stopped)
         # hard stops
-        if all(low <= value <= high for low, value, high
-               in zip(self._lower, q_next.tolist(), self._upper, strict=True)):
+        if self._within_stops(q_next):
             return None
         outside = (q_next < self.lower) | (q_next > self.upper)
         np.clip(q_next, self.lower, self.upper, out=q_next)
         qd_next[outside] = 0.0
         self._lock(outside)
         return outside
+
+    def _passed_rest(self, qd: FloatArray) -> bool:
+        """A sliding joint with friction has velocity against its friction's sense
+        (friction * qd < 0: it changed sign over the step). On Python floats: 4 joints."""
+        return any(level * rate < 0.0 for level, rate
+                   in zip(self._friction_list, qd.tolist(), strict=True))
+
+    def _within_stops(self, q: FloatArray) -> bool:
+        return all(low <= value <= high for low, value, high
+                   in zip(self._lower, q.tolist(), self._upper, strict=True))
 
     def _breaking_joint(self, q: FloatArray, qd: FloatArray, acceleration: FloatArray
                         ) -> tuple[int, float]:
