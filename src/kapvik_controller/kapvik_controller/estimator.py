@@ -195,7 +195,12 @@ class JointStateEstimator:
         # becomes the current one (no copy back).
         self._work, self._spare = _Workspace(dof), _Workspace(dof)
         self._buffers = _StepBuffers(dof)
-        self._covariance = np.zeros((dof, 3, 3))
+        # each joint's covariance flattened, then a 1: the exact step's prediction is one
+        # product with [A (x) A | vec Q] (the covariance is a (dof, 3, 3) view of it)
+        self._covariance_rows = np.zeros((dof, 10))
+        self._covariance_rows[:, 9] = 1.0
+        self._covariance_columns = self._covariance_rows[:, :, None]
+        self._covariance = self._covariance_rows[:, :9].reshape(dof, 3, 3)
         self._position_variance = self._covariance[:, 0, 0]
         self._modes = np.full(dof, JointMode.MOVING, dtype=np.int_)
         self._converged = np.zeros(dof, dtype=bool)
@@ -362,13 +367,10 @@ class JointStateEstimator:
         work, models, buffers = self._work, self._models, self._buffers
         state, covariance = work.state_rows, self._covariance
         predicted, prior, scratch = buffers.predicted, buffers.prior, buffers.scratch
-        # Predict: x = A x + B u, P = A P A' + Q.
-        np.matmul(models.transition, work.state_columns, out=buffers.predicted_columns)
-        np.multiply(models.input_rows, work.inputs, out=buffers.input_term)
-        predicted += buffers.input_term
-        np.matmul(models.covariance_transition, covariance, out=scratch)
-        np.matmul(scratch, models.transition_t, out=prior)
-        prior += models.process_noise
+        # Predict: x = [A | B] (x, u), vec P = [A (x) A | vec Q] (vec P, 1): P = A P A' + Q.
+        np.matmul(models.prediction, work.state_input_columns, out=buffers.predicted_columns)
+        np.matmul(models.covariance_prediction, self._covariance_columns,
+                  out=buffers.prior_flat_columns)
         if measured_positions is None:
             state[:] = predicted
             covariance[:] = prior
@@ -446,11 +448,11 @@ class JointStateEstimator:
             covariance_transition = by_mode.covariance_transitions[modes]
             steady = by_mode.steady_posteriors[modes]
             models = _Models(
-                transition=by_mode.transitions[modes],
-                covariance_transition=covariance_transition,
-                transition_t=covariance_transition.transpose(0, 2, 1).copy(),
-                input_rows=by_mode.inputs[modes].T.copy(),
-                process_noise=by_mode.process_noises[modes],
+                prediction=np.concatenate((by_mode.transitions[modes],
+                                           by_mode.inputs[modes][:, :, None]), axis=2),
+                covariance_prediction=np.concatenate((
+                    np.stack([np.kron(matrix, matrix) for matrix in covariance_transition]),
+                    by_mode.process_noises[modes].reshape(self.dof, 9, 1)), axis=2),
                 joint_updates=by_mode.steady_updates[modes],   # (dof, 3, 5)
                 steady=steady, tolerance=CONVERGED_RELATIVE * np.abs(steady),
                 frozen=~by_mode.converging[modes])
@@ -545,6 +547,7 @@ class _Workspace:
         self.state_rows: FloatArray = self.rows[:3]
         # (dof, 3, 1): x of each joint; (dof, 5, 1): (x, u, z) per joint
         self.state_columns: FloatArray = self.rows[:3].T[:, :, None]
+        self.state_input_columns: FloatArray = self.rows[:4].T[:, :, None]   # (x, u)
         self.columns: FloatArray = self.rows.T[:, :, None]
 
 
@@ -556,8 +559,8 @@ class _StepBuffers:
     def __init__(self, dof: int) -> None:
         self.predicted: FloatArray = np.zeros((3, dof))
         self.predicted_columns: FloatArray = self.predicted.T[:, :, None]   # (dof, 3, 1)
-        self.input_term: FloatArray = np.zeros((3, dof))
         self.prior: FloatArray = np.zeros((dof, 3, 3))
+        self.prior_flat_columns: FloatArray = self.prior.reshape(dof, 9, 1)   # a view
         self.prior_columns: FloatArray = self.prior[:, :, 0].T     # P H', (3, dof)
         self.prior_rows: FloatArray = self.prior[:, None, 0, :]    # H P, (dof, 1, 3)
         self.prior_variance: FloatArray = self.prior[:, 0, 0]      # H P H'
@@ -572,11 +575,9 @@ class _StepBuffers:
 class _Models:
     """Each joint's model for its mode, stacked (dof, ...), for one set of modes."""
 
-    transition: FloatArray               # A of the state
-    covariance_transition: FloatArray    # A of the covariance (d frozen while held)
-    transition_t: FloatArray             # its transpose, contiguous
-    input_rows: FloatArray               # B, (3, dof)
-    process_noise: FloatArray            # Q
+    prediction: FloatArray               # (dof, 3, 4) [A | B] of the state
+    covariance_prediction: FloatArray    # (dof, 9, 10) [A (x) A | vec Q], A of the
+                                         # covariance (d frozen while held)
     joint_updates: FloatArray            # (dof, 3, 5) steady updates
     steady: FloatArray                   # steady posterior covariances
     tolerance: FloatArray                # converged within this of steady
