@@ -39,12 +39,16 @@ def scenario_trajectory(robot, name):
     return InterpolatedTrajectory(LEAD, times_ns / 1e9, q, qd), np.array(route.via_points[0])
 
 
-def closed_loop(robot, name, *, seed=1, mass_scale=1.0, friction_scale=1.0):
-    """Plant at 1 kHz (perturbed), encoder, controller at 100 Hz: true errors per tick."""
+def closed_loop(robot, name, *, seed=1, mass_scale=1.0, friction_scale=1.0, smooth=True):
+    """Plant at 1 kHz (perturbed), encoder, controller at 100 Hz: true errors per tick.
+    smooth: the plant's smooth step of one control period, as the plant node runs it (an
+    event-free tick one RK4 step; events at 1 kHz; tests/test_plant.py holds it to the
+    steps of 1 ms); False: every step of 1 ms."""
     trajectory, start = scenario_trajectory(robot, name)
     plant = ArmPlant(robot, ArmDynamics(robot, mass_scale=mass_scale,
                                         friction_scale=friction_scale),
-                     initial_positions=start)
+                     initial_positions=start,
+                     smooth_step=1.0 / robot.control.rate if smooth else None)
     encoder = EncoderModel(robot.encoder_noise_stddev, seed=seed)
     controller = make_controller(robot)
     dt = 1.0 / robot.control.rate
@@ -54,9 +58,9 @@ def closed_loop(robot, name, *, seed=1, mass_scale=1.0, friction_scale=1.0):
     for tick in range(ticks):
         time = tick * dt
         truth = plant.positions
-        output = controller.step(encoder.measure(truth),
-                                 trajectory.sample(time) if time >= LEAD else None)
-        errors[tick] = trajectory.sample(time).positions - truth
+        reference = trajectory.sample(time)
+        output = controller.step(encoder.measure(truth), reference if time >= LEAD else None)
+        errors[tick] = reference.positions - truth
         torques[tick] = output.torque
         plant.set_command(output.torque)
         plant.advance(dt)
@@ -81,7 +85,9 @@ def test_closed_loop_tracks_within_the_acceptance_also_perturbed(robot, mass_sca
 
 
 def test_closed_loop_scenario_5a_nominal(robot):
-    errors, _, _, _ = closed_loop(robot, 'stowage_to_navigation', seed=3)
+    """On the plant's steps of 1 ms throughout: the joints held by friction break away (or
+    not) at the resolution of the plant's own step."""
+    errors, _, _, _ = closed_loop(robot, 'stowage_to_navigation', seed=3, smooth=False)
     settled = errors[int(SETTLE * robot.control.rate):]
     assert np.abs(settled).max() < 0.075
     assert np.sqrt((settled ** 2).mean(axis=0)).max() <= 0.0125
