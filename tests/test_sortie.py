@@ -54,6 +54,7 @@ def run_sortie(robot: RobotDescription, *, mass_scale: float, friction_scale: fl
         ticks = int(round((LEAD + plan.duration + TAIL) / dt)) + 1
         errors = []
         net, positive = meter.net_work.sum(), meter.positive_work.sum()
+        periods: list[tuple[np.ndarray, ...]] = []   # (torque, q at start, q and qd at end)
         for tick in range(ticks):
             time = tick * dt
             truth = plant.positions
@@ -62,9 +63,10 @@ def run_sortie(robot: RobotDescription, *, mass_scale: float, friction_scale: fl
             if time >= LEAD + SETTLE:
                 errors.append(reference.positions - truth)
             plant.set_command(output.torque)
-            before = plant.positions
             plant.advance(dt)
-            meter.add_period(plant.applied_torque, before, plant.positions, plant.velocities)
+            periods.append((plant.applied_torque, truth, plant.positions, plant.velocities))
+        # the leg's periods metered at once, as add_period after each tick would
+        meter.add_periods(*(np.array(rows) for rows in zip(*periods, strict=True)))
         if leg.payload_event is not None:
             plant.set_dynamics(true_dynamics(leg.payload_event == 'attach'))
         legs.append((leg.name, np.degrees(np.array(errors)),
