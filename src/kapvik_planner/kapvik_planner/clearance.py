@@ -176,8 +176,9 @@ class ClearanceChecker:
             points = start[:, None, :] + tube.fractions[None, :, None] \
                 * (end - start)[:, None, :]                    # (N, P, 3)
             # the tube's end inside the scoop's ball is the scoop's
-            in_scoop = np.linalg.norm(points - scoop_centre[:, None, :], axis=-1) \
-                < scoop_radius
+            # (the distance by einsum: np.linalg.norm's general path is several times slower)
+            offset = points - scoop_centre[:, None, :]
+            in_scoop = np.sqrt(np.einsum('npk,npk->np', offset, offset)) < scoop_radius
             ground_clearance = points[..., 2] - tube.radius - ground
             record(tube.link, GROUND, points, np.where(in_scoop, np.nan, ground_clearance))
             for name, box in self.obstacles.items():
