@@ -220,6 +220,11 @@ def test_series_of_messages_written_out_of_log_time_order_come_in_log_time_order
     assert [round(time * 1e9) for time in series.log_time] == [0, 10, 20, 20, 30]
     assert series['position'][:, 0].tolist() == [4.0, 1.0, 2.0, 3.0, 0.0]
     assert [item.message.position[0] for item in ordered] == [4.0, 1.0, 2.0, 3.0, 0.0]
+    # a dotted name reaches into nested messages
+    nested = bag_reader.read_topic_series(path, '/plant/joint_states', ['header.stamp.sec'])
+    assert nested['header.stamp.sec'].tolist() == [0.0] * 5
+    with pytest.raises(bag_reader.BagReadError, match="no field 'header.stamp.minute'"):
+        bag_reader.read_topic_series(path, '/plant/joint_states', ['header.stamp.minute'])
 
 
 def test_a_schema_other_than_the_installed_types_is_decoded_from_the_bag() -> None:

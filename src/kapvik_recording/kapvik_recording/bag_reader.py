@@ -538,7 +538,8 @@ def _stamp_seconds(message: Any) -> float | None:
 
 def read_topic_series(path: str | pathlib.Path, topic: str, fields: Sequence[str],
                       joint_names: Sequence[str] | None = None) -> TopicSeries:
-    """Numeric fields of every message of one topic (per-joint arrays or scalars)."""
+    """Numeric fields of every message of one topic (per-joint arrays or scalars; a dotted
+    name reaches into nested messages)."""
     return read_topics_series(path, {topic: fields}, joint_names)[topic]
 
 
@@ -577,9 +578,18 @@ class _SeriesCollector:
         stamp = _stamp_seconds(message)
         self.stamps.append(decoded.log_time_ns / NANOSECONDS if stamp is None else stamp)
         for name, values in self.rows.items():
-            if not hasattr(message, name):
-                raise BagReadError(f'{self.topic} ({decoded.type}) has no field {name!r}')
-            values.append(_row(getattr(message, name), message_names, self.names))
+            values.append(_row(self._field(message, name, decoded.type), message_names,
+                               self.names))
+
+    def _field(self, message: Any, name: str, type_name: str) -> Any:
+        """message.<name>, where a dotted name reaches into nested messages
+        ('wrench.force.x')."""
+        value = message
+        for part in name.split('.'):
+            if not hasattr(value, part):
+                raise BagReadError(f'{self.topic} ({type_name}) has no field {name!r}')
+            value = getattr(value, part)
+        return value
 
     def series(self, path: str | pathlib.Path) -> TopicSeries:
         if not self.log_times:

@@ -43,6 +43,8 @@ from kapvik_recording import bag_reader
 FloatArray = npt.NDArray[np.float64]
 MOVING_THRESHOLD = 1e-4       # rad of reference travel below which a joint "holds"
 DPI = 110
+# the base wrench's components, as read_topics_series names nested fields
+WRENCH_FIELDS = tuple(f'wrench.{part}.{axis}' for part in ('force', 'torque') for axis in 'xyz')
 COLORS = {'desired': '#1f77b4', 'measured': '#ff7f0e', 'true': '#2ca02c', 'limit': '#d62728'}
 
 
@@ -340,8 +342,11 @@ def plot_loads(bag_path: str | pathlib.Path, run: RunData, robot: RobotDescripti
     if '/plant/power' not in topics:
         return None
     names = robot.joint_names
-    power = bag_reader.read_topic_series(bag, '/plant/power',
-                                         ('power', 'positive_work', 'net_work'), names)
+    requests = {'/plant/power': ('power', 'positive_work', 'net_work')}
+    if '/arm/base_wrench' in topics:
+        requests['/arm/base_wrench'] = WRENCH_FIELDS
+    series = bag_reader.read_topics_series(bag, requests, names)   # one pass over the bag
+    power = series['/plant/power']
     origin = run.origin
     time = power.stamp - origin
     rows = 5 if run.true_position is not None else 4
@@ -355,17 +360,13 @@ def plot_loads(bag_path: str | pathlib.Path, run: RunData, robot: RobotDescripti
                      label=f'{name} net')
     axes[0].set_ylabel('power τ·q̇ (W)')
     axes[1].set_ylabel('work (J)')
-    if '/arm/base_wrench' in topics:
-        stamps, force, moment = [], [], []
-        for decoded in bag_reader.iter_decoded_messages(bag, ['/arm/base_wrench']):
-            message = decoded.message
-            stamps.append(message.header.stamp.sec + message.header.stamp.nanosec * 1e-9)
-            wrench = message.wrench
-            force.append((wrench.force.x, wrench.force.y, wrench.force.z))
-            moment.append((wrench.torque.x, wrench.torque.y, wrench.torque.z))
-        wrench_time = np.array(stamps) - origin
-        for axis, values, unit in ((axes[2], np.array(force), 'force (N)'),
-                                   (axes[3], np.array(moment), 'moment (N m)')):
+    if '/arm/base_wrench' in series:
+        wrench = series['/arm/base_wrench']
+        wrench_time = wrench.stamp - origin
+        force, moment = (np.column_stack([wrench[f'wrench.{part}.{axis}'] for axis in 'xyz'])
+                         for part in ('force', 'torque'))
+        for axis, values, unit in ((axes[2], force, 'force (N)'),
+                                   (axes[3], moment, 'moment (N m)')):
             for index, component in enumerate('xyz'):
                 axis.plot(wrench_time, values[:, index], color=f'C{index}', lw=0.9,
                           label=component)
