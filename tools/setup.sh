@@ -8,9 +8,10 @@
 # Each step runs only when its inputs changed (hash stamps in .venv/.kapvik/), so a second
 # run takes a second or two. Wheels are installed with uv (the version pinned in
 # requirements/build.txt, bootstrapped into the venv), pip where uv cannot be had
-# (KAPVIK_NO_UV=1 forces pip); the two rosidl builds and the editable installs, which
-# write different files of the prefix, run at the same time. `--bench` also installs requirements/bench.txt (Robotics
-# Toolbox for Python, a baseline of `make bench` only).
+# (KAPVIK_NO_UV=1 forces pip); the three rosidl builds, the editable installs and the
+# wheels' bytecode, which write different files of the prefix, run at the same time.
+# `--bench` also installs requirements/bench.txt (Robotics Toolbox for Python, a baseline of
+# `make bench` only).
 set -euo pipefail
 
 with_bench=false
@@ -113,6 +114,19 @@ build_interfaces() {  # build_interfaces PACKAGE HASH: rosidl (CMake) into the v
   echo "$2" > "$stamps/$package"
 }
 
+# Bytecode for everything installed: uv installs wheels without .pyc files, and with
+# PYTHONDONTWRITEBYTECODE set (as in CI) every process (each rosidl generator, each node)
+# would compile lark, empy, numpy, rclpy... again at its start. compileall skips what is
+# compiled already, and a .pyc of a file rewritten later is stale by its mtime and size.
+compile_bytecode() { "$venv/bin/python" -m compileall -q "$@" > /dev/null 2>&1 || true; }
+if [ "$requirements_changed" = 1 ]; then
+  # First what the rosidl generators and ament_cmake's scripts import, before the builds;
+  # the rest of the wheels as a job beside them (below).
+  log 'compiling bytecode of the rosidl generators'
+  (cd "$site" && compile_bytecode rosidl_* ament_* lark em.py catkin_pkg setuptools \
+     pkg_resources _distutils_hack packaging pyparsing numpy)
+fi
+
 # Editable installs: code changes need no reinstall; only packaging files do.
 packages=(kapvik_common kapvik_description kapvik_dynamics kapvik_encoder_sim kapvik_planner
           kapvik_controller kapvik_recording kapvik_foxglove_bridge kapvik_bringup)
@@ -155,17 +169,20 @@ if ! up_to_date packages "$packages_hash"; then
   install_packages "$packages_hash" &
   jobs_started+=($!)
 fi
+if [ "$requirements_changed" = 1 ]; then
+  compile_bytecode "$site" &
+  jobs_started+=($!)
+fi
 failed=0
 for job in "${jobs_started[@]}"; do
   wait "$job" || failed=1
 done
 [ "$failed" = 0 ] || exit 1
-# Bytecode for everything installed, once: uv installs wheels without .pyc files, and with
-# PYTHONDONTWRITEBYTECODE set (as in CI) every node process would compile numpy, scipy and
-# rclpy again at its start. compileall skips what is compiled already.
-if [ "${#jobs_started[@]}" -gt 0 ] || [ "$requirements_changed" = 1 ]; then
+# What the jobs installed and src/ (the wheels are compiled by now): one process, as
+# compileall's workers cost more than they save where nearly everything is compiled.
+if [ "${#jobs_started[@]}" -gt 0 ]; then
   log 'compiling bytecode (the venv and src/)'
-  "$venv/bin/python" -m compileall -q -j 0 "$site" "$root/src" > /dev/null || true
+  compile_bytecode "$site" "$root/src"
 fi
 if $with_bench; then
   bench_hash=$(hash_of requirements)
