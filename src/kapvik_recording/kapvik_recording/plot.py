@@ -342,7 +342,8 @@ def plot_loads(bag_path: str | pathlib.Path, run: RunData, robot: RobotDescripti
     if '/plant/power' not in topics:
         return None
     names = robot.joint_names
-    requests = {'/plant/power': ('power', 'positive_work', 'net_work')}
+    requests: dict[str, tuple[str, ...]] = {
+        '/plant/power': ('power', 'positive_work', 'net_work')}
     if '/arm/base_wrench' in topics:
         requests['/arm/base_wrench'] = WRENCH_FIELDS
     series = bag_reader.read_topics_series(bag, requests, names)   # one pass over the bag
