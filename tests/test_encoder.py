@@ -180,6 +180,20 @@ def test_node_reads_each_true_state_once_with_noise_and_its_stamp(robot, ros_con
     assert np.array_equal([r.position for r in plant.readings], expected)
 
 
+def test_node_answers_a_true_state_sent_again_with_the_same_reading(robot, ros_context):
+    """The lockstep plant sends its first tick again while unanswered: the encoder answers
+    with the reading it gave, drawing no noise, so the stream stays the run's."""
+    node, plant, executor = make_encoder(ros_context, [Parameter('seed', value=7)])
+    feed(robot, node, plant, executor, 1)
+    plant.publish(robot.joint_names, TRUE_POSITIONS.tolist(), 0)   # tick 0 again
+    assert spin_until(executor, lambda: len(plant.readings) == 2, 5.0)
+    feed(robot, node, plant, executor, 2)    # ticks 0 (a third time) and 1
+    model = EncoderModel(robot.encoder_noise_stddev, seed=7)
+    first, second = (model.measure(TRUE_POSITIONS) for _ in range(2))
+    assert [list(r.position) for r in plant.readings] == \
+        [list(first)] * 3 + [list(second)]
+
+
 def test_node_same_seed_same_stream(robot, ros_context):
     streams = []
     for seed in (2, 2, 3):

@@ -24,11 +24,12 @@ from ros_helpers import events_executor, spin_until
 class FakeRing(Node):
     """Encoder and controller stand-in: echoes the true state, answers with tau = G(q)."""
 
-    def __init__(self, robot, context, *, answer=True):
+    def __init__(self, robot, context, *, answer=True, deaf_to_first=0):
         super().__init__('fake_ring', context=context)
         self.robot = robot
         self.dynamics = ArmDynamics(robot)
         self.answer = answer
+        self.deaf_to_first = deaf_to_first   # true states not heard, as before a match
         self.last_answered_ns = 0   # stamp of the last state answered with a command
         self.states: list[JointState] = []
         self.statuses: list[PlantStatus] = []
@@ -43,6 +44,8 @@ class FakeRing(Node):
 
     def on_state(self, msg: JointState) -> None:
         self.states.append(msg)
+        if len(self.states) <= self.deaf_to_first:
+            return
         self.reading.publish(joint_state_msg(msg.name, msg.header.stamp, position=msg.position))
 
     def on_reading(self, msg: JointState) -> None:
@@ -58,11 +61,12 @@ class FakeRing(Node):
         self.command.publish(msg)
 
 
-def make_graph(robot, ros_context, mode='lockstep', answer=True, **parameters):
+def make_graph(robot, ros_context, mode='lockstep', answer=True, deaf_to_first=0,
+               **parameters):
     overrides = [Parameter('mode', value=mode)] + [
         Parameter(name, value=value) for name, value in parameters.items()]
     plant = PlantNode(context=ros_context, parameter_overrides=overrides)
-    ring = FakeRing(robot, ros_context, answer=answer)
+    ring = FakeRing(robot, ros_context, answer=answer, deaf_to_first=deaf_to_first)
     executor = events_executor(ros_context)
     executor.add_node(plant)
     executor.add_node(ring)
@@ -92,10 +96,23 @@ def test_lockstep_time_stops_without_the_controller(robot, ros_context):
     plant, ring, executor = make_graph(robot, ros_context, answer=False)
     assert spin_until(executor, lambda: len(ring.states) >= 1, 20.0)
     spin_until(executor, lambda: False, 0.5)
-    assert len(ring.states) == 1 and ring.clock == [0]   # nobody answered: time stopped
+    assert ring.clock == [0]                             # nobody answered: time stopped
+    assert {nanoseconds(state.header.stamp) for state in ring.states} == {0}
     ring.send(robot.joint_names, [0.0] * 4)              # the late answer arrives
-    assert spin_until(executor, lambda: len(ring.states) == 2, 5.0)
-    assert ring.clock[-1] == 10_000_000
+    assert spin_until(executor, lambda: nanoseconds(ring.states[-1].header.stamp)
+                      == 10_000_000 and ring.clock[-1] == 10_000_000, 5.0)
+
+
+def test_lockstep_sends_the_unanswered_first_tick_again(robot, ros_context):
+    """A ring whose links match after the first true state went out (each process
+    discovers the others on its own) gets it again, and time goes on; the first tick only:
+    a later tick answered late is not sent twice."""
+    plant, ring, executor = make_graph(robot, ros_context, deaf_to_first=1)
+    assert spin_until(executor, lambda: len(ring.clock) >= 50, 20.0)
+    stamps = [nanoseconds(state.header.stamp) for state in ring.states]
+    assert stamps[:2] == [0, 0] and len(set(stamps)) == len(stamps) - 1
+    assert ring.clock[:3] == [0, 10_000_000, 20_000_000]
+    assert plant.rejected_commands == 0
 
 
 @pytest.mark.parametrize('names, effort, problem', [

@@ -45,6 +45,9 @@ Services (lockstep only):
 Modes (parameter `mode`):
   lockstep: the plant owns /clock and advances one control period only once the
     controller's command for the current tick (same stamp as the reading) has arrived.
+    The first tick's true state goes out again every FIRST_TICK_RESEND s until answered
+    (the encoder answers it with the same reading): across processes the encoder and the
+    controller may match each other after the plant has seen both.
   realtime: a wall-clock timer advances the plant; a command watchdog brakes the arm
     (holds its position) when no valid command arrived for `command_timeout`.
 Exclusive command (parameter `exclusive_command`): while more than one node publishes
@@ -92,6 +95,10 @@ from kapvik_interfaces.msg import Payload as PayloadMsg
 from kapvik_interfaces.srv import RunSimulation, SetAttitude, SetPayload
 
 GRAPH_CHECK_PERIOD = 0.1   # s between counts of the publishers of /effort_command
+# lockstep: wall s after which the first tick's true state goes out again while unanswered.
+# Each process discovers the others on its own: the plant can see the encoder and the
+# controller before they have matched each other, and a reading sent before that is lost.
+FIRST_TICK_RESEND = 1.0
 
 
 class PlantNode(Node):
@@ -235,6 +242,8 @@ class PlantNode(Node):
         self.create_service(RunSimulation, 'plant/run', self.on_run_request)
         self.pause_ns: int | None = None    # pause after publishing this tick
         self.paused_with_command = False    # the answer to the paused tick, held
+        self.resend_due = math.inf          # wall time to send the unanswered first tick again
+        self.resent_ns: int | None = None   # the tick sent again, once answered
 
     def _start_realtime(self) -> None:
         """The wall-clock timer that advances the plant, brakes engaged."""
@@ -288,6 +297,8 @@ class PlantNode(Node):
                                       throttle_duration_sec=1.0)
             return
         if self.mode == 'lockstep' and nanoseconds(msg.header.stamp) != self.tick_ns:
+            if nanoseconds(msg.header.stamp) == self.resent_ns:
+                return   # the ring's second answer to the first tick sent twice
             # An answer to an earlier reading (or a confused publisher): not this tick's.
             self.rejected_commands += 1
             self.get_logger().warning(
@@ -297,6 +308,7 @@ class PlantNode(Node):
         self.commanded_effort = torque
         self.saturated = self.plant.set_command(torque)
         if self.mode == 'lockstep':
+            self.resend_due = math.inf
             if self.pause_ns is not None and self.tick_ns >= self.pause_ns:
                 self.paused_with_command = True   # resumed by the next /plant/run
                 return
@@ -399,12 +411,17 @@ class PlantNode(Node):
             if self.start_requested and self.graph_ready():
                 self.started = True
                 self.publish_tick()
+                self.resend_due = time.monotonic() + FIRST_TICK_RESEND
             elif waited > self.lockstep_warn_after:
                 self.get_logger().warning(
                     'lockstep: waiting for the encoder (/plant/joint_states -> /joint_states) '
                     'and the controller (/joint_states -> /effort_command) to connect',
                     throttle_duration_sec=5.0)
             return
+        if time.monotonic() >= self.resend_due:   # the first tick, unanswered (see above)
+            self.resend_due = time.monotonic() + FIRST_TICK_RESEND
+            self.resent_ns = self.tick_ns
+            self.state_publisher.publish(self.true_state(time_msg(self.tick_ns)))
         if waited > self.lockstep_warn_after and not self.paused_with_command:
             encoder_missing = self.count_publishers('joint_states') == 0
             late = ('no encoder publishes /joint_states' if encoder_missing
@@ -513,12 +530,17 @@ class PlantNode(Node):
         moment.x, moment.y, moment.z = (float(value) for value in wrench[3:])
         self.wrench_publisher.publish(message)
 
+    def true_state(self, stamp: TimeMsg) -> JointState:
+        """/plant/joint_states of the plant now, stamped."""
+        message: JointState = self.state_messages.make(
+            stamp, position=self.plant.positions, velocity=self.plant.velocities,
+            effort=self.plant.applied_torque)
+        return message
+
     def publish_state(self, stamp: TimeMsg) -> None:
         now_ns = nanoseconds(stamp)
         self.publish_imu(stamp, now_ns)
-        self.state_publisher.publish(self.state_messages.make(
-            stamp, position=self.plant.positions, velocity=self.plant.velocities,
-            effort=self.plant.applied_torque))
+        self.state_publisher.publish(self.true_state(stamp))
         if self.publish_loads and hasattr(self, 'period_torque'):
             self.publish_loads_of_period(stamp)
         # Status on every saturated step or change, else at a low rate: it is per-tick

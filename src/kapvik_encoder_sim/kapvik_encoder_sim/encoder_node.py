@@ -38,7 +38,7 @@ from kapvik_common.node_main import run_node
 from kapvik_common.parameters import declare_values
 from kapvik_common.qos import LOOP_QOS
 from kapvik_common.realtime import HEAP, IDLE_GARBAGE
-from kapvik_common.stamps import NANOSECONDS
+from kapvik_common.stamps import NANOSECONDS, nanoseconds
 from kapvik_description import load_description
 from kapvik_encoder_sim.encoder_model import EncoderModel
 from kapvik_encoder_sim.encoder_parameters import ENCODER_PARAMETERS, EncoderValues
@@ -70,6 +70,7 @@ class EncoderNode(Node):
         self.readings_published = 0
         self.dropouts = 0
         self._latest: tuple[Any, Any, Time] | None = None   # stamp, positions, received
+        self._answered: tuple[int, Any] | None = None   # lockstep: stamp (ns), its reading
 
         self.publisher = intra_process.create_publisher(self, JointState, 'joint_states', LOOP_QOS)
         self.readings = JointStateMessages(self.robot.joint_names,
@@ -95,7 +96,13 @@ class EncoderNode(Node):
         if not self.on_arrival:
             self._latest = (msg.header.stamp, positions, self.get_clock().now())
             return
-        self.publish_reading(msg.header.stamp, positions)
+        stamp_ns = nanoseconds(msg.header.stamp)
+        if self._answered is not None and self._answered[0] == stamp_ns:
+            # a true state sent again (the plant's first tick, unanswered): the same reading,
+            # no new draw, so that the noise stream stays the run's
+            self._publish(msg.header.stamp, self._answered[1])
+            return
+        self._answered = (stamp_ns, self.publish_reading(msg.header.stamp, positions))
         if self.mode == 'realtime':   # after the reading: collect only with the arm at rest
             HEAP.mark('encoder', any(velocity != 0.0 for velocity in msg.velocity))
             HEAP.collect_idle(IDLE_GARBAGE)
@@ -112,10 +119,16 @@ class EncoderNode(Node):
             return
         self.publish_reading(stamp, positions)
 
-    def publish_reading(self, stamp: Any, positions: Any) -> None:
+    def publish_reading(self, stamp: Any, positions: Any) -> Any:
+        """Measure and publish; the reading (None: a dropout)."""
         reading = self.model.measure(positions)
         if reading is None:
             self.dropouts += 1
+        self._publish(stamp, reading)
+        return reading
+
+    def _publish(self, stamp: Any, reading: Any) -> None:
+        if reading is None:
             if self.on_arrival:   # the ring goes on: "no position known"
                 self.publisher.publish(self.readings.make(stamp))
             return
