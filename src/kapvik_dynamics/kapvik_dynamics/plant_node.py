@@ -422,6 +422,8 @@ class PlantNode(Node):
             self.resend_due = time.monotonic() + FIRST_TICK_RESEND
             self.resent_ns = self.tick_ns
             self.state_publisher.publish(self.true_state(time_msg(self.tick_ns)))
+            self.get_logger().info(f'lockstep: the first tick sent again (unanswered for '
+                                   f'{FIRST_TICK_RESEND:g} s)', throttle_duration_sec=5.0)
         if waited > self.lockstep_warn_after and not self.paused_with_command:
             encoder_missing = self.count_publishers('joint_states') == 0
             late = ('no encoder publishes /joint_states' if encoder_missing
