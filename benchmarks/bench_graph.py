@@ -54,6 +54,7 @@ def _ring_node(context, name: str, listen: str, speak: str, on_tick=None):
 
 RING_PROCESS = """
 import sys, time, rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 sys.path.insert(0, {root!r})
@@ -67,6 +68,9 @@ try:
         executor.spin_once(timeout_sec=0.1)
 except (KeyboardInterrupt, ExternalShutdownException):
     pass
+except RCLError:   # a message forwarded while SIGTERM shut the context down
+    if rclpy.ok():
+        raise
 """
 
 
