@@ -120,7 +120,8 @@ def test_the_reference_bag_plots_power_energy_loads_and_payload(
     from kapvik_recording import plot
 
     bag = pathlib.Path(__file__).parent.parent / 'bags' / 'sample_return'
-    run = plot.load_run(bag, robot)
+    run = plot.load_run(bag, robot, wanted=['/plant/joint_states'])   # what the figure reads
+    assert run.reference_position is None and run.true_position is not None
     assert plot.plot_loads(bag, run, robot, tmp_path) == tmp_path / 'sample_return_loads.png'
     assert (tmp_path / 'sample_return_loads.png').stat().st_size > 20_000
     spans = plot._payload_spans(bag, run.origin)

@@ -562,6 +562,7 @@ class _SeriesCollector:
         self.log_times: list[float] = []
         self.stamps: list[float] = []
         self.rows: dict[str, list[Any]] = {name: [] for name in fields}
+        self.paths = {name: name.split('.') for name in fields}   # dotted: nested fields
         self.names: tuple[str, ...] | None = \
             tuple(joint_names) if joint_names is not None else None
         self.type_name = ''
@@ -585,7 +586,7 @@ class _SeriesCollector:
         """message.<name>, where a dotted name reaches into nested messages
         ('wrench.force.x')."""
         value = message
-        for part in name.split('.'):
+        for part in self.paths[name]:
             if not hasattr(value, part):
                 raise BagReadError(f'{self.topic} ({type_name}) has no field {name!r}')
             value = getattr(value, part)
@@ -617,8 +618,11 @@ def _row(value: Any, message_names: tuple[str, ...] | None, names: tuple[str, ..
 
 
 def _stack(values: list[Any], name: str, topic: str) -> FloatArray:
-    if all(np.ndim(value) == 0 for value in values):
+    kinds = {np.ndim(value) for value in values}
+    if kinds == {0}:
         return np.array(values, dtype=float)
+    if kinds == {1} and len({len(value) for value in values}) == 1:
+        return np.array(values, dtype=float)    # every row as wide: one copy in C
     width = max(len(value) for value in values)
     result = np.full((len(values), width), np.nan)
     for index, value in enumerate(values):

@@ -27,7 +27,7 @@ Topics read: /controller/state (reference, estimate, command) or else /planned_t
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 import math
 import pathlib
@@ -93,14 +93,17 @@ PLOTTED_FIELDS: dict[str, tuple[str, ...]] = {
 }
 
 
-def load_run(bag: str | pathlib.Path, robot: RobotDescription) -> RunData:
-    """Read the plotted topics of a bag; missing topics leave their curves None."""
+def load_run(bag: str | pathlib.Path, robot: RobotDescription,
+             wanted: Collection[str] = tuple(PLOTTED_FIELDS)) -> RunData:
+    """Read the plotted topics of a bag (those of `wanted` only: a figure that needs fewer
+    curves reads less); missing topics leave their curves None."""
     bag = pathlib.Path(bag)
     info = bag_reader.bag_info(bag)
     topics = {topic.name for topic in info.topics if topic.message_count}
     names = robot.joint_names
     read = bag_reader.read_topics_series(bag, {
-        topic: fields for topic, fields in PLOTTED_FIELDS.items() if topic in topics}, names)
+        topic: fields for topic, fields in PLOTTED_FIELDS.items()
+        if topic in topics and topic in wanted}, names)
     controller, plant, measured, status = (read.get(topic) for topic in PLOTTED_FIELDS)
 
     reference: dict[str, Curve | None] = {'position': None, 'velocity': None,
@@ -108,7 +111,7 @@ def load_run(bag: str | pathlib.Path, robot: RobotDescription) -> RunData:
     if controller is not None:
         for key in reference:
             reference[key] = Curve(controller.stamp, controller[f'reference_{key}'])
-    elif '/planned_trajectory' in topics:
+    elif '/planned_trajectory' in topics and '/controller/state' in wanted:
         pieces = [_followed(item, robot.control.rate) for item in
                   bag_reader.read_trajectories(bag) if tuple(item.joint_names) == names]
         if pieces:
