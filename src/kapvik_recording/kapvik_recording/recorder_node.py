@@ -9,9 +9,10 @@ latched /robot_description, /planned_trajectory and /planner/status already publ
 before the recorder started are recorded too).
 
 Times: logTime is the receive time on the node clock (the simulation time under
-use_sim_time); publishTime is the message's header stamp when its type starts with a
-std_msgs/Header, read from the first 8 bytes after the 4-byte CDR encapsulation header
-(int32 sec, uint32 nanosec; mcap_schema.header_stamp_ns), and the receive time otherwise.
+use_sim_time, or with `clock_from_stamps` the latest /clock it recorded); publishTime is
+the message's header stamp when its type starts with a std_msgs/Header, read from the
+first 8 bytes after the 4-byte CDR encapsulation header (int32 sec, uint32 nanosec;
+mcap_schema.header_stamp_ns), and the receive time otherwise.
 
 /tf: a tf2_msgs/TFMessage derived from every /plant/joint_states (the true state): one
 transform per joint (parent link -> child link, the MDH joint transform of
@@ -61,6 +62,7 @@ from rclpy.qos import (
     QoSProfile,
     ReliabilityPolicy,
 )
+from rclpy.time_source import CLOCK_TOPIC
 
 from kapvik_common import intra_process
 from kapvik_common.parameters import declare_values
@@ -71,8 +73,6 @@ from kapvik_recording import mcap_schema
 from kapvik_recording.bag_writer import INFINITE_DURATION_NS, BagError, BagWriter, QosProfile
 from kapvik_recording.recorder_parameters import RECORDER_PARAMETERS, RecorderValues
 from kapvik_recording.tf_cdr import TF_QOS, TF_TOPIC, TF_TYPE, TfSerializer
-
-CLOCK_TOPIC = '/clock'
 
 _HISTORY = {HistoryPolicy.SYSTEM_DEFAULT: 'system_default', HistoryPolicy.KEEP_LAST: 'keep_last',
             HistoryPolicy.KEEP_ALL: 'keep_all', HistoryPolicy.UNKNOWN: 'unknown'}
