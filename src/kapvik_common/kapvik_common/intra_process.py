@@ -34,7 +34,6 @@ import time
 from typing import Any, cast
 import weakref
 
-from builtin_interfaces.msg import Time as TimeMsg
 from rclpy.clock import ROSClock
 from rclpy.node import Node
 from rclpy.publisher import Publisher
@@ -44,7 +43,8 @@ from rclpy.subscription import Subscription
 from rclpy.time_source import CLOCK_TOPIC, TimeSource
 from rosgraph_msgs.msg import Clock
 
-from kapvik_common.cdr import NANOSECONDS, serializer_for
+from kapvik_common.cdr import serializer_for
+from kapvik_common.stamps import nanoseconds, time_msg
 
 GRAPH_REFRESH = 0.25   # s of wall time between checks for subscribers outside the bus
 ROUND = 32             # messages delivered per executor task at most
@@ -255,16 +255,14 @@ class StampClock:
         self._latest_ns = -1
 
     def follow(self, stamp: Any) -> None:
-        stamp_ns = int(stamp.sec) * NANOSECONDS + int(stamp.nanosec)
-        if stamp_ns > self._latest_ns:
-            self._latest_ns = stamp_ns
-            self._source.clock_callback(Clock(clock=stamp))
+        """The clock at a builtin_interfaces Time, if later than it is."""
+        self.follow_ns(nanoseconds(stamp))
 
     def follow_ns(self, stamp_ns: int | None) -> None:
         """follow() for a time in integer nanoseconds (None: nothing to follow)."""
         if stamp_ns is not None and stamp_ns > self._latest_ns:
-            sec, nanosec = divmod(stamp_ns, NANOSECONDS)
-            self.follow(TimeMsg(sec=sec, nanosec=nanosec))
+            self._latest_ns = stamp_ns
+            self._source.clock_callback(Clock(clock=time_msg(stamp_ns)))
 
 
 def destroy_subscription(node: Node, subscription: Subscription,
