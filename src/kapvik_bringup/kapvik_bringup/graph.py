@@ -191,13 +191,14 @@ OWN_CLOCK_ROLES = ('plant', 'description', 'encoder')
 # Lockstep nodes whose clock, in a process of their own, follows the loop messages they take
 # (no /clock of their own between processes; in this process the bus sets it): the
 # controller and the planner read /joint_states every tick, the recorder records /clock
-# (unless a lean bag leaves it out).
+# (unless its parameters leave /clock out, as a lean bag's do).
 STAMP_CLOCK_ROLES = ('controller', 'planner', 'recorder')
 
 
 def _stamp_clock(role: str, options: GraphOptions) -> bool:
-    return (options.lockstep and role in STAMP_CLOCK_ROLES and options.in_own_process(role)
-            and not (role == 'recorder' and options.lean_bag))
+    if not (options.lockstep and role in STAMP_CLOCK_ROLES and options.in_own_process(role)):
+        return False
+    return role != 'recorder' or '/clock' not in _recorder(options).get('exclude', ())
 
 
 def node_parameters(role: str, options: GraphOptions) -> dict[str, Any]:
