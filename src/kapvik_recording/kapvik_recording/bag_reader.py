@@ -618,11 +618,8 @@ def _row(value: Any, message_names: tuple[str, ...] | None, names: tuple[str, ..
 
 
 def _stack(values: list[Any], name: str, topic: str) -> FloatArray:
-    kinds = {np.ndim(value) for value in values}
-    if kinds == {0}:
+    if all(np.ndim(value) == 0 for value in values):
         return np.array(values, dtype=float)
-    if kinds == {1} and len({len(value) for value in values}) == 1:
-        return np.array(values, dtype=float)    # every row as wide: one copy in C
     width = max(len(value) for value in values)
     result = np.full((len(values), width), np.nan)
     for index, value in enumerate(values):
