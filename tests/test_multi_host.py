@@ -192,12 +192,15 @@ def test_graph_across_two_hosts_moves_records_and_brakes_when_cut(tmp_path):
     for topic in ('/effort_command', '/joint_states', '/plant/joint_states',
                   '/planned_trajectory', '/controller/state'):
         assert counts.get(topic, 0) > 0, f'{topic} not recorded on host B: {counts}'
-    # the command answers the readings that crossed the link, stamp for stamp
-    commands = [message.message.header.stamp for message in
-                bag_reader.iter_decoded_messages(bag, ['/effort_command'])]
-    readings = {(stamp.sec, stamp.nanosec) for stamp in
-                (message.message.header.stamp for message in
-                 bag_reader.iter_decoded_messages(bag, ['/joint_states']))}
-    answered = collections.Counter((stamp.sec, stamp.nanosec) in readings
-                                   for stamp in commands)
-    assert answered[True] > 0.9 * len(commands), answered
+    # the command answers the readings that crossed the link, stamp for stamp, from the
+    # first reading the recorder has: it joined the running loop, and matches the readings
+    # from host A (discovery across the link) seconds after the commands of its own host
+    def stamps(topic: str) -> list[tuple[int, int]]:
+        return [(message.message.header.stamp.sec, message.message.header.stamp.nanosec)
+                for message in bag_reader.iter_decoded_messages(bag, [topic])]
+
+    readings = stamps('/joint_states')
+    commands = [stamp for stamp in stamps('/effort_command') if stamp >= readings[0]]
+    recorded = set(readings)
+    answered = collections.Counter(stamp in recorded for stamp in commands)
+    assert answered[True] > 0.9 * len(commands) > 100, answered
