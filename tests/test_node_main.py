@@ -33,8 +33,9 @@ class Probe(Node):
             interrupted()
         super().__init__('node_main_probe')
         if point == 'wall_clock_loop':   # runs on the SingleThreadedExecutor, then stops
-            self.wall_clock_loop = True
             self.create_timer(0.05, self.stop_after_a_tick)
+        # the nodes that run on the SingleThreadedExecutor
+        self.wall_clock_loop = point in ('wall_clock_loop', 'single_threaded_executor_shut_down')
 
     def stop_after_a_tick(self):
         print('spun by', type(self.executor).__mro__[1].__name__)
@@ -58,7 +59,7 @@ if point == 'events_executor_shut_down':
 if point == 'single_threaded_executor_shut_down':
     rclpy.executors.Executor.__init__ = made_on_a_shut_down_context(
         rclpy.executors.Executor.__init__)
-code = run_node(Probe, [], waits_on_tasks=point.startswith('single_threaded'))
+code = run_node(Probe, [])
 print('exit', code, 'destroyed', bool(destroyed))
 sys.exit(code)
 """
@@ -66,8 +67,7 @@ sys.exit(code)
 
 @pytest.mark.parametrize(('point', 'destroyed'), [
     ('constructor', False), ('executor', True), ('events_executor_shut_down', True),
-    # made before the node, so that it stands once the node says it is up
-    ('single_threaded_executor_shut_down', False)])
+    ('single_threaded_executor_shut_down', True)])
 def test_a_sigint_during_start_up_exits_cleanly(point: str, destroyed: bool) -> None:
     result = subprocess.run([sys.executable, '-c', PROBE, point], capture_output=True,
                             text=True, timeout=60)

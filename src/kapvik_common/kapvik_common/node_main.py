@@ -15,16 +15,13 @@ callbacks then (the first spin step after the node is up) is left holding some i
 removes, and aborts the process at exit ("Destroying callback manager with callbacks
 remaining": its entity update fails half-way on the shut-down context).
 
-Two kinds of node spin on the SingleThreadedExecutor instead:
-- a node that keeps coroutines waiting (an action server's execute callback awaiting the
-  end of a motion): the EventsExecutor of this rclpy resumes a waiting task again at once,
-  so it spins at 100 % CPU for as long as the task waits (rclpy issue #1405), taking a
-  core from the rest of the graph;
-- a node whose loop runs on a wall timer (`wall_clock_loop`: the realtime plant, the
-  loop's only clock): the SingleThreadedExecutor waits on the timer itself, where the
-  EventsExecutor hands each timer event from its timer thread to the spinning one, which
-  adds jitter to every period. The subscription-driven encoder and controller answer
-  faster on the EventsExecutor.
+A node whose loop runs on a wall timer (`wall_clock_loop`: the realtime plant, the loop's
+only clock) spins on the SingleThreadedExecutor instead: it waits on the timer itself, where
+the EventsExecutor hands each timer event from its timer thread to the spinning one, which
+adds jitter to every period. The subscription-driven encoder and controller answer faster
+on the EventsExecutor. No node keeps a coroutine waiting, which this EventsExecutor would
+resume again at once, a core busy for as long as it waits (rclpy issue #1405): their action
+servers are kapvik_planner.action_server's.
 """
 
 from __future__ import annotations
@@ -82,11 +79,8 @@ def start_realtime(node: Any) -> None:
     HEAP.start()
 
 
-def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None, *,
-             waits_on_tasks: bool = False) -> int:
+def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None) -> int:
     """Run one node until SIGINT or an external shutdown; the process exit code.
-
-    waits_on_tasks: the node keeps coroutines waiting (see the module docstring).
 
     A SIGINT may come at any point of start-up: before rclpy.init, while the node is made
     (the node is made in full, then ended), while it spins. A shutdown of the context by
@@ -105,20 +99,15 @@ def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None,
     if stop.is_set():
         rclpy.try_shutdown()
         return 0
-    # The SingleThreadedExecutor is made before the node, so that it stands by the time the
-    # node logs that it is up (when a caller may send SIGINT). The EventsExecutor is made
-    # after it: made before the node, it crashed the process at exit.
+    # The executor is made after the node: an EventsExecutor made before it crashed the
+    # process at exit.
     executor: Any = None
     try:
-        if waits_on_tasks:
-            executor = _single_threaded_executor()
         node = node_factory()
     except (KeyboardInterrupt, ExternalShutdownException):   # stopped while starting up
-        _shutdown(executor)
         rclpy.try_shutdown()
         return 0
     except (ValueError, RuntimeError, KeyError, OSError) as error:  # a bad parameter or file
-        _shutdown(executor)
         if not rclpy.ok():   # the context was shut down under it: a stop
             rclpy.try_shutdown()
             return 0
@@ -126,11 +115,10 @@ def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None,
         rclpy.try_shutdown()
         return 1
     try:
-        if executor is None:
-            if not rclpy.ok():
-                raise ExternalShutdownException()
-            executor = _single_threaded_executor() if getattr(node, 'wall_clock_loop', False) \
-                else EventsExecutor()
+        if not rclpy.ok():
+            raise ExternalShutdownException()
+        executor = _single_threaded_executor() if getattr(node, 'wall_clock_loop', False) \
+            else EventsExecutor()
         start_realtime(node)
         spin_nodes(executor, [node], until=stop.is_set)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -153,7 +141,3 @@ def _single_threaded_executor() -> Any:
 
     return StartUpSafeExecutor()
 
-
-def _shutdown(executor: Any) -> None:
-    if executor is not None:
-        executor.shutdown()

@@ -50,7 +50,6 @@ from kapvik_controller.controller_parameters import (
     ControllerValues,
     default_tolerances,
 )
-from kapvik_controller.goal_server import DeferredActionServer
 from kapvik_controller.reference import Reference, hold
 from kapvik_controller.trajectory_follower import (
     FOLLOW_JOINT_TRAJECTORY,
@@ -71,6 +70,7 @@ from kapvik_controller.trajectory_validation import (
 )
 from kapvik_description.model import RobotDescription
 from kapvik_interfaces.msg import ControllerReference
+from kapvik_planner.action_server import DeferredActionServer
 
 FloatArray = npt.NDArray[np.float64]
 

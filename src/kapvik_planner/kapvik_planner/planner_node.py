@@ -93,7 +93,7 @@ from kapvik_interfaces import action, srv
 from kapvik_interfaces.msg import ControllerReference, PlannerStatus
 from kapvik_interfaces.msg import NamedConfiguration as NamedConfigurationMsg
 from kapvik_interfaces.msg import Payload as PayloadMsg
-from kapvik_planner.action_server import CancellableActionServer
+from kapvik_planner.action_server import CoroutineActionServer, until
 from kapvik_planner.clearance import ClearanceChecker
 from kapvik_planner.goals import OutOfReach
 from kapvik_planner.mission_sequencer import MissionSequencer, check_mission_start
@@ -240,12 +240,11 @@ class PlannerNode(Node):
             self.create_service(service_type, names[kind],
                                 functools.partial(self._on_move_request, kind),
                                 qos_profile=SERVICE_QOS)
-            # a partial of the coroutine method: rclpy awaits what iscoroutinefunction says
-            self._servers.append(CancellableActionServer(
+            self._servers.append(CoroutineActionServer(
                 self, action_type, names[kind],
                 functools.partial(self._execute_goal, kind, action_type),
                 cancel_callback=self._on_cancel))
-        self._servers.append(CancellableActionServer(
+        self._servers.append(CoroutineActionServer(
             self, action.RunMission, 'run_mission', self._execute_mission,
             cancel_callback=self._on_cancel))
         self.create_service(srv.RunMission, 'run_mission', self._on_mission_request,
@@ -508,7 +507,7 @@ class PlannerNode(Node):
         motion.goal_handle = goal_handle
         if goal_handle.is_cancel_requested:   # cancelled before its motion existed
             self._stop(motion)
-        outcome: Outcome = await motion.finished
+        outcome: Outcome = await until(motion.finished)
         if goal_handle.is_cancel_requested:
             goal_handle.canceled()
         elif outcome.success:
@@ -642,7 +641,7 @@ class PlannerNode(Node):
             if goal_handle.is_cancel_requested:
                 self._stop(motion)
             leg_start = self.get_clock().now()
-            outcome: Outcome = await motion.finished
+            outcome: Outcome = await until(motion.finished)
             ending = run.leg_ended(
                 success=outcome.success, message=outcome.message, error=outcome.error,
                 duration=(self.get_clock().now() - leg_start).nanoseconds * 1e-9,
@@ -694,8 +693,8 @@ class PlannerNode(Node):
             payload.inertia_diagonal = list(carried.inertia_diagonal)
         if not self._payload_client.service_is_ready():
             return 'no /plant/set_payload service'
-        response = await self._payload_client.call_async(
-            srv.SetPayload.Request(payload=payload))
+        response = await until(self._payload_client.call_async(
+            srv.SetPayload.Request(payload=payload)))
         if response is None or not response.success:
             return 'no answer' if response is None else response.message
         self.get_logger().info(f'payload {event}: {response.message}')
@@ -707,7 +706,7 @@ class PlannerNode(Node):
             return True
         waiter = Waiter(condition=condition, deadline=self.get_clock().now() + _seconds(timeout))
         self._waiters.append(waiter)
-        return bool(await waiter.done)
+        return bool(await until(waiter.done))
 
     # -- monitoring ------------------------------------------------------------------------
     def _monitor(self) -> None:
@@ -829,7 +828,7 @@ def _duration_message(seconds: float) -> DurationMsg:
 
 def main(args: list[str] | None = None) -> int:
     # its action goals wait for the end of a motion (see node_main)
-    return run_node(PlannerNode, args, waits_on_tasks=True)
+    return run_node(PlannerNode, args)
 
 
 if __name__ == '__main__':
