@@ -132,27 +132,21 @@ def test_tracking_holds_with_the_plant_perturbed(robot, scale):
     check_tracking(result, robot)
 
 
-def test_lockstep_runs_are_reproducible(runs, robot, tmp_path, monkeypatch):
-    """A report scenario run again with the seed of the module's run gives its bag bit for
-    bit; another seed gives other readings from the first tick on, so a short motion shows
-    that (the nudge of a description written for the test)."""
-    def record(robot, scenario, seed, bag):
-        run_scenario(robot, robot.scenario(scenario), SimOptions(seed=seed, bag=bag))
-        return series_of(robot, bag)
-
-    def series_of(robot, bag):
+def test_lockstep_runs_are_reproducible(robot, tmp_path, monkeypatch):
+    """A run again with the same seed gives its bag bit for bit; another seed gives other
+    readings from the first tick on. A short motion shows both (the nudge of a description
+    written for the test): the report scenarios' runs are held to their reference bags."""
+    def record(robot, seed, bag):
+        run_scenario(robot, robot.scenario(NUDGE_SCENARIO), SimOptions(seed=seed, bag=bag))
         series = read_topic_series(bag, '/plant/joint_states', ['position', 'effort'],
                                    robot.joint_names)
         return series.stamp, series['position'], series['effort']
 
-    name = 'sample_retrieval_to_sample_transfer'
-    first = series_of(robot, runs[name].bag)
-    again = record(robot, name, 1, tmp_path / 'again')
-    for left, right in zip(first, again, strict=True):
-        np.testing.assert_array_equal(left, right)
     nudge = nudged(tmp_path, monkeypatch)
-    seven, eight = (record(nudge, NUDGE_SCENARIO, seed, tmp_path / f'seed{seed}')
-                    for seed in (7, 8))
+    seven, again, eight = (record(nudge, seed, tmp_path / f'run{index}')
+                           for index, seed in enumerate((7, 7, 8)))
+    for left, right in zip(seven, again, strict=True):
+        np.testing.assert_array_equal(left, right)
     count = min(len(seven[0]), len(eight[0]))
     np.testing.assert_array_equal(seven[0][:count], eight[0][:count])   # the same ticks
     assert not np.array_equal(seven[1][:count], eight[1][:count])       # other readings

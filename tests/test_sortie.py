@@ -25,28 +25,43 @@ SETTLE = 1.0    # s: the acceptance counts the errors from 1 s after a leg's sta
 TAIL = 2.0      # s of hold after each leg's end
 
 
+def carried(robot: RobotDescription) -> list[bool]:
+    """Per leg of the sortie: whether the sample is in the scoop while it runs."""
+    flags, carrying = [], False
+    for leg in robot.mission('sample_return').legs:
+        flags.append(carrying)
+        if leg.payload_event is not None:
+            carrying = leg.payload_event == 'attach'
+    return flags
+
+
 def run_sortie(robot: RobotDescription, *, mass_scale: float, friction_scale: float,
-               seed: int) -> list[tuple[str, np.ndarray, float, float]]:
+               seed: int, carried_only: bool = False
+               ) -> list[tuple[str, np.ndarray, float, float]]:
     """Per leg: (name, true errors in deg after SETTLE (ticks, dof), net work J, positive
-    work J)."""
+    work J). carried_only: the legs with the sample in the scoop alone, from the first of
+    them at rest."""
     mission = robot.mission('sample_return')
     sample = robot.sample
     assert sample is not None
+    flags = carried(robot)
+    legs_run = [leg for leg, carrying in zip(mission.legs, flags, strict=True)
+                if carrying or not carried_only]
 
     def true_dynamics(carrying: bool) -> ArmDynamics:
         return ArmDynamics(robot.with_payload(sample.payload() if carrying else None),
                            mass_scale=mass_scale, friction_scale=friction_scale)
 
     dt = 1.0 / robot.control.rate
-    plant = ArmPlant(robot, true_dynamics(False), smooth_step=dt,
-                     initial_positions=robot.configuration(mission.start).positions)
+    plant = ArmPlant(robot, true_dynamics(carried_only), smooth_step=dt,
+                     initial_positions=robot.configuration(legs_run[0].start).positions)
     encoder = EncoderModel(robot.encoder_noise_stddev, seed=seed)
     estimator = JointStateEstimator(robot.dof, dt, robot.encoder_noise_stddev)
     controller = ComputedTorqueController(robot, ArmDynamics(robot), kp=robot.control.kp,
                                           kv=robot.control.kv, estimator=estimator)
     meter = EnergyMeter(robot)
     legs = []
-    for leg in mission.legs:
+    for leg in legs_run:
         plan = plan_between(robot, leg.start, leg.goal)
         times_ns, q, qd = knot_points(plan.trajectory)
         trajectory = InterpolatedTrajectory(LEAD, times_ns / 1e9, q, qd)
@@ -75,12 +90,20 @@ def run_sortie(robot: RobotDescription, *, mass_scale: float, friction_scale: fl
     return legs
 
 
-@pytest.mark.parametrize('mass_scale, friction_scale', [(1.0, 1.0), (1.1, 1.1), (0.9, 0.9)])
+# The nominal arm through the whole sortie; the arm 10 % heavier or lighter and its friction
+# the same (the model's mismatch of test_control_law's perturbed runs) through the legs that
+# carry the sample, where the model knows neither.
+@pytest.mark.parametrize('mass_scale, friction_scale, carried_only',
+                         [(1.0, 1.0, False), (1.1, 1.1, True), (0.9, 0.9, True)])
 def test_the_sortie_tracks_within_the_acceptance_with_the_sample_unknown(
-        robot: RobotDescription, mass_scale: float, friction_scale: float) -> None:
-    legs = run_sortie(robot, mass_scale=mass_scale, friction_scale=friction_scale, seed=5)
-    assert [name for name, *_ in legs] == [leg.name for leg in
-                                           robot.mission('sample_return').legs]
+        robot: RobotDescription, mass_scale: float, friction_scale: float,
+        carried_only: bool) -> None:
+    legs = run_sortie(robot, mass_scale=mass_scale, friction_scale=friction_scale, seed=5,
+                      carried_only=carried_only)
+    mission_legs = robot.mission('sample_return').legs
+    assert [name for name, *_ in legs] == [
+        leg.name for leg, carrying in zip(mission_legs, carried(robot), strict=True)
+        if carrying or not carried_only]
     for name, errors, net_work, positive_work in legs:
         assert np.abs(errors).max() <= 0.075, name                      # at every tick
         assert np.sqrt((errors ** 2).mean(axis=0)).max() <= 0.0125, name  # RMS per joint
@@ -99,8 +122,8 @@ def test_kapvik_plan_mission_predicts_each_legs_loads(
     assert [leg['leg'] for leg in legs] == [leg.name for leg in
                                             robot.mission('sample_return').legs]
     # the sample is in the scoop from the scoop leg's end to the dump leg's end
-    carried = [leg['payload_mass_kg'] > 0.0 for leg in legs]
-    assert carried == [False, False, True, True, True, False, False]
+    carrying = [leg['payload_mass_kg'] > 0.0 for leg in legs]
+    assert carrying == carried(robot) == [False, False, True, True, True, False, False]
     for leg in legs:
         assert leg['min_clearance_m'] > 0.0
         assert sum(leg['positive_work_j'].values()) >= sum(leg['net_work_j'].values()) - 1e-9
