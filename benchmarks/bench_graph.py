@@ -197,8 +197,7 @@ def graph_run(*, processes: bool, record: bool, intra_process: bool = True) -> G
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     result = subprocess.run([sys.executable, '-c', GRAPH_PROCESS.format(
         root=root, processes=processes, record=record, intra_process=intra_process)],
-        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-        text=True, timeout=900, check=False)
+        stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=900, check=False)
     lines = result.stdout.splitlines()
     if result.returncode != 0 or not lines:
         raise RuntimeError(f'benchmark run failed (exit {result.returncode}):\n'
