@@ -312,6 +312,10 @@ def test_flushed_chunks_survive_a_crash(tmp_path: pathlib.Path) -> None:
     info = bag_reader.bag_info(crashed)
     assert not info.complete and info.message_count == 300 and info.chunk_count > 5
     assert len(list(bag_reader.iter_raw_messages(crashed))) == 300
+    # a window of log time, with the summary's chunk index and without one
+    for bag in (path, crashed):
+        window = bag_reader.iter_decoded_messages(bag, ['/chatter'], window_ns=(1_100, 1_200))
+        assert [decoded.log_time_ns for decoded in window] == list(range(1_100, 1_200)), bag
 
 
 # -- tools/mcap_check: the mcap doctor stand-in -------------------------------------------------

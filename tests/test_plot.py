@@ -57,6 +57,23 @@ def test_run_data_from_the_bag(tmp_path: pathlib.Path, robot: Any) -> None:
     assert np.max(run.true_effort.values[:, 2]) == pytest.approx(robot.torque_limits[2])
 
 
+def test_a_window_reads_that_span_of_the_run_on_its_time_axis(tmp_path: pathlib.Path,
+                                                              robot: Any) -> None:
+    bag = tmp_path / 'run'
+    write_synthetic_bag(bag, robot, ticks=60)
+    whole = plot.load_run(bag, robot)
+    part = plot.load_run(bag, robot, window=(0.2, 0.4))
+    assert part.origin == whole.origin and part.window == (0.2, 0.4)
+    for name in ('reference_position', 'true_position', 'measured_position', 'saturated'):
+        every, within = getattr(whole, name), getattr(part, name)
+        rows = (every.time >= 0.2 - 1e-9) & (every.time <= 0.4 + 1e-9)
+        assert rows.sum() == 21, name
+        np.testing.assert_array_equal(within.time, every.time[rows])
+        np.testing.assert_array_equal(within.values, every.values[rows])
+    assert plot.load_run(bag, robot, window=(0.3, math.inf)).true_position.time[0] == \
+        pytest.approx(0.3)
+
+
 def test_reference_from_the_planned_trajectory(tmp_path: pathlib.Path, robot: Any) -> None:
     """Without /controller/state the desired curves come from /planned_trajectory, followed
     at the control rate as the controller follows it: two knots with positions and
@@ -113,6 +130,16 @@ def test_cli_bag_info_and_plot_of_a_folder_of_bags(tmp_path: pathlib.Path, robot
     printed = capsys.readouterr().out.split()
     assert len(printed) == 8 and all(pathlib.Path(path).is_file() for path in printed)
     assert {pathlib.Path(path).name.split('_')[0] for path in printed} == {'first', 'second'}
+
+    window = ['--from', '0.05', '--to', '0.15']
+    assert cli.main(['plot', str(bags / 'second'), '--out', str(tmp_path / 'part'),
+                     *window]) == 0
+    assert len(capsys.readouterr().out.split()) == 4
+    for flags, message in ((['--from', '0.2', '--to', '0.1'], '--from must be less than --to'),
+                           (['--from', '5'], 'nothing to plot between 5 s and inf s')):
+        assert cli.main(['plot', str(bags / 'second'), '--out', str(tmp_path / 'none'),
+                         *flags]) == 2
+        assert message in capsys.readouterr().err
 
 
 def test_cli_errors_are_one_line(tmp_path: pathlib.Path, robot: Any,

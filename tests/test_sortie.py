@@ -138,16 +138,23 @@ def test_kapvik_plan_mission_predicts_each_legs_loads(
 
 def test_the_reference_bag_plots_power_energy_loads_and_payload(
         robot: RobotDescription, tmp_path: pathlib.Path) -> None:
-    """The loads figure of the recorded sortie (the other figures of plot_bag, the same for
-    any bag, are test_plot's), and the payload in the scoop where the mission puts it."""
+    """The loads figure of the recorded sortie while it carries the sample (a window of the
+    run: the other figures of plot_bag, the same for any bag, are test_plot's), and the
+    payload in the scoop where the mission puts it."""
     from kapvik_recording import plot
 
     bag = pathlib.Path(__file__).parent.parent / 'bags' / 'sample_return'
-    run = plot.load_run(bag, robot, wanted=['/plant/joint_states'])   # what the figure reads
+    wanted = ['/plant/joint_states']    # what the figure reads besides the loads
+    origin = plot.load_run(bag, robot, wanted, window=(0.0, 1.0)).origin   # the run's t = 0
+    spans = plot._payload_spans(bag, origin)
+    window = (spans[0][0] - 10.0, spans[0][1] + 10.0)
+    run = plot.load_run(bag, robot, wanted, window=window)
     assert run.reference_position is None and run.true_position is not None
+    assert run.origin == origin
+    assert window[0] <= run.true_position.time[0] < window[0] + 0.02   # 100 Hz
+    assert window[1] - 0.02 < run.true_position.time[-1] <= window[1]
     assert plot.plot_loads(bag, run, robot, tmp_path) == tmp_path / 'sample_return_loads.png'
     assert (tmp_path / 'sample_return_loads.png').stat().st_size > 20_000
-    spans = plot._payload_spans(bag, run.origin)
     # in the scoop from the scoop leg's end to the dump leg's end: legs 3 to 5
     assert len(spans) == 1
     carried = spans[0][1] - spans[0][0]

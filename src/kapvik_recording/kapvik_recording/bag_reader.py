@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import array
 from collections.abc import Container, Iterable, Iterator, Mapping, Sequence
+import dataclasses
 from dataclasses import dataclass, field
 import functools
 import heapq
@@ -180,17 +181,20 @@ def _scan(stream: IO[bytes]) -> _FileScan:
     return scan
 
 
-def _file_messages(path: pathlib.Path, topics: Sequence[str] | None, ordered: bool = True
+def _file_messages(path: pathlib.Path, topics: Sequence[str] | None, ordered: bool = True,
+                   window_ns: tuple[int, int] | None = None
                    ) -> Iterator[tuple[Schema | None, Channel, Message]]:
     """(schema, channel, message) of one file in log time order; not ordered: in the order
     of the file (the order of writing; a caller that sorts itself skips the reader's heap
-    of every message, a third of its reading time)."""
+    of every message, a third of its reading time). window_ns: [start, end) of log time
+    only (with a summary, the chunks outside it are not read)."""
+    start, end = window_ns if window_ns is not None else (None, None)
     with open(path, 'rb') as stream:
         summary = _summary(stream)
         if summary is not None:
             stream.seek(0)
-            yield from SeekingReader(stream).iter_messages(topics=topics,
-                                                           log_time_order=ordered)
+            yield from SeekingReader(stream).iter_messages(
+                topics=topics, log_time_order=ordered, starting_at=start, ending_before=end)
             return
         # No summary: read what is there; sort, as log time order is what callers expect.
         schemas: dict[int, Schema] = {}
@@ -205,7 +209,8 @@ def _file_messages(path: pathlib.Path, topics: Sequence[str] | None, ordered: bo
                 channel = channels.get(record.channel_id)
                 if channel is None:
                     raise BagReadError(f'{path}: message on unknown channel {record.channel_id}')
-                if topics is None or channel.topic in topics:
+                if (topics is None or channel.topic in topics) and (
+                        window_ns is None or window_ns[0] <= record.log_time < window_ns[1]):
                     found.append((schemas.get(channel.schema_id), channel, record))
         found.sort(key=lambda item: item[2].log_time)
         yield from found
@@ -435,13 +440,15 @@ class DecodedMessage:
 
 
 def iter_decoded_messages(path: str | pathlib.Path, topics: Sequence[str] | None = None,
-                          native: bool = False, ordered: bool = True
+                          native: bool = False, ordered: bool = True,
+                          window_ns: tuple[int, int] | None = None
                           ) -> Iterator[DecodedMessage]:
     """iter_raw_messages(), decoded with the schemas stored in the bag. native: as rclpy's
     message objects where the installed type has the bag's definition (its float sequences
-    then come as array('d')). Not ordered: file by file, each in the order of writing."""
+    then come as array('d')). Not ordered: file by file, each in the order of writing.
+    window_ns: the messages logged in [start, end) ns only."""
     selected = list(topics) if topics else None
-    files = [_decoded_file_messages(file_path, selected, native, ordered)
+    files = [_decoded_file_messages(file_path, selected, native, ordered, window_ns)
              for file_path in mcap_files(path)]
     if not ordered:
         yield from itertools.chain.from_iterable(files)
@@ -476,14 +483,15 @@ def _native_decoder(channel: Channel, schema: Schema | None) -> Any:
 
 
 def _decoded_file_messages(path: pathlib.Path, topics: Sequence[str] | None,
-                           native: bool = False, ordered: bool = True
+                           native: bool = False, ordered: bool = True,
+                           window_ns: tuple[int, int] | None = None
                            ) -> Iterator[DecodedMessage]:
     # imported here: a slow import that `bag info` and replay, which never decode, skip
     from mcap_ros2.decoder import DecoderFactory
 
     factory = DecoderFactory()   # one per file: it keys its decoders by schema id
     natives: dict[int, Any] = {}
-    for schema, channel, message in _file_messages(path, topics, ordered):
+    for schema, channel, message in _file_messages(path, topics, ordered, window_ns):
         if native and channel.id not in natives:
             natives[channel.id] = _native_decoder(channel, schema)
         decoder = natives.get(channel.id) or factory.decoder_for(channel.message_encoding,
@@ -524,6 +532,13 @@ class TopicSeries:
     def __len__(self) -> int:
         return len(self.log_time)
 
+    def stamped_within(self, start: float, end: float) -> TopicSeries:
+        """The rows stamped in [start, end] s."""
+        rows = (self.stamp >= start) & (self.stamp <= end)
+        return dataclasses.replace(self, log_time=self.log_time[rows], stamp=self.stamp[rows],
+                                   fields={name: values[rows]
+                                           for name, values in self.fields.items()})
+
 
 _JOINT_NAME_FIELDS = ('name', 'joint_names')
 
@@ -536,6 +551,16 @@ def _stamp_seconds(message: Any) -> float | None:
     return stamp.sec + stamp.nanosec / NANOSECONDS
 
 
+def first_stamp(path: str | pathlib.Path, topic: str) -> float | None:
+    """s: the header stamp of the topic's first message (its log time for types without a
+    header); None without messages. Reads the chunks up to that message only."""
+    decoded = next(iter_decoded_messages(path, [topic], native=True), None)
+    if decoded is None:
+        return None
+    stamp = _stamp_seconds(decoded.message)
+    return decoded.log_time_ns / NANOSECONDS if stamp is None else stamp
+
+
 def read_topic_series(path: str | pathlib.Path, topic: str, fields: Sequence[str],
                       joint_names: Sequence[str] | None = None) -> TopicSeries:
     """Numeric fields of every message of one topic (per-joint arrays or scalars; a dotted
@@ -544,13 +569,18 @@ def read_topic_series(path: str | pathlib.Path, topic: str, fields: Sequence[str
 
 
 def read_topics_series(path: str | pathlib.Path, requests: Mapping[str, Sequence[str]],
-                       joint_names: Sequence[str] | None = None) -> dict[str, TopicSeries]:
-    """read_topic_series() of several topics (topic: its fields) in one pass over the bag."""
+                       joint_names: Sequence[str] | None = None,
+                       window_ns: tuple[int, int] | None = None) -> dict[str, TopicSeries]:
+    """read_topic_series() of several topics (topic: its fields) in one pass over the bag
+    (window_ns: over the messages logged in [start, end) ns only, where a topic without
+    one is left out)."""
     collectors = {topic: _SeriesCollector(topic, fields, joint_names)
                   for topic, fields in requests.items()}
-    for decoded in iter_decoded_messages(path, list(requests), native=True, ordered=False):
+    for decoded in iter_decoded_messages(path, list(requests), native=True, ordered=False,
+                                         window_ns=window_ns):
         collectors[decoded.topic].add(decoded)   # each topic sorted by log time at the end
-    return {topic: collector.series(path) for topic, collector in collectors.items()}
+    return {topic: collector.series(path) for topic, collector in collectors.items()
+            if window_ns is None or collector.log_times}
 
 
 class _SeriesCollector:

@@ -22,12 +22,14 @@ Figures of one bag named <bag>:
 
 Topics read: /controller/state (reference, estimate, command) or else /planned_trajectory
 (reference only), /plant/joint_states (true), /joint_states (measured), /plant/status
-(saturation), /plant/power, /arm/base_wrench, /plant/payload (loads).
+(saturation), /plant/power, /arm/base_wrench, /plant/payload (loads). A window (start, end)
+s on the figures' time axis plots that part of the run alone, read from the bag's chunks in
+it (the time axis still counts from the whole run's first control tick).
 """
 
 from __future__ import annotations
 
-from collections.abc import Collection, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 import math
 import pathlib
@@ -46,6 +48,13 @@ DPI = 110
 # the base wrench's components, as read_topics_series names nested fields
 WRENCH_FIELDS = tuple(f'wrench.{part}.{axis}' for part in ('force', 'torque') for axis in 'xyz')
 COLORS = {'desired': '#1f77b4', 'measured': '#ff7f0e', 'true': '#2ca02c', 'limit': '#d62728'}
+
+
+# (start, end) s on the figures' time axis: a part of the run to plot
+Window = tuple[float, float]
+# s read beyond a window's ends in log time, which the recorder's clock may put some
+# milliseconds after the stamps the window is cut by
+WINDOW_MARGIN = 1.0
 
 
 @dataclass(frozen=True)
@@ -73,6 +82,7 @@ class RunData:
     torque_command: Curve | None
     saturated: Curve | None
     origin: float = 0.0   # s of the recording's clock at time 0 of the curves
+    window: Window | None = None   # the span read (s from the origin), else the whole bag
 
     def moving_joints(self) -> list[int]:
         reference = self.reference_position or self.true_position
@@ -94,16 +104,29 @@ PLOTTED_FIELDS: dict[str, tuple[str, ...]] = {
 
 
 def load_run(bag: str | pathlib.Path, robot: RobotDescription,
-             wanted: Collection[str] = tuple(PLOTTED_FIELDS)) -> RunData:
+             wanted: Collection[str] = tuple(PLOTTED_FIELDS),
+             window: Window | None = None) -> RunData:
     """Read the plotted topics of a bag (those of `wanted` only: a figure that needs fewer
-    curves reads less); missing topics leave their curves None."""
+    curves reads less); missing topics leave their curves None. window: only the messages
+    stamped in that span (s from the run's time 0, which stays where the whole run has it);
+    the chunks of the bag outside it are not read."""
     bag = pathlib.Path(bag)
     info = bag_reader.bag_info(bag)
     topics = {topic.name for topic in info.topics if topic.message_count}
     names = robot.joint_names
-    read = bag_reader.read_topics_series(bag, {
-        topic: fields for topic, fields in PLOTTED_FIELDS.items()
-        if topic in topics and topic in wanted}, names)
+    requests = {topic: fields for topic, fields in PLOTTED_FIELDS.items()
+                if topic in topics and topic in wanted}
+    pieces = []
+    if '/controller/state' not in requests and '/planned_trajectory' in topics \
+            and '/controller/state' in wanted:
+        pieces = [_followed(item, robot.control.rate) for item in
+                  bag_reader.read_trajectories(bag) if tuple(item.joint_names) == names]
+    origin = None
+    if window is not None:
+        origin = _origin(bag, requests, pieces)
+        if origin is None:
+            raise _nothing_to_plot(bag)
+    read = _read_window(bag, requests, names, origin, window)
     controller, plant, measured, status = (read.get(topic) for topic in PLOTTED_FIELDS)
 
     reference: dict[str, Curve | None] = {'position': None, 'velocity': None,
@@ -111,21 +134,24 @@ def load_run(bag: str | pathlib.Path, robot: RobotDescription,
     if controller is not None:
         for key in reference:
             reference[key] = Curve(controller.stamp, controller[f'reference_{key}'])
-    elif '/planned_trajectory' in topics and '/controller/state' in wanted:
-        pieces = [_followed(item, robot.control.rate) for item in
-                  bag_reader.read_trajectories(bag) if tuple(item.joint_names) == names]
-        if pieces:
-            time = np.concatenate([piece[0] for piece in pieces])
-            for offset, key in enumerate(reference, start=1):
-                reference[key] = Curve(time, np.concatenate([piece[offset] for piece in pieces]))
-    starts = [curve.time[0] for curve in (reference['position'],) if curve is not None]
-    if not starts:
-        starts = [series.stamp[0] for series in (plant, measured) if series is not None]
-    if not starts:
+    elif pieces:
+        time = np.concatenate([piece[0] for piece in pieces])
+        rows = np.ones(len(time), dtype=bool) if origin is None or window is None else \
+            (time >= origin + window[0]) & (time <= origin + window[1])
+        for offset, key in enumerate(reference, start=1):
+            if rows.any():
+                reference[key] = Curve(time[rows], np.concatenate(
+                    [piece[offset] for piece in pieces])[rows])
+    if window is not None and not read and reference['position'] is None:
         raise bag_reader.BagReadError(
-            f'{bag}: nothing to plot (no /controller/state, /planned_trajectory, '
-            '/plant/joint_states or /joint_states)')
-    origin = min(starts)
+            f'{bag}: nothing to plot between {window[0]:g} s and {window[1]:g} s')
+    if origin is None:
+        starts = [curve.time[0] for curve in (reference['position'],) if curve is not None]
+        if not starts:
+            starts = [series.stamp[0] for series in (plant, measured) if series is not None]
+        if not starts:
+            raise _nothing_to_plot(bag)
+        origin = min(starts)
 
     def curve(series: bag_reader.TopicSeries | None, field: str) -> Curve | None:
         if series is None:
@@ -146,7 +172,43 @@ def load_run(bag: str | pathlib.Path, robot: RobotDescription,
         else curve(controller, 'measured_position'),
         estimated_velocity=curve(controller, 'estimated_velocity'),
         torque_command=curve(controller, 'torque_command'),
-        saturated=curve(status, 'saturated'), origin=float(origin))
+        saturated=curve(status, 'saturated'), origin=float(origin), window=window)
+
+
+def _nothing_to_plot(bag: pathlib.Path) -> bag_reader.BagReadError:
+    return bag_reader.BagReadError(
+        f'{bag}: nothing to plot (no /controller/state, /planned_trajectory, '
+        '/plant/joint_states or /joint_states)')
+
+
+def _origin(bag: pathlib.Path, requests: Collection[str],
+            pieces: Sequence[tuple[FloatArray, ...]]) -> float | None:
+    """The run's time 0 (s) as load_run finds it in the whole bag, from the first message
+    of each topic alone: the reference's start, else the first true or measured state."""
+    if '/controller/state' in requests:
+        return bag_reader.first_stamp(bag, '/controller/state')
+    if pieces:
+        return float(pieces[0][0][0])
+    starts = [bag_reader.first_stamp(bag, topic) for topic in
+              ('/plant/joint_states', '/joint_states') if topic in requests]
+    found = [start for start in starts if start is not None]
+    return min(found) if found else None
+
+
+def _read_window(bag: pathlib.Path, requests: Mapping[str, Sequence[str]],
+                names: Sequence[str], origin: float | None, window: Window | None
+                ) -> dict[str, bag_reader.TopicSeries]:
+    """read_topics_series(), of the messages stamped within the window (s from origin)
+    only, when there is one."""
+    if window is None or origin is None:
+        return bag_reader.read_topics_series(bag, requests, names)
+    start, end = origin + window[0], origin + window[1]     # either may be infinite
+    low, high = start - WINDOW_MARGIN, end + WINDOW_MARGIN
+    window_ns = (max(0, round(low * NANOSECONDS)) if math.isfinite(low) else 0,
+                 max(0, round(high * NANOSECONDS)) if math.isfinite(high) else 2 ** 64)
+    read = bag_reader.read_topics_series(bag, requests, names, window_ns)
+    within = {topic: series.stamped_within(start, end) for topic, series in read.items()}
+    return {topic: series for topic, series in within.items() if len(series)}
 
 
 def _followed(trajectory: bag_reader.TrajectorySample, rate: float
@@ -349,7 +411,9 @@ def plot_loads(bag_path: str | pathlib.Path, run: RunData, robot: RobotDescripti
         '/plant/power': ('power', 'positive_work', 'net_work')}
     if '/arm/base_wrench' in topics:
         requests['/arm/base_wrench'] = WRENCH_FIELDS
-    series = bag_reader.read_topics_series(bag, requests, names)   # one pass over the bag
+    series = _read_window(bag, requests, names, run.origin, run.window)   # one pass
+    if '/plant/power' not in series:
+        return None      # none in the window
     power = series['/plant/power']
     origin = run.origin
     time = power.stamp - origin
@@ -385,22 +449,26 @@ def plot_loads(bag_path: str | pathlib.Path, run: RunData, robot: RobotDescripti
                         lw=0.9, label='warning threshold')
         axes[4].set_ylabel('manipulability (m³)')
     spans = _payload_spans(bag, origin) if '/plant/payload' in topics else []
-    end = float(time[-1])
+    begin, end = float(time[0]), float(time[-1])
+    shown = [(max(start, begin), min(stop, end)) for start, stop in spans
+             if start < end and stop > begin]   # within what is plotted
     for axis in axes:
-        for index, (start, stop) in enumerate(spans):
-            axis.axvspan(start, min(stop, end), color='#8c564b', alpha=0.12,
+        for index, (start, stop) in enumerate(shown):
+            axis.axvspan(start, stop, color='#8c564b', alpha=0.12,
                          label='payload in the scoop' if index == 0 else None)
         axis.legend(loc='upper right', fontsize=7, ncol=4)
     return _save(figure, out_dir / f'{run.name}_loads.png')
 
 
 def plot_bag(bag_path: str | pathlib.Path, out_dir: str | pathlib.Path,
-             robot: RobotDescription | None = None) -> list[pathlib.Path]:
-    """Write the figure set of one bag into out_dir; the PNG paths written."""
+             robot: RobotDescription | None = None, window: Window | None = None
+             ) -> list[pathlib.Path]:
+    """Write the figure set of one bag into out_dir (window: of that span of the run
+    alone, s on the figures' time axis); the PNG paths written."""
     robot = robot or load_description()
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    run = load_run(bag_path, robot)
+    run = load_run(bag_path, robot, window=window)
     written = [plot_tracking_error(run, robot, out)]
     written += [plot_joint(run, joint, out) for joint in run.moving_joints()]
     written.append(plot_torque(run, robot, out))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import math
 import pathlib
 from typing import TYPE_CHECKING
 
@@ -51,6 +52,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                       help='output folder (default: ./plots)')
     plot.add_argument('--description', metavar='PATH', default=None,
                       help='robot description YAML (default: the installed kapvik.yaml)')
+    plot.add_argument('--from', dest='start', type=float, default=None, metavar='S',
+                      help="plot from S seconds on the figures' time axis (default: the "
+                           'start); only that part of the bag is read')
+    plot.add_argument('--to', dest='end', type=float, default=None, metavar='S',
+                      help='plot up to S seconds (default: the end)')
     plot.set_defaults(handler=run_plot)
 
 
@@ -154,6 +160,12 @@ def run_plot(args: argparse.Namespace) -> int:
     from kapvik_recording.plot import plot_bag
 
     robot = robot_from_args(args)
+    window = None
+    if args.start is not None or args.end is not None:
+        window = (-math.inf if args.start is None else args.start,
+                  math.inf if args.end is None else args.end)
+        if math.isnan(window[0]) or math.isnan(window[1]) or window[0] >= window[1]:
+            raise CliError(f'--from must be less than --to, got {args.start} and {args.end}')
     try:
         bags = bag_reader.find_bags(args.bag)
     except bag_reader.BagError as error:
@@ -161,7 +173,7 @@ def run_plot(args: argparse.Namespace) -> int:
     out = pathlib.Path(args.out)
     for bag in bags:
         try:
-            written = plot_bag(bag, out, robot)
+            written = plot_bag(bag, out, robot, window)
         except bag_reader.BagError as error:
             raise CliError(str(error)) from None
         for path in written:
