@@ -64,6 +64,7 @@ from kapvik_controller.trajectory_validation import (
     SUCCESSFUL,
 )
 from kapvik_description.arrays import read_only_array
+from kapvik_planner.goal_outcomes import ABORTED, CANCELED, SUCCEEDED
 from kapvik_planner.stopping import StoppingTrajectory
 
 FloatArray = npt.NDArray[np.float64]
@@ -71,7 +72,6 @@ FloatArray = npt.NDArray[np.float64]
 HOLD, PLANNER, FOLLOW_JOINT_TRAJECTORY, JOINT_TRAJECTORY, STOPPING = (
     'hold', 'planner', 'follow_joint_trajectory', 'joint_trajectory', 'stopping')
 SOURCES = (HOLD, PLANNER, FOLLOW_JOINT_TRAJECTORY, JOINT_TRAJECTORY, STOPPING)
-SUCCEEDED, ABORTED, CANCELED = 'succeeded', 'aborted', 'canceled'
 # JTC's tolerance values: -1 erases a default (float epsilon, as JTC compares it)
 ERASE, ERASE_TOLERANCE = -1.0, float(np.finfo(np.float32).eps)
 STOP_SETTLE_TIME = 1.0      # s after a stop's end: CANCELED even if the arm still creeps

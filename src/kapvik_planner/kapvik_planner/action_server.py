@@ -29,8 +29,7 @@ from rclpy.action.server import GoalEvent, RCLError, ServerGoalHandle
 from rclpy.executors import await_or_execute
 from rclpy.task import Future
 
-# The terminal states finish() puts a goal in, by name
-SUCCEEDED, ABORTED, CANCELED = 'succeeded', 'aborted', 'canceled'
+from kapvik_planner.goal_outcomes import ABORTED, CANCELED, SUCCEEDED
 
 
 class CancellableActionServer(ActionServer):
