@@ -132,7 +132,7 @@ def test_tracking_holds_with_the_plant_perturbed(robot, scale):
     check_tracking(result, robot)
 
 
-def test_lockstep_runs_are_reproducible(robot, tmp_path, monkeypatch):
+def test_lockstep_runs_are_reproducible(tmp_path, monkeypatch):
     """A run again with the same seed gives its bag bit for bit; another seed gives other
     readings from the first tick on. A short motion shows both (the nudge of a description
     written for the test): the report scenarios' runs are held to their reference bags."""
