@@ -1,4 +1,5 @@
-"""Which clock each node of a graph gets (kapvik_bringup.graph.node_parameters, pure)."""
+"""Which clock each node of a graph gets (kapvik_bringup.graph.node_parameters, pure), and
+what a lockstep commander waits for before it runs the plant (its TickLog, pure)."""
 
 from __future__ import annotations
 
@@ -42,3 +43,23 @@ def test_a_lean_bag_without_clock_leaves_the_recorder_on_sim_time():
 def test_realtime_nodes_read_no_simulated_clock():
     assert set(clocks(GraphOptions(mode='realtime', processes=True)).values()) \
         == {(False, False)}
+
+
+def test_the_commander_knows_which_planner_trajectory_the_controller_follows():
+    """TickLog.follows, what a lockstep commander waits for before it runs the plant."""
+    from types import SimpleNamespace
+
+    from kapvik_bringup.tick_log import TickLog
+
+    def owner(source: str, moving: bool, sec: int, nanosec: int) -> SimpleNamespace:
+        return SimpleNamespace(source=source, moving=moving,
+                               trajectory_end=SimpleNamespace(sec=sec, nanosec=nanosec))
+
+    log = TickLog(('j1', 'j2', 'j3', 'j4'), 100.0)
+    end = 5 * 10**9 + 250_000_000
+    assert not log.follows(end)
+    log.on_reference_owner(owner('follow_joint_trajectory', True, 5, 250_000_000))
+    log.on_reference_owner(owner('planner', False, 5, 250_000_000))   # held, not moving
+    assert not log.follows(end)
+    log.on_reference_owner(owner('planner', True, 5, 250_000_400))    # float seconds' end
+    assert log.follows(end) and not log.follows(end + 1_000_000)

@@ -22,8 +22,10 @@ elsewhere (by hand, on other hosts) and drives it the same way.
 
 Lockstep runs are reproducible because the commander acts at fixed simulated times: the
 plant's clock starts and pauses at READY_TIME (half a second of readings at rest for the
-planner); every goal is sent and accepted while the plant is paused; a motion's run then
-pauses HOLD_AFTER_TRAJECTORY after its planned trajectory ends (the planner reports the
+planner); every goal is sent and accepted while the plant is paused, which runs again once
+the controller reports following the goal's first trajectory (a controller in a process of
+its own may match the planner's publisher later than the commander does); a motion's run
+then pauses HOLD_AFTER_TRAJECTORY after its planned trajectory ends (the planner reports the
 goal reached about 1 s after the end; the hold assist breaks a joint out of stiction
 within about 2 s, so the final error is that of an arm at rest), a mission's runs on; a
 cancel is sent with the plant paused too. In realtime the graph runs on the wall clock and
@@ -329,6 +331,7 @@ class ArmCommander:
         from kapvik_common.intra_process import create_subscription
         from kapvik_common.qos import LATCHED_QOS
         from kapvik_interfaces.msg import (
+            ControllerReference,
             ControllerState,
             JointPower,
             Payload,
@@ -356,6 +359,8 @@ class ArmCommander:
         node.create_subscription(Payload, 'plant/payload', log.on_payload, LATCHED_QOS)
         node.create_subscription(JointTrajectory, 'planned_trajectory', log.on_trajectory,
                                  LATCHED_QOS)
+        node.create_subscription(ControllerReference, 'arm_controller/reference_owner',
+                                 log.on_reference_owner, LATCHED_QOS)
         node.create_subscription(PlannerStatus, 'planner/status', self._on_planner_status,
                                  LATCHED_QOS)
         if self.options.run_parameters is not None:
@@ -628,6 +633,12 @@ class ArmCommander:
                        or task.result_future.done(), f'the trajectory of {task.description}')
             if len(self.log.trajectories) == task.first_trajectory:
                 return     # ended before it moved (refused by the planner): stay paused
+            # ... and in the controller: in a process of its own it may match the planner's
+            # publisher later than this commander did, and would find the trajectory late
+            if 'controller' in self.options.selected_roles():
+                first_end = self.log.trajectories[task.first_trajectory][1]
+                self._wait(lambda: self.log.follows(first_end) or task.result_future.done(),
+                           f'the controller to follow the trajectory of {task.description}')
             if GOAL_KINDS[task.kind].runs_on:
                 self.run_plant(0)
                 return

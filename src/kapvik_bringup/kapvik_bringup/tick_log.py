@@ -109,6 +109,8 @@ class TickLog:
     # each trajectory published: (start ns, end ns); a new one per motion, preemption, stop
     trajectories: list[tuple[int, int]] = field(default_factory=list)
     trajectory_ends: list[tuple[float, ...]] = field(default_factory=list)   # rad, last points
+    # the end (ns) of each planner trajectory the controller reported following
+    followed_ends: list[int] = field(default_factory=list)
     braking: list[bool] = field(default_factory=list)
     reading_receipts: dict[int, int] = field(default_factory=dict)    # stamp -> wall ns
     command_receipts: list[tuple[int, int]] = field(default_factory=list)
@@ -145,6 +147,16 @@ class TickLog:
         self.wrench_by_stamp[stamp_of(msg)] = (
             math.sqrt(force.x ** 2 + force.y ** 2 + force.z ** 2),
             math.sqrt(moment.x ** 2 + moment.y ** 2 + moment.z ** 2))
+
+    def on_reference_owner(self, msg: Any) -> None:
+        if msg.source == 'planner' and msg.moving:
+            end = msg.trajectory_end
+            self.followed_ends.append(int(end.sec) * NANOSECONDS + int(end.nanosec))
+
+    def follows(self, end_ns: int) -> bool:
+        """The controller has reported following a planner trajectory ending at end_ns (to
+        the microsecond: it reports the end as float seconds)."""
+        return any(abs(end - end_ns) < 1_000 for end in self.followed_ends)
 
     def on_payload(self, msg: Any) -> None:
         self.payload_events.append((stamp_of(msg), float(msg.mass) if msg.attached else 0.0))
