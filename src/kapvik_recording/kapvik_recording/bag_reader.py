@@ -551,14 +551,17 @@ def _stamp_seconds(message: Any) -> float | None:
     return stamp.sec + stamp.nanosec / NANOSECONDS
 
 
-def first_stamp(path: str | pathlib.Path, topic: str) -> float | None:
-    """s: the header stamp of the topic's first message (its log time for types without a
-    header); None without messages. Reads the chunks up to that message only."""
-    decoded = next(iter_decoded_messages(path, [topic], native=True), None)
-    if decoded is None:
-        return None
+def _message_time(decoded: DecodedMessage) -> float:
+    """s: the message's header stamp, or its log time for types without a header."""
     stamp = _stamp_seconds(decoded.message)
     return decoded.log_time_ns / NANOSECONDS if stamp is None else stamp
+
+
+def first_stamp(path: str | pathlib.Path, topic: str) -> float | None:
+    """s: _message_time of the topic's first message; None without messages. Reads the
+    chunks up to that message only."""
+    decoded = next(iter_decoded_messages(path, [topic], native=True), None)
+    return None if decoded is None else _message_time(decoded)
 
 
 def read_topic_series(path: str | pathlib.Path, topic: str, fields: Sequence[str],
@@ -606,8 +609,7 @@ class _SeriesCollector:
         if self.names is None:
             self.names = message_names or ()
         self.log_times.append(decoded.log_time_ns / NANOSECONDS)
-        stamp = _stamp_seconds(message)
-        self.stamps.append(decoded.log_time_ns / NANOSECONDS if stamp is None else stamp)
+        self.stamps.append(_message_time(decoded))
         for name, values in self.rows.items():
             values.append(_row(self._field(message, name, decoded.type), message_names,
                                self.names))

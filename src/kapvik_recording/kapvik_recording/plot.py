@@ -121,11 +121,11 @@ def load_run(bag: str | pathlib.Path, robot: RobotDescription,
             and '/controller/state' in wanted:
         pieces = [_followed(item, robot.control.rate) for item in
                   bag_reader.read_trajectories(bag) if tuple(item.joint_names) == names]
-    origin = None
-    if window is not None:
-        origin = _origin(bag, requests, pieces)
-        if origin is None:
-            raise _nothing_to_plot(bag)
+    origin = _origin(bag, requests, pieces)   # before the reading: a window counts from it
+    if origin is None:
+        raise bag_reader.BagReadError(
+            f'{bag}: nothing to plot (no /controller/state, /planned_trajectory, '
+            '/plant/joint_states or /joint_states)')
     read = _read_window(bag, requests, names, origin, window)
     controller, plant, measured, status = (read.get(topic) for topic in PLOTTED_FIELDS)
 
@@ -136,7 +136,7 @@ def load_run(bag: str | pathlib.Path, robot: RobotDescription,
             reference[key] = Curve(controller.stamp, controller[f'reference_{key}'])
     elif pieces:
         time = np.concatenate([piece[0] for piece in pieces])
-        rows = np.ones(len(time), dtype=bool) if origin is None or window is None else \
+        rows = np.ones(len(time), dtype=bool) if window is None else \
             (time >= origin + window[0]) & (time <= origin + window[1])
         for offset, key in enumerate(reference, start=1):
             if rows.any():
@@ -145,13 +145,6 @@ def load_run(bag: str | pathlib.Path, robot: RobotDescription,
     if window is not None and not read and reference['position'] is None:
         raise bag_reader.BagReadError(
             f'{bag}: nothing to plot between {window[0]:g} s and {window[1]:g} s')
-    if origin is None:
-        starts = [curve.time[0] for curve in (reference['position'],) if curve is not None]
-        if not starts:
-            starts = [series.stamp[0] for series in (plant, measured) if series is not None]
-        if not starts:
-            raise _nothing_to_plot(bag)
-        origin = min(starts)
 
     def curve(series: bag_reader.TopicSeries | None, field: str) -> Curve | None:
         if series is None:
@@ -175,16 +168,10 @@ def load_run(bag: str | pathlib.Path, robot: RobotDescription,
         saturated=curve(status, 'saturated'), origin=float(origin), window=window)
 
 
-def _nothing_to_plot(bag: pathlib.Path) -> bag_reader.BagReadError:
-    return bag_reader.BagReadError(
-        f'{bag}: nothing to plot (no /controller/state, /planned_trajectory, '
-        '/plant/joint_states or /joint_states)')
-
-
 def _origin(bag: pathlib.Path, requests: Collection[str],
             pieces: Sequence[tuple[FloatArray, ...]]) -> float | None:
-    """The run's time 0 (s) as load_run finds it in the whole bag, from the first message
-    of each topic alone: the reference's start, else the first true or measured state."""
+    """The run's time 0 (s), from the first message of each topic alone: the reference's
+    start, else the first true or measured state (None: none of them)."""
     if '/controller/state' in requests:
         return bag_reader.first_stamp(bag, '/controller/state')
     if pieces:
@@ -196,11 +183,11 @@ def _origin(bag: pathlib.Path, requests: Collection[str],
 
 
 def _read_window(bag: pathlib.Path, requests: Mapping[str, Sequence[str]],
-                names: Sequence[str], origin: float | None, window: Window | None
+                names: Sequence[str], origin: float, window: Window | None
                 ) -> dict[str, bag_reader.TopicSeries]:
     """read_topics_series(), of the messages stamped within the window (s from origin)
     only, when there is one."""
-    if window is None or origin is None:
+    if window is None:
         return bag_reader.read_topics_series(bag, requests, names)
     start, end = origin + window[0], origin + window[1]     # either may be infinite
     low, high = start - WINDOW_MARGIN, end + WINDOW_MARGIN
