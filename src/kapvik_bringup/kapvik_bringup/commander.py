@@ -56,6 +56,7 @@ from kapvik_bringup.tracking_metrics import RunMetrics
 from kapvik_bringup.trajectory_files import TrajectoryFile
 from kapvik_common.executors import end_nodes, spin_until
 from kapvik_description import RobotDescription, load_description
+from kapvik_description.moveit_config import ACTION_NS, CONTROLLER
 
 __all__ = ['ArmCommander', 'CommanderError', 'GoalRejected', 'GraphOptions', 'TaskResult',
            'READY_TIME_NS', 'HOLD_AFTER_TRAJECTORY', 'SETTLE_HOLD_TICKS']
@@ -112,7 +113,7 @@ GOAL_KINDS: dict[str, _GoalKind] = {
     'mission': _GoalKind('run_mission', 'kapvik_interfaces.action', 'RunMission',
                          runs_on=True),
     # joint_trajectory_controller's contract, served by the controller
-    'follow': _GoalKind('arm_controller/follow_joint_trajectory', 'control_msgs.action',
+    'follow': _GoalKind(f'{CONTROLLER}/{ACTION_NS}', 'control_msgs.action',
                         'FollowJointTrajectory', runs_on=False, planner=False),
 }
 GOAL_TOPIC = '/sim/goal'   # every goal sent, latched: the bag holds what the run was asked
@@ -359,7 +360,7 @@ class ArmCommander:
         node.create_subscription(Payload, 'plant/payload', log.on_payload, LATCHED_QOS)
         node.create_subscription(JointTrajectory, 'planned_trajectory', log.on_trajectory,
                                  LATCHED_QOS)
-        node.create_subscription(ControllerReference, 'arm_controller/reference_owner',
+        node.create_subscription(ControllerReference, f'{CONTROLLER}/reference_owner',
                                  log.on_reference_owner, LATCHED_QOS)
         node.create_subscription(PlannerStatus, 'planner/status', self._on_planner_status,
                                  LATCHED_QOS)

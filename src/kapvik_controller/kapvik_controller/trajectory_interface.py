@@ -71,6 +71,7 @@ from kapvik_controller.trajectory_validation import (
 from kapvik_description.model import RobotDescription
 from kapvik_interfaces.msg import ControllerReference
 from kapvik_planner.action_server import DeferredActionServer
+from kapvik_planner.goal_outcomes import ABORTED, SUCCEEDED
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -192,7 +193,7 @@ class TrajectoryInterface:
         except ValueError as error:
             code = error.error_code if isinstance(error, TrajectoryRefused) else INVALID_GOAL
             self.node.get_logger().warning(f'FollowJointTrajectory goal refused: {error}')
-            self.server.finish(goal_handle, 'aborted', FollowJointTrajectory.Result(
+            self.server.finish(goal_handle, ABORTED, FollowJointTrajectory.Result(
                 error_code=code, error_string=str(error)))
             return
         tolerances, warning = goal_tolerances(
@@ -271,7 +272,7 @@ class TrajectoryInterface:
                                  f'{outcome.error_string}')
                 continue
             text = f'FollowJointTrajectory goal {outcome.status}: {outcome.error_string}'
-            if outcome.status == 'succeeded':
+            if outcome.status == SUCCEEDED:
                 logger.info(text)
             else:
                 logger.warning(text)
