@@ -3,7 +3,8 @@
 #   1. a virtual environment (.venv) with the pinned ROS 2 Jazzy wheels and tools;
 #   2. control_msgs and tf2_msgs (the Jazzy definitions) and kapvik_interfaces built with rosidl
 #      (CMake) and installed into that venv prefix: the C type supports and Python bindings
-#      rclpy loads, not the C++ types (KAPVIK_PYTHON_TYPES_ONLY; `make colcon` builds those);
+#      rclpy loads, not the C++ types (tools/rosidl_python_types_only.cmake; `make colcon`
+#      builds those);
 #   3. every ament_python package under src/ installed into the venv (editable).
 # Each step runs only when its inputs changed (hash stamps in .venv/.kapvik/), so a second
 # run takes a second or two. Wheels are installed with uv (the version pinned in
@@ -104,7 +105,7 @@ build_interfaces() {  # build_interfaces PACKAGE HASH: rosidl (CMake) into the v
         cmake -S "$root/src/$package" -B "$build" -G Ninja \
           -DCMAKE_PREFIX_PATH="$venv" -DCMAKE_INSTALL_PREFIX="$venv" \
           -DPython3_EXECUTABLE="$venv/bin/python" -DBUILD_TESTING=OFF \
-          -DKAPVIK_PYTHON_TYPES_ONLY=ON \
+          -DCMAKE_PROJECT_INCLUDE="$root/tools/rosidl_python_types_only.cmake" \
         && cmake --build "$build" \
         && flock "$install_lock" cmake --install "$build") > "$build.log" 2>&1; then
     tail -n 40 "$build.log" >&2
@@ -154,7 +155,8 @@ install_packages() {  # install_packages HASH: pip's editable installs (setup.py
 install_lock=$stamps/install.lock
 jobs_started=()
 for package in control_msgs tf2_msgs kapvik_interfaces; do
-  interfaces_hash=$(hash_of "src/$package" tools/fix_ros_cmake_exports.py)
+  interfaces_hash=$(hash_of "src/$package" tools/fix_ros_cmake_exports.py \
+    tools/rosidl_python_types_only.cmake)
   if ! up_to_date "$package" "$interfaces_hash"; then
     build_interfaces "$package" "$interfaces_hash" &
     jobs_started+=($!)

@@ -10,15 +10,6 @@ find_package(builtin_interfaces REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(trajectory_msgs REQUIRED)
 
-# KAPVIK_PYTHON_TYPES_ONLY (tools/setup.sh's build for the venv): only the C type supports and
-# the Python bindings rclpy loads; the C++ generators, which no Python node uses, are dropped
-# from the extensions rosidl_generate_interfaces runs.
-option(KAPVIK_PYTHON_TYPES_ONLY "Generate the C and Python interfaces, not the C++ ones" OFF)
-if(KAPVIK_PYTHON_TYPES_ONLY)
-  list(FILTER AMENT_EXTENSIONS_rosidl_generate_idl_interfaces EXCLUDE REGEX
-    "^rosidl_(generator|typesupport|typesupport_fastrtps|typesupport_introspection)_cpp:")
-endif()
-
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/JointComponentTolerance.msg"
   "msg/JointTolerance.msg"
