@@ -17,6 +17,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
+from kapvik_common.executors import end_nodes
 from kapvik_common.joint_state_io import joint_state_msg
 from kapvik_common.qos import LATCHED_QOS, LOOP_QOS
 from kapvik_description import RobotDescription
@@ -128,10 +129,10 @@ def test_payload_mass_puts_a_sample_in_the_scoop_from_the_start(
     empty_plant, empty_ring, executor = make_graph(robot, ros_context)
     assert spin_until(executor, lambda: len(empty_ring.wrenches) >= 5, 20.0)
     empty = -empty_ring.wrenches[-1].wrench.force.z / robot.gravity
-    executor.remove_node(empty_plant)
-    executor.remove_node(empty_ring)
-    empty_plant.destroy_node()
-    empty_ring.destroy_node()
+    # out of the DDS graph, executor first: an EventsExecutor left standing keeps the empty
+    # plant alive underneath, serving its latched /plant/payload (attached=False) to the ring
+    # below (a clean clone's CI run got that one last)
+    end_nodes([executor], [empty_plant, empty_ring])
     plant, ring, executor = make_graph(robot, ros_context, payload_mass=0.5)
     assert spin_until(executor, lambda: len(ring.wrenches) >= 5 and ring.payloads, 20.0)
     assert ring.payloads[-1].attached and ring.payloads[-1].name == sample.name
