@@ -121,6 +121,12 @@ def ros_packages() -> frozenset[str]:
     return frozenset(indexed | set(packages()))
 
 
+@functools.cache
+def syntax_nodes(path: pathlib.Path) -> tuple[ast.AST, ...]:
+    """Every node of a file's syntax tree, parsed once for all the scans of the session."""
+    return tuple(ast.walk(ast.parse(path.read_text(), filename=str(path))))
+
+
 @dataclasses.dataclass(frozen=True)
 class ModuleImports:
     imports: frozenset[str]        # dotted names of every import statement, anywhere
@@ -132,7 +138,7 @@ def scan(path: pathlib.Path, module: str) -> ModuleImports:
     is_package = path.name == '__init__.py'
     imports: set[str] = set()
     strings: set[str] = set()
-    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+    for node in syntax_nodes(path):
         if isinstance(node, ast.Import):
             imports.update(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom):
@@ -337,7 +343,7 @@ def test_kapvik_bringup_has_no_import_circle():
 def private_names(path: pathlib.Path) -> set[str]:
     """The private names a module defines: module-level, in its classes, on self."""
     names: set[str] = set()
-    for node in ast.walk(ast.parse(path.read_text())):
+    for node in syntax_nodes(path):
         if isinstance(node, (ast.FunctionDef, ast.ClassDef, ast.AsyncFunctionDef)):
             names.add(node.name)
         elif isinstance(node, ast.Name) and isinstance(node.ctx, ast.Store):
@@ -351,7 +357,7 @@ def uses_of(path: pathlib.Path, names: set[str]) -> list[str]:
     """Where a file imports one of names from the commander, or reads it off an object
     other than self/cls."""
     found = []
-    for node in ast.walk(ast.parse(path.read_text())):
+    for node in syntax_nodes(path):
         if isinstance(node, ast.ImportFrom) and node.module == COMMANDER:
             found += [f'{path.name}:{node.lineno} imports {alias.name}'
                       for alias in node.names if alias.name in names]

@@ -75,8 +75,10 @@ def read_trajectory_file(path: pathlib.Path, *, degrees: bool = False) -> Trajec
 def _from_yaml(path: pathlib.Path, degrees: bool) -> TrajectoryFile:
     import yaml
 
+    from kapvik_description import yaml_io
+
     try:
-        document = yaml.safe_load(path.read_text())
+        document = yaml_io.safe_load(path.read_text())
     except yaml.YAMLError as error:
         raise TrajectoryFileError(f'{path}: not YAML: {error}') from None
     if not isinstance(document, dict) or not isinstance(document.get('points'), list):

@@ -27,6 +27,7 @@ import numpy as np
 import numpy.typing as npt
 import yaml
 
+from kapvik_description import yaml_io
 from kapvik_description.arrays import read_only_array
 from kapvik_description.attitude import LEVEL, Attitude, gravity_vector
 
@@ -479,7 +480,7 @@ def load_description(path: str | os.PathLike[str] | None = None) -> RobotDescrip
 def parse_description(text: str, source_path: str = '<string>') -> RobotDescription:
     """Parse YAML text into a validated RobotDescription, or raise DescriptionError."""
     try:
-        document = yaml.safe_load(text)
+        document = yaml_io.safe_load(text)
     except yaml.YAMLError as error:
         raise DescriptionError(f'{source_path}: not valid YAML: {error}') from None
     reader = _Reader(document, source_path)

@@ -39,6 +39,7 @@ import numpy as np
 import numpy.typing as npt
 
 from kapvik_common.cdr import NANOSECONDS
+from kapvik_description import yaml_io
 from kapvik_description.attitude import LEVEL, Attitude, attitude_from_specific_force
 from kapvik_description.model import Box, RobotDescription, Scene
 from kapvik_description.urdf import HOUSING_LENGTH, HOUSING_RADIUS, MATERIALS, TOOL_VISUAL_RADIUS
@@ -179,10 +180,8 @@ def _attitude(bag: pathlib.Path, counts: dict[str, int]) -> Attitude:
                           1.0 - 2.0 * (x * x + y * y))
                     return attitude_from_specific_force(up)
     if counts.get(RUN_PARAMETERS_TOPIC):
-        import yaml
-
         for decoded in bag_reader.iter_decoded_messages(bag, [RUN_PARAMETERS_TOPIC]):
-            parameters = yaml.safe_load(decoded.message.data) or {}
+            parameters = yaml_io.safe_load(decoded.message.data) or {}
             return Attitude(float(parameters.get('rover_roll', 0.0)),
                             float(parameters.get('rover_pitch', 0.0)))
     return LEVEL

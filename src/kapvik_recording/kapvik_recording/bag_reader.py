@@ -35,6 +35,7 @@ import numpy.typing as npt
 import yaml
 
 from kapvik_common.cdr import NANOSECONDS
+from kapvik_description import yaml_io
 from kapvik_recording.bag_writer import (
     METADATA_FILE,
     METADATA_KEY,
@@ -105,7 +106,7 @@ def _folder_metadata(folder: pathlib.Path) -> dict[str, Any] | None:
     if not metadata_path.is_file():
         return None
     try:
-        document = yaml.safe_load(metadata_path.read_text())
+        document = yaml_io.safe_load(metadata_path.read_text())
         information = document['rosbag2_bagfile_information']
     except (yaml.YAMLError, TypeError, KeyError) as error:
         raise BagReadError(f'{metadata_path} is not rosbag2 metadata: {error}') from None
@@ -290,7 +291,7 @@ def _ros_distro(metadata: Iterable[Metadata]) -> str:
     for record in metadata:
         if record.name == METADATA_RECORD and METADATA_KEY in record.metadata:
             try:
-                document = yaml.safe_load(record.metadata[METADATA_KEY])
+                document = yaml_io.safe_load(record.metadata[METADATA_KEY])
             except yaml.YAMLError:
                 continue
             if isinstance(document, dict):

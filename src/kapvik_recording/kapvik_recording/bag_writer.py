@@ -36,6 +36,7 @@ from mcap.writer import CompressionType, Writer
 import yaml
 
 from kapvik_common.cdr import NANOSECONDS
+from kapvik_description import yaml_io
 from kapvik_recording import mcap_schema
 
 PROFILE = 'ros2'
@@ -174,7 +175,7 @@ def parse_qos_profiles(text: str) -> tuple[QosProfile, ...]:
     if not text.strip():
         return ()
     try:
-        items = yaml.safe_load(text)
+        items = yaml_io.safe_load(text)
     except yaml.YAMLError as error:
         raise BagError(f'offered_qos_profiles is not YAML: {error}') from None
     if not isinstance(items, list):

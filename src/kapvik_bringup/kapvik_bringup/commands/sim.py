@@ -346,11 +346,12 @@ def _mismatch(args: argparse.Namespace, robot: Any) -> Any:
     """The plant's ModelMismatch of --mismatch or --mismatch-seed, or None."""
     import yaml
 
+    from kapvik_description import yaml_io
     from kapvik_dynamics.mismatch import ModelMismatch
 
     try:
         if args.mismatch is not None:
-            document = yaml.safe_load(args.mismatch.read_text())
+            document = yaml_io.safe_load(args.mismatch.read_text())
             return ModelMismatch.from_mapping(document, robot.joint_names)
         if args.mismatch_seed is not None:
             return ModelMismatch.uniform(robot.dof, args.mismatch_spread, args.mismatch_seed)

@@ -51,6 +51,7 @@ from kapvik_bringup.sweeps.dimensions import (
     RunParameters,
     SpecError,
 )
+from kapvik_description import yaml_io
 
 COMBINE_MODES = ('grid', 'random')
 SPEC_KEYS = ('name', 'scenarios', 'description', 'combine', 'runs', 'draw_seed',
@@ -73,7 +74,7 @@ def load_spec(path: pathlib.Path, scenario_names: Sequence[str] | None = None,
     """Read and expand a spec; the scenario and mission names default to those of its
     description."""
     try:
-        document = yaml.safe_load(path.read_text())
+        document = yaml_io.safe_load(path.read_text())
     except (OSError, yaml.YAMLError) as error:
         raise SpecError(f'{path}: {error}') from None
     if scenario_names is None:
