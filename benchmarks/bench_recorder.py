@@ -1,6 +1,9 @@
-"""Per-message cost of recording: the bag writer, the derived /tf, the recorder node.
+"""Per-message cost of recording (the bag writer, the derived /tf, the recorder node) and of
+reading a bag back.
 
 Baselines measured in the same run: mcap's own Writer.add_message under BagWriter.write;
+mcap's SeekingReader.iter_messages under the chunk index reader of bag_reader (the
+reference sortie's bag, one topic and all of them);
 the generic path (rclpy deserialize, dict, mcap-ros2-support's schema-driven encoder)
 under the recorder's fixed-layout /tf serializer; a bare raw subscription that does
 nothing, under the recorder node receiving the same burst of messages in process.
@@ -216,12 +219,49 @@ def node_rows(folder: pathlib.Path) -> list[Row]:
             for label, derive_tf in (('a message', False), ('a true state + /tf', True))]
 
 
+REFERENCE_BAG = pathlib.Path(__file__).resolve().parent.parent / 'bags' / 'sample_return'
+
+
+def _read_seconds(read: Callable[[], int], repeats: int = 3) -> tuple[float, int]:
+    """Best wall seconds of repeats reads, and the messages one read yields."""
+    best, count = float('inf'), 0
+    for _ in range(repeats):
+        start = time.perf_counter()
+        count = read()
+        best = min(best, time.perf_counter() - start)
+    return best, count
+
+
+def reader_rows(bag: pathlib.Path = REFERENCE_BAG) -> list[Row]:
+    from mcap.reader import SeekingReader
+
+    from kapvik_recording import bag_reader
+
+    (path,) = bag_reader.mcap_files(bag)
+    rows = []
+    for label, topics in (('one topic (/plant/joint_states)', ['/plant/joint_states']),
+                          ('every topic', None)):
+        def ours(topics: list[str] | None = topics) -> int:
+            return sum(1 for _ in bag_reader.iter_raw_messages(path, topics))
+
+        def library(topics: list[str] | None = topics) -> int:
+            with open(path, 'rb') as stream:
+                return sum(1 for _ in SeekingReader(stream).iter_messages(topics=topics))
+
+        (value, count), (baseline, expected) = _read_seconds(ours), _read_seconds(library)
+        assert count == expected, (label, count, expected)
+        rows.append(Row(name=f'read the reference sortie bag, {label}: {count} messages',
+                        value=value, unit='s', baseline_name='mcap SeekingReader.iter_messages',
+                        baseline_value=baseline))
+    return rows
+
+
 def run() -> list[Row]:
     data = _joint_state_bytes(load_description().joint_names)
     with tempfile.TemporaryDirectory() as name:
         folder = pathlib.Path(name)
         return (writer_rows(folder, data) + tf_rows(data) + callback_rows(folder, data)
-                + node_rows(folder))
+                + node_rows(folder) + reader_rows())
 
 
 if __name__ == '__main__':

@@ -318,6 +318,48 @@ def test_flushed_chunks_survive_a_crash(tmp_path: pathlib.Path) -> None:
         assert [decoded.log_time_ns for decoded in window] == list(range(1_100, 1_200)), bag
 
 
+@pytest.mark.parametrize('compression', ['zstd', 'lz4', 'none'])
+def test_the_chunk_index_reader_yields_what_mcaps_reader_yields(
+        tmp_path: pathlib.Path, compression: str) -> None:
+    """chunk_reader against mcap's SeekingReader: the same (topic, message) sequence for
+    every selection of topics and window, in log time order and in file order, over chunks
+    whose times overlap (messages written out of log time order)."""
+    from mcap.reader import SeekingReader
+
+    from kapvik_recording import chunk_reader
+
+    path = tmp_path / 'chunks.mcap'
+    topics = ('/a', '/b', '/c')
+    with BagWriter(path, compression=compression, chunk_size=1024) as writer:
+        for topic in topics:
+            writer.add_topic(topic, 'std_msgs/msg/String')
+        for index in range(600):
+            log_time = 1_000 + index + (index % 7) * 40   # later chunks reach back in time
+            writer.write(topics[index % 3 if index % 5 else 0],
+                         bytes(range(index % 50)) + index.to_bytes(4, 'little'), log_time)
+
+    def read(reader: Any) -> list[tuple[str, int, int, int, bytes]]:
+        return [(channel.topic, message.log_time, message.sequence, message.publish_time,
+                 message.data) for _, channel, message in reader]
+
+    with open(path, 'rb') as stream:
+        summary = SeekingReader(stream).get_summary()
+        assert summary is not None and len(summary.chunk_indexes) > 10
+        for selected in (None, ['/a'], ['/b', '/c'], ['/none']):
+            for window in ((None, None), (1_100, 1_300), (1_150, 1_151), (5_000, None)):
+                for ordered in (True, False):
+                    stream.seek(0)   # where mcap's reader expects the file
+                    expected = read(SeekingReader(stream).iter_messages(
+                        topics=selected, log_time_order=ordered,
+                        starting_at=window[0], ending_before=window[1]))
+                    ours = read(chunk_reader.indexed_messages(
+                        stream, summary, None if selected is None else set(selected),
+                        ordered, *window))
+                    assert ours == expected, (selected, window, ordered)
+                    if selected is None and window == (None, None):
+                        assert len(ours) == 600
+
+
 # -- tools/mcap_check: the mcap doctor stand-in -------------------------------------------------
 
 @pytest.fixture(scope='session')

@@ -36,6 +36,7 @@ import yaml
 
 from kapvik_common.cdr import NANOSECONDS
 from kapvik_description import yaml_io
+from kapvik_recording import chunk_reader
 from kapvik_recording.bag_writer import (
     METADATA_FILE,
     METADATA_KEY,
@@ -192,7 +193,11 @@ def _file_messages(path: pathlib.Path, topics: Sequence[str] | None, ordered: bo
     start, end = window_ns if window_ns is not None else (None, None)
     with open(path, 'rb') as stream:
         summary = _summary(stream)
-        if summary is not None:
+        if summary is not None and summary.chunk_indexes:
+            yield from chunk_reader.indexed_messages(
+                stream, summary, None if topics is None else set(topics), ordered, start, end)
+            return
+        if summary is not None:   # not chunked: mcap's reader walks it
             stream.seek(0)
             yield from SeekingReader(stream).iter_messages(
                 topics=topics, log_time_order=ordered, starting_at=start, ending_before=end)
