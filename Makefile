@@ -19,7 +19,8 @@ demo: setup
 	$(VENV)/bin/kapvik plot $(OUT)/bags --out $(OUT)/plots
 	$(VENV)/bin/kapvik animate $(OUT)/bags --out $(OUT)/plots
 
-# The suite in parallel (pytest-xdist): one worker per core, each on a ROS domain of its own;
+# The suite in parallel (pytest-xdist): a worker per core and one more (the pure tests: one
+# per core; tests/conftest.py's pytest_xdist_auto_num_workers), each on a ROS domain of its own;
 # the tests that share a fixture of their module on one worker, the longest first
 # (tests/conftest.py). TEST_WORKERS=0 runs it in this one process.
 TEST_WORKERS ?= auto

@@ -164,6 +164,16 @@ def pytest_configure(config: pytest.Config) -> None:
 
 
 @pytest.hookimpl(optionalhook=True)
+def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
+    """-n auto: one worker more than the cores for the whole suite, whose realtime runs and
+    node processes wait on wall time and leave a core idle meanwhile (on 2 cores: 4 min 27 s
+    with three workers, 5 min 12 s with two, 4 min 29 s with four); one per core for the
+    pure tests (--pure), bound by CPU alone."""
+    cores = len(os.sched_getaffinity(0))
+    return cores if config.getoption('pure') else cores + 1
+
+
+@pytest.hookimpl(optionalhook=True)
 def pytest_xdist_make_scheduler(config: pytest.Config, log: object) -> object:
     """--dist loadgroup: LoadScopeScheduling with one scope per group, else per test."""
     if config.getoption('dist') != 'loadgroup':

@@ -143,9 +143,10 @@ def test_kapvik_sim_goals_track_and_reach(robot, run):
         np.testing.assert_allclose(result.goal_positions, run.target, rtol=0.0, atol=1e-12)
 
 
-# The first with the report's LSPB timing, the others time-optimal (minutes less of graph,
-# the motions nearer the motors' torques)
-SITES = [((0.62, 0.12), 'lspb'), ((0.45, 0.42), 'time_optimal'),
+# Time-optimal, the motions nearer the motors' torques and minutes less of graph than the
+# report's LSPB timing: every other graph test follows LSPB trajectories, and the LSPB site
+# legs are planned in test_workspace and tracked on the cores in test_sortie.
+SITES = [((0.62, 0.12), 'time_optimal'), ((0.45, 0.42), 'time_optimal'),
          ((0.55, -0.3), 'time_optimal')]
 
 

@@ -468,17 +468,18 @@ def test_a_topic_trajectory_preempts_a_goal(graph, robot):
 # -- a report scenario sent as a goal ------------------------------------------------------
 
 def test_the_report_scenario_as_a_goal_meets_the_tracking_bounds(graph_with, robot):
-    """stowage_to_navigation's knots, as the planner would publish them, sent as a
-    FollowJointTrajectory goal: 0.075 deg at every tick after 1 s, RMS 0.0125 deg."""
-    graph = graph_with(start='stowage')
-    plan = plan_between(robot, 'stowage', 'navigation')
+    """sample_retrieval_to_sample_transfer's knots (the shortest report scenario, 71 s), as
+    the planner would publish them, sent as a FollowJointTrajectory goal: 0.075 deg at every
+    tick after 1 s, RMS 0.0125 deg."""
+    graph = graph_with(start='sample_retrieval')
+    plan = plan_between(robot, 'sample_retrieval', 'sample_transfer')
     times_ns, q, qd = knot_points(plan.trajectory)
     goal = FollowJointTrajectory.Goal(trajectory=trajectory(robot, q, qd,
                                                             times=times_ns / NANOSECONDS))
     response = graph.run(goal, at_ns=SEND_AT)
     assert response.status == GoalStatus.STATUS_SUCCEEDED, response.result.error_string
     graph.wait_for_ticks(300)
-    metrics = graph.arm.tracking_metrics(robot.configuration('navigation').positions)
+    metrics = graph.arm.tracking_metrics(robot.configuration('sample_transfer').positions)
     for joint in metrics.joints:
         assert joint.max_error_deg <= 0.075, joint
         assert joint.rms_error_deg <= 0.0125, joint
