@@ -319,6 +319,37 @@ def test_flushed_chunks_survive_a_crash(tmp_path: pathlib.Path) -> None:
 
 
 @pytest.mark.parametrize('compression', ['zstd', 'lz4', 'none'])
+def test_the_writers_messages_are_mcaps_byte_for_byte(compression: str) -> None:
+    """bag_writer's add_message (one struct.pack a record) against mcap's own Writer: the
+    same file for messages on several channels, out of log time order, over many chunks."""
+    import io
+
+    from mcap.writer import Writer
+
+    from kapvik_recording.bag_writer import COMPRESSIONS, _ChunkWriter
+
+    def written(writer_class: type[Writer]) -> tuple[bytes, Writer]:
+        stream = io.BytesIO()
+        writer = writer_class(stream, chunk_size=1024, compression=COMPRESSIONS[compression])
+        writer.start(profile='ros2', library='test')
+        schema = writer.register_schema(name='std_msgs/msg/String', encoding='ros2msg',
+                                        data=b'string data')
+        channels = [writer.register_channel(topic=f'/t{index}', message_encoding='cdr',
+                                            schema_id=schema) for index in range(3)]
+        for index in range(500):
+            log_time = 10_000 + index - (index % 9) * 30
+            writer.add_message(channel_id=channels[index % 3 if index % 4 else 0],
+                               log_time=log_time, data=bytes(index % 40) + b'x',
+                               publish_time=log_time + 5, sequence=index)
+        writer.finish()
+        return stream.getvalue(), writer
+
+    ours, writer = written(_ChunkWriter)
+    assert writer.fast      # this mcap's private bookkeeping was found (mcap 1.6)
+    assert ours == written(Writer)[0]
+
+
+@pytest.mark.parametrize('compression', ['zstd', 'lz4', 'none'])
 def test_the_chunk_index_reader_yields_what_mcaps_reader_yields(
         tmp_path: pathlib.Path, compression: str) -> None:
     """chunk_reader against mcap's SeekingReader: the same (topic, message) sequence for

@@ -29,9 +29,12 @@ import dataclasses
 from dataclasses import dataclass
 import os
 import pathlib
+import struct
 from types import TracebackType
 from typing import Any
 
+from mcap.opcode import Opcode
+from mcap.records import MessageIndex
 from mcap.writer import CompressionType, Writer
 import yaml
 
@@ -242,6 +245,59 @@ class _WriteThroughFile:
         self._file.close()
 
 
+_MESSAGE_RECORD = struct.Struct('<BQHIQQ')   # opcode, length; channel, sequence, log, publish
+_MESSAGE_FIELDS_SIZE = 22                     # the record's fields before its data
+
+
+class _ChunkWriter(Writer):
+    """mcap's Writer whose add_message, chunked, writes the message record's header in one
+    struct.pack: the same file byte for byte (test_bag_writer compares them) in less than
+    half the time (bench_recorder: BagWriter.write against Writer.add_message alone). The
+    library builds a Message object and writes its fields one struct.pack at a time;
+    every message of the recorder pays that on the loop's thread.
+
+    It keeps the library's chunk and statistics bookkeeping, which mcap 1.6 holds in the
+    Writer's private attributes: where they are not found (another mcap), the library's
+    own add_message runs, and `fast` says so."""
+
+    def __init__(self, stream: Any, **options: Any) -> None:
+        super().__init__(stream, **options)
+        self._statistics = getattr(self, '_Writer__statistics', None)
+        self._chunk = getattr(self, '_Writer__chunk_builder', None)
+        self._finish_full_chunk = getattr(self, '_Writer__maybe_finalize_chunk', None)
+        self.fast = None not in (self._statistics, self._chunk, self._finish_full_chunk)
+
+    def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int,
+                    sequence: int = 0) -> None:
+        if not self.fast:
+            super().add_message(channel_id, log_time, data, publish_time, sequence)
+            return
+        statistics, chunk = self._statistics, self._chunk
+        assert statistics is not None and chunk is not None \
+            and self._finish_full_chunk is not None
+        if statistics.message_count == 0 or log_time < statistics.message_start_time:
+            statistics.message_start_time = log_time
+        if log_time > statistics.message_end_time:
+            statistics.message_end_time = log_time
+        statistics.channel_message_counts[channel_id] += 1
+        statistics.message_count += 1
+        if chunk.num_messages == 0 or log_time < chunk.message_start_time:
+            chunk.message_start_time = log_time
+        if log_time > chunk.message_end_time:
+            chunk.message_end_time = log_time
+        index = chunk.message_indices.get(channel_id)
+        if index is None:
+            index = chunk.message_indices[channel_id] = MessageIndex(channel_id=channel_id,
+                                                                     records=[])
+        records = chunk.record_writer
+        index.records.append((log_time, records.count))
+        chunk.num_messages += 1
+        records.write(_MESSAGE_RECORD.pack(Opcode.MESSAGE, _MESSAGE_FIELDS_SIZE + len(data),
+                                           channel_id, sequence, log_time, publish_time))
+        records.write(data)
+        self._finish_full_chunk()
+
+
 class BagWriter:
     """Writes one bag; use as a context manager or call close() (which writes the summary).
 
@@ -268,8 +324,8 @@ class BagWriter:
         self.ros_distro = ros_distro or os.environ.get('ROS_DISTRO', 'jazzy')
         self._stream = _WriteThroughFile(self.mcap_path)
         # mcap's Writer only calls write(), tell() and flush(): the write-through file does.
-        self._writer = Writer(self._stream,  # type: ignore[arg-type]
-                              chunk_size=chunk_size, compression=COMPRESSIONS[compression])
+        self._writer = _ChunkWriter(self._stream, chunk_size=chunk_size,
+                                    compression=COMPRESSIONS[compression])
         self._writer.start(profile=PROFILE, library=LIBRARY)
         self._topics: dict[str, TopicRecord] = {}   # message_count stays 0: see _counts
         self._counts: dict[str, int] = {}
