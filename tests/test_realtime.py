@@ -358,7 +358,13 @@ def test_loop_timing_counts_gaps_latencies_and_brakes():
     assert timing.period_max_at_s == 0.05   # the gap ends with the command at 50 ms
     assert timing.period_p50_ms == 10.0
     assert timing.periods_without_command == 2
-    assert timing.latency_p50_ms == timing.latency_p99_ms == 1.0
+    assert timing.latency_p50_ms == timing.latency_p99_ms == timing.latency_max_ms == 1.0
+    assert timing.receipt_gap_max_ms == 30.0
+    # a command held up on its way: its stamp keeps the period, its receipt does not
+    late = [(0, ms), (10 * ms, 11 * ms), (20 * ms, 75 * ms), (30 * ms, 76 * ms)]
+    held = loop_timing(late, readings | {30 * ms: 30 * ms}, [], 10 * ms)
+    assert held.period_max_ms == 10.0 and held.periods_without_command == 0
+    assert held.receipt_gap_max_ms == 64.0 and held.latency_max_ms == 55.0
     assert timing.watchdog_brakes == 2     # the first braking is the start, not a brake
     with pytest.raises(ValueError):
         loop_timing(receipts[:1], readings, [], 10 * ms)

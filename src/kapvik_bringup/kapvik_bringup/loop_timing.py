@@ -4,7 +4,8 @@
 period (intervals between the stamps of successive commands: a command carries the stamp
 of the plant state it answers, the plant's tick on the wall clock, so the figure does not
 depend on when the observer happened to run), the reading -> command latency (receipt of
-a command minus receipt of the reading of the same stamp, the observer's view), the
+a command minus receipt of the reading of the same stamp, the observer's view) and the
+longest wait between two commands' receipts, the
 control periods without a command (the whole periods missing in those gaps), and the
 watchdog brakes of the plant.
 """
@@ -29,6 +30,10 @@ class LoopTiming:
     latency_p50_ms: float          # reading received -> command of its stamp received
     # (periods: from the commands' stamps, the plant ticks they answer)
     latency_p99_ms: float
+    latency_max_ms: float
+    # the longest wait between two commands' receipts: a command held up on its way shows
+    # here (and may trip the plant's watchdog) while its stamp keeps the period
+    receipt_gap_max_ms: float
     periods_without_command: int   # whole periods missing in the gaps between commands
     watchdog_brakes: int           # times the plant braked after its first release
     # the plant's own ticks (its state stamps): a long gap here is the plant's timer held
@@ -58,6 +63,7 @@ def loop_timing(command_receipts: Sequence[tuple[int, int]],
                           if stamp in reading_receipts], dtype=float) / MILLISECONDS
     if latencies.size == 0:
         latencies = np.array([np.nan])
+    received = np.sort(np.array([receipt for _, receipt in command_receipts], dtype=np.int64))
     period_ms = period_ns / MILLISECONDS
     missing = int(np.sum(np.maximum(np.round(periods / period_ms) - 1, 0)))
     released = False
@@ -80,5 +86,7 @@ def loop_timing(command_receipts: Sequence[tuple[int, int]],
         period_max_at_s=float(stamps[int(np.argmax(periods)) + 1] - stamps[0]) / 1e9,
         latency_p50_ms=float(np.percentile(latencies, 50)),
         latency_p99_ms=float(np.percentile(latencies, 99)),
+        latency_max_ms=float(np.max(latencies)),
+        receipt_gap_max_ms=float(np.max(np.diff(received))) / MILLISECONDS,
         periods_without_command=missing, watchdog_brakes=brakes,
         plant_period_max_ms=float(np.max(plant_gaps)), unanswered_states=unanswered)

@@ -405,7 +405,9 @@ def _print_result(result: object) -> None:
         print(f'  loop: period p50 {loop.period_p50_ms:.2f} / p99 {loop.period_p99_ms:.2f} / '
               f'max {loop.period_max_ms:.2f} ms (at {loop.period_max_at_s:.2f} s), '
               f'reading -> command p50 '
-              f'{loop.latency_p50_ms:.2f} / p99 {loop.latency_p99_ms:.2f} ms, '
+              f'{loop.latency_p50_ms:.2f} / p99 {loop.latency_p99_ms:.2f} / max '
+              f'{loop.latency_max_ms:.2f} ms, longest wait between commands '
+              f'{loop.receipt_gap_max_ms:.2f} ms, '
               f'{loop.periods_without_command} periods without a command, '
               f'{loop.watchdog_brakes} watchdog brakes')
     legs = getattr(result, 'legs', ())
