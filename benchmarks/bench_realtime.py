@@ -5,7 +5,8 @@ Runs of `kapvik sim sample_retrieval_to_sample_transfer --mode realtime --json -
 permitted), each in a fresh process: one as the machine is, HOG_RUNS with a process the
 benchmark starts and stops itself busy on CPU 0. Per run, from the runner's view of the loop
 (kapvik_bringup.loop_timing) and the true tracking error after 1 s: the control period p50 /
-p99 / max, the reading -> command latency p50 / p99, the control periods without a command,
+p99 / max, the reading -> command latency p50 / p99 / max, the runner's longest wait
+between two commands' receipts, the control periods without a command,
 the watchdog brakes, and the true error max and RMS over the joints; from the bag: the
 longest gap in the /effort_command stamps beside the plant's own longest tick gap (which of
 the two a gap is: the loop's, or the recorder's), how late each loop topic starts after the
