@@ -61,8 +61,6 @@ PYTHON_DEPENDENCY_KEYS = {
     'toppra': 'python3-toppra-pip',           # PyPI only, a pip rosdep key
     'mcap': 'python3-mcap',
     'mcap_ros2': 'python3-mcap-ros2-support',
-    'zstandard': 'python3-zstandard',         # MCAP chunk compressions
-    'lz4': 'python3-lz4',
     'ompl': 'python3-ompl-pip',               # OMPL's Python wheel: PyPI only, a pip key
 }
 RUNTIME_DEPENDENCY_TAGS = ('depend', 'exec_depend')

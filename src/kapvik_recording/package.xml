@@ -21,8 +21,6 @@
   <exec_depend>python3-pil</exec_depend>
   <exec_depend>python3-mcap</exec_depend>
   <exec_depend>python3-mcap-ros2-support</exec_depend>
-  <exec_depend>python3-zstandard</exec_depend>
-  <exec_depend>python3-lz4</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

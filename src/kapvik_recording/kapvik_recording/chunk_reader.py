@@ -21,6 +21,7 @@ from typing import IO
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, ChunkIndex, Message, Schema
+from mcap.stream_reader import get_chunk_data_stream
 from mcap.summary import Summary
 
 _RECORD_HEADER = struct.Struct('<BQ')          # opcode, content length
@@ -29,18 +30,9 @@ _RECORD_HEADER_SIZE = _RECORD_HEADER.size
 
 
 def _decompressed(chunk: Chunk) -> bytes:
-    """The chunk's records, decompressed as mcap-python does it."""
-    if chunk.compression == 'zstd':
-        import zstandard
-
-        return zstandard.decompress(chunk.data, chunk.uncompressed_size)
-    if chunk.compression == 'lz4':
-        import lz4.frame
-
-        return bytes(lz4.frame.decompress(chunk.data))
-    if chunk.compression:
-        raise ValueError(f'unsupported chunk compression {chunk.compression!r}')
-    return chunk.data
+    """The chunk's records, decompressed by mcap's own chunk reader."""
+    records, size = get_chunk_data_stream(chunk)
+    return records.read(size)
 
 
 def _chunk_messages(stream: IO[bytes], index: ChunkIndex, channel_ids: Container[int],
