@@ -262,9 +262,9 @@ class _ChunkWriter(Writer):
 
     def __init__(self, stream: Any, **options: Any) -> None:
         super().__init__(stream, **options)
-        self._statistics = getattr(self, '_Writer__statistics', None)
-        self._chunk = getattr(self, '_Writer__chunk_builder', None)
-        self._finish_full_chunk = getattr(self, '_Writer__maybe_finalize_chunk', None)
+        self._statistics: Any = getattr(self, '_Writer__statistics', None)
+        self._chunk: Any = getattr(self, '_Writer__chunk_builder', None)
+        self._finish_full_chunk: Any = getattr(self, '_Writer__maybe_finalize_chunk', None)
         self.fast = None not in (self._statistics, self._chunk, self._finish_full_chunk)
 
     def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int,
@@ -273,8 +273,6 @@ class _ChunkWriter(Writer):
             super().add_message(channel_id, log_time, data, publish_time, sequence)
             return
         statistics, chunk = self._statistics, self._chunk
-        assert statistics is not None and chunk is not None \
-            and self._finish_full_chunk is not None
         if statistics.message_count == 0 or log_time < statistics.message_start_time:
             statistics.message_start_time = log_time
         if log_time > statistics.message_end_time:
