@@ -164,6 +164,10 @@ class KilledController:
     braked_stamp_ns: int       # the plant's clock then (what it stamps its messages with)
 
 
+# s of wall time the plant must stay braked after the kill: longer than a command in flight
+BRAKE_HELD = 0.5
+
+
 @contextlib.contextmanager
 def controller_killed_mid_motion(robot: RobotDescription, context: Any, tmp_path: pathlib.Path
                                  ) -> Iterator[KilledController]:
@@ -187,11 +191,18 @@ def controller_killed_mid_motion(robot: RobotDescription, context: Any, tmp_path
                                rtol=0.0, atol=1e-6), 'the arm has not moved'
         arm.stop_node('controller', kill=True)
         killed = time.monotonic()
-        assert spin_until(arm.executor, lambda: plant.braking, 30.0, step=0.001)
-        braked_wall = time.monotonic()
+        # The brake that lasts: a command the controller sent just before the SIGKILL may
+        # still arrive after a watchdog brake (one run of a busy clean clone's CI braked on a
+        # 54 ms stall 2 ms after the kill, then such a command released the brakes again).
+        while True:
+            assert spin_until(arm.executor, lambda: plant.braking, 30.0, step=0.001)
+            braked_wall = time.monotonic()
+            braked_at = plant.plant.positions.copy()
+            braked_stamp_ns = plant.get_clock().now().nanoseconds
+            if not spin_until(arm.executor, lambda: not plant.braking, BRAKE_HELD, step=0.001):
+                break
         yield KilledController(arm, probe, killed, braked_wall - killed, braked_wall,
-                               plant.plant.positions.copy(),
-                               plant.get_clock().now().nanoseconds)
+                               braked_at, braked_stamp_ns)
 
 
 def test_killed_controller_brakes_the_arm_and_the_recorder_goes_on(robot, ros_context,
