@@ -14,7 +14,8 @@ from kapvik_common import executors
 # for the ros_context fixture (test_encoder's node tests, say), must run without any rclpy
 # Context, so that they stay what they claim to be. conftest enforces it.
 PURE_TEST_MODULES: frozenset[str] = frozenset({
-    'test_bag_writer', 'test_base_wrench', 'test_cdr', 'test_clearance', 'test_code_shape',
+    'test_bag_writer', 'test_base_wrench', 'test_cdr', 'test_check_thread', 'test_clearance',
+    'test_code_shape',
     'test_control_law', 'test_control_msgs', 'test_description', 'test_docs', 'test_domain',
     'test_dynamics', 'test_encoder', 'test_estimator', 'test_foxglove_commands', 'test_goals',
     'test_graph_parameters',
@@ -25,7 +26,7 @@ PURE_TEST_MODULES: frozenset[str] = frozenset({
     'test_power', 'test_slope', 'test_sortie', 'test_sparse_trajectory', 'test_sweep_envelope',
     'test_sweep_report', 'test_sweep_spec', 'test_tf2_msgs', 'test_time_optimal',
     'test_timing', 'test_trajectory_files', 'test_trajectory_follower', 'test_trajectory_io',
-    'test_trajectory_validation', 'test_workspace',
+    'test_trajectory_validation', 'test_workspace', 'test_yaml_io',
 })
 
 

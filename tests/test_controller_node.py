@@ -1,12 +1,17 @@
-"""controller_node in-process: lockstep answers, tracking, rejected inputs, realtime timer."""
+"""controller_node in-process: lockstep answers, tracking, rejected inputs, realtime timer,
+realtime checks beside the loop."""
 
 from __future__ import annotations
 
 import math
+import threading
 
+from action_msgs.msg import GoalStatus
 from builtin_interfaces.msg import Duration, Time
+from control_msgs.action import FollowJointTrajectory
 import numpy as np
 import pytest
+from rclpy.action import ActionClient
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
@@ -19,7 +24,7 @@ from kapvik_dynamics.plant import ArmPlant
 from kapvik_encoder_sim.encoder_model import EncoderModel
 from kapvik_interfaces.msg import ControllerState
 from kapvik_planner.trajectory import LspbTrajectory, knot_points
-from ros_helpers import events_executor, spin_until
+from ros_helpers import events_executor, spin_until, spin_until_future
 
 PERIOD_NS = 10_000_000
 
@@ -284,3 +289,69 @@ def test_realtime_runs_on_its_timer_and_flags_stale_measurements(robot, ros_cont
     assert spin_until(executor, lambda: len(states) >= count + 10, 5.0)   # and runs on
     assert all(state.measurement_stale for state in states[-5:])
     assert node.stale_ticks >= 5
+
+
+def test_realtime_checks_a_trajectory_beside_the_loop(robot, ros_context):
+    """Realtime: a trajectory's checks run on a thread of their own (held here until
+    released): every reading is answered meanwhile, the trajectory is taken up once they are
+    through, a stamp of 0 starting then; a goal canceled while its checks run ends CANCELED
+    and never moves the arm."""
+    node = ControllerNode(context=ros_context, parameter_overrides=[
+        Parameter('mode', value='realtime')])
+    source = Node('fake_encoder', context=ros_context)
+    readings = source.create_publisher(JointState, 'joint_states', LOOP_QOS)
+    topic = source.create_publisher(JointTrajectory, 'arm_controller/joint_trajectory', 10)
+    commands: list[JointState] = []
+    source.create_subscription(JointState, 'effort_command', commands.append, LOOP_QOS)
+    client = ActionClient(source, FollowJointTrajectory,
+                          'arm_controller/follow_joint_trajectory')
+    executor = events_executor(ros_context)
+    executor.add_node(node)
+    executor.add_node(source)
+    assert spin_until(executor, lambda: readings.get_subscription_count() > 0
+                      and topic.get_subscription_count() > 0
+                      and source.count_publishers('effort_command') > 0
+                      and client.server_is_ready(), 10.0)
+    q = np.array(robot.configuration('stowage').positions)
+    source.create_timer(0.01, lambda: readings.publish(joint_state_msg(
+        robot.joint_names, source.get_clock().now().to_msg(), position=q)))
+    assert spin_until(executor, lambda: len(commands) >= 10, 10.0)
+
+    validator = node.trajectories.validator
+    prepare = validator.prepare
+    release = threading.Event()
+    checked_on: list[int] = []
+
+    def held_prepare(*args, **kwargs):
+        checked_on.append(threading.get_ident())
+        assert release.wait(20.0)
+        return prepare(*args, **kwargs)
+
+    validator.prepare = held_prepare
+    msg, _ = trajectory_message(robot, q, q + np.array([0.01, -0.01, 0.01, -0.01]), 1.0, 0)
+    topic.publish(msg)
+    assert spin_until(executor, lambda: checked_on, 10.0)
+    answered = len(commands)
+    assert spin_until(executor, lambda: len(commands) >= answered + 20, 10.0)
+    assert node.trajectory is None                  # not taken up while its checks run
+    released_ns = node.get_clock().now().nanoseconds
+    release.set()
+    assert spin_until(executor, lambda: node.trajectory is not None, 10.0)
+    assert checked_on == [checked_on[0]] and checked_on[0] != threading.get_ident()
+    assert node.trajectory.start_time * 1e9 >= released_ns   # "now" is when taken up
+    assert node.trajectory.goal == pytest.approx(q + np.array([0.01, -0.01, 0.01, -0.01]))
+
+    release.clear()
+    goal = FollowJointTrajectory.Goal(trajectory=msg)
+    handle = spin_until_future(executor, client.send_goal_async(goal))
+    assert handle.accepted
+    assert spin_until(executor, lambda: len(checked_on) == 2, 10.0)
+    cancel = spin_until_future(executor, handle.cancel_goal_async())
+    assert [bytes(info.goal_id.uuid) for info in cancel.goals_canceling] \
+        == [bytes(handle.goal_id.uuid)]
+    release.set()
+    result = spin_until_future(executor, handle.get_result_async())
+    assert result.status == GoalStatus.STATUS_CANCELED
+    assert result.result.error_code == FollowJointTrajectory.Result.SUCCESSFUL
+    assert node.trajectories.follower.motion.goal is None   # the topic's trajectory runs on
+    validator.prepare = prepare

@@ -166,6 +166,44 @@ def test_a_trajectory_after_now_starts_from_the_current_reference_state(robot, v
     np.testing.assert_array_equal(trajectory.positions[1:], positions)
 
 
+def test_a_trajectory_stamped_0_taken_up_later_starts_then_from_the_reference_there(
+        robot, validator):
+    """restart: the checks ran beside the loop, the controller takes the trajectory up a
+    while after its receipt; "start now" is then, from the reference of then."""
+    positions = small_motion(robot)
+    velocities = np.gradient(positions, np.array(TIMES), axis=0)
+    velocities[-1] = 0.0
+    at_receipt = hold(configuration(robot, 'navigation'))
+    prepared = validator.prepare(received(robot, positions, velocities), now_ns=NOW_NS,
+                                 current=at_receipt)
+    later_ns = NOW_NS + 150_000_000
+    moved = Reference(read_only_array(configuration(robot, 'navigation') + 0.001),
+                      read_only_array([0.002, 0.0, 0.0, 0.0]), read_only_array(np.zeros(4)),
+                      tracking=True)
+    restarted = validator.restart(received(robot, positions, velocities), prepared,
+                                  now_ns=later_ns, current=moved)
+    assert prepared.trajectory.start_time == NOW_NS * 1e-9
+    assert restarted.trajectory.start_time == later_ns * 1e-9 and restarted.prepended
+    np.testing.assert_allclose(restarted.trajectory.times_from_start,
+                               prepared.trajectory.times_from_start)
+    at_start = restarted.trajectory.sample(later_ns * 1e-9)
+    np.testing.assert_array_equal(at_start.positions, moved.positions)
+    np.testing.assert_array_equal(at_start.velocities, moved.velocities)
+    np.testing.assert_array_equal(restarted.trajectory.positions[1:], positions)
+    np.testing.assert_array_equal(restarted.stop_accelerations, prepared.stop_accelerations)
+    # stamped: its time is its stamp's, whenever it is taken up
+    stamped = received(robot, positions, stamp_ns=NOW_NS + 10 ** 9)
+    prepared = validator.prepare(stamped, now_ns=NOW_NS, current=at_receipt)
+    assert validator.restart(stamped, prepared, now_ns=later_ns, current=moved) is prepared
+    # as given (the planner's): moved in time only
+    as_given = validator.prepare(received(robot, positions), now_ns=NOW_NS, current=None,
+                                 takeover=False)
+    shifted = validator.restart(received(robot, positions), as_given, now_ns=later_ns,
+                                current=None, takeover=False)
+    assert shifted.trajectory.start_time == later_ns * 1e-9 and not shifted.prepended
+    np.testing.assert_array_equal(shifted.trajectory.positions, positions)
+
+
 def test_a_jump_of_the_reference_is_refused_beyond_its_tolerance(robot, validator):
     current = configuration(robot, 'navigation')
     now_point = current + np.array([0.0, 0.0, 0.02, 0.0])    # the first point is at now

@@ -117,6 +117,11 @@ GOAL_KINDS: dict[str, _GoalKind] = {
                         'FollowJointTrajectory', runs_on=False, planner=False),
 }
 GOAL_TOPIC = '/sim/goal'   # every goal sent, latched: the bag holds what the run was asked
+# The loop's messages the commander's subscriptions hold until it takes them: 10 s at 100 Hz,
+# as the recorder's queue_depth. A commander held up (a goal of 7101 points written to
+# /sim/goal took 1.6 s) then takes them late, and its loop figures miss none (depth 100 lost
+# 580 periods' commands in `kapvik sim --follow` of a 71 s CSV in realtime).
+LOOP_HISTORY = 1000
 
 
 @dataclass
@@ -341,7 +346,7 @@ class ArmCommander:
         )
 
         node, log = self.node, self.log
-        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        qos = QoSProfile(depth=LOOP_HISTORY, reliability=ReliabilityPolicy.RELIABLE)
         self._loop_subscriptions = (
             create_subscription(node, JointState, 'plant/joint_states', log.on_true_state, qos),
             create_subscription(node, ControllerState, 'controller/state',
@@ -619,10 +624,11 @@ class ArmCommander:
 
     def _publish_goal(self, kind: str, goal: Any) -> None:
         from std_msgs.msg import String
-        import yaml
+
+        from kapvik_description.yaml_io import safe_dump
 
         document = {'kind': kind, 'action': GOAL_KINDS[kind].action, **_fields(goal)}
-        self._goal_publisher.publish(String(data=yaml.safe_dump(document, sort_keys=False)))
+        self._goal_publisher.publish(String(data=safe_dump(document, sort_keys=False)))
 
     def _start_paced(self, task: _Task) -> None:
         """Lockstep: once the goal's first trajectory is out (the planner plans and checks

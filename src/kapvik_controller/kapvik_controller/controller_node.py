@@ -221,6 +221,7 @@ class ControllerNode(Node):
         self.trajectories.apply_parameters(parameters)
 
     def destroy_node(self) -> None:
+        self.trajectories.close()
         destroy_waitables(self)    # the action server, which rclpy's destroy_node leaves
         super().destroy_node()
 

@@ -18,6 +18,11 @@ class turns messages into their calls and their outcomes into messages. Names un
 A goal that fails validation is accepted and ends at once ABORTED with the error code
 (INVALID_JOINTS, INVALID_GOAL, OLD_HEADER_TIMESTAMP) and a text saying why, where ROS 2's
 JTC refuses it at the goal response and gives no reason; a running motion is not touched.
+In realtime the checks run beside the loop (kapvik_controller.check_thread), as JTC's run
+in its action server's callbacks off the realtime update: a trajectory is taken up, and a
+goal ends refused, between two ticks once they are through; one stamped 0 starts then, from
+the reference there (TrajectoryValidator.restart). A goal canceled while they run ends
+CANCELED when they are through. In lockstep they run in the callback that received it.
 Feedback (desired, actual, error) goes out at `action_monitor_rate` from a timer; results
 from the tick that decides them.
 """
@@ -44,6 +49,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from kapvik_common.qos import LATCHED_QOS, SERVICE_QOS
 from kapvik_common.stamps import NANOSECONDS, nanoseconds, time_msg
 from kapvik_common.trajectory_io import TrajectoryArrays, trajectory_arrays
+from kapvik_controller.check_thread import CheckThread, InlineChecks
 from kapvik_controller.control_law import ControlOutput
 from kapvik_controller.controller_parameters import (
     CONSTRAINT_SPECS,
@@ -71,7 +77,7 @@ from kapvik_controller.trajectory_validation import (
 from kapvik_description.model import RobotDescription
 from kapvik_interfaces.msg import ControllerReference
 from kapvik_planner.action_server import DeferredActionServer
-from kapvik_planner.goal_outcomes import ABORTED, SUCCEEDED
+from kapvik_planner.goal_outcomes import ABORTED, CANCELED, SUCCEEDED
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -104,6 +110,10 @@ class TrajectoryInterface:
         self.late_trajectory_tolerance = values.late_trajectory_tolerance
         self._current_reference = current_reference
         self._reject = reject
+        # realtime: the checks beside the loop (kapvik_controller.check_thread)
+        self._checks: CheckThread | InlineChecks = CheckThread(self._post) \
+            if values.mode == 'realtime' else InlineChecks()
+        self._checking: dict[bytes, bool] = {}   # goal id -> canceled meanwhile
         self._owner_revision = -1
         self._state_period = 0.0 if values.state_publish_rate == 0.0 \
             else 1.0 / values.state_publish_rate
@@ -126,6 +136,16 @@ class TrajectoryInterface:
         self._feedback_timer: Any = None     # while a goal runs, as JTC's goal_handle_timer_
         self.publish_owner()
 
+    def _post(self, run: Callable[[], None]) -> None:
+        """run on the node's executor (from the checks' thread)."""
+        executor = self.node.executor
+        if executor is not None:
+            executor.create_task(run)
+
+    def close(self) -> None:
+        """End the checks' thread (the node is being destroyed)."""
+        self._checks.close()
+
     # -- parameters ------------------------------------------------------------------------
     def apply_parameters(self, parameters: list[Parameter]) -> None:
         """The checks' options and the default tolerances may change while running."""
@@ -146,11 +166,33 @@ class TrajectoryInterface:
     def _current(self, time: float) -> Reference | None:
         return self.follower.reference(time) or self._current_reference(time)
 
-    def _prepare(self, msg: JointTrajectory, now_ns: int, **options: Any
-                 ) -> PreparedTrajectory:
-        self.validator.check_joint_names(list(msg.joint_names))
-        return self.validator.prepare(_received(msg), now_ns=now_ns,
-                                      current=self._current(now_ns * 1e-9), **options)
+    def _check(self, msg: JointTrajectory, now_ns: int,
+               then: Callable[[PreparedTrajectory | ValueError], None], *,
+               takeover: bool = True, check_scene: bool = True) -> None:
+        """msg's checks as received at now_ns (on the checks' thread in realtime: the
+        message's arrays too, 10 us a point), then then(the trajectory to run) or
+        then(the refusal) on the loop's thread."""
+        current = self._current(now_ns * 1e-9)
+        deferred = self._checks.deferred
+        arrays: list[TrajectoryArrays] = []
+
+        def check() -> PreparedTrajectory:
+            arrays.append(_received(msg))   # the message is ours alone once received
+            return self.validator.prepare(arrays[0], now_ns=now_ns, current=current,
+                                          takeover=takeover, check_scene=check_scene)
+
+        def checked(outcome: PreparedTrajectory | ValueError) -> None:
+            if deferred and not isinstance(outcome, ValueError):
+                now = self._now_ns()   # taken up now: "start now" means now
+                try:
+                    outcome = self.validator.restart(arrays[0], outcome, now_ns=now,
+                                                     current=self._current(now * 1e-9),
+                                                     takeover=takeover)
+                except ValueError as error:
+                    outcome = error
+            then(outcome)
+
+        self._checks.submit(check, checked)
 
     def on_planned(self, msg: JointTrajectory) -> None:
         """The planner's trajectory, run as given: the planner starts it where the
@@ -159,49 +201,69 @@ class TrajectoryInterface:
         longer than late_trajectory_tolerance ago is refused (a restarted controller gets
         the planner's last one, latched)."""
         now_ns = self._now_ns()
-        try:
-            if msg.header.stamp.sec or msg.header.stamp.nanosec:
-                late = (now_ns - nanoseconds(msg.header.stamp)) / NANOSECONDS
-                if late > self.late_trajectory_tolerance and msg.points:
-                    raise ValueError(f'it started {late:.2f} s ago (> late_trajectory_'
-                                     f'tolerance {self.late_trajectory_tolerance:g} s): '
-                                     'holding instead')
-            prepared = self._prepare(msg, now_ns, takeover=False, check_scene=False)
-        except ValueError as error:
-            self._reject('/planned_trajectory', str(error))
-            return
-        self._start(prepared, PLANNER)
+        if msg.header.stamp.sec or msg.header.stamp.nanosec:
+            late = (now_ns - nanoseconds(msg.header.stamp)) / NANOSECONDS
+            if late > self.late_trajectory_tolerance and msg.points:
+                self._reject('/planned_trajectory', f'it started {late:.2f} s ago (> late_'
+                             f'trajectory_tolerance {self.late_trajectory_tolerance:g} s): '
+                             'holding instead')
+                return
+
+        def checked(outcome: PreparedTrajectory | ValueError) -> None:
+            if isinstance(outcome, ValueError):
+                self._reject('/planned_trajectory', str(outcome))
+            else:
+                self._start(outcome, PLANNER)
+
+        self._check(msg, now_ns, checked, takeover=False, check_scene=False)
 
     def on_topic_trajectory(self, msg: JointTrajectory) -> None:
-        now_ns = self._now_ns()
-        try:
-            prepared = self._prepare(msg, now_ns)
-        except ValueError as error:
-            self._reject(self._topic_name(), str(error))
-            return
-        self._start(prepared, JOINT_TRAJECTORY, tolerances=self.defaults)
+        def checked(outcome: PreparedTrajectory | ValueError) -> None:
+            if isinstance(outcome, ValueError):
+                self._reject(self._topic_name(), str(outcome))
+            else:
+                self._start(outcome, JOINT_TRAJECTORY, tolerances=self.defaults)
+
+        self._check(msg, self._now_ns(), checked)
 
     def on_goal(self, goal_handle: ServerGoalHandle) -> None:
         """An accepted FollowJointTrajectory goal: validated, then run or ended at once."""
         goal_handle.execute()
         goal = goal_handle.request
-        try:
-            if goal.multi_dof_trajectory.joint_names:
-                raise TrajectoryRefused(INVALID_JOINTS, 'the arm has no multi-DOF joints: '
-                                        f'{list(goal.multi_dof_trajectory.joint_names)}')
-            prepared = self._prepare(goal.trajectory, self._now_ns())
-        except ValueError as error:
-            code = error.error_code if isinstance(error, TrajectoryRefused) else INVALID_GOAL
-            self.node.get_logger().warning(f'FollowJointTrajectory goal refused: {error}')
-            self.server.finish(goal_handle, ABORTED, FollowJointTrajectory.Result(
-                error_code=code, error_string=str(error)))
+        if goal.multi_dof_trajectory.joint_names:
+            self._refuse(goal_handle, TrajectoryRefused(
+                INVALID_JOINTS, 'the arm has no multi-DOF joints: '
+                f'{list(goal.multi_dof_trajectory.joint_names)}'))
             return
-        tolerances, warning = goal_tolerances(
-            self.defaults, self.joint_names, _tolerances(goal.path_tolerance),
-            _tolerances(goal.goal_tolerance), nanoseconds(goal.goal_time_tolerance) * 1e-9)
-        if warning:
-            self.node.get_logger().error(f'FollowJointTrajectory goal: {warning}')
-        self._start(prepared, FOLLOW_JOINT_TRAJECTORY, goal=goal_handle, tolerances=tolerances)
+        goal_id = bytes(goal_handle.goal_id.uuid)   # a ServerGoalHandle is not hashable
+        self._checking[goal_id] = False
+
+        def checked(outcome: PreparedTrajectory | ValueError) -> None:
+            if self._checking.pop(goal_id):   # canceled while its checks ran
+                self.node.get_logger().warning('FollowJointTrajectory goal canceled before '
+                                               'it started')
+                self.server.finish(goal_handle, CANCELED, FollowJointTrajectory.Result(
+                    error_code=FollowJointTrajectory.Result.SUCCESSFUL,
+                    error_string='Goal canceled before it started'))
+            elif isinstance(outcome, ValueError):
+                self._refuse(goal_handle, outcome)
+            else:
+                tolerances, warning = goal_tolerances(
+                    self.defaults, self.joint_names, _tolerances(goal.path_tolerance),
+                    _tolerances(goal.goal_tolerance),
+                    nanoseconds(goal.goal_time_tolerance) * 1e-9)
+                if warning:
+                    self.node.get_logger().error(f'FollowJointTrajectory goal: {warning}')
+                self._start(outcome, FOLLOW_JOINT_TRAJECTORY, goal=goal_handle,
+                            tolerances=tolerances)
+
+        self._check(goal.trajectory, self._now_ns(), checked)
+
+    def _refuse(self, goal_handle: ServerGoalHandle, error: ValueError) -> None:
+        code = error.error_code if isinstance(error, TrajectoryRefused) else INVALID_GOAL
+        self.node.get_logger().warning(f'FollowJointTrajectory goal refused: {error}')
+        self.server.finish(goal_handle, ABORTED, FollowJointTrajectory.Result(
+            error_code=code, error_string=str(error)))
 
     def _start(self, prepared: PreparedTrajectory, source: str, **goal: Any) -> None:
         trajectory = prepared.trajectory
@@ -219,7 +281,12 @@ class TrajectoryInterface:
             + (' (from the current reference)' if prepared.prepended else ''))
 
     def on_cancel(self, goal_handle: ServerGoalHandle) -> CancelResponse:
-        """Accepted for the running goal: its reference comes to rest (the follower)."""
+        """Accepted for the running goal: its reference comes to rest (the follower); and
+        for a goal whose checks still run: it ends CANCELED when they are through."""
+        goal_id = bytes(goal_handle.goal_id.uuid)
+        if goal_id in self._checking:
+            self._checking[goal_id] = True
+            return CancelResponse.ACCEPT
         if not self.follower.cancel(goal_handle, self._now_ns() * 1e-9):
             return CancelResponse.REJECT
         self.publish_owner()

@@ -273,17 +273,7 @@ class TrajectoryValidator:
         which knows the named configurations)."""
         self.check_joint_names(received.joint_names)
         start_ns = self._check_points(received, now_ns)
-        if takeover:
-            if current is None:
-                raise TrajectoryRefused(INVALID_GOAL, NO_READING)
-            trajectory, prepended = self._take_over(received, start_ns, now_ns, current)
-        else:
-            positions, velocities, accelerations = self._in_arm_order(received, current)
-            # as the controller always built the planner's: start and times as a reader
-            # of the stamps computes them
-            trajectory = InterpolatedTrajectory(start_ns * 1e-9, received.times, positions,
-                                                velocities, accelerations)
-            prepended = False
+        trajectory, prepended = self._reference(received, start_ns, now_ns, current, takeover)
         times = np.union1d(sample_times(float(trajectory.times_from_start[-1]),
                                         self.options.rate), trajectory.times_from_start)
         q, qd, qdd = trajectory.sample_arrays(times + trajectory.start_time)
@@ -292,6 +282,35 @@ class TrajectoryValidator:
             self._check_scene(trajectory, times, q)
         stop = np.maximum(np.abs(qdd).max(axis=0), self.minimum_stop_accelerations)
         return PreparedTrajectory(trajectory, read_only_array(stop), prepended)
+
+    def _reference(self, received: TrajectoryArrays, start_ns: int, now_ns: int,
+                   current: Reference | None, takeover: bool
+                   ) -> tuple[InterpolatedTrajectory, bool]:
+        """The reference to run from start_ns and whether the current one was put first."""
+        if takeover:
+            if current is None:
+                raise TrajectoryRefused(INVALID_GOAL, NO_READING)
+            return self._take_over(received, start_ns, now_ns, current)
+        positions, velocities, accelerations = self._in_arm_order(received, current)
+        # as the controller always built the planner's: start and times as a reader of the
+        # stamps computes them
+        return InterpolatedTrajectory(start_ns * 1e-9, received.times, positions, velocities,
+                                      accelerations), False
+
+    def restart(self, received: TrajectoryArrays, prepared: PreparedTrajectory, *,
+                now_ns: int, current: Reference | None, takeover: bool = True
+                ) -> PreparedTrajectory:
+        """A trajectory stamped 0 ("start now") that prepare checked as received, started
+        at now_ns instead: the controller took it up later than it came (its checks ran
+        beside the loop, kapvik_controller.check_thread), and JTC too starts such a
+        trajectory at the first update that samples it, from the reference state there.
+        The takeover again, from current, the reference of now_ns (TrajectoryRefused if it
+        would jump); the points are the ones prepare checked. A stamped trajectory is
+        returned as it was: its time is its stamp's."""
+        if received.stamp_ns != 0:
+            return prepared
+        trajectory, prepended = self._reference(received, now_ns, now_ns, current, takeover)
+        return PreparedTrajectory(trajectory, prepared.stop_accelerations, prepended)
 
     # -- 3. limits -------------------------------------------------------------------------
     def _check_limits(self, trajectory: InterpolatedTrajectory, times: FloatArray,
