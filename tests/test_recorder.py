@@ -2,7 +2,8 @@
 
 In process: synthetic publishers (volatile and transient local) and the recorder on a
 private context. As processes: .venv/bin/recorder_node stopped by SIGINT / SIGTERM (a
-complete file) and by SIGKILL (a file whose finished chunks are readable).
+complete file), by SIGSTOP for a while (nothing lost of a loop publisher) and by SIGKILL (a
+file whose finished chunks are readable).
 """
 
 from __future__ import annotations
@@ -376,6 +377,49 @@ def test_signal_finishes_the_bag(ros_context: Any, tmp_path: pathlib.Path, robot
     recorded = read_with_mcap_ros2(bag)['/joint_states']
     assert [item[2] for item in recorded] == [plain(msg) for msg in graph.sent['/joint_states']]
     graph.node.destroy_node()
+
+
+def test_a_recorder_process_stopped_for_one_and_a_half_seconds_loses_nothing(
+        ros_context: Any, tmp_path: pathlib.Path, robot: Any) -> None:
+    """The recorder's whole process, its DDS threads too, gets no CPU for 1.5 s (SIGSTOP;
+    in bench_realtime, a CPU hog beside the loop's SCHED_FIFO processes) while a loop topic
+    goes on at 100 Hz on the loop's QoS: the bag has every message, none counted lost."""
+    import rclpy
+    from rclpy.duration import Duration
+    from sensor_msgs.msg import JointState
+    import yaml
+
+    from kapvik_common.qos import LOOP_QOS
+
+    bag = tmp_path / 'stopped'
+    process = start_recorder(bag)
+    node = rclpy.create_node('loop_publisher', context=ros_context)
+    publisher = node.create_publisher(JointState, '/joint_states', LOOP_QOS)
+    executor = events_executor(ros_context)
+    executor.add_node(node)
+    count = 250
+    try:
+        assert spin_until(executor, lambda: publisher.get_subscription_count() >= 1
+                          or process.poll() is not None, 20.0), 'the recorder did not subscribe'
+        for tick in range(count):
+            if tick == 20:
+                process.send_signal(signal.SIGSTOP)
+            if tick == 170:   # 1.5 s later: 150 messages published meanwhile
+                process.send_signal(signal.SIGCONT)
+            publisher.publish(joint_state(robot, tick, np.zeros(4)))
+            time.sleep(0.01)
+        assert publisher.wait_for_all_acked(Duration(seconds=10.0))
+    finally:
+        process.send_signal(signal.SIGCONT)
+        process.send_signal(signal.SIGINT)
+        output, _ = process.communicate(timeout=20)
+        executor.remove_node(node)
+        node.destroy_node()
+    assert process.returncode == 0, output.decode()
+    metadata = yaml.safe_load((bag / 'metadata.yaml').read_text())
+    lost = metadata['rosbag2_bagfile_information']['custom_data']['messages_lost']
+    assert bag_reader.bag_info(bag).topic('/joint_states').message_count == count
+    assert lost == '0'
 
 
 def test_sigkill_leaves_readable_finished_chunks(ros_context: Any, tmp_path: pathlib.Path,
