@@ -10,7 +10,9 @@ between two commands' receipts, the control periods without a command,
 the watchdog brakes, and the true error max and RMS over the joints; from the bag: the
 longest gap in the /effort_command stamps beside the plant's own longest tick gap (which of
 the two a gap is: the loop's, or the recorder's), how late each loop topic starts after the
-first /plant/joint_states, and the messages the recorder lost (the bag's custom_data).
+first /plant/joint_states, and the messages the recorder lost (the bag's custom_data). A
+run that misses a target keeps its bag and `kapvik sim`'s log (the nodes' output) in
+output/bench_realtime/<run>, to find out why.
 
 The targets (issues 16 and 25): with the hog, period p99 <= 11 ms, no gap >= 30 ms in the
 runner's view nor in the bag's command stamps, no watchdog brake, true error within
@@ -33,6 +35,7 @@ import contextlib
 import json
 import os
 import pathlib
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -49,6 +52,7 @@ LOOP_TOPICS = ('/plant/joint_states', '/joint_states', '/effort_command', '/cont
 ERROR_BOUND_DEG = 0.075  # 3 sigma of one encoder reading
 HOG = 'while True: pass'
 BARE_SECONDS = 30.0
+KEPT = pathlib.Path(__file__).resolve().parent.parent / 'output' / 'bench_realtime'   # missed runs
 BARE_KINDS = {'rclpy_timer': 'bare rclpy 100 Hz timer (SingleThreadedExecutor), same priority',
               'sleep': 'bare 100 Hz sleep-to-deadline loop, same priority'}
 
@@ -65,9 +69,10 @@ def cpu_hog(cpu: int) -> Iterator[None]:
         hog.wait(timeout=10)
 
 
-def realtime_run() -> dict[str, Any]:
+def realtime_run(label: str, *, hog: bool) -> dict[str, Any]:
     """One `kapvik sim --mode realtime --json --bag` run in its own process: its JSON row,
-    with the bag's figures under 'bag' (bag_figures)."""
+    with the bag's figures under 'bag' (bag_figures). A run that misses a target keeps its
+    bag and the nodes' log in KEPT/<label> (what the figures cannot tell, the bag can)."""
     kapvik = pathlib.Path(sys.prefix) / 'bin' / 'kapvik'
     with tempfile.TemporaryDirectory() as folder:
         bag = pathlib.Path(folder) / 'bag'
@@ -80,7 +85,22 @@ def realtime_run() -> dict[str, Any]:
                                f'{result.stderr[-2000:]}')
         row: dict[str, Any] = json.loads(result.stdout)
         row['bag'] = bag_figures(bag)
+        if missed(row, hog=hog):
+            kept = KEPT / label.replace(' ', '_').replace(',', '')
+            shutil.rmtree(kept, ignore_errors=True)
+            shutil.copytree(bag, kept / 'bag')
+            (kept / 'kapvik_sim.log').write_text(result.stderr)
+            row['kept'] = str(kept)
     return row
+
+
+def missed(row: dict[str, Any], *, hog: bool) -> bool:
+    """Whether the run misses one of the module docstring's targets."""
+    loop, bag = row['loop'], row['bag']
+    return (not row['success'] or loop['period_p99_ms'] > (11.0 if hog else 10.5)
+            or loop['watchdog_brakes'] > 0 or bag['command_gap_max_ms'] >= 30.0
+            or max(bag['late_ms'].values()) > 0.0 or bag['messages_lost'] != 0
+            or (hog and loop['period_max_ms'] >= 30.0))
 
 
 def bag_figures(bag: pathlib.Path) -> dict[str, Any]:
@@ -212,6 +232,9 @@ def rows_of(label: str, row: dict[str, Any], *, hog: bool,
     ]
     if not row['success']:
         rows.append(Row(prefix + f'FAILED: {row["message"]}', 0.0, ''))
+    if 'kept' in row:
+        rows.append(Row(prefix + f'missed a target: its bag and log kept in {row["kept"]}',
+                        0.0, ''))
     return rows
 
 
@@ -236,10 +259,10 @@ def message_row() -> Row:
 def run() -> list[Row]:
     rows = [message_row()]
     bare = {kind: bare_loop(kind) for kind in BARE_KINDS}
-    rows += rows_of('quiet', realtime_run(), hog=False, bare=bare)
+    rows += rows_of('quiet', realtime_run('quiet', hog=False), hog=False, bare=bare)
     with cpu_hog(HOG_CPU):
         bare = {kind: bare_loop(kind) for kind in BARE_KINDS}
         for index in range(HOG_RUNS):
-            rows += rows_of(f'with a CPU hog on CPU {HOG_CPU}, run {index + 1}',
-                            realtime_run(), hog=True, bare=bare)
+            label = f'with a CPU hog on CPU {HOG_CPU}, run {index + 1}'
+            rows += rows_of(label, realtime_run(label, hog=True), hog=True, bare=bare)
     return rows
