@@ -13,8 +13,10 @@ buffer; CheckThread does the same: checks run on a thread of their own, at the n
 outcome (the checks' result, or the ValueError they raised) is handed to its continuation
 through `post`, which runs a callable on the loop's thread (the node executor's
 create_task, thread-safe in rclpy's executors). A continuation so runs between two ticks, as
-the callback did, and the loop never waits for a check: the thread only shares the GIL,
-which Python hands over within its switch interval.
+the callback did, and the loop never waits for a check, only for the GIL: the thread hands
+it over within Python's switch interval (5 ms) of its own running time, longer where it
+waits for a CPU while holding it (bench_realtime with a CPU hog: the reading -> command
+latency at most 11.3 ms, against 32-53 ms with the checks on the loop's thread).
 
 InlineChecks runs them at once, in the caller (lockstep: the simulated clock waits for the
 command anyway, and the trajectory starts at the tick it arrived, as runs must reproduce).
