@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from description_helpers import NUDGE, nudged_robot
-from kapvik_bringup.sim import SimOptions, run_scenario
+from kapvik_bringup.sim import GoalRun, SimOptions, run_goal, run_scenario
 from kapvik_recording.bag_reader import bag_info, read_topic_series
 
 SIGMA_DEG = 0.025
@@ -124,12 +124,23 @@ def test_a_finished_run_leaves_nothing_in_the_graph(ros_context, tmp_path, monke
     assert not [name for name in services if 'move_to_configuration' in name], services
 
 
-@pytest.mark.parametrize('scale', [0.9, 1.1])
-def test_tracking_holds_with_the_plant_perturbed(robot, scale):
-    """Plant masses and friction +-10 % off the controller's model."""
-    result = run_scenario(robot, robot.scenario('stowage_to_navigation'),
-                          SimOptions(seed=2, mass_scale=scale, friction_scale=scale))
-    check_tracking(result, robot)
+def test_tracking_holds_with_the_plant_perturbed(robot):
+    """Plant masses x1.1 and friction x0.9 off the controller's model reach the plant node
+    and the tracking holds. Lockstep runs repeat bit for bit, so the perturbed run's other
+    errors on the same readings are the plant's other dynamics. The bounds over a report
+    scenario with every +-10 % combination are the cores' (test_control_law's closed
+    loop); the graph shows the wiring on a short time-optimal goal that moves the shoulder
+    and the elbow against gravity."""
+    goal = GoalRun(start='stowage', kind='joints', target=(0.05, 1.45, 0.1, 0.0))
+    nominal, perturbed = (run_goal(robot, goal, SimOptions(
+        seed=2, mass_scale=mass, friction_scale=friction, timing='time_optimal'))
+        for mass, friction in ((1.0, 1.0), (1.1, 0.9)))
+    check_tracking(perturbed, robot)
+    errors = [np.array([(joint.max_error_deg, joint.rms_error_deg)
+                        for joint in result.metrics.joints]) for result in (nominal, perturbed)]
+    assert not np.array_equal(errors[0][:3], errors[1][:3])   # every moving joint
+    # the heavier arm lags its model's feedforward on the joints that carry it
+    assert np.all(errors[1][1:3, 1] > errors[0][1:3, 1]), errors
 
 
 def test_lockstep_runs_are_reproducible(tmp_path, monkeypatch):
