@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 import queue
 import threading
+import time
 
 import pytest
 
@@ -104,3 +105,30 @@ def test_the_checks_leave_the_loops_sched_fifo():
         pytest.skip('this process may not use SCHED_FIFO')
     assert check_policy == os.SCHED_OTHER
     assert policies.get(timeout=1.0) == os.SCHED_FIFO   # the creator kept its own
+
+
+def test_an_outcome_the_going_loop_cannot_take_ends_the_thread_quietly(monkeypatch):
+    """close() while a check runs: its outcome's post fails (the executor is going) and the
+    thread ends without an error; the same failure before close() is one."""
+    raised: list[BaseException] = []
+    monkeypatch.setattr(threading, 'excepthook', lambda args: raised.append(args.exc_value))
+
+    def gone(run) -> None:
+        raise RuntimeError('the executor is shut down')
+
+    release = threading.Event()
+    checks = CheckThread(gone)
+    checks.submit(lambda: release.wait(10.0), lambda outcome: None)
+    thread = checks._thread
+    closer = threading.Thread(target=checks.close)
+    closer.start()
+    deadline = time.monotonic() + 10.0
+    while not checks._closing and time.monotonic() < deadline:
+        time.sleep(0.001)
+    release.set()
+    closer.join(10.0)
+    assert thread is not None and not thread.is_alive() and raised == []
+    checks = CheckThread(gone)
+    checks.submit(lambda: 1, lambda outcome: None)
+    checks._thread.join(10.0)
+    assert [str(error) for error in raised] == ['the executor is shut down']

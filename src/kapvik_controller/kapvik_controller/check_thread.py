@@ -75,6 +75,7 @@ class CheckThread:
         self._name = name
         self._jobs: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self._thread: threading.Thread | None = None
+        self._closing = False
         self.pending = 0            # checks submitted whose continuation has not run yet
 
     def submit(self, check: Callable[[], T], then: Callable[[T | ValueError], None]) -> None:
@@ -96,7 +97,12 @@ class CheckThread:
                 outcome = error
             except Exception as error:   # a bug: raised on the loop's thread, as inline
                 outcome = _Failure(error)
-            self._post(self._continuation(job, outcome))
+            try:
+                self._post(self._continuation(job, outcome))
+            except Exception:
+                if not self._closing:
+                    raise
+                return   # the node is going: its executor takes nothing more
 
     def _continuation(self, job: _Job[Any], outcome: Any) -> Callable[[], None]:
         def run() -> None:
@@ -111,6 +117,7 @@ class CheckThread:
         thread, self._thread = self._thread, None
         if thread is None:
             return
+        self._closing = True
         while True:   # drop what waits: nobody will take its outcome
             try:
                 self._jobs.get_nowait()
