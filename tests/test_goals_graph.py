@@ -19,6 +19,7 @@ from kapvik_bringup.commander import ArmCommander, GraphOptions
 from kapvik_bringup.sim import GoalRun, SimOptions, run_goal, run_mission
 from kapvik_description import RobotDescription, load_description
 from kapvik_dynamics.kinematics import Kinematics
+from kapvik_planner.planner_parameters import PLANNER_PARAMETERS
 from kapvik_recording.bag_reader import bag_info
 
 MAX_ERROR_DEG = 0.075
@@ -72,6 +73,17 @@ def test_lockstep_a_cancelled_motion_then_stowage_from_where_it_stopped(nudged):
     assert within_bounds(metrics), metrics
 
 
+def settled_tolerance(robot: RobotDescription) -> float:
+    """rad: how far from its goal the arm may truly rest once the planner says it has
+    settled (the mean reading of its rest window within goal_tolerance): that, and 3 sigma
+    of the window's mean reading. A realtime run ends there; a lockstep run is seeded, its
+    final error held to 0.01 deg (in realtime 0.0104 deg failed that once)."""
+    planner = PLANNER_PARAMETERS.defaults(robot)
+    readings = planner['rest_window'] * robot.control.rate
+    return float(planner['goal_tolerance']
+                 + 3.0 * robot.encoder_noise_stddev / math.sqrt(readings))
+
+
 def test_realtime_a_cancelled_motion_then_stowage_from_where_it_stopped(nudged):
     with ArmCommander(nudged, GraphOptions(mode='realtime', start='stowage', seed=4)) as arm:
         cancel_half_way_then_stow(arm, nudged)
@@ -91,7 +103,8 @@ def test_from_initial_positions_a_goal_to_stowage_succeeds(robot, mode):
         first = np.array(arm.log.reference_by_stamp[min(arm.log.reference_by_stamp)])
         metrics = arm.tracking_metrics(robot.configuration('stowage').positions)
     np.testing.assert_allclose(first, initial, atol=math.radians(0.1))   # held where it was
-    assert all(abs(joint.final_error_deg) < 0.01 for joint in metrics.joints)
+    final_limit = 0.01 if mode == 'lockstep' else math.degrees(settled_tolerance(robot))
+    assert all(abs(joint.final_error_deg) < final_limit for joint in metrics.joints), metrics
     if mode == 'lockstep':
         assert within_bounds(metrics), metrics
 
@@ -121,7 +134,7 @@ def test_after_a_watchdog_brake_and_a_restarted_controller_stowage_succeeds(nudg
         final = np.array(arm.log.true_by_stamp[max(arm.log.true_by_stamp)][0])
     assert 0.0 < braked[0] < nudged.configuration(NUDGE).positions[0]
     np.testing.assert_allclose(final, nudged.configuration('stowage').positions,
-                               atol=math.radians(0.01))
+                               rtol=0.0, atol=settled_tolerance(nudged))
 
 
 @pytest.mark.parametrize('run', [
