@@ -3,9 +3,9 @@ otherwise.
 
 libyaml reads kapvik.yaml in 7 ms against 50 ms, and a bag folder's metadata.yaml about as
 much faster; every node process and bag read pays it. The documents and the
-errors (yaml.YAMLError) are the same. Writing: the runner's /sim/goal of a 7101-point
-FollowJointTrajectory goal took 6 s in PyYAML's emitter, on the thread that takes the
-loop's messages (see safe_dump).
+errors (yaml.YAMLError) are the same. Writing, the same text too: the runner's /sim/goal of
+a 7101-point FollowJointTrajectory goal takes 1.6 s against 5.3 s in PyYAML's own emitter,
+on the thread that takes the loop's messages.
 """
 
 from __future__ import annotations
