@@ -5,7 +5,8 @@
   CAP_SYS_NICE, RLIMIT_RTPRIO too low, an RT-throttled cgroup), one warning and the node
   runs on under the default scheduler. Every thread, not only the executor's: a reading
   reaches the executor through the middleware's receive thread, which a busy core delays
-  as much as the executor itself. Threads started later inherit the policy.
+  as much as the executor itself. Threads started later inherit the policy (a helper
+  thread whose work must not compete with the loop leaves it: leave_realtime).
 - `cpu_affinity`: the CPUs the process may run on (empty: any).
 - `lock_memory`: mlockall(MCL_CURRENT | MCL_FUTURE), so that no page fault stalls the loop.
 - The heap (LoopHeap, one per process: HEAP): the start-up heap is frozen (gc.freeze: the
@@ -144,6 +145,16 @@ def apply_realtime(settings: RealtimeSettings, *,
                     'process CAP_SYS_NICE or an RLIMIT_RTPRIO of at least the priority)')
                 break        # one warning: the others would be refused alike
     return report
+
+
+def leave_realtime(set_scheduler: Callable[[int, int, Any], None] | None = None) -> None:
+    """The calling thread on SCHED_OTHER: a helper thread started by a loop thread on
+    SCHED_FIFO inherits its policy, and its work must never take the loop's CPU
+    (kapvik_controller.check_thread). Lowering one's own policy is always permitted."""
+    set_scheduler = set_scheduler or getattr(os, 'sched_setscheduler', None)
+    if set_scheduler is None or os.sched_getscheduler(0) == os.SCHED_OTHER:
+        return
+    set_scheduler(0, os.SCHED_OTHER, os.sched_param(0))   # 0: the calling thread
 
 
 def fifo_refusal(priority: int = ROS2_CONTROL_PRIORITY) -> str | None:

@@ -27,15 +27,23 @@ Pure Python: no rclpy.
 from __future__ import annotations
 
 from collections.abc import Callable
-import os
 import queue
 import threading
 from typing import Any, Generic, TypeVar
 
+from kapvik_common.realtime import leave_realtime
+
 T = TypeVar('T')
-Continuation = Callable[[Any], None]     # gets the check's result or its ValueError
 
 _STOP = object()
+
+
+def _outcome(check: Callable[[], T]) -> T | ValueError:
+    """What a check gives: its result, or the ValueError that refuses."""
+    try:
+        return check()
+    except ValueError as error:
+        return error
 
 
 class InlineChecks:
@@ -44,11 +52,7 @@ class InlineChecks:
     deferred = False   # a continuation runs in submit itself
 
     def submit(self, check: Callable[[], T], then: Callable[[T | ValueError], None]) -> None:
-        try:
-            outcome: T | ValueError = check()
-        except ValueError as error:
-            outcome = error
-        then(outcome)
+        then(_outcome(check))
 
     def close(self) -> None:
         """Nothing to end."""
@@ -86,15 +90,13 @@ class CheckThread:
         self._jobs.put(_Job(check, then))
 
     def _run(self) -> None:
-        _normal_priority()
+        leave_realtime()   # inherited from the loop's thread: a check never takes its CPU
         while True:
             job = self._jobs.get()
             if job is _STOP:
                 return
             try:
-                outcome: Any = job.check()
-            except ValueError as error:
-                outcome = error
+                outcome: Any = _outcome(job.check)
             except Exception as error:   # a bug: raised on the loop's thread, as inline
                 outcome = _Failure(error)
             try:
@@ -133,15 +135,3 @@ class _Failure:
     def __init__(self, error: Exception) -> None:
         self.error = error
 
-
-def _normal_priority() -> None:
-    """This thread on SCHED_OTHER: it inherited the loop thread's SCHED_FIFO, and a check
-    must never take the CPU from the loop."""
-    setscheduler = getattr(os, 'sched_setscheduler', None)
-    if setscheduler is None:
-        return
-    try:
-        if os.sched_getscheduler(0) != os.SCHED_OTHER:
-            setscheduler(0, os.SCHED_OTHER, os.sched_param(0))   # 0: the calling thread
-    except OSError:
-        pass   # lowering one's own priority is always permitted; nothing else to do
