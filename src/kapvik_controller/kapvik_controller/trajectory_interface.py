@@ -174,23 +174,33 @@ class TrajectoryInterface:
         then(the refusal) on the loop's thread."""
         current = self._current(now_ns * 1e-9)
         deferred = self._checks.deferred
-        arrays: list[TrajectoryArrays] = []
 
-        def check() -> PreparedTrajectory:
-            arrays.append(_received(msg))   # the message is ours alone once received
-            return self.validator.prepare(arrays[0], now_ns=now_ns, current=current,
-                                          takeover=takeover, check_scene=check_scene)
+        def check() -> tuple[TrajectoryArrays, PreparedTrajectory]:
+            received = _received(msg)   # the message is ours alone once received
+            return received, self.validator.prepare(
+                received, now_ns=now_ns, current=current, takeover=takeover,
+                check_scene=check_scene)
 
-        def checked(outcome: PreparedTrajectory | ValueError) -> None:
-            if deferred and not isinstance(outcome, ValueError):
-                now = self._now_ns()   # taken up now: "start now" means now
-                try:
-                    outcome = self.validator.restart(arrays[0], outcome, now_ns=now,
-                                                     current=self._current(now * 1e-9),
-                                                     takeover=takeover)
-                except ValueError as error:
-                    outcome = error
-            then(outcome)
+        def taken_up(received: TrajectoryArrays, prepared: PreparedTrajectory
+                     ) -> PreparedTrajectory:
+            if not deferred:
+                return prepared
+            now = self._now_ns()   # taken up now: "start now" means now
+            return self.validator.restart(received, prepared, now_ns=now,
+                                          current=self._current(now * 1e-9),
+                                          takeover=takeover)
+
+        def checked(outcome: tuple[TrajectoryArrays, PreparedTrajectory] | ValueError
+                    ) -> None:
+            if isinstance(outcome, ValueError):
+                then(outcome)
+                return
+            try:
+                prepared = taken_up(*outcome)
+            except ValueError as error:
+                then(error)
+                return
+            then(prepared)
 
         self._checks.submit(check, checked)
 
