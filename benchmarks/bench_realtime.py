@@ -30,7 +30,7 @@ what the scheduler and the virtual machine allow; ours against it is what the gr
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 import contextlib
 import json
 import os
@@ -69,10 +69,10 @@ def cpu_hog(cpu: int) -> Iterator[None]:
         hog.wait(timeout=10)
 
 
-def realtime_run(label: str, *, hog: bool) -> dict[str, Any]:
+def realtime_run(label: str, misses: Callable[[dict[str, Any]], bool]) -> dict[str, Any]:
     """One `kapvik sim --mode realtime --json --bag` run in its own process: its JSON row,
-    with the bag's figures under 'bag' (bag_figures). A run that misses a target keeps its
-    bag and the nodes' log in KEPT/<label> (what the figures cannot tell, the bag can)."""
+    with the bag's figures under 'bag' (bag_figures). A run that misses(row) a target keeps
+    its bag and the nodes' log in KEPT/<label> (what the figures cannot tell, the bag can)."""
     kapvik = pathlib.Path(sys.prefix) / 'bin' / 'kapvik'
     with tempfile.TemporaryDirectory() as folder:
         bag = pathlib.Path(folder) / 'bag'
@@ -85,22 +85,13 @@ def realtime_run(label: str, *, hog: bool) -> dict[str, Any]:
                                f'{result.stderr[-2000:]}')
         row: dict[str, Any] = json.loads(result.stdout)
         row['bag'] = bag_figures(bag)
-        if missed(row, hog=hog):
+        if misses(row):
             kept = KEPT / label.replace(' ', '_').replace(',', '')
             shutil.rmtree(kept, ignore_errors=True)
             shutil.copytree(bag, kept / 'bag')
             (kept / 'kapvik_sim.log').write_text(result.stderr)
             row['kept'] = str(kept)
     return row
-
-
-def missed(row: dict[str, Any], *, hog: bool) -> bool:
-    """Whether the run misses one of the module docstring's targets."""
-    loop, bag = row['loop'], row['bag']
-    return (not row['success'] or loop['period_p99_ms'] > (11.0 if hog else 10.5)
-            or loop['watchdog_brakes'] > 0 or bag['command_gap_max_ms'] >= 30.0
-            or max(bag['late_ms'].values()) > 0.0 or bag['messages_lost'] != 0
-            or (hog and loop['period_max_ms'] >= 30.0))
 
 
 def bag_figures(bag: pathlib.Path) -> dict[str, Any]:
@@ -256,13 +247,23 @@ def message_row() -> Row:
                baseline_name='built anew (joint_state_msg)', baseline_value=baseline)
 
 
+def measured_rows(label: str, *, hog: bool, bare: dict[str, tuple[float, float]]
+                  ) -> list[Row]:
+    """One run's rows; the run's bag kept where one of them misses its target."""
+    def misses(row: dict[str, Any]) -> bool:
+        return not row['success'] or any(
+            entry.met is False for entry in rows_of(label, row, hog=hog, bare=bare))
+
+    return rows_of(label, realtime_run(label, misses), hog=hog, bare=bare)
+
+
 def run() -> list[Row]:
     rows = [message_row()]
     bare = {kind: bare_loop(kind) for kind in BARE_KINDS}
-    rows += rows_of('quiet', realtime_run('quiet', hog=False), hog=False, bare=bare)
+    rows += measured_rows('quiet', hog=False, bare=bare)
     with cpu_hog(HOG_CPU):
         bare = {kind: bare_loop(kind) for kind in BARE_KINDS}
         for index in range(HOG_RUNS):
-            label = f'with a CPU hog on CPU {HOG_CPU}, run {index + 1}'
-            rows += rows_of(label, realtime_run(label, hog=True), hog=True, bare=bare)
+            rows += measured_rows(f'with a CPU hog on CPU {HOG_CPU}, run {index + 1}',
+                                  hog=True, bare=bare)
     return rows
