@@ -387,12 +387,12 @@ class ArmCommander:
 
     def _publish_run_parameters(self, parameters: Mapping[str, Any]) -> None:
         from std_msgs.msg import String
-        import yaml
 
         from kapvik_common.qos import LATCHED_QOS
+        from kapvik_description.yaml_io import safe_dump
 
         publisher = self.node.create_publisher(String, RUN_PARAMETERS_TOPIC, LATCHED_QOS)
-        publisher.publish(String(data=yaml.safe_dump(dict(parameters), sort_keys=False)))
+        publisher.publish(String(data=safe_dump(dict(parameters), sort_keys=False)))
 
     def _wait_for_connections(self) -> None:
         roles = self.options.selected_roles()
