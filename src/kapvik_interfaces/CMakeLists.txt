@@ -31,15 +31,17 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   DEPENDENCIES builtin_interfaces geometry_msgs std_msgs trajectory_msgs
 )
 
-# The type supports compiled as unity builds (CMake's UNITY_BUILD: a few translation units
-# per library instead of one per interface, each parsing the same headers): `make colcon`'s
-# build of this package 71 s -> 52 s on 2 cores. Not the C generator's library, whose
-# per-interface description files define the same static names.
+# The type supports compiled as unity builds (CMake's UNITY_BUILD: one translation unit per
+# library instead of one per interface, each parsing the same headers): `make colcon`'s
+# build of this package 71 s -> 52 s on 2 cores with batches of 8 interfaces, and its
+# compiles 27.2 -> 20.9 s of CPU with one batch (UNITY_BUILD_BATCH_SIZE 0). Not the C
+# generator's library, whose per-interface description files define the same static names.
 foreach(library rosidl_typesupport_c rosidl_typesupport_cpp rosidl_typesupport_fastrtps_c
     rosidl_typesupport_fastrtps_cpp rosidl_typesupport_introspection_c
     rosidl_typesupport_introspection_cpp rosidl_generator_py)
   if(TARGET ${PROJECT_NAME}__${library})
-    set_target_properties(${PROJECT_NAME}__${library} PROPERTIES UNITY_BUILD ON)
+    set_target_properties(${PROJECT_NAME}__${library} PROPERTIES
+      UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 0)
   endif()
 endforeach()
 
