@@ -46,6 +46,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from kapvik_common import intra_process
 from kapvik_common.qos import LATCHED_QOS, SERVICE_QOS
 from kapvik_common.stamps import NANOSECONDS, nanoseconds, time_msg
 from kapvik_common.trajectory_io import TrajectoryArrays, trajectory_arrays
@@ -124,8 +125,10 @@ class TrajectoryInterface:
             on_goal=self.on_goal, cancel_callback=self.on_cancel)
         self.owner_publisher = node.create_publisher(ControllerReference,
                                                      f'{name}/reference_owner', LATCHED_QOS)
-        self.state_publisher = node.create_publisher(JointTrajectoryControllerState,
-                                                     f'{name}/controller_state', COMMAND_QOS)
+        # over the bus in one process, as the loop's topics: the recorder beside it takes
+        # the bytes serialized once, without a DDS write and take
+        self.state_publisher = intra_process.create_publisher(
+            node, JointTrajectoryControllerState, f'{name}/controller_state', COMMAND_QOS)
         node.create_subscription(JointTrajectory, f'{name}/joint_trajectory',
                                  self.on_topic_trajectory, COMMAND_QOS)
         node.create_subscription(JointTrajectory, 'planned_trajectory', self.on_planned,
