@@ -19,6 +19,7 @@ import pytest
 os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
 
+from kapvik_bringup.graph import isolate_ros_environment  # noqa: E402
 from kapvik_common.executors import end_nodes  # noqa: E402
 from kapvik_description import RobotDescription, load_description  # noqa: E402
 from ros_helpers import (  # noqa: E402
@@ -47,7 +48,7 @@ def claim_test_domain_id() -> str:
 # so that parallel runs never cross-talk. Each pytest-xdist worker is a pytest process of its
 # own and imports this file: one domain per worker. The nodes it spawns as processes inherit
 # it.
-os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+isolate_ros_environment()   # as `kapvik sim` does: the host only, its Fast DDS profile
 os.environ['ROS_DOMAIN_ID'] = claim_test_domain_id()
 install_context_guard()
 

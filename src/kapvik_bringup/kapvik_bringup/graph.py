@@ -246,7 +246,14 @@ def node_overrides(role: str, parameters: Mapping[str, Any],
     return overrides + [Parameter(name, value=value) for name, value in parameters.items()]
 
 
+# Fast DDS's participant defaults for the graph's processes (the file says why)
+FASTDDS_PROFILE = pathlib.Path(__file__).with_name('fastdds_discovery.xml')
+FASTDDS_PROFILE_VARIABLE = 'FASTRTPS_DEFAULT_PROFILES_FILE'
+
+
 def isolate_ros_environment() -> None:
-    """Discovery on this host only unless the caller configured otherwise."""
+    """Discovery on this host only, announced every second, unless the caller configured
+    otherwise. Before this process's first DDS participant: its node processes inherit it."""
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
+    os.environ.setdefault(FASTDDS_PROFILE_VARIABLE, str(FASTDDS_PROFILE))
