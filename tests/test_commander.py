@@ -21,6 +21,7 @@ from kapvik_bringup.commander import (
     ArmCommander,
     CommanderError,
     GraphOptions,
+    QuietPeriod,
 )
 from kapvik_bringup.graph import LOCKSTEP_START_DELAY
 from kapvik_description import load_description
@@ -107,3 +108,15 @@ def test_waiting_for_a_graph_that_is_not_there_times_out(nudged):
     with ArmCommander(nudged, GraphOptions(mode='realtime'), launch=False) as arm, \
             pytest.raises(CommanderError, match='timed out after 1 s'):
         arm.wait_until_ready(timeout=1.0)
+
+
+def test_a_quiet_period_holds_only_once_nothing_changed_for_its_length():
+    """The realtime plant starts once the graph stayed the same for DISCOVERY_QUIET: each
+    change restarts the count, and the first sight counts as a change."""
+    quiet = QuietPeriod(0.5)
+    assert not quiet.observe('a', 10.0)
+    assert not quiet.observe('a', 10.4)
+    assert not quiet.observe('b', 10.6)     # changed: from 10.6 now
+    assert not quiet.observe('b', 11.0)
+    assert quiet.observe('b', 11.1)
+    assert not quiet.observe('a', 11.2)

@@ -72,6 +72,11 @@ RECORDED_LOOP_TOPICS = ('/plant/joint_states', '/joint_states', '/effort_command
 GRAPH_TIMEOUT = 60.0          # wall s for the graph to come up, a server to answer
 PROCESS_STOP_TIMEOUT = 10.0   # wall s for a node process to end after SIGINT
 REALTIME_READY_TICKS = 50     # realtime: controller ticks seen before the first goal
+# realtime: wall s the graph (nodes, topics, the loop's endpoints) must stay unchanged before
+# the plant starts. The graph is what this process has discovered; each pair of the other
+# processes matches its writer and reader on its own, a little later (without the hold the
+# bag's /effort_command began 180-230 ms after the first tick in 2 of 5 bench runs).
+DISCOVERY_QUIET = 0.5
 
 
 class CommanderError(RuntimeError):
@@ -80,6 +85,20 @@ class CommanderError(RuntimeError):
 
 class GoalRejected(CommanderError):
     """The action server refused the goal."""
+
+
+class QuietPeriod:
+    """True once what it observes has stayed the same for `seconds` (a wall clock's s)."""
+
+    def __init__(self, seconds: float) -> None:
+        self.seconds = seconds
+        self._last: Any = None
+        self._since = -math.inf
+
+    def observe(self, value: Any, now: float) -> bool:
+        if self._since == -math.inf or value != self._last:
+            self._last, self._since = value, now
+        return now - self._since >= self.seconds
 
 
 @dataclass(frozen=True)
@@ -414,8 +433,20 @@ class ArmCommander:
 
         client = self._client('plant/start', Trigger)
         self._wait(client.service_is_ready, 'the plant')
+        quiet = QuietPeriod(DISCOVERY_QUIET)
+        self._wait(lambda: quiet.observe(self._graph_signature(), time.monotonic()),
+                   f'the graph to stay unchanged for {DISCOVERY_QUIET:g} s')
         future = client.call_async(Trigger.Request())
         self._wait(future.done, 'the plant to answer /plant/start')
+
+    def _graph_signature(self) -> tuple[Any, ...]:
+        """What this process sees of the graph: nodes, topics and the loop's endpoints."""
+        node = self.node
+        return (tuple(sorted(node.get_node_names_and_namespaces())),
+                tuple(sorted((name, tuple(types))
+                             for name, types in node.get_topic_names_and_types())),
+                tuple((node.count_publishers(topic), node.count_subscribers(topic))
+                      for topic in RECORDED_LOOP_TOPICS))
 
     def _recorder_connected(self) -> bool:
         topics = RECORDED_LOOP_TOPICS + (GOAL_TOPIC,) + ((RUN_PARAMETERS_TOPIC,)
