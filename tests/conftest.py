@@ -16,7 +16,6 @@ import tempfile
 import domain_coordinator
 import pytest
 
-os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
 
 from kapvik_bringup.graph import isolate_ros_environment  # noqa: E402
@@ -48,7 +47,8 @@ def claim_test_domain_id() -> str:
 # so that parallel runs never cross-talk. Each pytest-xdist worker is a pytest process of its
 # own and imports this file: one domain per worker. The nodes it spawns as processes inherit
 # it.
-isolate_ros_environment()   # as `kapvik sim` does: the host only, its Fast DDS profile
+# As `kapvik sim` does: the host only, its Fast DDS profile, the venv's ament prefix.
+isolate_ros_environment()
 os.environ['ROS_DOMAIN_ID'] = claim_test_domain_id()
 install_context_guard()
 

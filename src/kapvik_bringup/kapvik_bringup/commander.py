@@ -92,11 +92,11 @@ class QuietPeriod:
 
     def __init__(self, seconds: float) -> None:
         self.seconds = seconds
-        self._last: Any = None
-        self._since = -math.inf
+        self._last: Any = object()   # equal to nothing: the first sight is a change
+        self._since = 0.0
 
     def observe(self, value: Any, now: float) -> bool:
-        if self._since == -math.inf or value != self._last:
+        if value != self._last:
             self._last, self._since = value, now
         return now - self._since >= self.seconds
 
