@@ -110,6 +110,21 @@ def test_waiting_for_a_graph_that_is_not_there_times_out(nudged):
         arm.wait_until_ready(timeout=1.0)
 
 
+def test_a_second_graph_on_the_domain_is_refused_before_it_starts_a_node(arm, nudged):
+    """Another launched graph on this ROS domain would answer the first one's /plant/run and
+    trajectories; it is refused whole, and the first graph goes on as it was."""
+    plant_nodes = sum(name == 'plant_node' for name, _ in
+                      arm.node.get_node_names_and_namespaces())
+    second = ArmCommander(nudged, GraphOptions(start='stowage', seed=2))
+    with pytest.raises(CommanderError, match='another Kapvik graph runs on ROS domain'):
+        second.start()
+    assert second.nodes == {} and second.node is None
+    assert sum(name == 'plant_node' for name, _ in
+               arm.node.get_node_names_and_namespaces()) == plant_nodes == 1
+    arm.wait_until_ready()                  # its plant runs to the ready pause as ever
+    assert arm.log.reached(READY_TIME_NS)
+
+
 def test_a_quiet_period_holds_only_once_nothing_changed_for_its_length():
     """The realtime plant starts once the graph stayed the same for DISCOVERY_QUIET: each
     change restarts the count, and the first sight counts as a change."""

@@ -11,6 +11,8 @@ import sys
 import domain_coordinator
 import pytest
 
+from kapvik_bringup.domain_lock import DomainBusy, DomainLock
+
 
 def claim_exactly(domain_id: int) -> contextlib.AbstractContextManager[int]:
     """A claim of this one domain (RuntimeError if it is held)."""
@@ -46,3 +48,45 @@ def test_the_test_run_holds_its_domain_for_other_processes_too():
     result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                             timeout=60)
     assert result.stdout.strip() == 'Failed to get a unique ROS domain ID', result.stderr
+
+
+@pytest.fixture
+def lock_dir(tmp_path, monkeypatch):
+    monkeypatch.setenv('XDG_RUNTIME_DIR', str(tmp_path))
+    return tmp_path
+
+
+def test_one_launched_graph_per_domain_on_this_host(lock_dir):
+    with DomainLock({'ROS_DOMAIN_ID': '7'}):
+        with pytest.raises(DomainBusy, match=f'ROS domain 7 on this host \\(pid {os.getpid()}\\)'
+                           '.*ROS_DOMAIN_ID=8'):
+            DomainLock({'ROS_DOMAIN_ID': '7'}).acquire()
+        with DomainLock({'ROS_DOMAIN_ID': '8'}), DomainLock({}):   # 0, the default
+            pass
+    with DomainLock({'ROS_DOMAIN_ID': '7'}):   # released: free again
+        pass
+    # discovery OFF: graphs on one domain cannot meet, nothing to lock
+    with DomainLock({'ROS_DOMAIN_ID': '7', 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'OFF'}), \
+            DomainLock({'ROS_DOMAIN_ID': '7', 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'OFF'}):
+        pass
+
+
+def test_a_killed_holder_leaves_the_domain_free(lock_dir):
+    code = ('import sys, time\n'
+            'from kapvik_bringup.domain_lock import DomainLock\n'
+            "lock = DomainLock({'ROS_DOMAIN_ID': '9'})\n"
+            'lock.acquire()\n'
+            "print('held', flush=True)\n"
+            'time.sleep(60)\n')
+    holder = subprocess.Popen([sys.executable, '-c', code], stdout=subprocess.PIPE, text=True,
+                              env=dict(os.environ, XDG_RUNTIME_DIR=str(lock_dir)))
+    try:
+        assert holder.stdout.readline().strip() == 'held'
+        with pytest.raises(DomainBusy, match=f'pid {holder.pid}'):
+            DomainLock({'ROS_DOMAIN_ID': '9'}).acquire()
+    finally:
+        holder.kill()    # no goodbye: the kernel drops the flock
+        holder.wait()
+        holder.stdout.close()
+    with DomainLock({'ROS_DOMAIN_ID': '9'}):
+        pass

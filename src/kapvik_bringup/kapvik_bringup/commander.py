@@ -44,6 +44,7 @@ import sys
 import time
 from typing import Any
 
+from kapvik_bringup.domain_lock import DomainBusy, DomainLock
 from kapvik_bringup.graph import (
     NODES,
     GraphOptions,
@@ -235,6 +236,7 @@ class ArmCommander:
         self._goal_publisher: Any = None
         self._started_wall = 0.0
         self.planner_status: Any = None
+        self._domain_lock: DomainLock | None = None   # a launched graph's, while it runs
 
     # -- the graph --------------------------------------------------------------------------
     def __enter__(self) -> ArmCommander:
@@ -252,6 +254,12 @@ class ArmCommander:
 
         from kapvik_common.intra_process import IntraProcessBus
 
+        if self.launch:   # before any node: a second graph on the domain is refused whole
+            self._domain_lock = DomainLock()   # the domain the environment selects now
+            try:
+                self._domain_lock.acquire()
+            except DomainBusy as error:
+                raise CommanderError(str(error)) from None
         if self._owns_context:
             self.context = Context()
             rclpy.init(context=self.context)
@@ -484,6 +492,8 @@ class ArmCommander:
             from kapvik_common.realtime import HEAP
             HEAP.stop()
             self._heap_started = False
+        if self._domain_lock is not None:
+            self._domain_lock.release()
 
     # -- waiting ----------------------------------------------------------------------------
     def spin_until(self, condition: Callable[[], bool], timeout: float) -> bool:

@@ -1,0 +1,74 @@
+"""One launched graph per ROS domain on this host.
+
+Two graphs on one domain answer each other: a plant serves the other commander's /plant/run
+(a lockstep run then waits forever at a pause point it never asked for), a controller
+follows the other planner's trajectories. Nothing in DDS refuses the second graph, so a
+commander that launches one holds the domain's lock file (flock: the kernel drops it when
+the process ends, however it ends) and a second one on this host is refused before it
+starts a node. A graph on another host of the same domain (ROS_AUTOMATIC_DISCOVERY_RANGE
+SUBNET) is not seen; with discovery OFF graphs cannot meet, and nothing is locked.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import pathlib
+import tempfile
+from typing import IO
+
+
+class DomainBusy(RuntimeError):
+    """Another launched graph holds this ROS domain on this host."""
+
+
+def lock_directory() -> pathlib.Path:
+    return pathlib.Path(os.environ.get('XDG_RUNTIME_DIR') or tempfile.gettempdir())
+
+
+class DomainLock:
+    """The host-wide lock of the ROS domain this process's environment selects."""
+
+    def __init__(self, environment: dict[str, str] | None = None) -> None:
+        environment = dict(os.environ) if environment is None else environment
+        self.domain = environment.get('ROS_DOMAIN_ID', '').strip() or '0'
+        self.needed = environment.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '').upper() != 'OFF'
+        self.path = lock_directory() / f'kapvik-graph-domain-{self.domain}.lock'
+        self._file: IO[str] | None = None
+
+    def acquire(self) -> None:
+        """Hold the lock; DomainBusy, naming the holder, if another process holds it."""
+        if not self.needed or self._file is not None:
+            return
+        file = open(self.path, 'a+', encoding='utf-8')   # noqa: SIM115 (held until release)
+        try:
+            fcntl.flock(file, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            file.seek(0)
+            holder = file.read().strip() or 'another process'
+            file.close()
+            raise DomainBusy(
+                f'another Kapvik graph runs on ROS domain {self.domain} on this host '
+                f'({holder}); run this one on a domain of its own, e.g. '
+                f'ROS_DOMAIN_ID={self._suggestion()} (0-101)') from None
+        file.seek(0)
+        file.truncate()
+        file.write(f'pid {os.getpid()}\n')
+        file.flush()
+        self._file = file
+
+    def release(self) -> None:
+        if self._file is not None:
+            self._file.close()   # closing the only descriptor drops the flock
+            self._file = None
+
+    def _suggestion(self) -> int:
+        domain = int(self.domain) if self.domain.isdigit() else 0
+        return domain + 1 if domain < 101 else 1
+
+    def __enter__(self) -> DomainLock:
+        self.acquire()
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.release()
