@@ -35,6 +35,7 @@ RING_DELIVERIES = 3   # per tick across processes: ring_a, ring_b, ring_c
 
 
 def _ring_node(context, name: str, listen: str, speak: str, on_tick=None):
+    from rclpy._rclpy_pybind11 import RCLError
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
@@ -46,7 +47,11 @@ def _ring_node(context, name: str, listen: str, speak: str, on_tick=None):
     def forward(msg):
         if on_tick is not None:
             on_tick()
-        publisher.publish(msg)
+        try:
+            publisher.publish(msg)
+        except RCLError:   # a member's process: SIGTERM shut its context down under it
+            if node.context.ok():
+                raise
 
     node.create_subscription(JointState, listen, forward, qos)
     return node, publisher
@@ -68,7 +73,7 @@ try:
         executor.spin_once(timeout_sec=0.1)
 except (KeyboardInterrupt, ExternalShutdownException):
     pass
-except RCLError:   # a message forwarded while SIGTERM shut the context down
+except RCLError:   # the executor's own take or wait, the context shut down under it
     if rclpy.ok():
         raise
 """

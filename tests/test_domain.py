@@ -1,5 +1,7 @@
 """A run holds a ROS domain of its own on this host (domain_coordinator, as ament's isolated
-test runner does); conftest claims the test run's, tools/bench.py the benchmark's."""
+test runner does); conftest claims the test run's, tools/bench.py the benchmark's. A launched
+graph holds its domain's lock (kapvik_bringup.domain_lock), so that a second graph on the
+domain is refused."""
 
 from __future__ import annotations
 
@@ -72,7 +74,7 @@ def test_one_launched_graph_per_domain_on_this_host(lock_dir):
 
 
 def test_a_killed_holder_leaves_the_domain_free(lock_dir):
-    code = ('import sys, time\n'
+    code = ('import time\n'
             'from kapvik_bringup.domain_lock import DomainLock\n'
             "lock = DomainLock({'ROS_DOMAIN_ID': '9'})\n"
             'lock.acquire()\n'
