@@ -35,7 +35,6 @@ RING_DELIVERIES = 3   # per tick across processes: ring_a, ring_b, ring_c
 
 
 def _ring_node(context, name: str, listen: str, speak: str, on_tick=None):
-    from rclpy._rclpy_pybind11 import RCLError
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
@@ -49,7 +48,7 @@ def _ring_node(context, name: str, listen: str, speak: str, on_tick=None):
             on_tick()
         try:
             publisher.publish(msg)
-        except RCLError:   # a member's process: SIGTERM shut its context down under it
+        except RuntimeError:   # RCLError: SIGTERM shut a member process's context down under it
             if node.context.ok():
                 raise
 
