@@ -23,6 +23,7 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from benchmarks.common import Row  # noqa: E402
+from kapvik_bringup.graph import isolate_ros_environment  # noqa: E402
 
 MODULES = ('bench_kinematics', 'bench_dynamics', 'bench_control', 'bench_recorder',
            'bench_graph', 'bench_sweep', 'bench_foxglove', 'bench_realtime', 'bench_path_planning')
@@ -57,7 +58,7 @@ def main() -> int:
     parser.add_argument('--only', nargs='*', default=None, help='benchmark modules to run')
     parser.add_argument('--json', type=pathlib.Path, default=None, help='also write rows here')
     args = parser.parse_args()
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    isolate_ros_environment()   # as kapvik sim: this host only, the Fast DDS profile
     # Closed, not left by an exception: domain_coordinator's context manager takes an OSError
     # thrown into it for a busy port and would hide a benchmark's.
     domain_reservation = contextlib.ExitStack()
