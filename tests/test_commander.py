@@ -10,12 +10,15 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 import math
+import os
+import signal
 
 import numpy as np
 import pytest
 
 from description_helpers import NUDGE, nudge_description
 from kapvik_bringup.commander import (
+    GRAPH_TIMEOUT,
     HOLD_AFTER_TRAJECTORY,
     READY_TIME_NS,
     ArmCommander,
@@ -123,6 +126,17 @@ def test_a_second_graph_on_the_domain_is_refused_before_it_starts_a_node(arm, nu
                arm.node.get_node_names_and_namespaces()) == plant_nodes == 1
     arm.wait_until_ready()                  # its plant runs to the ready pause as ever
     assert arm.log.reached(READY_TIME_NS)
+
+
+def test_a_node_process_that_dies_ends_the_wait_with_its_exit_code(nudged):
+    """A crashed node process is reported at once, not after the wait's timeout."""
+    options = GraphOptions(mode='realtime', processes=True, roles=('description',))
+    with ArmCommander(nudged, options) as arm:
+        assert arm.spin_until(lambda: True, 1.0)
+        os.kill(arm._processes['description'].pid, signal.SIGKILL)
+        with pytest.raises(CommanderError, match='the description node process exited '
+                                                 'with code -9'):
+            arm.spin_until(lambda: False, GRAPH_TIMEOUT)
 
 
 def test_a_quiet_period_holds_only_once_nothing_changed_for_its_length():

@@ -78,6 +78,7 @@ REALTIME_READY_TICKS = 50     # realtime: controller ticks seen before the first
 # processes matches its writer and reader on its own, a little later (without the hold the
 # bag's /effort_command began 180-230 ms after the first tick in 2 of 5 bench runs).
 DISCOVERY_QUIET = 0.5
+PROCESS_CHECK_PERIOD = 0.5    # wall s between the checks that the node processes still run
 
 
 class CommanderError(RuntimeError):
@@ -237,6 +238,7 @@ class ArmCommander:
         self._started_wall = 0.0
         self.planner_status: Any = None
         self._domain_lock: DomainLock | None = None   # a launched graph's, while it runs
+        self._next_process_check = 0.0
 
     # -- the graph --------------------------------------------------------------------------
     def __enter__(self) -> ArmCommander:
@@ -497,8 +499,27 @@ class ArmCommander:
 
     # -- waiting ----------------------------------------------------------------------------
     def spin_until(self, condition: Callable[[], bool], timeout: float) -> bool:
-        """Spin the graph (in this process) and the commander until condition() holds."""
-        return spin_until(self.executor, condition, timeout)
+        """Spin the graph (in this process) and the commander until condition() holds;
+        CommanderError as soon as a node process it launched has exited."""
+        def checked() -> bool:
+            self._check_processes()
+            return condition()
+        return spin_until(self.executor, checked, timeout)
+
+    def _check_processes(self) -> None:
+        """Every node process launched (and not stopped by stop_node) still runs: a crashed
+        node would otherwise leave each wait to its timeout, a task's 900 s."""
+        now = time.monotonic()
+        if now < self._next_process_check:
+            return
+        self._next_process_check = now + PROCESS_CHECK_PERIOD
+        for role, process in self._processes.items():
+            code = process.poll()
+            if code is not None:
+                output = self.process_output(role, 1500)
+                raise CommanderError(f'the {role} node process exited with code {code}'
+                                     + (f'; its output ends:\n{output}' if output
+                                        else ' (its output is above)'))
 
     def _wait(self, condition: Callable[[], bool], what: str,
               timeout: float = GRAPH_TIMEOUT) -> None:
@@ -718,6 +739,7 @@ class ArmCommander:
         if task is None:
             return True
         self.executor.spin_once(timeout_sec=0.05)
+        self._check_processes()
         done = bool(task.result_future.done())
         if self._paced and task.pause_at is not None and not done \
                 and self.log.reached(task.pause_at):
