@@ -92,3 +92,10 @@ def test_a_killed_holder_leaves_the_domain_free(lock_dir):
         holder.stdout.close()
     with DomainLock({'ROS_DOMAIN_ID': '9'}):
         pass
+
+
+def test_without_a_lock_file_to_be_had_the_graph_runs_unguarded(lock_dir):
+    """The lock is a guard, never a reason not to run: here its path is a directory."""
+    (lock_dir / 'kapvik-graph-domain-5.lock').mkdir()
+    with DomainLock({'ROS_DOMAIN_ID': '5'}), DomainLock({'ROS_DOMAIN_ID': '5'}):
+        pass

@@ -23,6 +23,7 @@ class DomainBusy(RuntimeError):
 
 
 def lock_directory() -> pathlib.Path:
+    """Where the lock files are: the user's runtime directory, else the temporary one."""
     return pathlib.Path(os.environ.get('XDG_RUNTIME_DIR') or tempfile.gettempdir())
 
 
@@ -40,7 +41,9 @@ class DomainLock:
         """Hold the lock; DomainBusy, naming the holder, if another process holds it."""
         if not self.needed or self._file is not None:
             return
-        file = open(self.path, 'a+', encoding='utf-8')   # noqa: SIM115 (held until release)
+        file = self._open()
+        if file is None:
+            return   # no lock file to be had here: run unguarded, as any ROS 2 program
         try:
             fcntl.flock(file, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -51,11 +54,22 @@ class DomainLock:
                 f'another Kapvik graph runs on ROS domain {self.domain} on this host '
                 f'({holder}); run this one on a domain of its own, e.g. '
                 f'ROS_DOMAIN_ID={self._suggestion()} (0-101)') from None
-        file.seek(0)
-        file.truncate()
-        file.write(f'pid {os.getpid()}\n')
-        file.flush()
+        if file.writable():
+            file.seek(0)
+            file.truncate()
+            file.write(f'pid {os.getpid()}\n')
+            file.flush()
         self._file = file
+
+    def _open(self) -> IO[str] | None:
+        """The lock file, created if need be; read-only if another user made it (flock
+        needs no write access), None if it cannot be opened at all."""
+        for mode in ('a+', 'r'):
+            try:
+                return open(self.path, mode, encoding='utf-8')  # noqa: SIM115 (held until release)
+            except OSError:
+                continue
+        return None
 
     def release(self) -> None:
         if self._file is not None:

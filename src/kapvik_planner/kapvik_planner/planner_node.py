@@ -377,9 +377,8 @@ class PlannerNode(Node):
         except REFUSALS as error:
             reason = error.args[0] if isinstance(error, KeyError) else str(error)
             self._rejected += 1
-            # a goal that did not resolve (an unreachable pose) has no name yet
-            self.get_logger().warning(f'rejected {f"move to {goal.name}" if goal else "goal"}: '
-                                      f'{reason}')
+            what = f'move to {goal.name}' if goal else 'goal'   # unresolved: no name yet
+            self.get_logger().warning(f'rejected {what}: {reason}')
             self._publish_status()
             return Request(None, f'rejected: {reason}', goal=goal,
                            out_of_reach=error if isinstance(error, OutOfReach) else None)
