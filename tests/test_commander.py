@@ -133,7 +133,9 @@ def test_a_node_process_that_dies_ends_the_wait_with_its_exit_code(nudged):
     options = GraphOptions(mode='realtime', processes=True, roles=('description',))
     with ArmCommander(nudged, options) as arm:
         assert arm.spin_until(lambda: True, 1.0)
-        os.kill(arm._processes['description'].pid, signal.SIGKILL)
+        pid = arm.process_id('description')
+        assert pid is not None and arm.process_id('plant') is None
+        os.kill(pid, signal.SIGKILL)     # a crash: not stop_node
         with pytest.raises(CommanderError, match='the description node process exited '
                                                  'with code -9'):
             arm.spin_until(lambda: False, GRAPH_TIMEOUT)

@@ -333,6 +333,11 @@ class ArmCommander:
             process.kill()
             process.wait()
 
+    def process_id(self, role: str) -> int | None:
+        """The pid of role's node process (None: in this process, or not started)."""
+        process = self._processes.get(role)
+        return None if process is None else process.pid
+
     def process_output(self, role: str, characters: int = 3000) -> str:
         """The end of what the node process of role printed (with log_dir)."""
         if self.log_dir is None or not (self.log_dir / f'{role}.log').is_file():
