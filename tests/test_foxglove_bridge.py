@@ -783,6 +783,48 @@ def set_the_gains(arm: Any, clients: ClientThread, watcher: Client, client: Clie
 
 # -- the layout file -------------------------------------------------------------------------
 
+SDK_LOGS = """
+import logging, sys
+import rclpy
+records = []
+class Keep(logging.Handler):
+    def emit(self, record):
+        records.append(record)
+logging.getLogger().addHandler(Keep())
+logging.getLogger().setLevel(logging.DEBUG)   # all the SDK forwards to Python
+import foxglove
+rclpy.init()
+if sys.argv[1] == 'bridge':
+    from rclpy.parameter import Parameter
+    from kapvik_foxglove_bridge.bridge_node import FoxgloveBridgeNode
+    node = FoxgloveBridgeNode(parameter_overrides=[Parameter('port', value=0)])
+    node.server.stop()
+    node.destroy_node()
+else:   # the SDK as it comes
+    foxglove.start_server(port=0, context=foxglove.Context()).stop()
+rclpy.shutdown()
+print(sum(record.name.startswith('foxglove') and record.levelno < logging.WARNING
+          for record in records))
+"""
+
+
+@pytest.mark.parametrize('how', ['sdk', 'bridge'])
+def test_below_warnings_the_sdks_logs_never_reach_python(how: str) -> None:
+    """Each would take the GIL, some under the server's lock (the module docstring): as the
+    SDK comes its debug and info logs reach Python's logging, the bridge's stop in Rust."""
+    import os
+    import subprocess
+    import sys
+
+    environment = {key: value for key, value in os.environ.items()
+                   if key != 'FOXGLOVE_LOG_LEVEL'}
+    result = subprocess.run([sys.executable, '-c', SDK_LOGS, how], capture_output=True,
+                            text=True, timeout=120, env=environment)
+    assert result.returncode == 0, result.stderr[-3000:]
+    forwarded = int(result.stdout.strip().splitlines()[-1])
+    assert (forwarded > 0) if how == 'sdk' else (forwarded == 0), result.stdout
+
+
 def test_the_layout_file_is_generated_and_plots_fields_that_exist() -> None:
     import re
 

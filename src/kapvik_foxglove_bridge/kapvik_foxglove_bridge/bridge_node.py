@@ -33,6 +33,13 @@ Commands (`allow_commands`, off by default): the capabilities `services`, `param
 set any node's parameters and publish to any topic, so move the arm. The protocol has no
 authentication: anyone who reaches the port can.
 
+The SDK's own logs stop at warnings (SDK_LOG_LEVEL), in Rust: the SDK hands each log record
+to Python's logging, which takes the GIL, and its server logs at debug level while it holds
+its context's lock (advertising the channels to a client that connects), while
+`Channel.close()` (a topic gone from the graph) waits for that lock holding the GIL: the
+first client of a process could deadlock the bridge and all that shares its process.
+FOXGLOVE_LOG_LEVEL=debug brings the logs back, and the risk.
+
 Published topics: those clients publish to (allow_commands). Subscribed topics: those a
 client watches (and tf_source for /tf), /parameter_events while a client watches a
 parameter. Parameters (all read-only): kapvik_foxglove_bridge.bridge_parameters, the one
@@ -43,6 +50,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 import functools
+import logging
 import queue
 from typing import Any
 
@@ -73,6 +81,9 @@ from kapvik_recording.tf_cdr import TfSerializer
 
 REQUEST_PERIOD = 0.02   # wall s: how soon a client's request reaches ROS (and time is sent)
 COMMAND_CAPABILITIES = (Capability.Services, Capability.Parameters, Capability.ClientPublish)
+# The SDK's logs reach Python from here up (see the module docstring: below it they would
+# take the GIL under the server's lock). The first call of a process sets it for good.
+SDK_LOG_LEVEL = logging.WARNING
 
 
 def _absolute(topic: str) -> str:
@@ -139,6 +150,7 @@ class FoxgloveBridgeNode(Node):
     """Serves the graph to Foxglove clients until destroyed (destroy_node stops the server)."""
 
     def __init__(self, **kwargs: Any) -> None:
+        foxglove.set_log_level(SDK_LOG_LEVEL)   # before the SDK starts anything
         super().__init__(BRIDGE_PARAMETERS.node, **kwargs)
         values = declare_parameters(self, BRIDGE_PARAMETERS)
         robot = load_description(values['description'] or None)
