@@ -11,8 +11,11 @@ from collections.abc import Callable, Iterator
 import gc
 import json
 import math
+import os
 import pathlib
 import struct
+import subprocess
+import sys
 import threading
 import time
 from typing import Any
@@ -781,7 +784,7 @@ def set_the_gains(arm: Any, clients: ClientThread, watcher: Client, client: Clie
                                    == kv * 1.1, 'the kv update'))
 
 
-# -- the layout file -------------------------------------------------------------------------
+# -- the SDK's logging -----------------------------------------------------------------------
 
 SDK_LOGS = """
 import logging, sys
@@ -798,8 +801,7 @@ if sys.argv[1] == 'bridge':
     from rclpy.parameter import Parameter
     from kapvik_foxglove_bridge.bridge_node import FoxgloveBridgeNode
     node = FoxgloveBridgeNode(parameter_overrides=[Parameter('port', value=0)])
-    node.server.stop()
-    node.destroy_node()
+    node.destroy_node()   # stops its server
 else:   # the SDK as it comes
     foxglove.start_server(port=0, context=foxglove.Context()).stop()
 rclpy.shutdown()
@@ -812,10 +814,6 @@ print(sum(record.name.startswith('foxglove') and record.levelno < logging.WARNIN
 def test_below_warnings_the_sdks_logs_never_reach_python(how: str) -> None:
     """Each would take the GIL, some under the server's lock (the module docstring): as the
     SDK comes its debug and info logs reach Python's logging, the bridge's stop in Rust."""
-    import os
-    import subprocess
-    import sys
-
     environment = {key: value for key, value in os.environ.items()
                    if key != 'FOXGLOVE_LOG_LEVEL'}
     result = subprocess.run([sys.executable, '-c', SDK_LOGS, how], capture_output=True,
@@ -824,6 +822,8 @@ def test_below_warnings_the_sdks_logs_never_reach_python(how: str) -> None:
     forwarded = int(result.stdout.strip().splitlines()[-1])
     assert (forwarded > 0) if how == 'sdk' else (forwarded == 0), result.stdout
 
+
+# -- the layout file -------------------------------------------------------------------------
 
 def test_the_layout_file_is_generated_and_plots_fields_that_exist() -> None:
     import re
