@@ -13,11 +13,11 @@ import pathlib
 import sys
 import tempfile
 
-import domain_coordinator
 import pytest
 
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
 
+from kapvik_bringup.domain_lock import claim_domain  # noqa: E402
 from kapvik_bringup.graph import isolate_ros_environment  # noqa: E402
 from kapvik_common.executors import end_nodes  # noqa: E402
 from kapvik_description import RobotDescription, load_description  # noqa: E402
@@ -29,18 +29,19 @@ from ros_helpers import (  # noqa: E402
 )
 
 # Held until the session ends: domain_coordinator (what ament's isolated test runner uses)
-# reserves a domain host-wide by keeping the local port 32768 + id bound.
+# reserves a domain host-wide by keeping the local port 32768 + id bound; claim_domain
+# passes over the domains a launched graph holds.
 _domain_reservation = contextlib.ExitStack()
 
 
 def claim_test_domain_id() -> str:
     """KAPVIK_TEST_DOMAIN_ID if set (plus the xdist worker's number: gw0 keeps it, gw1 the
-    next...), else a domain no other run on this host holds."""
+    next...), else a domain no other run and no launched graph on this host holds."""
     forced = os.environ.get('KAPVIK_TEST_DOMAIN_ID')
     if forced:
         worker = os.environ.get('PYTEST_XDIST_WORKER', 'gw0')
         return str(int(forced) + int(worker.removeprefix('gw')))
-    return str(_domain_reservation.enter_context(domain_coordinator.domain_id()))
+    return str(_domain_reservation.enter_context(claim_domain()))
 
 
 # Isolation: discovery stays on this host, and this pytest process holds a domain of its own,

@@ -13,7 +13,13 @@ import sys
 import domain_coordinator
 import pytest
 
-from kapvik_bringup.domain_lock import DomainBusy, DomainLock
+from kapvik_bringup.domain_lock import (
+    DomainBusy,
+    DomainLock,
+    GraphFreeSelector,
+    claim_domain,
+    held_by_a_graph,
+)
 
 
 def claim_exactly(domain_id: int) -> contextlib.AbstractContextManager[int]:
@@ -99,3 +105,15 @@ def test_without_a_lock_file_to_be_had_the_graph_runs_unguarded(lock_dir):
     (lock_dir / 'kapvik-graph-domain-5.lock').mkdir()
     with DomainLock({'ROS_DOMAIN_ID': '5'}), DomainLock({'ROS_DOMAIN_ID': '5'}):
         pass
+
+
+def test_a_claim_passes_over_the_domains_a_launched_graph_holds(lock_dir):
+    """A graph of the user's on domain 1 and 2 (kapvik sim knows no port claim): the tests',
+    the bench's and the sweeps' claims start at 3."""
+    with DomainLock({'ROS_DOMAIN_ID': '1'}), DomainLock({'ROS_DOMAIN_ID': '2'}):
+        assert held_by_a_graph(1) and not held_by_a_graph(3)
+        selector = GraphFreeSelector()
+        assert [selector(), selector()] == [3, 4]
+        with claim_domain() as domain:
+            assert domain not in (1, 2)
+    assert GraphFreeSelector()() == 1

@@ -17,12 +17,11 @@ import platform
 import sys
 import time
 
-import domain_coordinator
-
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from benchmarks.common import Row  # noqa: E402
+from kapvik_bringup.domain_lock import claim_domain  # noqa: E402
 from kapvik_bringup.graph import isolate_ros_environment  # noqa: E402
 
 MODULES = ('bench_kinematics', 'bench_dynamics', 'bench_control', 'bench_recorder',
@@ -64,9 +63,8 @@ def main() -> int:
     domain_reservation = contextlib.ExitStack()
     try:
         if 'ROS_DOMAIN_ID' not in os.environ:
-            # a domain no other run on this host holds (domain_coordinator, as the tests)
-            os.environ['ROS_DOMAIN_ID'] = str(
-                domain_reservation.enter_context(domain_coordinator.domain_id()))
+            # a domain no other run nor graph on this host holds (claim_domain, as the tests)
+            os.environ['ROS_DOMAIN_ID'] = str(domain_reservation.enter_context(claim_domain()))
         return run_benchmarks(args)
     finally:
         domain_reservation.close()

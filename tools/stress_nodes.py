@@ -37,8 +37,7 @@ import tempfile
 import threading
 import time
 
-import domain_coordinator
-
+from kapvik_bringup.domain_lock import claim_domain
 from kapvik_bringup.graph import NODES
 
 MOMENTS = ('start', 'up', 'running')
@@ -124,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
     started = time.monotonic()
 
     def job(share: list[tuple[str, str, int]]) -> None:
-        with domain_coordinator.domain_id() as domain:
+        with claim_domain() as domain:
             for role, moment, seed in share:
                 passed, output = one_run(role, moment, domain, seed)
                 with lock:

@@ -7,15 +7,24 @@ commander that launches one holds the domain's lock file (flock: the kernel drop
 the process ends, however it ends) and a second one on this host is refused before it
 starts a node. A graph on another host of the same domain (ROS_AUTOMATIC_DISCOVERY_RANGE
 SUBNET) is not seen; with discovery OFF graphs cannot meet, and nothing is locked.
+
+The runs that claim a domain of their own (the tests' workers, `make bench`, a sweep's runs,
+the stress script: domain_coordinator's port claim) pass over the domains a graph holds
+(claim_domain): a `kapvik sim` of the user's on domain 5 knows no port claim, and a test
+there would meet it.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+import contextlib
 import fcntl
 import os
 import pathlib
 import tempfile
 from typing import IO
+
+CLAIMED_DOMAINS = range(1, 101)   # what domain_coordinator hands out
 
 
 class DomainBusy(RuntimeError):
@@ -86,3 +95,41 @@ class DomainLock:
 
     def __exit__(self, *exc_info: object) -> None:
         self.release()
+
+
+def held_by_a_graph(domain: int) -> bool:
+    """A launched graph on this host holds the domain's lock now."""
+    lock = DomainLock({'ROS_DOMAIN_ID': str(domain)})
+    try:
+        lock.acquire()
+    except DomainBusy:
+        return True
+    lock.release()
+    return False
+
+
+class GraphFreeSelector:
+    """domain_coordinator's selector, in its order (1, 2, ... 100), passing over the domains
+    a launched graph holds; if every one is held, domain_coordinator's own claim decides."""
+
+    def __init__(self) -> None:
+        self._tried = 0
+
+    def __call__(self) -> int:
+        domain = CLAIMED_DOMAINS[0]
+        for _ in CLAIMED_DOMAINS:
+            domain = CLAIMED_DOMAINS[self._tried % len(CLAIMED_DOMAINS)]
+            self._tried += 1
+            if not held_by_a_graph(domain):
+                break
+        return domain
+
+
+@contextlib.contextmanager
+def claim_domain() -> Iterator[int]:
+    """A ROS domain of this run's own: domain_coordinator's claim (held until the block
+    ends), of a domain no launched graph on this host holds."""
+    import domain_coordinator
+
+    with domain_coordinator.domain_id(selector=GraphFreeSelector()) as domain:
+        yield domain

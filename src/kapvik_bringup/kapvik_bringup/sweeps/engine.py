@@ -53,14 +53,15 @@ def execute_run(run: RunParameters, description: pathlib.Path | None, key: str,
     """Run one `kapvik sim` in a process of its own on a ROS domain of its own; its row.
 
     The domain is held (domain_coordinator's port lock) for the whole run, so runs on one
-    host never share one; discovery stays on this host.
+    host never share one, nor a launched graph's (claim_domain); discovery stays on this
+    host.
     """
-    import domain_coordinator
+    from kapvik_bringup.domain_lock import claim_domain
 
     started = time.monotonic()
     row: Row = {'key': key, 'attempt': attempt, 'parameters': run.as_dict(),
                 'success': False, 'error': '', 'result': None, 'host': socket.gethostname()}
-    with domain_coordinator.domain_id() as domain, \
+    with claim_domain() as domain, \
             tempfile.TemporaryDirectory(prefix='kapvik_run_') as folder:
         environment = dict(os.environ, ROS_DOMAIN_ID=str(domain),
                            ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
