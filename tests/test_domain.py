@@ -117,3 +117,6 @@ def test_a_claim_passes_over_the_domains_a_launched_graph_holds(lock_dir):
         with claim_domain() as domain:
             assert domain not in (1, 2)
     assert GraphFreeSelector()() == 1
+    assert not held_by_a_graph(1)   # its file is left, unlocked: free
+    assert (lock_dir / 'kapvik-graph-domain-1.lock').read_text() == f'pid {os.getpid()}\n'
+    assert not (lock_dir / 'kapvik-graph-domain-3.lock').exists()   # a look creates nothing

@@ -31,9 +31,10 @@ class DomainBusy(RuntimeError):
     """Another launched graph holds this ROS domain on this host."""
 
 
-def lock_directory() -> pathlib.Path:
-    """Where the lock files are: the user's runtime directory, else the temporary one."""
-    return pathlib.Path(os.environ.get('XDG_RUNTIME_DIR') or tempfile.gettempdir())
+def lock_path(domain: str) -> pathlib.Path:
+    """The domain's lock file: in the user's runtime directory, else the temporary one."""
+    folder = pathlib.Path(os.environ.get('XDG_RUNTIME_DIR') or tempfile.gettempdir())
+    return folder / f'kapvik-graph-domain-{domain}.lock'
 
 
 class DomainLock:
@@ -43,7 +44,7 @@ class DomainLock:
         environment = dict(os.environ) if environment is None else environment
         self.domain = environment.get('ROS_DOMAIN_ID', '').strip() or '0'
         self.needed = environment.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '').upper() != 'OFF'
-        self.path = lock_directory() / f'kapvik-graph-domain-{self.domain}.lock'
+        self.path = lock_path(self.domain)
         self._file: IO[str] | None = None
 
     def acquire(self) -> None:
@@ -98,14 +99,18 @@ class DomainLock:
 
 
 def held_by_a_graph(domain: int) -> bool:
-    """A launched graph on this host holds the domain's lock now."""
-    lock = DomainLock({'ROS_DOMAIN_ID': str(domain)})
+    """A launched graph on this host holds the domain's lock now. A shared lock for the
+    look, neither written nor created: the file of a graph that ran says nothing."""
     try:
-        lock.acquire()
-    except DomainBusy:
-        return True
-    lock.release()
-    return False
+        file = open(lock_path(str(domain)), encoding='utf-8')  # noqa: SIM115 (closed below)
+    except OSError:
+        return False   # no lock file: no graph ever held it here
+    with file:
+        try:
+            fcntl.flock(file, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return True
+        return False   # closing drops the shared lock
 
 
 class GraphFreeSelector:
