@@ -5,8 +5,6 @@ PYTHON := $(VENV)/bin/python
 OUT ?= output
 # Keep DDS discovery on this host unless the caller says otherwise (docs/deployment.md).
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
-# Participants announce themselves every second (the file says why; docs/deployment.md).
-export FASTRTPS_DEFAULT_PROFILES_FILE ?= $(abspath src/kapvik_bringup/kapvik_bringup/fastdds_discovery.xml)
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
 

@@ -38,7 +38,7 @@ import threading
 import time
 
 from kapvik_bringup.domain_lock import claim_domain
-from kapvik_bringup.graph import NODES
+from kapvik_bringup.graph import NODES, isolate_ros_environment
 
 MOMENTS = ('start', 'up', 'running')
 FAILURE_MARKS = ('Traceback', 'FATAL', 'Destroying callback manager')
@@ -113,6 +113,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--failures', type=pathlib.Path,
                         default=pathlib.Path(tempfile.gettempdir()) / 'kapvik-stress-failures')
     args = parser.parse_args(argv)
+    isolate_ros_environment()   # the node processes as kapvik sim starts them
     chance = random.Random(args.seed)
     plan = [(role, chance.choice(MOMENTS), chance.randrange(1 << 30))
             for role in args.nodes for _ in range(args.runs)]
